@@ -1,0 +1,33 @@
+//! push-v1, the benchmark task, exactly as `../shared/spec/push-task.md` defines it.
+//!
+//! - [`ActionSet`]: named discrete action sets (`planar-9` default, `planar-5`).
+//! - [`obs`]: the 21-value observation as a named layout.
+//! - [`RewardTerms`]: reward as a struct of terms whose sum is the reward.
+//! - [`Condition`]: a panel condition (the spec's perturbations) as data.
+//! - [`Perception`]: the camera calibration model (true pose seen through the actual camera,
+//!   mapped back with the nominal one).
+//! - [`PushEnv`]: the [`gym::Env`] (Gymnasium semantics, never auto-resets) and [`VecEnv`],
+//!   N environments stepped on a thread pool with results independent of the thread count.
+//! - [`ScriptedPolicy`]: the reference policy that shows the task is solvable.
+
+mod actions;
+mod condition;
+mod env;
+mod error;
+pub mod obs;
+mod perception;
+mod reward;
+mod scripted;
+mod vec_env;
+
+pub use actions::{Action, ActionSet};
+pub use condition::Condition;
+pub use env::{EndReason, Events, HOME, MAX_STEPS, PushEnv, SUCCESS_RADIUS, Start, StepInfo};
+pub use error::TaskError;
+pub use perception::Perception;
+pub use reward::RewardTerms;
+pub use scripted::ScriptedPolicy;
+pub use vec_env::VecEnv;
+
+/// The task definition version every result of this build carries.
+pub const SPEC_VERSION: &str = "push-v1";
