@@ -116,6 +116,36 @@ pub enum Instability {
     MujocoWarning,
 }
 
+/// Kind of a scene joint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointKind {
+    /// Prismatic (`slide`).
+    Slide,
+    /// Revolute (`hinge`).
+    Hinge,
+    /// Ball.
+    Ball,
+    /// Free (6-DoF).
+    Free,
+}
+
+/// A joint as the compiled model describes it (for checks against the URDF).
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointInfo {
+    /// Joint name.
+    pub name: String,
+    /// Joint kind.
+    pub kind: JointKind,
+    /// Axis in the parent body frame.
+    pub axis: [f64; 3],
+    /// Position limits, if the joint is limited.
+    pub range: Option<[f64; 2]>,
+    /// Force range of the actuator driving this joint directly, if any.
+    pub actuator_force_range: Option<[f64; 2]>,
+    /// Name of the body the joint moves.
+    pub body: String,
+}
+
 /// The push scene: a MuJoCo model and data plus the ids push-v1 needs, resolved once.
 #[derive(Debug)]
 pub struct Sim {
@@ -168,6 +198,39 @@ impl Sim {
     /// The resolved element ids.
     pub fn ids(&self) -> &SceneIds {
         &self.ids
+    }
+
+    /// Every joint of the gripper's subtree, in model order.
+    pub fn gripper_joints(&self) -> Vec<JointInfo> {
+        use mujoco_rs::mujoco_c::mjtJoint;
+        use mujoco_rs::prelude::MjtObjBase;
+        let m = self.data.model();
+        let limited = m.jnt_limited();
+        let mut out = Vec::new();
+        for j in 0..m.ffi().njnt as usize {
+            let body = m.jnt_bodyid()[j] as usize;
+            if !self.ids.body_in_gripper(body) {
+                continue;
+            }
+            let kind = match m.jnt_type()[j] {
+                mjtJoint::mjJNT_SLIDE => JointKind::Slide,
+                mjtJoint::mjJNT_HINGE => JointKind::Hinge,
+                mjtJoint::mjJNT_BALL => JointKind::Ball,
+                mjtJoint::mjJNT_FREE => JointKind::Free,
+            };
+            let actuator_force_range = (0..m.ffi().nu as usize)
+                .find(|&a| m.actuator_trnid()[a][0] as usize == j && m.actuator_trntype()[a] as u32 == 0)
+                .map(|a| m.actuator_forcerange()[a]);
+            out.push(JointInfo {
+                name: m.id_to_name(MjtObjBase::mjOBJ_JOINT, j).unwrap_or_default().to_string(),
+                kind,
+                axis: m.jnt_axis()[j],
+                range: limited[j].then(|| m.jnt_range()[j]),
+                actuator_force_range,
+                body: m.id_to_name(MjtObjBase::mjOBJ_BODY, body).unwrap_or_default().to_string(),
+            });
+        }
+        out
     }
 
     /// Physics timestep of the model, s.

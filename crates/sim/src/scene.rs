@@ -43,6 +43,8 @@ pub struct SceneIds {
     pub object_table_pair: usize,
     /// Gap between the fingers' inner faces with both finger joints at 0, m.
     pub closed_finger_gap: f64,
+    /// `gripper_body[b]` is true when body `b` lies in the subtree of body `gripper`.
+    gripper_bodies: Vec<bool>,
     /// `gripper_geom[g]` is true when geom `g` lies in the subtree of body `gripper`.
     gripper_geom: Vec<bool>,
 }
@@ -119,7 +121,9 @@ impl SceneIds {
             }
             b = parent[b] as usize;
         };
-        let gripper_geom: Vec<bool> = model.geom_bodyid().iter().map(|&b| in_gripper(b as usize)).collect();
+        let gripper_bodies: Vec<bool> = (0..parent.len()).map(in_gripper).collect();
+        let gripper_geom: Vec<bool> =
+            model.geom_bodyid().iter().map(|&b| gripper_bodies[b as usize]).collect();
 
         // Closed gap: distance between the inner faces of the two finger geoms at qpos0.
         let finger_geom = |n: &'static str| find(MjtObjBase::mjOBJ_GEOM, "geom", n);
@@ -148,8 +152,14 @@ impl SceneIds {
             overhead_camera,
             object_table_pair,
             closed_finger_gap,
+            gripper_bodies,
             gripper_geom,
         })
+    }
+
+    /// True when body `b` belongs to the gripper's subtree.
+    pub fn body_in_gripper(&self, b: usize) -> bool {
+        self.gripper_bodies.get(b).copied().unwrap_or(false)
     }
 
     /// True when geom `g` belongs to the gripper's subtree.
