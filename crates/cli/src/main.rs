@@ -1,13 +1,23 @@
 //! `pushbench`: the command line. Thin by design: it parses, wires the library crates together,
 //! draws progress and turns typed errors into messages with context.
 
+mod bench;
+mod rollout;
+
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
 #[derive(Parser, Debug)]
-#[command(name = "pushbench", version, about = "Value-based RL benchmark harness on MuJoCo push-v1")]
+#[command(
+    name = "pushbench",
+    version,
+    about = "Value-based RL benchmark harness on MuJoCo push-v1",
+    long_about = "Value-based RL benchmark harness on MuJoCo push-v1.\n\n\
+        The task is defined in the push-v1 spec; every result carries the spec version, \
+        the MuJoCo version and the seeds that produced it."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -15,17 +25,29 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Load the push scene, drop the block onto the table and report where it came to rest.
-    Demo {
-        /// MJCF scene file.
-        #[arg(long, default_value = sim::DEFAULT_SCENE)]
-        scene: std::path::PathBuf,
-    },
+    /// The README's main job.
+    Demo,
+    /// Play episodes from seeds or an explicit state; print every step as a JSON line.
+    ///
+    /// Examples:
+    ///   pushbench rollout --seeds 3 --actions 3,3,1,0
+    ///   pushbench rollout --policy scripted --seeds 1000..1050 --summary
+    Rollout(rollout::RolloutArgs),
+    /// Measure speed against floors measured in the same run.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
 }
 
 fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
+        // A closed pipe (`pushbench rollout | head`) is the reader's choice, not a failure.
+        Err(e)
+            if e.downcast_ref::<std::io::Error>()
+                .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe) =>
+        {
+            ExitCode::SUCCESS
+        }
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
@@ -35,28 +57,19 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Demo { scene } => {
-            let mut sim = sim::Sim::load(&scene).with_context(|| format!("loading {}", scene.display()))?;
-            println!("MuJoCo {} · scene {}", sim::check_mujoco_version()?, scene.display());
-            sim.set_initial_state(&sim::InitialState {
-                gripper: [0.0, -0.15, 0.025],
-                object_pos: [0.0, 0.0, 0.15],
-                object_yaw: 0.3,
-                goal: [0.1, 0.1],
-            });
-            for t in 0..=5 {
-                println!(
-                    "t = {:.2} s  object z = {:.4} m  gripper = {:?}",
-                    sim.time(),
-                    sim.object_pos()[2],
-                    sim.grip_pos().map(|v| (v * 1e4).round() / 1e4)
-                );
-                if t < 5 {
-                    sim.step(100);
-                }
-            }
-            println!("state hash {:016x}", sim.state_hash());
-        }
+        Command::Demo => demo(),
+        Command::Rollout(args) => rollout::run(args),
+        Command::Bench(cmd) => bench::run(cmd),
     }
-    Ok(())
+}
+
+fn demo() -> Result<()> {
+    println!("MuJoCo {} · {}", sim::check_mujoco_version()?, task::SPEC_VERSION);
+    rollout::run(
+        <rollout::RolloutArgs as clap::FromArgMatches>::from_arg_matches(
+            &<rollout::RolloutArgs as clap::Args>::augment_args(clap::Command::new("demo"))
+                .get_matches_from(["demo", "--policy", "scripted", "--seeds", "1000..1050", "--summary"]),
+        )
+        .context("building the demo's rollout")?,
+    )
 }

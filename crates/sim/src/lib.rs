@@ -207,7 +207,7 @@ impl Sim {
         let m = self.data.model();
         let limited = m.jnt_limited();
         let mut out = Vec::new();
-        for j in 0..m.ffi().njnt as usize {
+        for (j, &is_limited) in limited.iter().enumerate() {
             let body = m.jnt_bodyid()[j] as usize;
             if !self.ids.body_in_gripper(body) {
                 continue;
@@ -225,7 +225,7 @@ impl Sim {
                 name: m.id_to_name(MjtObjBase::mjOBJ_JOINT, j).unwrap_or_default().to_string(),
                 kind,
                 axis: m.jnt_axis()[j],
-                range: limited[j].then(|| m.jnt_range()[j]),
+                range: is_limited.then(|| m.jnt_range()[j]),
                 actuator_force_range,
                 body: m.id_to_name(MjtObjBase::mjOBJ_BODY, body).unwrap_or_default().to_string(),
             });
@@ -344,6 +344,14 @@ impl Sim {
             }
         }
         out
+    }
+
+    /// Runs `n` bare `mj_step`s, reading nothing: the physics floor that benchmarks compare
+    /// [`Sim::step`] against.
+    pub fn step_raw(&mut self, n: usize) {
+        for _ in 0..n {
+            self.data.step();
+        }
     }
 
     /// Summed normal forces of gripper–object and gripper–table contacts, and whether any

@@ -26,7 +26,7 @@ pub use env::{EndReason, Events, HOME, MAX_STEPS, PushEnv, SUCCESS_RADIUS, Start
 pub use error::TaskError;
 pub use perception::Perception;
 pub use reward::RewardTerms;
-pub use scripted::ScriptedPolicy;
+pub use scripted::{RandomPolicy, ScriptedPolicy};
 pub use vec_env::VecEnv;
 
 /// The task definition version every result of this build carries.

@@ -100,3 +100,36 @@ impl Policy for ScriptedPolicy {
         "scripted"
     }
 }
+
+/// Uniformly random actions, drawn from the episode seed (ChaCha8 stream 2), so a random
+/// baseline row is as reproducible as any other.
+#[derive(Debug, Clone)]
+pub struct RandomPolicy {
+    n_actions: usize,
+    rng: rand_chacha::ChaCha8Rng,
+}
+
+impl RandomPolicy {
+    /// A random policy over `actions`.
+    pub fn new(actions: ActionSet) -> Self {
+        use rand::SeedableRng;
+        Self { n_actions: actions.len(), rng: rand_chacha::ChaCha8Rng::seed_from_u64(0) }
+    }
+}
+
+impl Policy for RandomPolicy {
+    fn act(&mut self, _obs: &[f32]) -> usize {
+        use rand::Rng;
+        self.rng.random_range(0..self.n_actions)
+    }
+
+    fn reset(&mut self, episode_seed: u64) {
+        use rand::SeedableRng;
+        self.rng = rand_chacha::ChaCha8Rng::seed_from_u64(episode_seed);
+        self.rng.set_stream(2);
+    }
+
+    fn name(&self) -> &str {
+        "random"
+    }
+}

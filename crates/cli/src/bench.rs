@@ -1,0 +1,158 @@
+//! `pushbench bench`: speed, always as a ratio to a floor measured in the same run.
+//!
+//! `bench env`: the physics floor is 20 bare `mj_step`s per action on the same model, replaying
+//! exactly the targets and resets the environment run used; the env's step adds observation,
+//! reward, events and contact reading on top. VecEnv throughput is compared between 1 and 2
+//! threads. Each measurement is repeated and the median reported.
+
+use std::time::Instant;
+
+use anyhow::Result;
+use clap::{Subcommand, ValueEnum};
+use gym::{Env, Policy};
+use task::{ActionSet, Condition, PushEnv, RandomPolicy, Start, VecEnv};
+
+#[derive(Subcommand, Debug)]
+pub enum BenchCommand {
+    /// Env step vs 20 raw mj_step, and VecEnv throughput on 1 and 2 threads.
+    Env {
+        /// Actions per timed pass.
+        #[arg(long, default_value_t = 4000)]
+        actions: usize,
+        /// Timed passes (the median is reported).
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        /// Environments in the VecEnv.
+        #[arg(long, default_value_t = 8)]
+        envs: usize,
+    },
+}
+
+/// Output format.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum Format {
+    /// A human table.
+    Text,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// One recorded episode: its start, and the position target after each action.
+struct Episode {
+    start: Start,
+    actions: Vec<usize>,
+    targets: Vec<[f64; 3]>,
+}
+
+fn record(total: usize) -> Result<Vec<Episode>> {
+    let mut env = PushEnv::new()?;
+    let mut policy = RandomPolicy::new(ActionSet::Planar9);
+    let cond = Condition::nominal();
+    let mut episodes = Vec::new();
+    let (mut n, mut seed) = (0, 0u64);
+    while n < total {
+        let start = PushEnv::draw_start(seed, &cond);
+        let mut o = env.reset_to(&start, &cond, seed)?;
+        policy.reset(seed);
+        let mut ep = Episode { start, actions: vec![], targets: vec![] };
+        while n < total {
+            let a = policy.act(&o);
+            let s = env.step(a)?;
+            ep.actions.push(a);
+            ep.targets.push(env.sim().gripper_target());
+            n += 1;
+            let done = s.done();
+            o = s.obs;
+            if done {
+                break;
+            }
+        }
+        episodes.push(ep);
+        seed += 1;
+    }
+    Ok(episodes)
+}
+
+pub fn run(cmd: BenchCommand) -> Result<()> {
+    match cmd {
+        BenchCommand::Env { actions, repeats, envs } => bench_env(actions, repeats.max(1), envs.max(1)),
+    }
+}
+
+fn bench_env(total: usize, repeats: usize, n_envs: usize) -> Result<()> {
+    let episodes = record(total)?;
+    let cond = Condition::nominal();
+    let mut sim = sim::Sim::load_default()?;
+    let mut env = PushEnv::new()?;
+    let (mut raw, mut wrapped) = (Vec::new(), Vec::new());
+    for _ in 0..repeats {
+        let t = Instant::now();
+        for ep in &episodes {
+            sim.set_initial_state(&ep.start);
+            for target in &ep.targets {
+                sim.set_gripper_target(*target);
+                sim.step_raw(sim::PHYSICS_STEPS_PER_ACTION);
+            }
+        }
+        raw.push(t.elapsed().as_secs_f64() / total as f64);
+        let t = Instant::now();
+        for (seed, ep) in episodes.iter().enumerate() {
+            env.reset_to(&ep.start, &cond, seed as u64)?;
+            for &a in &ep.actions {
+                std::hint::black_box(env.step(a)?);
+            }
+        }
+        wrapped.push(t.elapsed().as_secs_f64() / total as f64);
+    }
+    let (raw, wrapped) = (median(raw), median(wrapped));
+
+    let vec_throughput = |threads: usize| -> Result<f64> {
+        let mut v = VecEnv::new(n_envs, threads, ActionSet::Planar9)?;
+        let conds = vec![cond.clone(); n_envs];
+        let mut seeds: Vec<u64> = (0..n_envs as u64).collect();
+        v.reset_all(&seeds, &conds)?;
+        let mut policies: Vec<RandomPolicy> =
+            (0..n_envs).map(|_| RandomPolicy::new(ActionSet::Planar9)).collect();
+        for (p, s) in policies.iter_mut().zip(&seeds) {
+            p.reset(*s);
+        }
+        let mut obs = vec![vec![0.0f32; task::obs::OBS_DIM]; n_envs];
+        let rounds = (total / n_envs).max(1);
+        let mut samples = Vec::new();
+        for _ in 0..repeats {
+            let t = Instant::now();
+            for _ in 0..rounds {
+                let acts: Vec<usize> = policies.iter_mut().zip(&obs).map(|(p, o)| p.act(o)).collect();
+                for (i, s) in v.step_all(&acts).into_iter().enumerate() {
+                    let s = s?;
+                    if s.done() {
+                        seeds[i] += n_envs as u64;
+                        obs[i] = v.reset_one(i, seeds[i], &cond)?;
+                        policies[i].reset(seeds[i]);
+                    } else {
+                        obs[i] = s.obs;
+                    }
+                }
+            }
+            samples.push((rounds * n_envs) as f64 / t.elapsed().as_secs_f64());
+        }
+        Ok(median(samples))
+    };
+    let one = vec_throughput(1)?;
+    let two = vec_throughput(2)?;
+
+    println!(
+        "pushbench bench env — {total} actions × {repeats} passes (median), MuJoCo {}",
+        sim::MUJOCO_VERSION
+    );
+    println!("| measurement | value | ratio |");
+    println!("| --- | --- | --- |");
+    println!("| 20 × raw mj_step (physics floor) | {:.1} µs/action | 1.00 |", raw * 1e6);
+    println!("| PushEnv::step | {:.1} µs/action | {:.3} × floor |", wrapped * 1e6, wrapped / raw);
+    println!("| VecEnv ({n_envs} envs), 1 thread | {one:.0} env steps/s | 1.00 |");
+    println!("| VecEnv ({n_envs} envs), 2 threads | {two:.0} env steps/s | {:.2} × 1 thread |", two / one);
+    Ok(())
+}
