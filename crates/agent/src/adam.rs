@@ -1,0 +1,181 @@
+//! Adam (Kingma & Ba, 2015) and global-norm gradient clipping over a flat parameter vector.
+//!
+//! Why flat: the MLP keeps all its weights and biases in one `Vec<f32>`, so the optimizer, the
+//! clipping, Polyak averaging and checkpointing are each one loop with no per-layer bookkeeping.
+//! The arithmetic is torch's (`torch.optim.Adam`, `clip_grad_norm_`), which equals the published
+//! rule with bias correction.
+
+/// Adam hyperparameters and state (first and second moments, step count).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Adam {
+    /// Learning rate α.
+    pub lr: f32,
+    /// Decay of the first moment β₁ (0.9).
+    pub beta1: f32,
+    /// Decay of the second moment β₂ (0.999).
+    pub beta2: f32,
+    /// ε added to √v̂ (1e-8, as torch).
+    pub eps: f32,
+    step: u64,
+    m: Vec<f32>,
+    v: Vec<f32>,
+}
+
+impl Adam {
+    /// Zero moments for `n_params` parameters, torch's default betas.
+    pub fn new(n_params: usize, lr: f32, eps: f32) -> Self {
+        Self { lr, beta1: 0.9, beta2: 0.999, eps, step: 0, m: vec![0.0; n_params], v: vec![0.0; n_params] }
+    }
+
+    /// Steps taken so far (t of the bias correction).
+    pub fn step_count(&self) -> u64 {
+        self.step
+    }
+
+    /// First moment m.
+    pub fn first_moment(&self) -> &[f32] {
+        &self.m
+    }
+
+    /// Second moment v.
+    pub fn second_moment(&self) -> &[f32] {
+        &self.v
+    }
+
+    /// Replaces the state (for resume). Lengths must match the parameter count.
+    pub fn set_state(&mut self, step: u64, m: &[f32], v: &[f32]) -> bool {
+        if m.len() != self.m.len() || v.len() != self.v.len() {
+            return false;
+        }
+        self.step = step;
+        self.m.copy_from_slice(m);
+        self.v.copy_from_slice(v);
+        true
+    }
+
+    /// One Adam step: `m ← β₁m + (1−β₁)g`, `v ← β₂v + (1−β₂)g²`,
+    /// `θ ← θ − α · m̂ / (√v̂ + ε)` with `m̂ = m/(1−β₁ᵗ)`, `v̂ = v/(1−β₂ᵗ)`.
+    pub fn step(&mut self, params: &mut [f32], grads: &[f32]) {
+        assert_eq!(params.len(), self.m.len(), "Adam: parameter count changed");
+        assert_eq!(grads.len(), self.m.len(), "Adam: gradient length differs");
+        self.step += 1;
+        let t = i32::try_from(self.step).unwrap_or(i32::MAX);
+        let bias1 = 1.0 - f64::from(self.beta1).powi(t);
+        let bias2 = 1.0 - f64::from(self.beta2).powi(t);
+        // torch's arrangement: step = lr / bias1, denom = sqrt(v) / sqrt(bias2) + eps.
+        let step_size = (f64::from(self.lr) / bias1) as f32;
+        let inv_sqrt_bias2 = (1.0 / bias2.sqrt()) as f32;
+        let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
+        for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(&mut self.m).zip(&mut self.v) {
+            *m = b1 * *m + (1.0 - b1) * g;
+            *v = b2 * *v + (1.0 - b2) * g * g;
+            let denom = v.sqrt() * inv_sqrt_bias2 + eps;
+            *p -= step_size * *m / denom;
+        }
+    }
+}
+
+/// Global L2 norm of the gradient, accumulated in f64 so it does not depend on summation luck.
+pub fn global_norm(grads: &[f32]) -> f32 {
+    grads.iter().map(|&g| f64::from(g) * f64::from(g)).sum::<f64>().sqrt() as f32
+}
+
+/// Scales `grads` so its global norm is at most `max_norm` (torch's `clip_grad_norm_`:
+/// factor `max_norm / (norm + 1e-6)`, applied only when below 1). Returns the norm before
+/// clipping. `max_norm = inf` never scales.
+pub fn clip_by_global_norm(grads: &mut [f32], max_norm: f32) -> f32 {
+    let norm = global_norm(grads);
+    let coef = max_norm / (norm + 1e-6);
+    if coef < 1.0 {
+        for g in grads.iter_mut() {
+            *g *= coef;
+        }
+    }
+    norm
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Adam by the paper's Algorithm 1 in f64, written independently of [`Adam::step`].
+    fn paper_adam(theta: &mut [f64], m: &mut [f64], v: &mut [f64], g: &[f64], t: i32, lr: f64, eps: f64) {
+        let (b1, b2) = (0.9f64, 0.999f64);
+        for i in 0..theta.len() {
+            m[i] = b1 * m[i] + (1.0 - b1) * g[i];
+            v[i] = b2 * v[i] + (1.0 - b2) * g[i] * g[i];
+            let m_hat = m[i] / (1.0 - b1.powi(t));
+            let v_hat = v[i] / (1.0 - b2.powi(t));
+            theta[i] -= lr * m_hat / (v_hat.sqrt() + eps);
+        }
+    }
+
+    #[test]
+    fn first_step_is_hand_computed() {
+        // t = 1: m̂ = g, v̂ = g², so Δθ = −lr · g / (|g| + ε).
+        let mut p = [1.0f32, -2.0, 0.5];
+        let g = [0.5f32, -0.25, 4.0];
+        let mut adam = Adam::new(3, 0.1, 1e-8);
+        adam.step(&mut p, &g);
+        let expected = [
+            1.0 - 0.1 * 0.5 / (0.5 + 1e-8),
+            -2.0 + 0.1 * 0.25 / (0.25 + 1e-8),
+            0.5 - 0.1 * 4.0 / (4.0 + 1e-8),
+        ];
+        for (a, e) in p.iter().zip(expected) {
+            assert!((f64::from(*a) - e).abs() < 1e-6, "{a} vs {e}");
+        }
+        // m = 0.1 g, v = 0.001 g² after one step (f32 `1 − β` is exact to ~5e-5 relative).
+        assert!((adam.first_moment()[0] / 0.05 - 1.0).abs() < 1e-5);
+        assert!((adam.second_moment()[2] / 0.016 - 1.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn second_step_is_hand_computed() {
+        // θ₀ = 0, g₁ = 1, g₂ = −1, lr = 0.01:
+        // m₁ = 0.1, v₁ = 0.001; m̂ = 1, v̂ = 1 → θ₁ = −0.01 (ε ignored at this precision).
+        // m₂ = 0.09 − 0.1 = −0.01, v₂ = 0.000999 + 0.001 = 0.001999;
+        // m̂ = −0.01/0.19 = −0.0526316, v̂ = 0.001999/0.001999 = 1 → θ₂ = −0.01 + 0.000526316.
+        let mut p = [0.0f32];
+        let mut adam = Adam::new(1, 0.01, 1e-8);
+        adam.step(&mut p, &[1.0]);
+        assert!((p[0] + 0.01).abs() < 1e-7, "{}", p[0]);
+        adam.step(&mut p, &[-1.0]);
+        let expected = -0.01 + 0.01 * (0.01 / 0.19);
+        assert!((f64::from(p[0]) - expected).abs() < 1e-7, "{} vs {expected}", p[0]);
+        assert_eq!(adam.step_count(), 2);
+    }
+
+    #[test]
+    fn matches_the_published_rule_over_many_steps() {
+        let n = 4;
+        let mut p = vec![0.3f32, -0.7, 1.1, 0.0];
+        let mut theta: Vec<f64> = p.iter().map(|&x| f64::from(x)).collect();
+        let (mut m, mut v) = (vec![0.0; n], vec![0.0; n]);
+        let mut adam = Adam::new(n, 1e-3, 1e-8);
+        for t in 1..=50 {
+            let g: Vec<f64> = (0..n).map(|i| ((t * 7 + i * 3) as f64).sin()).collect();
+            let g32: Vec<f32> = g.iter().map(|&x| x as f32).collect();
+            adam.step(&mut p, &g32);
+            paper_adam(&mut theta, &mut m, &mut v, &g, t as i32, 1e-3, 1e-8);
+        }
+        for (a, b) in p.iter().zip(&theta) {
+            assert!((f64::from(*a) - b).abs() < 1e-5, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn clipping_scales_to_the_max_norm_and_reports_the_original() {
+        let mut g = [3.0f32, 4.0]; // norm 5
+        let norm = clip_by_global_norm(&mut g, 1.0);
+        assert!((norm - 5.0).abs() < 1e-6);
+        assert!((global_norm(&g) - 1.0).abs() < 1e-5);
+        assert!((g[0] / g[1] - 0.75).abs() < 1e-6, "direction kept");
+        let mut small = [0.3f32, 0.4];
+        assert!((clip_by_global_norm(&mut small, 1.0) - 0.5).abs() < 1e-6);
+        assert_eq!(small, [0.3, 0.4], "below the max the gradient is untouched");
+        let mut big = [1e6f32, -1e6];
+        clip_by_global_norm(&mut big, f32::INFINITY);
+        assert_eq!(big, [1e6, -1e6], "inf never clips");
+    }
+}

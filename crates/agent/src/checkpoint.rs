@@ -1,0 +1,319 @@
+//! Network checkpoints as safetensors, parameters named by path.
+//!
+//! Why safetensors: the format is a JSON header plus raw little-endian arrays, readable from
+//! Python (`safetensors.torch.load_file`) for cross-checks, and it cannot execute code.
+//!
+//! Names: `q/hidden0/weight`, `q/hidden0/bias`, …, `q/out/weight`, `q/out/bias` for the online
+//! net and `target/…` for the target net (absent when `target.kind = "none"`); weights are
+//! `[out, in]` like `nn.Linear`. The `__metadata__` map holds exactly one key, `pushbench`, whose
+//! value is a JSON object (format tag, obs_dim, n_actions, the full config as TOML). One key,
+//! because the safetensors crate writes that map in hash order: with one key the file bytes are
+//! a pure function of the contents, which the determinism tests rely on.
+
+use crate::config::DqnConfig;
+use crate::dqn::{Dqn, GreedyPolicy, mlp_spec};
+use crate::error::AgentError;
+use crate::mlp::MlpQNetwork;
+use crate::qnet::{NamedTensor, QNetwork};
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::path::Path;
+
+/// The metadata key every pushbench safetensors file uses.
+pub const METADATA_KEY: &str = "pushbench";
+/// Format tag of network checkpoints.
+pub const CHECKPOINT_FORMAT: &str = "pushbench-dqn-checkpoint-v1";
+
+/// Collects tensors and writes one safetensors file.
+#[derive(Debug, Default)]
+pub(crate) struct TensorWriter {
+    entries: Vec<(String, Dtype, Vec<usize>, Vec<u8>)>,
+}
+
+impl TensorWriter {
+    pub(crate) fn f32(&mut self, name: impl Into<String>, shape: Vec<usize>, data: &[f32]) {
+        let bytes = data.iter().flat_map(|v| v.to_le_bytes()).collect();
+        self.entries.push((name.into(), Dtype::F32, shape, bytes));
+    }
+
+    pub(crate) fn u32(&mut self, name: impl Into<String>, shape: Vec<usize>, data: &[u32]) {
+        let bytes = data.iter().flat_map(|v| v.to_le_bytes()).collect();
+        self.entries.push((name.into(), Dtype::U32, shape, bytes));
+    }
+
+    pub(crate) fn u8(&mut self, name: impl Into<String>, shape: Vec<usize>, data: &[u8]) {
+        self.entries.push((name.into(), Dtype::U8, shape, data.to_vec()));
+    }
+
+    pub(crate) fn named(&mut self, prefix: &str, tensors: &[NamedTensor]) {
+        for t in tensors {
+            self.f32(format!("{prefix}{}", t.name), t.shape.clone(), &t.data);
+        }
+    }
+
+    pub(crate) fn finish(self, metadata_json: String) -> Result<Vec<u8>, AgentError> {
+        let views = self
+            .entries
+            .iter()
+            .map(|(name, dtype, shape, bytes)| {
+                Ok((name.clone(), TensorView::new(*dtype, shape.clone(), bytes)?))
+            })
+            .collect::<Result<Vec<_>, AgentError>>()?;
+        let meta = HashMap::from([(METADATA_KEY.to_string(), metadata_json)]);
+        Ok(safetensors::serialize(views, Some(meta))?)
+    }
+}
+
+/// Reads typed tensors from a safetensors buffer with errors naming the tensor.
+#[derive(Debug)]
+pub(crate) struct TensorReader<'a> {
+    file: SafeTensors<'a>,
+    metadata: String,
+}
+
+impl<'a> TensorReader<'a> {
+    pub(crate) fn open(bytes: &'a [u8]) -> Result<Self, AgentError> {
+        let (_, header) = SafeTensors::read_metadata(bytes)?;
+        let metadata = header
+            .metadata()
+            .as_ref()
+            .and_then(|m| m.get(METADATA_KEY))
+            .cloned()
+            .ok_or_else(|| AgentError::Metadata(format!("no `{METADATA_KEY}` key in __metadata__")))?;
+        Ok(Self { file: SafeTensors::deserialize(bytes)?, metadata })
+    }
+
+    pub(crate) fn metadata(&self) -> &str {
+        &self.metadata
+    }
+
+    fn view(&self, name: &str, dtype: Dtype, shape: Option<&[usize]>) -> Result<TensorView<'a>, AgentError> {
+        let view = self.file.tensor(name).map_err(|_| AgentError::MissingTensor(name.to_string()))?;
+        let shape_ok = shape.is_none_or(|s| view.shape() == s);
+        if view.dtype() != dtype || !shape_ok {
+            let expected = match shape {
+                Some(s) => format!("{dtype:?} {s:?}"),
+                None => format!("{dtype:?}"),
+            };
+            return Err(AgentError::TensorMismatch {
+                tensor: name.to_string(),
+                expected,
+                found: format!("{:?} {:?}", view.dtype(), view.shape()),
+            });
+        }
+        Ok(view)
+    }
+
+    /// An `f32` tensor of exactly `shape`.
+    pub(crate) fn f32(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>, AgentError> {
+        let v = self.view(name, Dtype::F32, Some(shape))?;
+        Ok(v.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+    }
+
+    /// An `f32` tensor `[rows, cols]` with any row count.
+    pub(crate) fn f32_rows(&self, name: &str, cols: usize) -> Result<Vec<f32>, AgentError> {
+        let rows = self.file.tensor(name).map(|v| v.shape().first().copied().unwrap_or(0)).unwrap_or(0);
+        self.f32(name, &[rows, cols])
+    }
+
+    pub(crate) fn u32(&self, name: &str, len: usize) -> Result<Vec<u32>, AgentError> {
+        let v = self.view(name, Dtype::U32, Some(&[len]))?;
+        Ok(v.data().chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+    }
+
+    pub(crate) fn u8(&self, name: &str, len: usize) -> Result<Vec<u8>, AgentError> {
+        Ok(self.view(name, Dtype::U8, Some(&[len]))?.data().to_vec())
+    }
+
+    /// Tensors named `prefix + t.name` with the shapes of `like`, in its order.
+    pub(crate) fn named_like(
+        &self,
+        prefix: &str,
+        like: &[NamedTensor],
+    ) -> Result<Vec<NamedTensor>, AgentError> {
+        like.iter()
+            .map(|t| {
+                Ok(NamedTensor {
+                    name: t.name.clone(),
+                    shape: t.shape.clone(),
+                    data: self.f32(&format!("{prefix}{}", t.name), &t.shape)?,
+                })
+            })
+            .collect()
+    }
+}
+
+/// What a checkpoint's metadata says about the network.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointInfo {
+    /// Always [`CHECKPOINT_FORMAT`].
+    pub format: String,
+    /// Observation length.
+    pub obs_dim: usize,
+    /// Number of actions.
+    pub n_actions: usize,
+    /// The training config, as TOML.
+    pub config_toml: String,
+}
+
+impl CheckpointInfo {
+    /// The parsed config.
+    pub fn config(&self) -> Result<DqnConfig, AgentError> {
+        DqnConfig::from_toml_str(&self.config_toml)
+    }
+}
+
+pub(crate) fn write_network_tensors<Q: QNetwork>(w: &mut TensorWriter, dqn: &Dqn<Q>) {
+    w.named("q/", &dqn.online().parameters());
+    if let Some(t) = dqn.target() {
+        w.named("target/", &t.parameters());
+    }
+}
+
+pub(crate) fn read_network_tensors<Q: QNetwork>(
+    r: &TensorReader<'_>,
+    dqn: &mut Dqn<Q>,
+) -> Result<(), AgentError> {
+    let like = dqn.online().parameters();
+    let q = r.named_like("q/", &like)?;
+    dqn.online_mut().set_parameters(&q)?;
+    if let Some(t) = dqn.target_mut() {
+        let target = r.named_like("target/", &like)?;
+        t.set_parameters(&target)?;
+    }
+    Ok(())
+}
+
+/// The online and target networks as safetensors bytes (deterministic: same weights, same bytes).
+pub fn checkpoint_bytes<Q: QNetwork>(dqn: &Dqn<Q>) -> Result<Vec<u8>, AgentError> {
+    let info = CheckpointInfo {
+        format: CHECKPOINT_FORMAT.to_string(),
+        obs_dim: dqn.online().obs_dim(),
+        n_actions: dqn.online().n_actions(),
+        config_toml: dqn.config().to_toml_string()?,
+    };
+    let mut w = TensorWriter::default();
+    write_network_tensors(&mut w, dqn);
+    w.finish(serde_json::to_string(&info).map_err(|e| AgentError::Metadata(e.to_string()))?)
+}
+
+/// Reads a checkpoint's metadata.
+pub fn checkpoint_info(bytes: &[u8]) -> Result<CheckpointInfo, AgentError> {
+    let r = TensorReader::open(bytes)?;
+    let info: CheckpointInfo =
+        serde_json::from_str(r.metadata()).map_err(|e| AgentError::Metadata(e.to_string()))?;
+    if info.format != CHECKPOINT_FORMAT {
+        return Err(AgentError::Metadata(format!(
+            "format `{}`, expected `{CHECKPOINT_FORMAT}`",
+            info.format
+        )));
+    }
+    Ok(info)
+}
+
+/// Loads a checkpoint into a learner built from `config` (not the file's): a tensor whose shape
+/// does not match is an error naming it. Adam moments start at zero (use trainer state to resume).
+pub fn load_checkpoint(
+    bytes: &[u8],
+    config: &DqnConfig,
+    obs_dim: usize,
+    n_actions: usize,
+) -> Result<Dqn, AgentError> {
+    let r = TensorReader::open(bytes)?;
+    let mut dqn = Dqn::new(config, obs_dim, n_actions, 0)?;
+    read_network_tensors(&r, &mut dqn)?;
+    Ok(dqn)
+}
+
+/// A greedy policy over a checkpoint's online network, shaped by the file's own metadata.
+pub fn load_greedy_policy(bytes: &[u8]) -> Result<GreedyPolicy<MlpQNetwork>, AgentError> {
+    let info = checkpoint_info(bytes)?;
+    let config = info.config()?;
+    let r = TensorReader::open(bytes)?;
+    let mut net = MlpQNetwork::new(&mlp_spec(&config, info.obs_dim, info.n_actions), 0);
+    let q = r.named_like("q/", &net.parameters())?;
+    net.set_parameters(&q)?;
+    Ok(GreedyPolicy::new(net))
+}
+
+/// Writes `bytes` to `path` (creating nothing else), with the path in the error.
+pub fn write_file(path: impl AsRef<Path>, bytes: &[u8]) -> Result<(), AgentError> {
+    let path = path.as_ref();
+    std::fs::write(path, bytes).map_err(|source| AgentError::Io { path: path.display().to_string(), source })
+}
+
+/// Reads `path`, with the path in the error.
+pub fn read_file(path: impl AsRef<Path>) -> Result<Vec<u8>, AgentError> {
+    let path = path.as_ref();
+    std::fs::read(path).map_err(|source| AgentError::Io { path: path.display().to_string(), source })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gym::Policy;
+
+    fn config() -> DqnConfig {
+        DqnConfig { hidden: vec![6, 5], batch_size: 4, ..DqnConfig::default() }
+    }
+
+    #[test]
+    fn round_trip_restores_both_networks_bit_for_bit() {
+        let mut dqn = Dqn::new(&config(), 3, 2, 1).unwrap();
+        *dqn.target_mut().unwrap() = MlpQNetwork::new(&mlp_spec(&config(), 3, 2), 2);
+        let bytes = checkpoint_bytes(&dqn).unwrap();
+        let file = SafeTensors::deserialize(&bytes).unwrap();
+        let mut names: Vec<&str> = file.names();
+        names.sort_unstable();
+        assert_eq!(
+            names,
+            [
+                "q/hidden0/bias",
+                "q/hidden0/weight",
+                "q/hidden1/bias",
+                "q/hidden1/weight",
+                "q/out/bias",
+                "q/out/weight",
+                "target/hidden0/bias",
+                "target/hidden0/weight",
+                "target/hidden1/bias",
+                "target/hidden1/weight",
+                "target/out/bias",
+                "target/out/weight",
+            ]
+        );
+        assert_eq!(file.tensor("q/hidden0/weight").unwrap().shape(), [6, 3]);
+        let loaded = load_checkpoint(&bytes, &config(), 3, 2).unwrap();
+        assert_eq!(loaded.online().parameters(), dqn.online().parameters());
+        assert_eq!(loaded.target().unwrap().parameters(), dqn.target().unwrap().parameters());
+        assert_ne!(loaded.online().parameters(), loaded.target().unwrap().parameters());
+        assert_eq!(checkpoint_bytes(&loaded).unwrap(), bytes, "re-saving gives the same bytes");
+        let mut policy = load_greedy_policy(&bytes).unwrap();
+        let obs = [0.1, -0.4, 0.9];
+        assert_eq!(policy.act(&obs), dqn.greedy_action(&obs));
+        assert_eq!(checkpoint_info(&bytes).unwrap().config().unwrap(), config());
+    }
+
+    #[test]
+    fn shape_mismatch_names_the_tensor() {
+        let dqn = Dqn::new(&config(), 3, 2, 1).unwrap();
+        let bytes = checkpoint_bytes(&dqn).unwrap();
+        let wider = DqnConfig { hidden: vec![7, 5], ..config() };
+        let err = load_checkpoint(&bytes, &wider, 3, 2).unwrap_err();
+        assert!(
+            matches!(&err, AgentError::TensorMismatch { tensor, .. } if tensor == "q/hidden0/weight"),
+            "{err}"
+        );
+        assert!(err.to_string().contains("q/hidden0/weight"));
+        let err = load_checkpoint(&bytes, &config(), 4, 2).unwrap_err();
+        assert!(err.to_string().contains("q/hidden0/weight"), "{err}");
+        let deeper = DqnConfig { hidden: vec![6, 5, 4], ..config() };
+        let err = load_checkpoint(&bytes, &deeper, 3, 2).unwrap_err();
+        assert!(
+            err.to_string().contains("q/hidden1/weight") || err.to_string().contains("q/hidden2"),
+            "{err}"
+        );
+        assert!(matches!(load_checkpoint(b"garbage", &config(), 3, 2), Err(AgentError::SafeTensors(_))));
+    }
+}

@@ -1,0 +1,399 @@
+//! DQN hyperparameters: one TOML-loadable, validated, self-documenting struct.
+//!
+//! Why: a run directory must say exactly how it was trained, so the whole config is written back
+//! as TOML ([`DqnConfig::to_toml_string`]); an unknown key is an error (a typo must not silently
+//! fall back to a default) and every value is range-checked with an error naming the field.
+//!
+//! Defaults are Stable-Baselines3-equivalent DQN settings for the push task (see each field).
+//! Units: every step count is in **environment steps** unless its doc says otherwise.
+
+use crate::error::AgentError;
+use crate::loss::Loss;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Everything that defines a DQN training run except the seed and the environment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DqnConfig {
+    /// Environment steps of the whole run (also the horizon of the ε schedule).
+    #[serde(default = "default_total_timesteps")]
+    pub total_timesteps: u64,
+    /// Discount factor γ in [0, 1].
+    #[serde(default = "default_gamma")]
+    pub gamma: f64,
+    /// Adam learning rate (> 0).
+    #[serde(default = "default_lr")]
+    pub lr: f64,
+    /// Adam ε added to the root of the second moment (torch default 1e-8).
+    #[serde(default = "default_adam_eps")]
+    pub adam_eps: f64,
+    /// Transitions per gradient step.
+    #[serde(default = "default_batch_size")]
+    pub batch_size: usize,
+    /// Widths of the hidden ReLU layers of the Q-network (non-empty, each > 0).
+    #[serde(default = "default_hidden")]
+    pub hidden: Vec<usize>,
+    /// TD loss: `huber` (smooth L1 with δ = 1, SB3) or `mse` (CleanRL).
+    #[serde(default = "default_loss")]
+    pub loss: Loss,
+    /// Clip the gradient to this global L2 norm before Adam; `inf` disables clipping.
+    #[serde(default = "default_max_grad_norm")]
+    pub max_grad_norm: f64,
+    /// Environment steps of uniformly random actions before the first gradient step; learning
+    /// happens only once more than this many steps were taken (SB3 `learning_starts`).
+    #[serde(default = "default_learning_starts")]
+    pub learning_starts: u64,
+    /// Train every this many environment steps (SB3 `train_freq`, unit "step").
+    #[serde(default = "default_train_freq")]
+    pub train_freq: u64,
+    /// Gradient steps per training round.
+    #[serde(default = "default_gradient_steps")]
+    pub gradient_steps: u32,
+    /// Steps of the n-step return (1 = ordinary one-step TD). Stops at termination (no
+    /// bootstrap) and at truncation (bootstraps from the true final observation).
+    #[serde(default = "default_n_step")]
+    pub n_step: u32,
+    /// Double DQN: the online net picks argmax_a Q(s', a), the target net values it.
+    #[serde(default)]
+    pub double_q: bool,
+    /// Experience replay.
+    #[serde(default)]
+    pub replay: ReplayConfig,
+    /// Target network.
+    #[serde(default)]
+    pub target: TargetConfig,
+    /// ε-greedy exploration schedule.
+    #[serde(default)]
+    pub exploration: ExplorationConfig,
+}
+
+/// Replay buffer settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReplayConfig {
+    /// `false`: no replay; every gradient step uses the most recent `batch_size` transitions
+    /// (a FIFO of `batch_size`), and no update happens before that many were collected.
+    #[serde(default = "default_true")]
+    pub enabled: bool,
+    /// Transitions kept (ignored when disabled; the FIFO holds `batch_size`).
+    #[serde(default = "default_capacity")]
+    pub capacity: usize,
+}
+
+/// How the bootstrap network follows the online network.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum TargetConfig {
+    /// No target network: targets bootstrap from the online network itself.
+    None,
+    /// Copy the online network into the target every `period` **environment steps** (SB3's
+    /// `target_update_interval` counts env steps, including those before `learning_starts`).
+    Hard {
+        /// Environment steps between copies (> 0).
+        #[serde(default = "default_target_period")]
+        period: u64,
+    },
+    /// After every gradient step, target ← τ·online + (1 − τ)·target.
+    Polyak {
+        /// Mixing coefficient τ in (0, 1].
+        #[serde(default = "default_tau")]
+        tau: f64,
+    },
+}
+
+/// Linear ε schedule: ε goes from `start` to `end` over the first `fraction · total_timesteps`
+/// environment steps, then stays at `end` (SB3 `exploration_*`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExplorationConfig {
+    /// ε at step 0, in [0, 1].
+    #[serde(default = "default_eps_start")]
+    pub start: f64,
+    /// Final ε, in [0, 1].
+    #[serde(default = "default_eps_end")]
+    pub end: f64,
+    /// Fraction of `total_timesteps` over which ε decays, in [0, 1].
+    #[serde(default = "default_eps_fraction")]
+    pub fraction: f64,
+}
+
+fn default_total_timesteps() -> u64 {
+    300_000
+}
+fn default_gamma() -> f64 {
+    0.98
+}
+fn default_lr() -> f64 {
+    5e-4
+}
+fn default_adam_eps() -> f64 {
+    1e-8
+}
+fn default_batch_size() -> usize {
+    256
+}
+fn default_hidden() -> Vec<usize> {
+    vec![256, 256]
+}
+fn default_loss() -> Loss {
+    Loss::Huber
+}
+fn default_max_grad_norm() -> f64 {
+    10.0
+}
+fn default_learning_starts() -> u64 {
+    1000
+}
+fn default_train_freq() -> u64 {
+    4
+}
+fn default_gradient_steps() -> u32 {
+    1
+}
+fn default_n_step() -> u32 {
+    1
+}
+fn default_true() -> bool {
+    true
+}
+fn default_capacity() -> usize {
+    100_000
+}
+fn default_target_period() -> u64 {
+    1000
+}
+fn default_tau() -> f64 {
+    0.005
+}
+fn default_eps_start() -> f64 {
+    1.0
+}
+fn default_eps_end() -> f64 {
+    0.05
+}
+fn default_eps_fraction() -> f64 {
+    0.2
+}
+
+impl Default for ReplayConfig {
+    fn default() -> Self {
+        Self { enabled: true, capacity: default_capacity() }
+    }
+}
+
+impl Default for TargetConfig {
+    fn default() -> Self {
+        Self::Hard { period: default_target_period() }
+    }
+}
+
+impl Default for ExplorationConfig {
+    fn default() -> Self {
+        Self { start: default_eps_start(), end: default_eps_end(), fraction: default_eps_fraction() }
+    }
+}
+
+impl Default for DqnConfig {
+    fn default() -> Self {
+        Self {
+            total_timesteps: default_total_timesteps(),
+            gamma: default_gamma(),
+            lr: default_lr(),
+            adam_eps: default_adam_eps(),
+            batch_size: default_batch_size(),
+            hidden: default_hidden(),
+            loss: default_loss(),
+            max_grad_norm: default_max_grad_norm(),
+            learning_starts: default_learning_starts(),
+            train_freq: default_train_freq(),
+            gradient_steps: default_gradient_steps(),
+            n_step: default_n_step(),
+            double_q: false,
+            replay: ReplayConfig::default(),
+            target: TargetConfig::default(),
+            exploration: ExplorationConfig::default(),
+        }
+    }
+}
+
+fn check(ok: bool, field: &str, reason: &str) -> Result<(), AgentError> {
+    if ok { Ok(()) } else { Err(AgentError::config(field, reason)) }
+}
+
+fn in_unit_interval(x: f64) -> bool {
+    (0.0..=1.0).contains(&x)
+}
+
+impl DqnConfig {
+    /// Parses TOML (missing keys take their defaults) and validates the result.
+    pub fn from_toml_str(text: &str) -> Result<Self, AgentError> {
+        let config: Self = toml::from_str(text).map_err(|e| AgentError::ConfigParse(e.to_string()))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Reads and parses a TOML file (see [`DqnConfig::from_toml_str`]).
+    pub fn from_toml_file(path: impl AsRef<Path>) -> Result<Self, AgentError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| AgentError::Io { path: path.display().to_string(), source })?;
+        Self::from_toml_str(&text).map_err(|e| match e {
+            AgentError::ConfigParse(m) => AgentError::ConfigParse(format!("{}: {m}", path.display())),
+            other => other,
+        })
+    }
+
+    /// The whole config as TOML, every key spelled out (for a run directory's `config.toml`).
+    pub fn to_toml_string(&self) -> Result<String, AgentError> {
+        toml::to_string(self).map_err(|e| AgentError::ConfigSerialize(e.to_string()))
+    }
+
+    /// Checks every value's range; the error names the first offending field.
+    pub fn validate(&self) -> Result<(), AgentError> {
+        check(self.total_timesteps > 0, "total_timesteps", "must be > 0")?;
+        check(in_unit_interval(self.gamma), "gamma", "must be in [0, 1]")?;
+        check(self.lr.is_finite() && self.lr > 0.0, "lr", "must be finite and > 0")?;
+        check(self.adam_eps.is_finite() && self.adam_eps > 0.0, "adam_eps", "must be finite and > 0")?;
+        check(self.batch_size > 0, "batch_size", "must be > 0")?;
+        check(!self.hidden.is_empty(), "hidden", "must list at least one layer")?;
+        check(self.hidden.iter().all(|&h| h > 0), "hidden", "every width must be > 0")?;
+        check(
+            self.max_grad_norm > 0.0 && !self.max_grad_norm.is_nan(),
+            "max_grad_norm",
+            "must be > 0 (inf disables clipping)",
+        )?;
+        check(self.train_freq > 0, "train_freq", "must be > 0")?;
+        check(self.gradient_steps > 0, "gradient_steps", "must be > 0")?;
+        check(self.n_step > 0, "n_step", "must be >= 1")?;
+        if self.replay.enabled {
+            check(self.replay.capacity > 0, "replay.capacity", "must be > 0")?;
+        }
+        match self.target {
+            TargetConfig::None => {}
+            TargetConfig::Hard { period } => check(period > 0, "target.period", "must be > 0")?,
+            TargetConfig::Polyak { tau } => {
+                check(tau > 0.0 && tau <= 1.0, "target.tau", "must be in (0, 1]")?;
+            }
+        }
+        let e = &self.exploration;
+        check(in_unit_interval(e.start), "exploration.start", "must be in [0, 1]")?;
+        check(in_unit_interval(e.end), "exploration.end", "must be in [0, 1]")?;
+        check(in_unit_interval(e.fraction), "exploration.fraction", "must be in [0, 1]")?;
+        Ok(())
+    }
+
+    /// ε after `env_step` environment steps of the linear schedule.
+    pub fn epsilon_at(&self, env_step: u64) -> f64 {
+        let e = &self.exploration;
+        let horizon = e.fraction * self.total_timesteps as f64;
+        if horizon <= 0.0 {
+            return e.end;
+        }
+        let progress = (env_step as f64 / horizon).min(1.0);
+        e.start + (e.end - e.start) * progress
+    }
+
+    /// Transitions the buffer holds: `replay.capacity`, or `batch_size` when replay is off.
+    pub fn buffer_capacity(&self) -> usize {
+        if self.replay.enabled { self.replay.capacity } else { self.batch_size }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_sb3_equivalent_hyperparameters() {
+        let c = DqnConfig::from_toml_str("").unwrap();
+        assert_eq!(c, DqnConfig::default());
+        assert_eq!(c.hidden, vec![256, 256]);
+        assert_eq!(c.batch_size, 256);
+        assert_eq!(c.replay.capacity, 100_000);
+        assert_eq!(c.learning_starts, 1000);
+        assert_eq!(c.train_freq, 4);
+        assert_eq!(c.gradient_steps, 1);
+        assert_eq!(c.lr, 5e-4);
+        assert_eq!(c.target, TargetConfig::Hard { period: 1000 });
+        assert_eq!((c.exploration.start, c.exploration.end, c.exploration.fraction), (1.0, 0.05, 0.2));
+        assert_eq!(c.gamma, 0.98);
+        assert_eq!(c.loss, Loss::Huber);
+        assert_eq!(c.max_grad_norm, 10.0);
+        assert_eq!(c.total_timesteps, 300_000);
+        assert!(!c.double_q);
+        assert_eq!(c.n_step, 1);
+    }
+
+    #[test]
+    fn unknown_keys_are_errors_naming_the_key() {
+        for (text, key) in [
+            ("gama = 0.9", "gama"),
+            ("[replay]\ncapacty = 10", "capacty"),
+            ("[target]\nkind = \"hard\"\ntau = 0.1", "tau"),
+            ("[exploration]\nstrat = 1.0", "strat"),
+        ] {
+            let err = DqnConfig::from_toml_str(text).unwrap_err().to_string();
+            assert!(err.contains(key), "error for {text:?} does not name `{key}`: {err}");
+        }
+    }
+
+    #[test]
+    fn out_of_range_values_are_errors_naming_the_field() {
+        for (text, field) in [
+            ("gamma = 1.5", "gamma"),
+            ("lr = 0.0", "lr"),
+            ("lr = nan", "lr"),
+            ("batch_size = 0", "batch_size"),
+            ("hidden = []", "hidden"),
+            ("hidden = [64, 0]", "hidden"),
+            ("max_grad_norm = -1.0", "max_grad_norm"),
+            ("train_freq = 0", "train_freq"),
+            ("n_step = 0", "n_step"),
+            ("[replay]\ncapacity = 0", "replay.capacity"),
+            ("[target]\nkind = \"polyak\"\ntau = 0.0", "target.tau"),
+            ("[target]\nkind = \"hard\"\nperiod = 0", "target.period"),
+            ("[exploration]\nend = -0.1", "exploration.end"),
+        ] {
+            match DqnConfig::from_toml_str(text) {
+                Err(AgentError::InvalidConfig { field: f, .. }) => assert_eq!(f, field, "{text}"),
+                other => panic!("{text:?}: expected an InvalidConfig error, got {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn toml_round_trip_keeps_every_value() {
+        let mut c = DqnConfig {
+            double_q: true,
+            max_grad_norm: f64::INFINITY,
+            target: TargetConfig::Polyak { tau: 0.01 },
+            ..DqnConfig::default()
+        };
+        c.replay.enabled = false;
+        let text = c.to_toml_string().unwrap();
+        assert_eq!(DqnConfig::from_toml_str(&text).unwrap(), c, "{text}");
+        let none = DqnConfig { target: TargetConfig::None, ..DqnConfig::default() };
+        assert_eq!(DqnConfig::from_toml_str(&none.to_toml_string().unwrap()).unwrap(), none);
+    }
+
+    #[test]
+    fn epsilon_schedule_is_linear_then_flat() {
+        let c = DqnConfig { total_timesteps: 1000, ..DqnConfig::default() };
+        // Horizon 0.2 * 1000 = 200 steps from 1.0 to 0.05.
+        assert_eq!(c.epsilon_at(0), 1.0);
+        assert!((c.epsilon_at(100) - 0.525).abs() < 1e-12);
+        assert!((c.epsilon_at(200) - 0.05).abs() < 1e-12);
+        assert!((c.epsilon_at(999) - 0.05).abs() < 1e-12);
+    }
+
+    #[test]
+    fn shipped_configs_parse() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs");
+        let plain = DqnConfig::from_toml_file(format!("{dir}/dqn.toml")).unwrap();
+        assert_eq!(plain, DqnConfig::default(), "configs/dqn.toml spells out the defaults");
+        let double = DqnConfig::from_toml_file(format!("{dir}/double-dqn.toml")).unwrap();
+        assert!(double.double_q);
+        assert_eq!(DqnConfig { double_q: false, ..double }, plain);
+    }
+}

@@ -1,0 +1,101 @@
+//! The one error type of the crate.
+//!
+//! Why typed: the CLI reports bad configs and corrupt checkpoints to a person, so every error
+//! names what is wrong (the config field, the tensor, the metadata key) instead of panicking.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in the agent crate.
+#[derive(Debug, Error)]
+pub enum AgentError {
+    /// A config value is out of its allowed range.
+    #[error("invalid config value for `{field}`: {reason}")]
+    InvalidConfig {
+        /// The offending field, as spelled in TOML (`replay.capacity`, `gamma`).
+        field: String,
+        /// What the field must satisfy.
+        reason: String,
+    },
+    /// The TOML text could not be parsed into a config (syntax error, unknown key, wrong type).
+    #[error("cannot parse config: {0}")]
+    ConfigParse(String),
+    /// The config could not be written as TOML.
+    #[error("cannot serialize config: {0}")]
+    ConfigSerialize(String),
+    /// Reading or writing a file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file involved.
+        path: String,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A safetensors file could not be parsed or written.
+    #[error("safetensors: {0}")]
+    SafeTensors(String),
+    /// A tensor the loader expects is not in the file.
+    #[error("tensor `{0}` is missing from the checkpoint")]
+    MissingTensor(String),
+    /// A tensor in the file has another shape or dtype than the config implies.
+    #[error("tensor `{tensor}`: expected {expected}, found {found}")]
+    TensorMismatch {
+        /// The tensor's name in the file (`q/hidden0/weight`).
+        tensor: String,
+        /// What the config implies (shape and dtype).
+        expected: String,
+        /// What the file holds.
+        found: String,
+    },
+    /// The `__metadata__` of a checkpoint or trainer state is missing or malformed.
+    #[error("checkpoint metadata: {0}")]
+    Metadata(String),
+    /// Arguments of a call disagree in size (observation length, batch arrays).
+    #[error("shape mismatch in {what}: expected {expected}, got {got}")]
+    Shape {
+        /// Which argument.
+        what: String,
+        /// The length the call needs.
+        expected: usize,
+        /// The length it got.
+        got: usize,
+    },
+    /// An action index outside `0..n_actions`.
+    #[error("action {action} out of range for {n_actions} actions")]
+    ActionOutOfRange {
+        /// The action.
+        action: usize,
+        /// The number of actions.
+        n_actions: usize,
+    },
+    /// A transition's observation is not the previous transition's next observation, although
+    /// the previous one did not end the episode: the replay buffer would store a wrong next state.
+    #[error("replay: transition does not continue the previous one (obs differs from its next_obs)")]
+    ReplayDiscontinuity,
+    /// The environment returned an error.
+    #[error("environment: {0}")]
+    Env(#[source] Box<dyn std::error::Error + Send + Sync>),
+    /// Replaying the saved in-progress episode after a resume did not reproduce its observation:
+    /// the environment (or the condition passed) is not the same as before the save.
+    #[error("resume: replaying the in-progress episode gave a different observation (step {step})")]
+    EnvReplayMismatch {
+        /// Steps into the replayed episode where it diverged.
+        step: usize,
+    },
+}
+
+impl AgentError {
+    pub(crate) fn config(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self::InvalidConfig { field: field.into(), reason: reason.into() }
+    }
+
+    pub(crate) fn shape(what: impl Into<String>, expected: usize, got: usize) -> Self {
+        Self::Shape { what: what.into(), expected, got }
+    }
+}
+
+impl From<safetensors::SafeTensorError> for AgentError {
+    fn from(e: safetensors::SafeTensorError) -> Self {
+        Self::SafeTensors(e.to_string())
+    }
+}

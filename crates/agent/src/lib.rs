@@ -1,0 +1,31 @@
+//! DQN for any [`gym::Env`]: a hand-written MLP Q-network, replay, learner, trainer,
+//! checkpoints and benches.
+//!
+//! Why a crate of its own, depending only on `gym`: the learner is tested on small MDPs whose
+//! true Q is known, and the same code then trains push-v1; nothing here knows about MuJoCo.
+//!
+//! Entry points: [`DqnConfig`] (TOML), [`Trainer`] (the loop, resume), [`checkpoint`] (network
+//! files), [`GreedyPolicy`] (evaluation), [`Dqn::audit`] (per-transition TD detail) and
+//! [`bench`] (update timing and the GEMM floor).
+
+pub mod adam;
+pub mod bellman;
+pub mod bench;
+pub mod checkpoint;
+pub mod config;
+pub mod dqn;
+pub mod error;
+pub mod loss;
+pub mod mlp;
+pub mod qnet;
+pub mod replay;
+pub mod seeding;
+pub mod trainer;
+
+pub use config::{DqnConfig, ExplorationConfig, ReplayConfig, TargetConfig};
+pub use dqn::{Dqn, GreedyPolicy, TransitionAudit, TransitionBatch, UpdateStats};
+pub use error::AgentError;
+pub use loss::Loss;
+pub use mlp::MlpQNetwork;
+pub use qnet::QNetwork;
+pub use trainer::{EpisodeSummary, Progress, TrainEvent, Trainer};

@@ -1,0 +1,696 @@
+//! A hand-written multilayer perceptron Q-network on `matrixmultiply::sgemm`.
+//!
+//! Why hand-written: the DQN update for the push task is small (24→256→256→9, batch 256), so
+//! framework overhead dominates; one GEMM per product on plain row-major slices is faster than
+//! PyTorch on this machine and keeps the maths single-threaded and bit-reproducible.
+//!
+//! Layout: all parameters live in one flat `Vec<f32>`; layer `l` is a weight `[out, in]`
+//! (torch's `nn.Linear` convention) followed by its bias `[out]`. Hidden layers use ReLU, the head
+//! is linear. Transposes are never materialised: `sgemm` takes row and column strides, so
+//! `X Wᵀ`, `δᵀ X` and `δ W` are each one call on strided views. All activation and gradient
+//! buffers are allocated once (and grown only if a larger batch arrives), so the update's hot
+//! path does not allocate. A single observation (acting) takes a matrix-vector path instead of
+//! GEMM, so its Q-values can differ from the batched ones in the last bits.
+
+use crate::adam::{Adam, clip_by_global_norm};
+use crate::error::AgentError;
+use crate::qnet::{NamedTensor, QNetwork, TdSettings, TdStepStats};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Where one dense layer sits in the flat parameter vector.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LayerLayout {
+    /// Input width.
+    pub fan_in: usize,
+    /// Output width.
+    pub fan_out: usize,
+    /// Offset of the `[fan_out, fan_in]` weight.
+    pub weight_offset: usize,
+    /// Offset of the `[fan_out]` bias.
+    pub bias_offset: usize,
+}
+
+/// `C ← A·B + β·C` for row-major-or-strided `A` (m×k), `B` (k×n), `C` (m×n), bounds-checked.
+#[allow(clippy::too_many_arguments)]
+fn gemm(
+    (m, k, n): (usize, usize, usize),
+    a: &[f32],
+    (rsa, csa): (usize, usize),
+    b: &[f32],
+    (rsb, csb): (usize, usize),
+    beta: f32,
+    c: &mut [f32],
+    (rsc, csc): (usize, usize),
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    let last = |rows: usize, cols: usize, rs: usize, cs: usize| (rows - 1) * rs + (cols - 1) * cs;
+    assert!(k == 0 || last(m, k, rsa, csa) < a.len(), "gemm: A out of bounds");
+    assert!(k == 0 || last(k, n, rsb, csb) < b.len(), "gemm: B out of bounds");
+    assert!(last(m, n, rsc, csc) < c.len(), "gemm: C out of bounds");
+    let s = |x: usize| x as isize;
+    // SAFETY: the asserts above keep every strided index sgemm touches inside the slices; `c`
+    // is a unique borrow, so it does not alias `a` or `b`.
+    unsafe {
+        matrixmultiply::sgemm(
+            m,
+            k,
+            n,
+            1.0,
+            a.as_ptr(),
+            s(rsa),
+            s(csa),
+            b.as_ptr(),
+            s(rsb),
+            s(csb),
+            beta,
+            c.as_mut_ptr(),
+            s(rsc),
+            s(csc),
+        );
+    }
+}
+
+/// Dot product with 8 independent partial sums (so it vectorises; fixed order, deterministic).
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in ra.iter().zip(rb) {
+        tail += x * y;
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+}
+
+/// Parameters and shape of an MLP `obs_dim → hidden… → n_outputs`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mlp {
+    sizes: Vec<usize>,
+    layers: Vec<LayerLayout>,
+    params: Vec<f32>,
+}
+
+impl Mlp {
+    /// PyTorch-style init: weight and bias uniform in ±1/√fan_in, drawn from ChaCha8(`seed`)
+    /// layer by layer (weight row-major, then bias).
+    pub fn new(obs_dim: usize, hidden: &[usize], n_outputs: usize, seed: u64) -> Self {
+        let mut sizes = Vec::with_capacity(hidden.len() + 2);
+        sizes.push(obs_dim);
+        sizes.extend_from_slice(hidden);
+        sizes.push(n_outputs);
+        let mut layers = Vec::with_capacity(sizes.len() - 1);
+        let mut offset = 0;
+        for w in sizes.windows(2) {
+            let (fan_in, fan_out) = (w[0], w[1]);
+            layers.push(LayerLayout {
+                fan_in,
+                fan_out,
+                weight_offset: offset,
+                bias_offset: offset + fan_in * fan_out,
+            });
+            offset += fan_in * fan_out + fan_out;
+        }
+        let mut params = vec![0.0f32; offset];
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for l in &layers {
+            let bound = 1.0 / (l.fan_in.max(1) as f32).sqrt();
+            let end = l.bias_offset + l.fan_out;
+            for p in &mut params[l.weight_offset..end] {
+                *p = rng.random_range(-bound..bound);
+            }
+        }
+        Self { sizes, layers, params }
+    }
+
+    /// Layer widths `[obs_dim, hidden…, n_outputs]`.
+    pub fn sizes(&self) -> &[usize] {
+        &self.sizes
+    }
+
+    /// Layout of every layer, input to output.
+    pub fn layers(&self) -> &[LayerLayout] {
+        &self.layers
+    }
+
+    /// The flat parameter vector.
+    pub fn params(&self) -> &[f32] {
+        &self.params
+    }
+
+    /// The flat parameter vector, mutable (tests perturb it for finite differences).
+    pub fn params_mut(&mut self) -> &mut [f32] {
+        &mut self.params
+    }
+
+    /// Checkpoint name of layer `l`: `hidden0`, `hidden1`, …, `out`.
+    pub fn layer_name(&self, l: usize) -> String {
+        if l + 1 == self.layers.len() { "out".to_string() } else { format!("hidden{l}") }
+    }
+
+    /// `(name, shape, range in params)` of every tensor, in file order.
+    pub fn tensor_layout(&self) -> Vec<(String, Vec<usize>, std::ops::Range<usize>)> {
+        let mut out = Vec::with_capacity(2 * self.layers.len());
+        for (i, l) in self.layers.iter().enumerate() {
+            let name = self.layer_name(i);
+            out.push((format!("{name}/weight"), vec![l.fan_out, l.fan_in], l.weight_offset..l.bias_offset));
+            out.push((format!("{name}/bias"), vec![l.fan_out], l.bias_offset..l.bias_offset + l.fan_out));
+        }
+        out
+    }
+
+    /// Multiply-adds of one forward pass of `batch` rows, times 2 (FLOPs).
+    pub fn forward_flops(&self, batch: usize) -> u64 {
+        self.layers.iter().map(|l| 2 * (batch * l.fan_in * l.fan_out) as u64).sum()
+    }
+
+    /// FLOPs of one backward pass: `δᵀX` for every layer and `δW` for all but the first.
+    pub fn backward_flops(&self, batch: usize) -> u64 {
+        self.layers
+            .iter()
+            .enumerate()
+            .map(|(i, l)| {
+                let one = 2 * (batch * l.fan_in * l.fan_out) as u64;
+                if i == 0 { one } else { 2 * one }
+            })
+            .sum()
+    }
+
+    /// Forward pass of `batch` rows of `obs`; every layer's output stays in `acts`.
+    pub fn forward_cached(&self, obs: &[f32], batch: usize, acts: &mut Activations) {
+        assert_eq!(obs.len(), batch * self.sizes[0], "forward: obs length");
+        acts.ensure(&self.sizes, batch);
+        let n_layers = self.layers.len();
+        for (i, l) in self.layers.iter().enumerate() {
+            let (before, rest) = acts.outputs.split_at_mut(i);
+            let input: &[f32] = if i == 0 { obs } else { &before[i - 1][..batch * l.fan_in] };
+            let out = &mut rest[0][..batch * l.fan_out];
+            let bias = &self.params[l.bias_offset..l.bias_offset + l.fan_out];
+            for row in out.chunks_exact_mut(l.fan_out) {
+                row.copy_from_slice(bias);
+            }
+            let weight = &self.params[l.weight_offset..l.bias_offset];
+            if batch == 1 {
+                // One observation (acting): a matrix-vector product; sgemm's packing of W
+                // would cost more than the product itself.
+                for (o, w_row) in out.iter_mut().zip(weight.chunks_exact(l.fan_in)) {
+                    *o += dot(w_row, input);
+                }
+                if i + 1 < n_layers {
+                    for x in out.iter_mut() {
+                        *x = x.max(0.0);
+                    }
+                }
+                continue;
+            }
+            // out[b, o] += Σ_i input[b, i] · W[o, i]: B = Wᵀ as the strided view (1, fan_in).
+            gemm(
+                (batch, l.fan_in, l.fan_out),
+                input,
+                (l.fan_in, 1),
+                weight,
+                (1, l.fan_in),
+                1.0,
+                out,
+                (l.fan_out, 1),
+            );
+            if i + 1 < n_layers {
+                for x in out.iter_mut() {
+                    *x = x.max(0.0);
+                }
+            }
+        }
+    }
+
+    /// Backward pass after [`Mlp::forward_cached`] on the same `obs`: `acts.delta` holds
+    /// d loss / d output (`batch × n_outputs`); writes d loss / d params into `grads`.
+    pub fn backward(&self, obs: &[f32], batch: usize, acts: &mut Activations, grads: &mut [f32]) {
+        assert_eq!(grads.len(), self.params.len(), "backward: grads length");
+        let Activations { outputs, delta, delta_prev, .. } = acts;
+        for (i, l) in self.layers.iter().enumerate().rev() {
+            let input: &[f32] = if i == 0 { obs } else { &outputs[i - 1][..batch * l.fan_in] };
+            let d = &delta[..batch * l.fan_out];
+            // dW[o, i] = Σ_b δ[b, o] · input[b, i]: A = δᵀ as the strided view (1, fan_out).
+            gemm(
+                (l.fan_out, batch, l.fan_in),
+                d,
+                (1, l.fan_out),
+                input,
+                (l.fan_in, 1),
+                0.0,
+                &mut grads[l.weight_offset..l.bias_offset],
+                (l.fan_in, 1),
+            );
+            let db = &mut grads[l.bias_offset..l.bias_offset + l.fan_out];
+            db.fill(0.0);
+            for row in d.chunks_exact(l.fan_out) {
+                for (g, &x) in db.iter_mut().zip(row) {
+                    *g += x;
+                }
+            }
+            if i == 0 {
+                break;
+            }
+            // δ_prev[b, i] = Σ_o δ[b, o] · W[o, i], then through the ReLU of layer i − 1.
+            let weight = &self.params[l.weight_offset..l.bias_offset];
+            let dp = &mut delta_prev[..batch * l.fan_in];
+            gemm(
+                (batch, l.fan_out, l.fan_in),
+                d,
+                (l.fan_out, 1),
+                weight,
+                (l.fan_in, 1),
+                0.0,
+                dp,
+                (l.fan_in, 1),
+            );
+            for (g, &h) in dp.iter_mut().zip(input) {
+                if h <= 0.0 {
+                    *g = 0.0;
+                }
+            }
+            std::mem::swap(delta, delta_prev);
+        }
+    }
+}
+
+/// Per-layer outputs and backward scratch for batches up to a capacity.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Activations {
+    capacity: usize,
+    outputs: Vec<Vec<f32>>,
+    delta: Vec<f32>,
+    delta_prev: Vec<f32>,
+}
+
+impl Activations {
+    /// Buffers for batches of up to `batch` rows of a net with layer widths `sizes`.
+    pub fn new(sizes: &[usize], batch: usize) -> Self {
+        let mut a = Self::default();
+        a.ensure(sizes, batch);
+        a
+    }
+
+    fn ensure(&mut self, sizes: &[usize], batch: usize) {
+        if batch <= self.capacity && self.outputs.len() + 1 == sizes.len() {
+            return;
+        }
+        let cap = batch.max(self.capacity);
+        let widest = sizes.iter().copied().max().unwrap_or(0);
+        self.outputs = sizes[1..].iter().map(|&w| vec![0.0; cap * w]).collect();
+        self.delta = vec![0.0; cap * widest];
+        self.delta_prev = vec![0.0; cap * widest];
+        self.capacity = cap;
+    }
+
+    /// Output of the last layer (row-major, `batch × n_outputs`, first `batch` rows valid).
+    pub fn output(&self) -> &[f32] {
+        self.outputs.last().map_or(&[], Vec::as_slice)
+    }
+
+    /// d loss / d output, to be filled before [`Mlp::backward`].
+    pub fn output_grad_mut(&mut self) -> &mut [f32] {
+        &mut self.delta
+    }
+}
+
+/// Construction parameters of an [`MlpQNetwork`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct MlpSpec {
+    /// Observation length.
+    pub obs_dim: usize,
+    /// Hidden widths.
+    pub hidden: Vec<usize>,
+    /// Number of actions.
+    pub n_actions: usize,
+    /// Adam learning rate.
+    pub lr: f32,
+    /// Adam ε.
+    pub adam_eps: f32,
+    /// Largest batch the update will see (buffers are preallocated for it).
+    pub batch_capacity: usize,
+}
+
+/// An [`Mlp`] with its Adam state and preallocated buffers: the CPU [`QNetwork`].
+#[derive(Debug, Clone)]
+pub struct MlpQNetwork {
+    mlp: Mlp,
+    adam: Adam,
+    grads: Vec<f32>,
+    acts: Activations,
+}
+
+impl MlpQNetwork {
+    /// A freshly initialised network (see [`Mlp::new`] for the init).
+    pub fn new(spec: &MlpSpec, seed: u64) -> Self {
+        let mlp = Mlp::new(spec.obs_dim, &spec.hidden, spec.n_actions, seed);
+        let n = mlp.params().len();
+        let acts = Activations::new(mlp.sizes(), spec.batch_capacity.max(1));
+        Self { adam: Adam::new(n, spec.lr, spec.adam_eps), grads: vec![0.0; n], acts, mlp }
+    }
+
+    /// The underlying MLP.
+    pub fn mlp(&self) -> &Mlp {
+        &self.mlp
+    }
+
+    /// The underlying MLP, mutable.
+    pub fn mlp_mut(&mut self) -> &mut Mlp {
+        &mut self.mlp
+    }
+
+    /// The optimizer.
+    pub fn adam(&self) -> &Adam {
+        &self.adam
+    }
+
+    /// Mean loss and its gradient (into the internal buffer, returned) without an optimizer
+    /// step; also writes the TD errors `y − Q(s, a)` into `td_errors`. Used by [`QNetwork::td_step`] and by the
+    /// gradient checks.
+    pub fn loss_and_gradient(
+        &mut self,
+        obs: &[f32],
+        actions: &[usize],
+        targets: &[f32],
+        loss: crate::loss::Loss,
+        td_errors: &mut [f32],
+    ) -> (f32, f32, &[f32]) {
+        let batch = actions.len();
+        assert_eq!(targets.len(), batch, "targets length");
+        assert_eq!(td_errors.len(), batch, "td_errors length");
+        let n_actions = self.n_actions();
+        self.mlp.forward_cached(obs, batch, &mut self.acts);
+        let inv_batch = 1.0 / batch as f32;
+        let mut loss_sum = 0.0f64;
+        let mut q_sum = 0.0f64;
+        let Activations { outputs, delta, .. } = &mut self.acts;
+        let q = &outputs[outputs.len() - 1][..batch * n_actions];
+        let d = &mut delta[..batch * n_actions];
+        d.fill(0.0);
+        for (b, ((&a, &y), err)) in actions.iter().zip(targets).zip(td_errors.iter_mut()).enumerate() {
+            assert!(a < n_actions, "action {a} out of range");
+            let q_sa = q[b * n_actions + a];
+            let x = q_sa - y;
+            *err = -x; // TD error δ = y − Q(s, a)
+            loss_sum += loss.value(f64::from(x));
+            q_sum += f64::from(q_sa);
+            d[b * n_actions + a] = loss.derivative(x) * inv_batch;
+        }
+        self.mlp.backward(obs, batch, &mut self.acts, &mut self.grads);
+        let mean_loss = (loss_sum / batch as f64) as f32;
+        let mean_q = (q_sum / batch as f64) as f32;
+        (mean_loss, mean_q, &self.grads)
+    }
+
+    fn check_tensors(&self, tensors: &[NamedTensor], prefix: &str) -> Result<(), AgentError> {
+        let layout = self.mlp.tensor_layout();
+        if tensors.len() != layout.len() {
+            return Err(AgentError::Metadata(format!(
+                "expected {} tensors, got {}",
+                layout.len(),
+                tensors.len()
+            )));
+        }
+        for ((name, shape, _), t) in layout.iter().zip(tensors) {
+            let name = format!("{prefix}{name}");
+            if t.name != name {
+                return Err(AgentError::MissingTensor(name));
+            }
+            let n: usize = shape.iter().product();
+            if &t.shape != shape || t.data.len() != n {
+                return Err(AgentError::TensorMismatch {
+                    tensor: name,
+                    expected: format!("shape {shape:?}"),
+                    found: format!("shape {:?} with {} values", t.shape, t.data.len()),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn export(&self, values: &[f32], prefix: &str) -> Vec<NamedTensor> {
+        self.mlp
+            .tensor_layout()
+            .into_iter()
+            .map(|(name, shape, range)| NamedTensor {
+                name: format!("{prefix}{name}"),
+                shape,
+                data: values[range].to_vec(),
+            })
+            .collect()
+    }
+}
+
+fn gather(tensors: &[NamedTensor], n: usize) -> Vec<f32> {
+    let mut flat = Vec::with_capacity(n);
+    for t in tensors {
+        flat.extend_from_slice(&t.data);
+    }
+    flat
+}
+
+impl QNetwork for MlpQNetwork {
+    fn obs_dim(&self) -> usize {
+        self.mlp.sizes[0]
+    }
+
+    fn n_actions(&self) -> usize {
+        self.mlp.sizes[self.mlp.sizes.len() - 1]
+    }
+
+    fn forward(&mut self, obs: &[f32], batch: usize, q: &mut [f32]) {
+        let n = batch * self.n_actions();
+        assert_eq!(q.len(), n, "forward: output length");
+        self.mlp.forward_cached(obs, batch, &mut self.acts);
+        q.copy_from_slice(&self.acts.output()[..n]);
+    }
+
+    fn td_step(
+        &mut self,
+        obs: &[f32],
+        actions: &[usize],
+        targets: &[f32],
+        settings: &TdSettings,
+        td_errors: &mut [f32],
+    ) -> TdStepStats {
+        let (loss, mean_q, _) = self.loss_and_gradient(obs, actions, targets, settings.loss, td_errors);
+        let grad_norm = clip_by_global_norm(&mut self.grads, settings.max_grad_norm);
+        self.adam.step(&mut self.mlp.params, &self.grads);
+        TdStepStats { loss, mean_q, grad_norm }
+    }
+
+    fn copy_from(&mut self, other: &Self) {
+        self.mlp.params.copy_from_slice(&other.mlp.params);
+    }
+
+    fn polyak_from(&mut self, other: &Self, tau: f32) {
+        for (t, &o) in self.mlp.params.iter_mut().zip(&other.mlp.params) {
+            *t = tau * o + (1.0 - tau) * *t;
+        }
+    }
+
+    fn parameters(&self) -> Vec<NamedTensor> {
+        self.export(&self.mlp.params, "")
+    }
+
+    fn set_parameters(&mut self, tensors: &[NamedTensor]) -> Result<(), AgentError> {
+        self.check_tensors(tensors, "")?;
+        let flat = gather(tensors, self.mlp.params.len());
+        self.mlp.params.copy_from_slice(&flat);
+        Ok(())
+    }
+
+    fn optimizer_state(&self) -> (u64, Vec<NamedTensor>) {
+        let mut tensors = self.export(self.adam.first_moment(), "adam_m/");
+        tensors.extend(self.export(self.adam.second_moment(), "adam_v/"));
+        (self.adam.step_count(), tensors)
+    }
+
+    fn set_optimizer_state(&mut self, step: u64, tensors: &[NamedTensor]) -> Result<(), AgentError> {
+        let half = tensors.len() / 2;
+        self.check_tensors(&tensors[..half], "adam_m/")?;
+        self.check_tensors(&tensors[half..], "adam_v/")?;
+        let n = self.mlp.params.len();
+        let (m, v) = (gather(&tensors[..half], n), gather(&tensors[half..], n));
+        if self.adam.set_state(step, &m, &v) {
+            Ok(())
+        } else {
+            Err(AgentError::Metadata("Adam moments have the wrong length".into()))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::loss::Loss;
+
+    /// Straightforward f64 forward pass (loops, no GEMM) of the same parameters.
+    fn reference_q(mlp: &Mlp, params: &[f64], obs: &[f64]) -> Vec<f64> {
+        let mut x = obs.to_vec();
+        let n = mlp.layers().len();
+        for (i, l) in mlp.layers().iter().enumerate() {
+            let mut y = vec![0.0; l.fan_out];
+            for (o, yo) in y.iter_mut().enumerate() {
+                let mut s = params[l.bias_offset + o];
+                for (j, xj) in x.iter().enumerate() {
+                    s += params[l.weight_offset + o * l.fan_in + j] * xj;
+                }
+                *yo = if i + 1 < n { s.max(0.0) } else { s };
+            }
+            x = y;
+        }
+        x
+    }
+
+    fn reference_loss(
+        mlp: &Mlp,
+        params: &[f64],
+        obs: &[f64],
+        actions: &[usize],
+        targets: &[f64],
+        loss: Loss,
+    ) -> f64 {
+        let d = mlp.sizes()[0];
+        let mut total = 0.0;
+        for (b, (&a, &y)) in actions.iter().zip(targets).enumerate() {
+            let q = reference_q(mlp, params, &obs[b * d..(b + 1) * d]);
+            total += loss.value(q[a] - y);
+        }
+        total / actions.len() as f64
+    }
+
+    fn small_problem() -> (MlpQNetwork, Vec<f32>, Vec<usize>, Vec<f32>) {
+        let spec = MlpSpec {
+            obs_dim: 5,
+            hidden: vec![7, 6],
+            n_actions: 3,
+            lr: 1e-3,
+            adam_eps: 1e-8,
+            batch_capacity: 4,
+        };
+        let net = MlpQNetwork::new(&spec, 11);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let obs: Vec<f32> = (0..4 * 5).map(|_| rng.random_range(-2.0..2.0)).collect();
+        let actions = vec![0, 2, 1, 2];
+        // Targets spread so some residuals fall inside and some outside Huber's |x| < 1 band.
+        let targets = vec![0.3, -1.8, 2.5, 0.1];
+        (net, obs, actions, targets)
+    }
+
+    fn check_gradient(loss: Loss) {
+        let (mut net, obs, actions, targets) = small_problem();
+        let mut td = vec![0.0; 4];
+        let (value, _, grads) = net.loss_and_gradient(&obs, &actions, &targets, loss, &mut td);
+        let grads = grads.to_vec();
+        let mlp = net.mlp().clone();
+        let params: Vec<f64> = mlp.params().iter().map(|&p| f64::from(p)).collect();
+        let obs64: Vec<f64> = obs.iter().map(|&x| f64::from(x)).collect();
+        let targets64: Vec<f64> = targets.iter().map(|&x| f64::from(x)).collect();
+        let base = reference_loss(&mlp, &params, &obs64, &actions, &targets64, loss);
+        assert!((base - f64::from(value)).abs() < 1e-5, "loss {value} vs reference {base}");
+        let huber_band = td.iter().filter(|x| x.abs() < 1.0).count();
+        if loss == Loss::Huber {
+            assert!(huber_band > 0 && huber_band < 4, "both Huber branches exercised: {td:?}");
+        }
+        let h = 1e-6;
+        let mut worst = 0.0f64;
+        for i in 0..params.len() {
+            let mut p = params.clone();
+            p[i] += h;
+            let up = reference_loss(&mlp, &p, &obs64, &actions, &targets64, loss);
+            p[i] -= 2.0 * h;
+            let down = reference_loss(&mlp, &p, &obs64, &actions, &targets64, loss);
+            let numeric = (up - down) / (2.0 * h);
+            let err = (numeric - f64::from(grads[i])).abs() / (1e-3 + numeric.abs());
+            worst = worst.max(err);
+        }
+        assert!(worst < 1e-3, "{loss:?}: worst relative gradient error {worst}");
+    }
+
+    #[test]
+    fn gradient_matches_finite_differences_huber() {
+        check_gradient(Loss::Huber);
+    }
+
+    #[test]
+    fn gradient_matches_finite_differences_mse() {
+        check_gradient(Loss::Mse);
+    }
+
+    #[test]
+    fn forward_matches_reference_and_init_is_torch_uniform() {
+        let (mut net, obs, _, _) = small_problem();
+        let mut q = vec![0.0; 4 * 3];
+        net.forward(&obs, 4, &mut q);
+        let params: Vec<f64> = net.mlp().params().iter().map(|&p| f64::from(p)).collect();
+        for b in 0..4 {
+            let x: Vec<f64> = obs[b * 5..(b + 1) * 5].iter().map(|&v| f64::from(v)).collect();
+            let r = reference_q(net.mlp(), &params, &x);
+            let mut q1 = [0.0f32; 3];
+            net.forward(&obs[b * 5..(b + 1) * 5], 1, &mut q1); // the batch-1 (GEMV) path
+            for a in 0..3 {
+                assert!((r[a] - f64::from(q[b * 3 + a])).abs() < 1e-5);
+                assert!((r[a] - f64::from(q1[a])).abs() < 1e-5);
+            }
+        }
+        for l in net.mlp().layers() {
+            let bound = 1.0 / (l.fan_in as f32).sqrt();
+            let w = &net.mlp().params()[l.weight_offset..l.bias_offset + l.fan_out];
+            assert!(w.iter().all(|p| p.abs() <= bound));
+        }
+        let same = MlpQNetwork::new(
+            &MlpSpec {
+                obs_dim: 5,
+                hidden: vec![7, 6],
+                n_actions: 3,
+                lr: 1e-3,
+                adam_eps: 1e-8,
+                batch_capacity: 1,
+            },
+            11,
+        );
+        assert_eq!(same.mlp().params(), net.mlp().params(), "init is a function of the seed");
+    }
+
+    #[test]
+    fn a_larger_batch_than_preallocated_still_works() {
+        let (mut net, obs, _, _) = small_problem();
+        let mut big_obs = obs.clone();
+        big_obs.extend_from_slice(&obs);
+        let mut q_big = vec![0.0; 8 * 3];
+        net.forward(&big_obs, 8, &mut q_big);
+        let mut q = vec![0.0; 4 * 3];
+        net.forward(&obs, 4, &mut q);
+        assert_eq!(&q_big[..12], &q[..]);
+        assert_eq!(&q_big[12..], &q[..]);
+    }
+
+    #[test]
+    fn polyak_and_copy() {
+        let (mut a, ..) = small_problem();
+        let spec = MlpSpec {
+            obs_dim: 5,
+            hidden: vec![7, 6],
+            n_actions: 3,
+            lr: 1e-3,
+            adam_eps: 1e-8,
+            batch_capacity: 4,
+        };
+        let b = MlpQNetwork::new(&spec, 99);
+        let a0 = a.mlp().params().to_vec();
+        a.polyak_from(&b, 0.25);
+        for ((x, &x0), &y) in a.mlp().params().iter().zip(&a0).zip(b.mlp().params()) {
+            assert!((x - (0.25 * y + 0.75 * x0)).abs() < 1e-7);
+        }
+        a.copy_from(&b);
+        assert_eq!(a.mlp().params(), b.mlp().params());
+    }
+}

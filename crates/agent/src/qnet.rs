@@ -1,0 +1,83 @@
+//! The Q-network interface the learner talks to.
+//!
+//! Why a trait: the learner ([`crate::dqn::Dqn`]) only needs "Q-values of a batch", "one TD
+//! regression step", "copy / Polyak from another net" and "named tensors for checkpoints". A GPU
+//! backend implements these and the learner, trainer and checkpoint code stay unchanged.
+
+use crate::error::AgentError;
+use crate::loss::Loss;
+
+/// A named parameter (or optimizer) tensor, row-major `f32`, named by path (`hidden0/weight`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct NamedTensor {
+    /// Path within the network (`hidden0/weight`, `out/bias`).
+    pub name: String,
+    /// Shape (torch convention: weight `[out, in]`, bias `[out]`).
+    pub shape: Vec<usize>,
+    /// Row-major values.
+    pub data: Vec<f32>,
+}
+
+/// How the TD regression step computes its loss and clips the gradient.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TdSettings {
+    /// Loss on `Q(s, a) − y`.
+    pub loss: Loss,
+    /// Global-norm clip (`inf` = off).
+    pub max_grad_norm: f32,
+}
+
+/// What one TD regression step measured (before the parameter update).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TdStepStats {
+    /// Mean loss over the batch.
+    pub loss: f32,
+    /// Mean of `Q(s, a)` over the batch (taken actions).
+    pub mean_q: f32,
+    /// Global gradient norm before clipping.
+    pub grad_norm: f32,
+}
+
+/// A Q-function `obs → Q(obs, ·)` trainable by TD regression.
+pub trait QNetwork {
+    /// Observation length.
+    fn obs_dim(&self) -> usize;
+    /// Number of actions (output width).
+    fn n_actions(&self) -> usize;
+    /// Q-values of `batch` row-major observations into `q` (`batch × n_actions`, row-major).
+    fn forward(&mut self, obs: &[f32], batch: usize, q: &mut [f32]);
+    /// One gradient step of `loss(Q(obs_i, action_i) − target_i)` averaged over the batch:
+    /// forward, backward, clip, optimizer step. Writes the TD error `y − Q(s, a)` (before the step)
+    /// per row into `td_errors`.
+    fn td_step(
+        &mut self,
+        obs: &[f32],
+        actions: &[usize],
+        targets: &[f32],
+        settings: &TdSettings,
+        td_errors: &mut [f32],
+    ) -> TdStepStats;
+    /// Copies `other`'s parameters (not its optimizer state).
+    fn copy_from(&mut self, other: &Self);
+    /// `self ← τ·other + (1 − τ)·self`, parameter-wise.
+    fn polyak_from(&mut self, other: &Self, tau: f32);
+    /// Parameters by path, in a fixed order.
+    fn parameters(&self) -> Vec<NamedTensor>;
+    /// Replaces the parameters; names and shapes must be those of [`QNetwork::parameters`].
+    fn set_parameters(&mut self, tensors: &[NamedTensor]) -> Result<(), AgentError>;
+    /// Optimizer state: its step count and tensors named by path (`adam_m/hidden0/weight`).
+    fn optimizer_state(&self) -> (u64, Vec<NamedTensor>);
+    /// Replaces the optimizer state (as returned by [`QNetwork::optimizer_state`]).
+    fn set_optimizer_state(&mut self, step: u64, tensors: &[NamedTensor]) -> Result<(), AgentError>;
+}
+
+/// Index of the largest value; ties go to the lowest index (as `torch.argmax` on CPU).
+pub fn argmax(values: &[f32]) -> usize {
+    let mut best = 0;
+    for (i, &v) in values.iter().enumerate().skip(1) {
+        if v > values[best] {
+            best = i;
+        }
+    }
+    best
+}

@@ -1,0 +1,522 @@
+//! Uniform experience replay that stores each observation once yet keeps true final states.
+//!
+//! Why this design: like SB3's `optimize_memory_usage`, the next observation of transition `i` is
+//! the observation of transition `i + 1`, so memory is one observation per transition. SB3's
+//! version is wrong at episode ends (the next episode's first observation overwrites the final
+//! one). Here a transition that ends an episode (terminated *or* truncated) keeps its true final
+//! observation in a separate slot, and the newest transition keeps its next observation in a
+//! one-row tail, so a sampled `next_obs` is always exactly what the environment returned —
+//! across episode boundaries and wrap-around.
+//!
+//! n-step returns are assembled at sampling time by walking forward from the sampled index:
+//! the walk stops at a termination (no bootstrap), at a truncation (bootstrap from the stored
+//! final observation) and at the newest transition (a shorter, still correct, return).
+
+use crate::error::AgentError;
+use rand::Rng;
+
+const NO_SLOT: u32 = u32::MAX;
+
+/// A fixed-capacity ring of transitions.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayBuffer {
+    obs_dim: usize,
+    capacity: usize,
+    /// `obs[i]`: the observation at which action `i` was taken.
+    obs: Vec<f32>,
+    actions: Vec<u32>,
+    rewards: Vec<f32>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    /// Slot in `final_obs` of an episode-ending transition's next observation, else `NO_SLOT`.
+    final_slot: Vec<u32>,
+    final_obs: Vec<f32>,
+    free_slots: Vec<u32>,
+    /// Next observation of the newest transition when it did not end its episode.
+    tail_next_obs: Vec<f32>,
+    head: usize,
+    len: usize,
+}
+
+/// A sampled minibatch, row-major, with the n-step target's parts.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Minibatch {
+    /// Observations `batch × obs_dim`.
+    pub obs: Vec<f32>,
+    /// Actions taken.
+    pub actions: Vec<usize>,
+    /// Discounted reward sum `Σ_{k<m} γᵏ r_{t+k}` over the `m ≤ n` steps used.
+    pub rewards: Vec<f32>,
+    /// Observation to bootstrap from (`batch × obs_dim`): the env's next observation after `m`
+    /// steps (the true final observation at an episode end).
+    pub next_obs: Vec<f32>,
+    /// 1 where the walk hit a termination (no bootstrap), 0 otherwise (truncation bootstraps).
+    pub terminated: Vec<f32>,
+    /// `γᵐ`, the bootstrap's discount.
+    pub discounts: Vec<f32>,
+    /// Buffer index of each row's first transition.
+    pub indices: Vec<usize>,
+}
+
+impl Minibatch {
+    /// Empty buffers for `batch` rows of `obs_dim` (reused across updates).
+    pub fn new(batch: usize, obs_dim: usize) -> Self {
+        Self {
+            obs: vec![0.0; batch * obs_dim],
+            actions: vec![0; batch],
+            rewards: vec![0.0; batch],
+            next_obs: vec![0.0; batch * obs_dim],
+            terminated: vec![0.0; batch],
+            discounts: vec![0.0; batch],
+            indices: vec![0; batch],
+        }
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.actions.len()
+    }
+
+    /// True when there are no rows.
+    pub fn is_empty(&self) -> bool {
+        self.actions.is_empty()
+    }
+}
+
+/// The arrays of a buffer in chronological order (oldest first), for trainer-state files.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplaySnapshot {
+    /// `len × obs_dim` observations.
+    pub obs: Vec<f32>,
+    /// Actions.
+    pub actions: Vec<u32>,
+    /// Rewards.
+    pub rewards: Vec<f32>,
+    /// Termination flags.
+    pub terminated: Vec<u8>,
+    /// Truncation flags.
+    pub truncated: Vec<u8>,
+    /// Final next observations of the episode-ending transitions, in chronological order.
+    pub final_obs: Vec<f32>,
+    /// Next observation of the newest transition (zeros if it ended its episode or none exist).
+    pub tail_next_obs: Vec<f32>,
+}
+
+impl ReplayBuffer {
+    /// An empty buffer for `capacity` transitions of `obs_dim`-long observations.
+    pub fn new(capacity: usize, obs_dim: usize) -> Self {
+        Self {
+            obs_dim,
+            capacity,
+            obs: vec![0.0; capacity * obs_dim],
+            actions: vec![0; capacity],
+            rewards: vec![0.0; capacity],
+            terminated: vec![false; capacity],
+            truncated: vec![false; capacity],
+            final_slot: vec![NO_SLOT; capacity],
+            final_obs: Vec::new(),
+            free_slots: Vec::new(),
+            tail_next_obs: vec![0.0; obs_dim],
+            head: 0,
+            len: 0,
+        }
+    }
+
+    /// Transitions stored.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True when nothing is stored.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Maximum transitions stored.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Observation length.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    fn newest(&self) -> Option<usize> {
+        (self.len > 0).then(|| (self.head + self.capacity - 1) % self.capacity)
+    }
+
+    fn row(&self, i: usize) -> &[f32] {
+        &self.obs[i * self.obs_dim..(i + 1) * self.obs_dim]
+    }
+
+    /// Stores one transition. `obs` must be the previous transition's `next_obs` unless that one
+    /// ended its episode (else [`AgentError::ReplayDiscontinuity`]).
+    pub fn push(
+        &mut self,
+        obs: &[f32],
+        action: usize,
+        reward: f64,
+        next_obs: &[f32],
+        terminated: bool,
+        truncated: bool,
+    ) -> Result<(), AgentError> {
+        let d = self.obs_dim;
+        if obs.len() != d {
+            return Err(AgentError::shape("replay obs", d, obs.len()));
+        }
+        if next_obs.len() != d {
+            return Err(AgentError::shape("replay next_obs", d, next_obs.len()));
+        }
+        let action = u32::try_from(action)
+            .map_err(|_| AgentError::ActionOutOfRange { action, n_actions: u32::MAX as usize })?;
+        if let Some(prev) = self.newest() {
+            let continues = !(self.terminated[prev] || self.truncated[prev]);
+            let same = obs.iter().zip(&self.tail_next_obs).all(|(a, b)| a.to_bits() == b.to_bits());
+            if continues && !same {
+                return Err(AgentError::ReplayDiscontinuity);
+            }
+        }
+        let i = self.head;
+        if self.final_slot[i] != NO_SLOT {
+            self.free_slots.push(self.final_slot[i]);
+            self.final_slot[i] = NO_SLOT;
+        }
+        self.obs[i * d..(i + 1) * d].copy_from_slice(obs);
+        self.actions[i] = action;
+        self.rewards[i] = reward as f32;
+        self.terminated[i] = terminated;
+        self.truncated[i] = truncated;
+        if terminated || truncated {
+            let slot = match self.free_slots.pop() {
+                Some(s) => s,
+                None => {
+                    self.final_obs.resize(self.final_obs.len() + d, 0.0);
+                    (self.final_obs.len() / d - 1) as u32
+                }
+            };
+            let s = slot as usize;
+            self.final_obs[s * d..(s + 1) * d].copy_from_slice(next_obs);
+            self.final_slot[i] = slot;
+        } else {
+            self.tail_next_obs.copy_from_slice(next_obs);
+        }
+        self.head = (self.head + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+        Ok(())
+    }
+
+    /// The next observation of transition `i` exactly as the environment returned it.
+    pub fn next_obs_of(&self, i: usize) -> &[f32] {
+        let d = self.obs_dim;
+        let slot = self.final_slot[i];
+        if slot != NO_SLOT {
+            let s = slot as usize;
+            &self.final_obs[s * d..(s + 1) * d]
+        } else if Some(i) == self.newest() {
+            &self.tail_next_obs
+        } else {
+            self.row((i + 1) % self.capacity)
+        }
+    }
+
+    /// The observation of transition `i` (buffer index).
+    pub fn obs_of(&self, i: usize) -> &[f32] {
+        self.row(i)
+    }
+
+    /// Fills row `r` of `out` with the `n`-step transition starting at buffer index `i`.
+    fn fill_row(&self, out: &mut Minibatch, r: usize, i: usize, n: u32, gamma: f64) {
+        let d = self.obs_dim;
+        out.obs[r * d..(r + 1) * d].copy_from_slice(self.row(i));
+        out.actions[r] = self.actions[i] as usize;
+        out.indices[r] = i;
+        let newest = self.newest();
+        let mut idx = i;
+        let mut ret = 0.0f64;
+        let mut discount = 1.0f64;
+        let mut terminated = false;
+        for k in 0..n {
+            ret += discount * f64::from(self.rewards[idx]);
+            discount *= gamma;
+            if self.terminated[idx] {
+                terminated = true;
+                break;
+            }
+            if self.truncated[idx] || Some(idx) == newest || k + 1 == n {
+                break;
+            }
+            idx = (idx + 1) % self.capacity;
+        }
+        out.rewards[r] = ret as f32;
+        out.discounts[r] = discount as f32;
+        out.terminated[r] = if terminated { 1.0 } else { 0.0 };
+        out.next_obs[r * d..(r + 1) * d].copy_from_slice(self.next_obs_of(idx));
+    }
+
+    /// Uniform sample with replacement of `out.len()` rows (as SB3), `n`-step returns with `gamma`.
+    pub fn sample_into<R: Rng>(&self, rng: &mut R, n_step: u32, gamma: f64, out: &mut Minibatch) {
+        assert!(self.len > 0, "sampling an empty replay buffer");
+        for r in 0..out.len() {
+            // Every index in 0..len is a stored transition (when full, len = capacity).
+            let i = rng.random_range(0..self.len);
+            self.fill_row(out, r, i, n_step, gamma);
+        }
+    }
+
+    /// The most recent `out.len()` transitions, oldest first (`replay = off`). Requires that
+    /// many stored.
+    pub fn recent_into(&self, n_step: u32, gamma: f64, out: &mut Minibatch) {
+        let b = out.len();
+        assert!(self.len >= b, "recent_into: only {} of {b} transitions stored", self.len);
+        for r in 0..b {
+            let i = (self.head + self.capacity - b + r) % self.capacity;
+            self.fill_row(out, r, i, n_step, gamma);
+        }
+    }
+
+    /// Buffer indices in chronological order.
+    fn chronological(&self) -> impl Iterator<Item = usize> + '_ {
+        let start = if self.len == self.capacity { self.head } else { 0 };
+        (0..self.len).map(move |k| (start + k) % self.capacity)
+    }
+
+    /// The contents, oldest first (slot numbering is not part of the state).
+    pub fn snapshot(&self) -> ReplaySnapshot {
+        let d = self.obs_dim;
+        let mut s = ReplaySnapshot {
+            obs: Vec::with_capacity(self.len * d),
+            actions: Vec::with_capacity(self.len),
+            rewards: Vec::with_capacity(self.len),
+            terminated: Vec::with_capacity(self.len),
+            truncated: Vec::with_capacity(self.len),
+            final_obs: Vec::new(),
+            tail_next_obs: self.tail_next_obs.clone(),
+        };
+        for i in self.chronological() {
+            s.obs.extend_from_slice(self.row(i));
+            s.actions.push(self.actions[i]);
+            s.rewards.push(self.rewards[i]);
+            s.terminated.push(u8::from(self.terminated[i]));
+            s.truncated.push(u8::from(self.truncated[i]));
+            if self.final_slot[i] != NO_SLOT {
+                s.final_obs.extend_from_slice(self.next_obs_of(i));
+            }
+        }
+        s
+    }
+
+    /// Rebuilds a buffer from a [`ReplaySnapshot`]: the same transitions at the same buffer
+    /// indices, so sampling with the same RNG state draws the same rows.
+    pub fn from_snapshot(
+        capacity: usize,
+        obs_dim: usize,
+        head: usize,
+        snap: &ReplaySnapshot,
+    ) -> Result<Self, AgentError> {
+        let len = snap.actions.len();
+        let check = |what: &str, expected: usize, got: usize| {
+            if expected == got { Ok(()) } else { Err(AgentError::shape(what, expected, got)) }
+        };
+        check("replay/obs", len * obs_dim, snap.obs.len())?;
+        check("replay/rewards", len, snap.rewards.len())?;
+        check("replay/terminated", len, snap.terminated.len())?;
+        check("replay/truncated", len, snap.truncated.len())?;
+        check("replay/tail_next_obs", obs_dim, snap.tail_next_obs.len())?;
+        if len > capacity || head >= capacity.max(1) || (len < capacity && head != len) {
+            return Err(AgentError::Metadata(format!(
+                "replay: len {len}, head {head} inconsistent with capacity {capacity}"
+            )));
+        }
+        let ends = snap.terminated.iter().zip(&snap.truncated).filter(|(a, b)| **a != 0 || **b != 0).count();
+        check("replay/final_obs", ends * obs_dim, snap.final_obs.len())?;
+        let mut buf = Self::new(capacity, obs_dim);
+        buf.len = len;
+        buf.head = head;
+        buf.tail_next_obs.copy_from_slice(&snap.tail_next_obs);
+        let order: Vec<usize> = buf.chronological().collect();
+        let mut next_final = 0;
+        for (k, &i) in order.iter().enumerate() {
+            buf.obs[i * obs_dim..(i + 1) * obs_dim]
+                .copy_from_slice(&snap.obs[k * obs_dim..(k + 1) * obs_dim]);
+            buf.actions[i] = snap.actions[k];
+            buf.rewards[i] = snap.rewards[k];
+            buf.terminated[i] = snap.terminated[k] != 0;
+            buf.truncated[i] = snap.truncated[k] != 0;
+            if buf.terminated[i] || buf.truncated[i] {
+                buf.final_slot[i] = next_final as u32;
+                next_final += 1;
+            }
+        }
+        buf.final_obs = snap.final_obs.clone();
+        Ok(buf)
+    }
+
+    /// Index where the next transition will be written.
+    pub fn head(&self) -> usize {
+        self.head
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// One recorded env transition: (obs, action, reward, next_obs, terminated, truncated).
+    type Recorded = (Vec<f32>, usize, f64, Vec<f32>, bool, bool);
+
+    /// A synthetic stream of episodes of varying length with distinct observations; episode `e`
+    /// ends by termination when `e` is even and by truncation when odd.
+    fn episodes(n_transitions: usize) -> Vec<Recorded> {
+        let mut out = Vec::new();
+        let mut e = 0usize;
+        let mut counter = 0.0f32;
+        while out.len() < n_transitions {
+            let len = 1 + (e * 7) % 5;
+            let mut obs = vec![counter, -counter];
+            for t in 0..len {
+                counter += 1.0;
+                let next = vec![counter, -counter];
+                let end = t + 1 == len;
+                out.push((
+                    obs.clone(),
+                    (e + t) % 3,
+                    f64::from(counter) * 0.1,
+                    next.clone(),
+                    end && e.is_multiple_of(2),
+                    end && !e.is_multiple_of(2),
+                ));
+                obs = next;
+            }
+            counter += 1000.0; // the next episode's first obs is unrelated to the final obs
+            e += 1;
+        }
+        out.truncate(n_transitions);
+        out
+    }
+
+    fn push_all(buf: &mut ReplayBuffer, ts: &[Recorded]) {
+        for (o, a, r, n, te, tr) in ts {
+            buf.push(o, *a, *r, n, *te, *tr).unwrap();
+        }
+    }
+
+    #[test]
+    fn sampled_next_obs_is_what_the_env_returned_across_boundaries_and_wraparound() {
+        let ts = episodes(53);
+        let capacity = 16;
+        let mut buf = ReplayBuffer::new(capacity, 2);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut batch = Minibatch::new(64, 2);
+        let mut checked_ends = 0;
+        for (k, t) in ts.iter().enumerate() {
+            push_all(&mut buf, std::slice::from_ref(t));
+            // Every stored transition, one-step: exactly the recorded one.
+            let first = (k + 1).saturating_sub(capacity);
+            for (j, rec) in ts[first..=k].iter().enumerate() {
+                let i = (first + j) % capacity;
+                assert_eq!(buf.obs_of(i), &rec.0[..]);
+                assert_eq!(buf.next_obs_of(i), &rec.3[..], "transition {} after {} pushes", first + j, k + 1);
+                if rec.4 || rec.5 {
+                    checked_ends += 1;
+                }
+            }
+            buf.sample_into(&mut rng, 1, 0.9, &mut batch);
+            for r in 0..batch.len() {
+                let i = batch.indices[r];
+                // Recover the recorded transition by its (unique) observation.
+                let rec = ts[first..=k].iter().find(|t| t.0 == batch.obs[2 * r..2 * r + 2]).unwrap();
+                assert_eq!(&batch.next_obs[2 * r..2 * r + 2], &rec.3[..], "sampled index {i}");
+                assert_eq!(batch.actions[r], rec.1);
+                assert_eq!(batch.terminated[r], if rec.4 { 1.0 } else { 0.0 });
+                assert_eq!(batch.rewards[r], rec.2 as f32);
+            }
+        }
+        assert!(buf.len() == capacity && checked_ends > 100, "wrap-around and many episode ends covered");
+        // The final-observation store is reused, not grown without bound.
+        assert!(buf.final_obs.len() / 2 <= capacity);
+    }
+
+    #[test]
+    fn n_step_stops_at_termination_and_bootstraps_at_truncation() {
+        let mut buf = ReplayBuffer::new(10, 1);
+        let g = 0.5;
+        // Episode A: 3 steps, terminated. Episode B: 2 steps, truncated. Episode C: 2 steps, open.
+        let ep = |buf: &mut ReplayBuffer, start: f32, len: usize, term: bool, trunc: bool| {
+            for t in 0..len {
+                let end = t + 1 == len;
+                buf.push(&[start + t as f32], 0, 1.0, &[start + t as f32 + 1.0], end && term, end && trunc)
+                    .unwrap();
+            }
+        };
+        ep(&mut buf, 0.0, 3, true, false);
+        ep(&mut buf, 10.0, 2, false, true);
+        ep(&mut buf, 20.0, 2, false, false);
+        let mut b = Minibatch::new(1, 1);
+        let mut at = |i: usize, n: u32| {
+            buf.fill_row(&mut b, 0, i, n, g);
+            (b.rewards[0], b.discounts[0], b.terminated[0], b.next_obs[0])
+        };
+        // From A's first step, 3-step: 1 + .5 + .25, terminated, no bootstrap.
+        assert_eq!(at(0, 3), (1.75, 0.125, 1.0, 3.0));
+        // 5-step from A's first step still stops at the termination.
+        assert_eq!(at(0, 5), (1.75, 0.125, 1.0, 3.0));
+        // 2-step: not terminated, bootstraps from obs 2 with γ².
+        assert_eq!(at(0, 2), (1.5, 0.25, 0.0, 2.0));
+        // B's first step, 3-step: truncation after 2 steps bootstraps from the final obs 12.
+        assert_eq!(at(3, 3), (1.5, 0.25, 0.0, 12.0));
+        // C's last (newest) step: the walk stops at the newest transition.
+        assert_eq!(at(6, 3), (1.0, 0.5, 0.0, 22.0));
+        assert_eq!(at(5, 3), (1.5, 0.25, 0.0, 22.0));
+    }
+
+    #[test]
+    fn discontinuous_obs_is_an_error() {
+        let mut buf = ReplayBuffer::new(4, 1);
+        buf.push(&[0.0], 0, 0.0, &[1.0], false, false).unwrap();
+        assert!(matches!(
+            buf.push(&[5.0], 0, 0.0, &[6.0], false, false),
+            Err(AgentError::ReplayDiscontinuity)
+        ));
+        buf.push(&[1.0], 0, 0.0, &[2.0], false, true).unwrap();
+        buf.push(&[7.0], 0, 0.0, &[8.0], false, false).unwrap(); // new episode: any obs
+        assert!(matches!(buf.push(&[1.0, 2.0], 0, 0.0, &[8.0], false, false), Err(AgentError::Shape { .. })));
+    }
+
+    #[test]
+    fn recent_batch_is_the_last_transitions_in_order() {
+        let ts = episodes(11);
+        let mut buf = ReplayBuffer::new(4, 2);
+        push_all(&mut buf, &ts);
+        let mut b = Minibatch::new(4, 2);
+        buf.recent_into(1, 0.9, &mut b);
+        for r in 0..4 {
+            assert_eq!(&b.obs[2 * r..2 * r + 2], &ts[7 + r].0[..]);
+            assert_eq!(&b.next_obs[2 * r..2 * r + 2], &ts[7 + r].3[..]);
+        }
+    }
+
+    #[test]
+    fn snapshot_round_trip_preserves_sampling() {
+        let ts = episodes(80);
+        // Stop mid-episode (transition 37 does not end one) so the tail row matters.
+        let k = 37;
+        assert!(!(ts[k - 1].4 || ts[k - 1].5));
+        let mut buf = ReplayBuffer::new(16, 2);
+        push_all(&mut buf, &ts[..k]);
+        let restored = ReplayBuffer::from_snapshot(16, 2, buf.head(), &buf.snapshot()).unwrap();
+        let (mut b1, mut b2) = (Minibatch::new(32, 2), Minibatch::new(32, 2));
+        buf.sample_into(&mut ChaCha8Rng::seed_from_u64(5), 3, 0.9, &mut b1);
+        restored.sample_into(&mut ChaCha8Rng::seed_from_u64(5), 3, 0.9, &mut b2);
+        assert_eq!(b1, b2);
+        let (mut a, mut c) = (buf, restored);
+        push_all(&mut a, &ts[k..]);
+        push_all(&mut c, &ts[k..]);
+        a.sample_into(&mut ChaCha8Rng::seed_from_u64(6), 2, 0.9, &mut b1);
+        c.sample_into(&mut ChaCha8Rng::seed_from_u64(6), 2, 0.9, &mut b2);
+        assert_eq!(b1, b2);
+        assert_eq!(a.snapshot(), c.snapshot());
+    }
+}

@@ -1,0 +1,457 @@
+//! The training loop for any [`gym::Env`], steppable in chunks and resumable bit-for-bit.
+//!
+//! Why a struct and not a function: the CLI draws progress bars, evaluates and checkpoints
+//! between chunks ([`Trainer::run_until`]), and a run interrupted and resumed must end with the
+//! same bytes as one that never stopped. So the trainer owns every piece of state: learner,
+//! replay, each RNG stream, the counters (the ε schedule is a function of the env-step counter)
+//! and the in-progress episode.
+//!
+//! Per environment step, in SB3's order: pick an action (uniformly random before
+//! `learning_starts`, then ε-greedy), step, store the transition, count the step, hard-sync the
+//! target on its period, and — when more than `learning_starts` steps were taken and the count is
+//! a multiple of `train_freq` — do `gradient_steps` updates.
+//!
+//! Resume across an episode: a generic environment cannot be snapshotted, so the state keeps the
+//! in-progress episode's reset seed and actions; the first [`Trainer::run_until`] after
+//! [`Trainer::from_state_bytes`] replays them and checks that the observation matches the saved
+//! one (so the environment must be deterministic given its seed and the same condition).
+//!
+//! State file: safetensors with the networks (`q/…`, `target/…`), Adam moments
+//! (`optim/adam_m/…`, `optim/adam_v/…`), replay arrays (`replay/…`, oldest first) and the current
+//! observation (`episode/obs`); counters, RNG positions, the config (TOML) and the episode's
+//! actions are the JSON value of the single `pushbench` metadata key.
+
+use crate::checkpoint::{
+    TensorReader, TensorWriter, checkpoint_bytes, read_network_tensors, write_network_tensors,
+};
+use crate::config::DqnConfig;
+use crate::dqn::{Dqn, GreedyPolicy, UpdateStats};
+use crate::error::AgentError;
+use crate::mlp::MlpQNetwork;
+use crate::qnet::{QNetwork, argmax};
+use crate::replay::{ReplayBuffer, ReplaySnapshot};
+use crate::seeding::{
+    RngState, STREAM_EXPLORE, STREAM_INIT, STREAM_REPLAY, derive_seed, episode_seed, stream_rng,
+};
+use gym::Env;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// Format tag of trainer-state files.
+pub const TRAINER_STATE_FORMAT: &str = "pushbench-dqn-trainer-state-v1";
+
+/// A finished training episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeSummary {
+    /// 0-based index among training episodes.
+    pub index: u64,
+    /// Its reset seed.
+    pub seed: u64,
+    /// Undiscounted return.
+    pub episode_return: f64,
+    /// Steps.
+    pub length: u64,
+    /// Ended by termination (else by truncation).
+    pub terminated: bool,
+    /// Env-step counter at its end.
+    pub env_steps: u64,
+}
+
+/// What [`Trainer::run_until`] reports to its callback as it goes.
+#[derive(Debug)]
+pub enum TrainEvent<'a> {
+    /// An episode ended.
+    EpisodeEnd(EpisodeSummary),
+    /// A gradient step was done.
+    Update {
+        /// Its statistics.
+        stats: UpdateStats,
+        /// TD errors `y − Q(s, a)` of its minibatch.
+        td_errors: &'a [f32],
+        /// Env-step counter at the update.
+        env_steps: u64,
+    },
+}
+
+/// Counters after a chunk.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Progress {
+    /// Env steps taken in total.
+    pub env_steps: u64,
+    /// Episodes finished.
+    pub episodes: u64,
+    /// Gradient steps taken.
+    pub gradient_steps: u64,
+    /// `env_steps == total_timesteps`.
+    pub finished: bool,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct EpisodeInProgress {
+    seed: u64,
+    obs: Vec<f32>,
+    actions: Vec<u32>,
+    episode_return: f64,
+}
+
+/// DQN training state and loop.
+#[derive(Debug, Clone)]
+pub struct Trainer<Q: QNetwork = MlpQNetwork> {
+    config: DqnConfig,
+    seed: u64,
+    dqn: Dqn<Q>,
+    replay: ReplayBuffer,
+    explore_rng: ChaCha8Rng,
+    replay_rng: ChaCha8Rng,
+    env_steps: u64,
+    episodes: u64,
+    episode: Option<EpisodeInProgress>,
+    needs_env_replay: bool,
+    q: Vec<f32>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct EpisodeMeta {
+    seed: u64,
+    episode_return_bits: u64,
+    actions: Vec<u32>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct TrainerMeta {
+    format: String,
+    config_toml: String,
+    seed: u64,
+    obs_dim: usize,
+    n_actions: usize,
+    env_steps: u64,
+    episodes: u64,
+    gradient_steps: u64,
+    adam_step: u64,
+    explore_rng: RngState,
+    replay_rng: RngState,
+    replay_head: usize,
+    replay_len: usize,
+    episode: Option<EpisodeMeta>,
+}
+
+fn env_err<E: std::error::Error + Send + Sync + 'static>(e: E) -> AgentError {
+    AgentError::Env(Box::new(e))
+}
+
+impl Trainer<MlpQNetwork> {
+    /// A fresh run: networks initialised from `seed`, empty replay, step 0.
+    pub fn new(config: &DqnConfig, obs_dim: usize, n_actions: usize, seed: u64) -> Result<Self, AgentError> {
+        let dqn = Dqn::new(config, obs_dim, n_actions, derive_seed(seed, STREAM_INIT))?;
+        Ok(Self::with_learner(dqn, seed))
+    }
+
+    /// [`Trainer::new`] with the sizes taken from `env`.
+    pub fn for_env<E: Env>(config: &DqnConfig, env: &E, seed: u64) -> Result<Self, AgentError> {
+        Self::new(config, env.obs_dim(), env.n_actions(), seed)
+    }
+
+    /// Rebuilds a trainer from [`Trainer::state_bytes`]; the next [`Trainer::run_until`]
+    /// replays the in-progress episode on the environment first.
+    pub fn from_state_bytes(bytes: &[u8]) -> Result<Self, AgentError> {
+        let r = TensorReader::open(bytes)?;
+        let meta: TrainerMeta =
+            serde_json::from_str(r.metadata()).map_err(|e| AgentError::Metadata(e.to_string()))?;
+        if meta.format != TRAINER_STATE_FORMAT {
+            return Err(AgentError::Metadata(format!(
+                "format `{}`, expected `{TRAINER_STATE_FORMAT}`",
+                meta.format
+            )));
+        }
+        let config = DqnConfig::from_toml_str(&meta.config_toml)?;
+        let (d, n_actions) = (meta.obs_dim, meta.n_actions);
+        let mut dqn = Dqn::new(&config, d, n_actions, 0)?;
+        read_network_tensors(&r, &mut dqn)?;
+        let (_, like) = dqn.online().optimizer_state();
+        let moments = r.named_like("optim/", &like)?;
+        dqn.online_mut().set_optimizer_state(meta.adam_step, &moments)?;
+        dqn.set_gradient_steps(meta.gradient_steps);
+        let len = meta.replay_len;
+        let snap = ReplaySnapshot {
+            obs: r.f32("replay/obs", &[len, d])?,
+            actions: r.u32("replay/actions", len)?,
+            rewards: r.f32("replay/rewards", &[len])?,
+            terminated: r.u8("replay/terminated", len)?,
+            truncated: r.u8("replay/truncated", len)?,
+            final_obs: r.f32_rows("replay/final_obs", d)?,
+            tail_next_obs: r.f32("replay/tail_next_obs", &[d])?,
+        };
+        let replay = ReplayBuffer::from_snapshot(config.buffer_capacity(), d, meta.replay_head, &snap)?;
+        let episode = match meta.episode {
+            None => None,
+            Some(e) => Some(EpisodeInProgress {
+                seed: e.seed,
+                obs: r.f32("episode/obs", &[d])?,
+                actions: e.actions,
+                episode_return: f64::from_bits(e.episode_return_bits),
+            }),
+        };
+        Ok(Self {
+            seed: meta.seed,
+            explore_rng: meta.explore_rng.restore()?,
+            replay_rng: meta.replay_rng.restore()?,
+            env_steps: meta.env_steps,
+            episodes: meta.episodes,
+            needs_env_replay: episode.is_some(),
+            episode,
+            replay,
+            q: vec![0.0; n_actions],
+            config,
+            dqn,
+        })
+    }
+
+    /// [`Trainer::from_state_bytes`] from a file.
+    pub fn load_state(path: impl AsRef<std::path::Path>) -> Result<Self, AgentError> {
+        Self::from_state_bytes(&crate::checkpoint::read_file(path)?)
+    }
+}
+
+impl<Q: QNetwork> Trainer<Q> {
+    /// A fresh run around a given learner.
+    pub fn with_learner(dqn: Dqn<Q>, seed: u64) -> Self {
+        let config = dqn.config().clone();
+        let d = dqn.online().obs_dim();
+        let n_actions = dqn.online().n_actions();
+        Self {
+            replay: ReplayBuffer::new(config.buffer_capacity(), d),
+            explore_rng: stream_rng(seed, STREAM_EXPLORE),
+            replay_rng: stream_rng(seed, STREAM_REPLAY),
+            env_steps: 0,
+            episodes: 0,
+            episode: None,
+            needs_env_replay: false,
+            q: vec![0.0; n_actions],
+            config,
+            seed,
+            dqn,
+        }
+    }
+
+    /// The learner.
+    pub fn dqn(&self) -> &Dqn<Q> {
+        &self.dqn
+    }
+
+    /// The learner, mutable (tests and audits).
+    pub fn dqn_mut(&mut self) -> &mut Dqn<Q> {
+        &mut self.dqn
+    }
+
+    /// The replay buffer.
+    pub fn replay(&self) -> &ReplayBuffer {
+        &self.replay
+    }
+
+    /// The config.
+    pub fn config(&self) -> &DqnConfig {
+        &self.config
+    }
+
+    /// The run seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// Counters now.
+    pub fn progress(&self) -> Progress {
+        Progress {
+            env_steps: self.env_steps,
+            episodes: self.episodes,
+            gradient_steps: self.dqn.gradient_steps(),
+            finished: self.env_steps >= self.config.total_timesteps,
+        }
+    }
+
+    /// Steps taken so far in the unfinished training episode (0 between episodes).
+    pub fn episode_steps(&self) -> usize {
+        self.episode.as_ref().map_or(0, |e| e.actions.len())
+    }
+
+    /// ε that the next ε-greedy step uses.
+    pub fn epsilon(&self) -> f64 {
+        self.config.epsilon_at(self.env_steps)
+    }
+
+    /// The online and target networks as a checkpoint (see [`crate::checkpoint`]).
+    pub fn checkpoint_bytes(&self) -> Result<Vec<u8>, AgentError> {
+        checkpoint_bytes(&self.dqn)
+    }
+
+    fn select_action(&mut self, obs: &[f32]) -> usize {
+        let n = self.q.len();
+        if self.env_steps < self.config.learning_starts {
+            return self.explore_rng.random_range(0..n);
+        }
+        let epsilon = self.config.epsilon_at(self.env_steps);
+        if self.explore_rng.random::<f64>() < epsilon {
+            self.explore_rng.random_range(0..n)
+        } else {
+            self.dqn.online_mut().forward(obs, 1, &mut self.q);
+            argmax(&self.q)
+        }
+    }
+
+    fn check_env<E: Env>(&self, env: &E) -> Result<(), AgentError> {
+        let (d, n) = (self.dqn.online().obs_dim(), self.q.len());
+        if env.obs_dim() != d {
+            return Err(AgentError::shape("env obs_dim", d, env.obs_dim()));
+        }
+        if env.n_actions() != n {
+            return Err(AgentError::shape("env n_actions", n, env.n_actions()));
+        }
+        Ok(())
+    }
+
+    /// Brings `env` to the saved in-progress episode's state by replaying its actions.
+    fn replay_episode<E: Env>(&mut self, env: &mut E, condition: &E::Condition) -> Result<(), AgentError> {
+        let Some(ep) = &self.episode else {
+            return Ok(());
+        };
+        let mut obs = env.reset(ep.seed, condition).map_err(env_err)?;
+        for (k, &a) in ep.actions.iter().enumerate() {
+            let step = env.step(a as usize).map_err(env_err)?;
+            if step.done() {
+                return Err(AgentError::EnvReplayMismatch { step: k + 1 });
+            }
+            obs = step.obs;
+        }
+        if obs.iter().zip(&ep.obs).any(|(a, b)| a.to_bits() != b.to_bits()) || obs.len() != ep.obs.len() {
+            return Err(AgentError::EnvReplayMismatch { step: ep.actions.len() });
+        }
+        self.needs_env_replay = false;
+        Ok(())
+    }
+
+    /// Runs environment steps until `min(step_limit, total_timesteps)` steps were taken in total,
+    /// reporting episodes and updates to `on_event`. Pass the same `condition` on every call.
+    pub fn run_until<E, F>(
+        &mut self,
+        env: &mut E,
+        condition: &E::Condition,
+        step_limit: u64,
+        mut on_event: F,
+    ) -> Result<Progress, AgentError>
+    where
+        E: Env,
+        F: FnMut(TrainEvent<'_>),
+    {
+        self.check_env(env)?;
+        if self.needs_env_replay {
+            self.replay_episode(env, condition)?;
+        }
+        let limit = step_limit.min(self.config.total_timesteps);
+        let n_actions = self.q.len();
+        while self.env_steps < limit {
+            if self.episode.is_none() {
+                let seed = episode_seed(self.seed, self.episodes);
+                let obs = env.reset(seed, condition).map_err(env_err)?;
+                if obs.len() != self.replay.obs_dim() {
+                    return Err(AgentError::shape("reset observation", self.replay.obs_dim(), obs.len()));
+                }
+                self.episode =
+                    Some(EpisodeInProgress { seed, obs, actions: Vec::new(), episode_return: 0.0 });
+            }
+            let mut ep = self.episode.take().expect("episode started above");
+            let action = self.select_action(&ep.obs);
+            debug_assert!(action < n_actions);
+            let step = env.step(action).map_err(env_err)?;
+            if step.obs.len() != self.replay.obs_dim() {
+                return Err(AgentError::shape("step observation", self.replay.obs_dim(), step.obs.len()));
+            }
+            self.replay.push(&ep.obs, action, step.reward, &step.obs, step.terminated, step.truncated)?;
+            self.env_steps += 1;
+            self.dqn.after_env_step(self.env_steps);
+            ep.episode_return += step.reward;
+            ep.actions.push(action as u32);
+            if step.done() {
+                on_event(TrainEvent::EpisodeEnd(EpisodeSummary {
+                    index: self.episodes,
+                    seed: ep.seed,
+                    episode_return: ep.episode_return,
+                    length: ep.actions.len() as u64,
+                    terminated: step.terminated,
+                    env_steps: self.env_steps,
+                }));
+                self.episodes += 1;
+            } else {
+                ep.obs = step.obs;
+                self.episode = Some(ep);
+            }
+            if self.env_steps > self.config.learning_starts
+                && self.env_steps.is_multiple_of(self.config.train_freq)
+                && self.dqn.can_update(&self.replay)
+            {
+                for _ in 0..self.config.gradient_steps {
+                    let stats = self.dqn.update(&self.replay, &mut self.replay_rng);
+                    on_event(TrainEvent::Update {
+                        stats,
+                        td_errors: self.dqn.last_td_errors(),
+                        env_steps: self.env_steps,
+                    });
+                }
+            }
+        }
+        Ok(self.progress())
+    }
+
+    /// Everything needed to continue this run exactly (see the module docs for the layout).
+    pub fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
+        let d = self.replay.obs_dim();
+        let mut w = TensorWriter::default();
+        write_network_tensors(&mut w, &self.dqn);
+        let (adam_step, moments) = self.dqn.online().optimizer_state();
+        w.named("optim/", &moments);
+        let snap = self.replay.snapshot();
+        let len = snap.actions.len();
+        w.f32("replay/obs", vec![len, d], &snap.obs);
+        w.u32("replay/actions", vec![len], &snap.actions);
+        w.f32("replay/rewards", vec![len], &snap.rewards);
+        w.u8("replay/terminated", vec![len], &snap.terminated);
+        w.u8("replay/truncated", vec![len], &snap.truncated);
+        w.f32("replay/final_obs", vec![snap.final_obs.len() / d.max(1), d], &snap.final_obs);
+        w.f32("replay/tail_next_obs", vec![d], &snap.tail_next_obs);
+        if let Some(ep) = &self.episode {
+            w.f32("episode/obs", vec![d], &ep.obs);
+        }
+        let meta = TrainerMeta {
+            format: TRAINER_STATE_FORMAT.to_string(),
+            config_toml: self.config.to_toml_string()?,
+            seed: self.seed,
+            obs_dim: d,
+            n_actions: self.q.len(),
+            env_steps: self.env_steps,
+            episodes: self.episodes,
+            gradient_steps: self.dqn.gradient_steps(),
+            adam_step,
+            explore_rng: RngState::capture(&self.explore_rng),
+            replay_rng: RngState::capture(&self.replay_rng),
+            replay_head: self.replay.head(),
+            replay_len: len,
+            episode: self.episode.as_ref().map(|e| EpisodeMeta {
+                seed: e.seed,
+                episode_return_bits: e.episode_return.to_bits(),
+                actions: e.actions.clone(),
+            }),
+        };
+        w.finish(serde_json::to_string(&meta).map_err(|e| AgentError::Metadata(e.to_string()))?)
+    }
+
+    /// [`Trainer::state_bytes`] into a file.
+    pub fn save_state(&self, path: impl AsRef<std::path::Path>) -> Result<(), AgentError> {
+        crate::checkpoint::write_file(path, &self.state_bytes()?)
+    }
+}
+
+impl<Q: QNetwork + Clone> Trainer<Q> {
+    /// A greedy policy over a copy of the current online network (for evaluation).
+    pub fn greedy_policy(&self) -> GreedyPolicy<Q> {
+        self.dqn.greedy_policy()
+    }
+}

@@ -1,0 +1,121 @@
+//! Same config + seed → identical bytes; an interrupted, saved and resumed run ends identical
+//! to a straight one.
+mod common;
+
+use agent::{DqnConfig, ExplorationConfig, TargetConfig, Trainer};
+use common::Chain;
+
+const TOTAL: u64 = 3000;
+
+fn configs() -> Vec<DqnConfig> {
+    let base = DqnConfig {
+        total_timesteps: TOTAL,
+        gamma: 0.95,
+        batch_size: 16,
+        hidden: vec![16, 8],
+        learning_starts: 100,
+        train_freq: 2,
+        gradient_steps: 2,
+        exploration: ExplorationConfig { start: 1.0, end: 0.1, fraction: 0.5 },
+        ..DqnConfig::default()
+    };
+    vec![
+        DqnConfig {
+            replay: agent::ReplayConfig {
+                enabled: true,
+                capacity: 700, // wraps around several times
+            },
+            target: TargetConfig::Hard { period: 150 },
+            ..base.clone()
+        },
+        DqnConfig {
+            double_q: true,
+            n_step: 3,
+            replay: agent::ReplayConfig { enabled: true, capacity: 500 },
+            target: TargetConfig::Polyak { tau: 0.05 },
+            ..base.clone()
+        },
+        DqnConfig {
+            replay: agent::ReplayConfig { enabled: false, capacity: 1 },
+            target: TargetConfig::None,
+            ..base
+        },
+    ]
+}
+
+fn straight(config: &DqnConfig, seed: u64) -> (Vec<u8>, Vec<u8>) {
+    let mut env = Chain::new(6, 9);
+    let mut t = Trainer::for_env(config, &env, seed).unwrap();
+    t.run_until(&mut env, &(), TOTAL, |_| {}).unwrap();
+    (t.checkpoint_bytes().unwrap(), t.state_bytes().unwrap())
+}
+
+/// Runs to `from` steps, then one step at a time until at least 2 steps into an episode.
+fn run_into_an_episode(t: &mut Trainer, env: &mut Chain, from: u64) -> u64 {
+    let mut k = from;
+    t.run_until(env, &(), k, |_| {}).unwrap();
+    while t.episode_steps() < 2 {
+        k += 1;
+        t.run_until(env, &(), k, |_| {}).unwrap();
+    }
+    k
+}
+
+/// Two runs with the same config and seed produce byte-identical checkpoints; another seed does
+/// not (so the comparison can fail).
+#[test]
+fn same_seed_same_bytes() {
+    for config in configs() {
+        let (a, _) = straight(&config, 11);
+        let (b, _) = straight(&config, 11);
+        assert_eq!(a, b, "{config:?}");
+        let (c, _) = straight(&config, 12);
+        assert_ne!(a, c);
+    }
+}
+
+/// Interrupt at step ≈1237 (at least 2 steps into an episode, mid-schedule, replay wrapped), save the full state,
+/// rebuild a trainer from the bytes alone with a fresh environment, continue to the end: the
+/// final checkpoint **and** the final trainer state are byte-identical to a straight run.
+#[test]
+fn resume_from_saved_state_is_byte_identical() {
+    for config in configs() {
+        let (want_ckpt, want_state) = straight(&config, 5);
+        let mut env = Chain::new(6, 9);
+        let mut first = Trainer::for_env(&config, &env, 5).unwrap();
+        let k = run_into_an_episode(&mut first, &mut env, 1237);
+        assert!(first.episode_steps() >= 2 && k < 1300, "the interruption falls inside an episode");
+        let saved = first.state_bytes().unwrap();
+        drop(first);
+        let mut fresh_env = Chain::new(6, 9);
+        let mut resumed = Trainer::from_state_bytes(&saved).unwrap();
+        assert_eq!(resumed.state_bytes().unwrap(), saved, "load → save is the identity");
+        resumed.run_until(&mut fresh_env, &(), 2000, |_| {}).unwrap();
+        // Save and resume a second time, through a file.
+        let path = std::env::temp_dir().join(format!(
+            "agent-resume-{}-{}.safetensors",
+            std::process::id(),
+            config.n_step
+        ));
+        resumed.save_state(&path).unwrap();
+        let mut again = Trainer::load_state(&path).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        let progress = again.run_until(&mut Chain::new(6, 9), &(), u64::MAX, |_| {}).unwrap();
+        assert!(progress.finished);
+        assert_eq!(again.checkpoint_bytes().unwrap(), want_ckpt, "{config:?}");
+        assert_eq!(again.state_bytes().unwrap(), want_state);
+    }
+}
+
+/// Resuming against a different environment is detected, not silently wrong.
+#[test]
+fn resume_on_a_different_env_is_an_error() {
+    let config = &configs()[0];
+    let mut env = Chain::new(6, 9);
+    let mut t = Trainer::for_env(config, &env, 5).unwrap();
+    run_into_an_episode(&mut t, &mut env, 1237);
+    let mut resumed = Trainer::from_state_bytes(&t.state_bytes().unwrap()).unwrap();
+    // Same sizes, but episodes end after 2 steps: the replayed episode cannot be reproduced.
+    let err = resumed.run_until(&mut Chain::new(6, 2), &(), 2000, |_| {}).unwrap_err();
+    assert!(matches!(err, agent::AgentError::EnvReplayMismatch { .. }), "{err}");
+}
