@@ -3,8 +3,11 @@
 
 mod bench;
 mod rollout;
+mod rundir;
+mod train;
 
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
@@ -33,6 +36,11 @@ enum Command {
     ///   pushbench rollout --seeds 3 --actions 3,3,1,0
     ///   pushbench rollout --policy scripted --seeds 1000..1050 --summary
     Rollout(rollout::RolloutArgs),
+    /// Train DQN on push-v1 into a run directory (resumable with --resume).
+    ///
+    /// Example:
+    ///   pushbench train --config configs/dqn.toml --seed 0 --out runs/dqn-s0
+    Train(train::TrainArgs),
     /// Measure speed against floors measured in the same run.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -59,8 +67,26 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo => demo(),
         Command::Rollout(args) => rollout::run(args),
+        Command::Train(args) => train::run(args, interrupt_flag()).map(|_| ()),
         Command::Bench(cmd) => bench::run(cmd),
     }
+}
+
+/// Set by SIGINT/SIGTERM: long jobs check it, save what they have, mark themselves
+/// interrupted and exit.
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    INTERRUPTED.store(true, Ordering::SeqCst);
+}
+
+fn interrupt_flag() -> &'static AtomicBool {
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+    }
+    &INTERRUPTED
 }
 
 fn demo() -> Result<()> {

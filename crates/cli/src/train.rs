@@ -1,0 +1,410 @@
+//! `pushbench train`: DQN on push-v1 into a self-describing run directory, resumable.
+//!
+//! Run directory:
+//! - `config.toml` — the whole agent config; `run.json` — seed, action set, spec/MuJoCo
+//!   versions, commit; `status.json` — running / complete / interrupted.
+//! - `metrics.jsonl` — one JSON object per log interval, CleanRL-style names, deterministic
+//!   (no wall-clock values: a resumed run writes the same bytes); `timing.jsonl` — `charts/SPS`.
+//! - `checkpoints/step-NNNNNNNNN.safetensors` + `.json` sidecar (config, versions, commit, step,
+//!   sha256) and `checkpoints/latest.json`.
+//! - `trainer_state.safetensors` + `trainer_state.json`: everything resume needs (networks,
+//!   Adam moments, replay, RNGs, counters) and the byte length of the logs at that point.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+
+use agent::{DqnConfig, TrainEvent, Trainer};
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use gym::{Env, Policy, Step};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+use task::{ActionSet, Condition, EndReason, PushEnv, StepInfo, TaskError};
+
+use crate::rundir::{self, CHECKPOINT_FORMAT, CheckpointMeta};
+
+#[derive(Args, Debug, Clone)]
+pub struct TrainArgs {
+    /// Agent config (TOML). Required for a new run; a resumed run uses its own config.toml.
+    #[arg(long, required_unless_present = "resume")]
+    pub config: Option<PathBuf>,
+    /// Run seed (network init, exploration, replay sampling, training episode seeds).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Run directory to create.
+    #[arg(long, required_unless_present = "resume", conflicts_with = "resume")]
+    pub out: Option<PathBuf>,
+    /// Continue the run in this directory from its last saved state.
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
+    /// Override the config's total_timesteps.
+    #[arg(long)]
+    pub total_timesteps: Option<u64>,
+    /// Greedy evaluation on nominal seeds every this many env steps (0 = only at the end).
+    #[arg(long, default_value_t = 25_000)]
+    pub eval_every: u64,
+    /// Number of nominal seeds (1000, 1001, …) in each periodic greedy evaluation.
+    #[arg(long, default_value_t = 50)]
+    pub eval_seeds: u64,
+    /// Save a checkpoint and the resumable state every this many env steps.
+    #[arg(long, default_value_t = 25_000)]
+    pub checkpoint_every: u64,
+    /// Write a metrics line every this many env steps.
+    #[arg(long, default_value_t = 1_000)]
+    pub log_every: u64,
+    /// Action set.
+    #[arg(long, default_value = "planar-9")]
+    pub action_set: String,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct RunMeta {
+    format: String,
+    spec_version: String,
+    mujoco_version: String,
+    commit: String,
+    seed: u64,
+    action_set: String,
+    config_source: String,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct StateMeta {
+    env_steps: u64,
+    metrics_len: u64,
+    timing_len: u64,
+}
+
+/// PushEnv that remembers how its last episode ended (the trainer only sees terminated/truncated).
+struct Tracked {
+    env: PushEnv,
+    last_end: std::rc::Rc<std::cell::Cell<Option<EndReason>>>,
+}
+
+impl Env for Tracked {
+    type Condition = Condition;
+    type Info = StepInfo;
+    type Error = TaskError;
+    fn obs_dim(&self) -> usize {
+        self.env.obs_dim()
+    }
+    fn n_actions(&self) -> usize {
+        self.env.n_actions()
+    }
+    fn reset(&mut self, seed: u64, c: &Condition) -> Result<Vec<f32>, TaskError> {
+        self.env.reset(seed, c)
+    }
+    fn step(&mut self, a: usize) -> Result<Step<StepInfo>, TaskError> {
+        let s = self.env.step(a)?;
+        if s.info.end.is_some() {
+            self.last_end.set(s.info.end);
+        }
+        Ok(s)
+    }
+}
+
+/// Greedy success on nominal seeds `1000..1000+n`: (success rate, mean return, mean length).
+pub fn greedy_eval(policy: &mut dyn Policy, env: &mut PushEnv, n: u64) -> Result<(f64, f64, f64)> {
+    let cond = Condition::nominal();
+    let (mut wins, mut ret, mut len) = (0u64, 0.0, 0u64);
+    for seed in 1000..1000 + n {
+        let mut o = env.reset(seed, &cond)?;
+        policy.reset(seed);
+        loop {
+            let s = env.step(policy.act(&o))?;
+            ret += s.reward;
+            len += 1;
+            if let Some(end) = s.info.end {
+                wins += u64::from(end == EndReason::Success);
+                break;
+            }
+            o = s.obs;
+        }
+    }
+    let k = n.max(1) as f64;
+    Ok((wins as f64 / k, ret / k, len as f64 / k))
+}
+
+fn quantile(sorted: &[f32], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let pos = q * (sorted.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    let w = pos - lo as f64;
+    f64::from(sorted[lo]) * (1.0 - w) + f64::from(sorted[hi]) * w
+}
+
+/// Accumulates one log interval.
+#[derive(Default)]
+struct Window {
+    losses: Vec<f64>,
+    qs: Vec<f64>,
+    grad_norms: Vec<f64>,
+    abs_td: Vec<f32>,
+    returns: Vec<f64>,
+    lengths: Vec<f64>,
+    successes: u64,
+}
+
+fn mean(v: &[f64]) -> Option<f64> {
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// Runs training per `args`; returns the run directory.
+pub fn run(args: TrainArgs, interrupted: &std::sync::atomic::AtomicBool) -> Result<PathBuf> {
+    let (dir, mut trainer, run_meta) = match &args.resume {
+        Some(dir) => open_for_resume(dir)?,
+        None => create_run(&args)?,
+    };
+    let actions = ActionSet::from_name(&run_meta.action_set)?;
+    let total = trainer.config().total_timesteps;
+    let cond = Condition::nominal();
+    let last_end = std::rc::Rc::new(std::cell::Cell::new(None));
+    let mut env =
+        Tracked { env: PushEnv::with_scene(sim::Sim::load_default()?, actions)?, last_end: last_end.clone() };
+    let mut eval_env = PushEnv::with_scene(sim::Sim::load_default()?, actions)?;
+
+    let open_append = |name: &str| -> Result<std::fs::File> {
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(dir.join(name))
+            .with_context(|| format!("opening {}", dir.join(name).display()))
+    };
+    let mut metrics = open_append("metrics.jsonl")?;
+    let mut timing = open_append("timing.jsonl")?;
+
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} steps  {msg}")
+            .expect("static template")
+            .progress_chars("=> "),
+    );
+    bar.set_position(trainer.progress().env_steps);
+    rundir::write_status(&dir, "running", trainer.progress().env_steps, total)?;
+
+    let mut window = Window::default();
+    let mut recent: std::collections::VecDeque<bool> = Default::default();
+    let mut last_eval = None;
+    let started = std::time::Instant::now();
+    let mut window_start = (started, trainer.progress().env_steps);
+    while !trainer.progress().finished && trainer.progress().env_steps < total {
+        if interrupted.load(Ordering::SeqCst) {
+            bar.abandon();
+            rundir::write_status(&dir, "interrupted", trainer.progress().env_steps, total)?;
+            bail!(
+                "interrupted at step {}; `pushbench train --resume {}` continues from the last saved state",
+                trainer.progress().env_steps,
+                dir.display()
+            );
+        }
+        let now = trainer.progress().env_steps;
+        let next_multiple = |every: u64| if every == 0 { total } else { (now / every + 1) * every };
+        let boundary = next_multiple(args.log_every)
+            .min(next_multiple(args.eval_every))
+            .min(next_multiple(args.checkpoint_every))
+            .min(total);
+        trainer.run_until(&mut env, &cond, boundary, |ev| match ev {
+            TrainEvent::Update { stats, td_errors, .. } => {
+                window.losses.push(f64::from(stats.loss));
+                window.qs.push(f64::from(stats.mean_q));
+                window.grad_norms.push(f64::from(stats.grad_norm));
+                window.abs_td.extend(td_errors.iter().map(|d| d.abs()));
+            }
+            TrainEvent::EpisodeEnd(ep) => {
+                window.returns.push(ep.episode_return);
+                window.lengths.push(ep.length as f64);
+                let ok = last_end.get() == Some(EndReason::Success);
+                window.successes += u64::from(ok);
+                recent.push_back(ok);
+                if recent.len() > 100 {
+                    recent.pop_front();
+                }
+            }
+        })?;
+        let step = trainer.progress().env_steps;
+        let at = |every: u64| every > 0 && step.is_multiple_of(every);
+
+        if at(args.log_every) || step == total {
+            let w = std::mem::take(&mut window);
+            let mut abs_td = w.abs_td;
+            abs_td.sort_by(f32::total_cmp);
+            let mut line = json!({"global_step": step, "charts/epsilon": trainer.epsilon()});
+            let m = line.as_object_mut().expect("object");
+            if let Some(v) = mean(&w.losses) {
+                m.insert("losses/td_loss".into(), json!(v));
+                m.insert("losses/q_values".into(), json!(mean(&w.qs)));
+                m.insert("losses/grad_norm".into(), json!(mean(&w.grad_norms)));
+                for (name, q) in [("p50", 0.5), ("p95", 0.95), ("p99", 0.99)] {
+                    m.insert(format!("train/td_error_{name}"), json!(quantile(&abs_td, q)));
+                }
+            }
+            if let Some(v) = mean(&w.returns) {
+                m.insert("charts/episodic_return".into(), json!(v));
+                m.insert("charts/episodic_length".into(), json!(mean(&w.lengths)));
+                m.insert("charts/success_rate".into(), json!(w.successes as f64 / w.returns.len() as f64));
+                m.insert("charts/episodes".into(), json!(w.returns.len()));
+            }
+            writeln!(metrics, "{line}")?;
+            let secs = window_start.0.elapsed().as_secs_f64();
+            let sps = (step - window_start.1) as f64 / secs.max(1e-9);
+            writeln!(timing, "{}", json!({"global_step": step, "charts/SPS": sps}))?;
+            window_start = (std::time::Instant::now(), step);
+            let recent_rate = recent.iter().filter(|x| **x).count() as f64 / recent.len().max(1) as f64;
+            bar.set_message(format!(
+                "SPS {sps:.0} · ε {:.3} · loss {} · train success(100 ep) {recent_rate:.2}{}",
+                trainer.epsilon(),
+                mean(&w.losses).map(|l| format!("{l:.4}")).unwrap_or_else(|| "-".into()),
+                last_eval.map(|e: f64| format!(" · eval {e:.2}")).unwrap_or_default()
+            ));
+        }
+        if at(args.eval_every) || step == total {
+            let mut policy = trainer.greedy_policy();
+            let (rate, ret, len) = greedy_eval(&mut policy, &mut eval_env, args.eval_seeds)?;
+            last_eval = Some(rate);
+            writeln!(
+                metrics,
+                "{}",
+                json!({"global_step": step, "eval/success_rate": rate, "eval/episodic_return": ret,
+                       "eval/episodic_length": len, "eval/seeds": args.eval_seeds})
+            )?;
+            let line = format!(
+                "step {step:>7}: greedy success {rate:.2} on {} nominal seeds (return {ret:.3}, {len:.1} actions)",
+                args.eval_seeds
+            );
+            if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) }
+        }
+        bar.set_position(step);
+        if at(args.checkpoint_every) || step == total {
+            save(&dir, &trainer, &run_meta, &mut metrics, &mut timing)?;
+        }
+    }
+    bar.finish();
+    rundir::write_status(&dir, "complete", trainer.progress().env_steps, total)?;
+    eprintln!(
+        "trained {} steps in {:.1} s → {}",
+        trainer.progress().env_steps,
+        started.elapsed().as_secs_f64(),
+        dir.display()
+    );
+    Ok(dir)
+}
+
+fn create_run(args: &TrainArgs) -> Result<(PathBuf, Trainer, RunMeta)> {
+    let config_path = args.config.as_ref().expect("clap requires --config without --resume");
+    let dir = args.out.clone().expect("clap requires --out without --resume");
+    let mut config = DqnConfig::from_toml_file(config_path)
+        .with_context(|| format!("config {}", config_path.display()))?;
+    if let Some(t) = args.total_timesteps {
+        config.total_timesteps = t;
+        config.validate().context("--total-timesteps")?;
+    }
+    let actions = ActionSet::from_name(&args.action_set)?;
+    if dir.join("run.json").exists() {
+        bail!(
+            "{} already holds a run; use --resume {} to continue it, or choose another --out",
+            dir.display(),
+            dir.display()
+        );
+    }
+    std::fs::create_dir_all(dir.join("checkpoints"))
+        .with_context(|| format!("creating {}", dir.display()))?;
+    let meta = RunMeta {
+        format: "pushbench-run-v1".into(),
+        spec_version: task::SPEC_VERSION.into(),
+        mujoco_version: sim::check_mujoco_version()?.into(),
+        commit: rundir::git_commit(),
+        seed: args.seed,
+        action_set: actions.name().into(),
+        config_source: config_path.display().to_string(),
+    };
+    rundir::write_atomic(&dir.join("config.toml"), config.to_toml_string()?.as_bytes())?;
+    rundir::write_atomic(&dir.join("run.json"), serde_json::to_string_pretty(&meta)?.as_bytes())?;
+    for f in ["metrics.jsonl", "timing.jsonl"] {
+        rundir::write_atomic(&dir.join(f), b"")?;
+    }
+    let trainer = Trainer::new(&config, task::obs::OBS_DIM, actions.len(), args.seed)?;
+    Ok((dir, trainer, meta))
+}
+
+fn open_for_resume(dir: &Path) -> Result<(PathBuf, Trainer, RunMeta)> {
+    let read = |name: &str| {
+        std::fs::read_to_string(dir.join(name))
+            .with_context(|| format!("resuming {}: reading {name}", dir.display()))
+    };
+    let meta: RunMeta = serde_json::from_str(&read("run.json")?).context("parsing run.json")?;
+    let state_path = dir.join("trainer_state.safetensors");
+    let (trainer, state) = if state_path.exists() {
+        let state: StateMeta =
+            serde_json::from_str(&read("trainer_state.json")?).context("parsing trainer_state.json")?;
+        let trainer =
+            Trainer::load_state(&state_path).with_context(|| format!("loading {}", state_path.display()))?;
+        if trainer.progress().env_steps != state.env_steps {
+            bail!(
+                "{}: trainer_state.json says step {}, the state file holds step {}",
+                dir.display(),
+                state.env_steps,
+                trainer.progress().env_steps
+            );
+        }
+        (trainer, state)
+    } else {
+        // Interrupted before the first save: start over from the run's own config.
+        let config = DqnConfig::from_toml_str(&read("config.toml")?).context("parsing config.toml")?;
+        let n = ActionSet::from_name(&meta.action_set)?.len();
+        (
+            Trainer::new(&config, task::obs::OBS_DIM, n, meta.seed)?,
+            StateMeta { env_steps: 0, metrics_len: 0, timing_len: 0 },
+        )
+    };
+    // Logs written after the saved state are discarded: the resumed run writes them again.
+    for (name, len) in [("metrics.jsonl", state.metrics_len), ("timing.jsonl", state.timing_len)] {
+        let f = std::fs::OpenOptions::new().write(true).create(true).truncate(false).open(dir.join(name))?;
+        f.set_len(len).with_context(|| format!("truncating {name} to the saved state"))?;
+    }
+    eprintln!("resuming {} from step {}", dir.display(), trainer.progress().env_steps);
+    Ok((dir.to_path_buf(), trainer, meta))
+}
+
+fn save(
+    dir: &Path,
+    trainer: &Trainer,
+    meta: &RunMeta,
+    metrics: &mut std::fs::File,
+    timing: &mut std::fs::File,
+) -> Result<()> {
+    let step = trainer.progress().env_steps;
+    let bytes = trainer.checkpoint_bytes()?;
+    let name = format!("step-{step:09}.safetensors");
+    let ckpt = dir.join("checkpoints").join(&name);
+    rundir::write_atomic(&ckpt, &bytes)?;
+    let side = CheckpointMeta {
+        format: CHECKPOINT_FORMAT.into(),
+        spec_version: meta.spec_version.clone(),
+        mujoco_version: meta.mujoco_version.clone(),
+        commit: meta.commit.clone(),
+        seed: meta.seed,
+        step,
+        action_set: meta.action_set.clone(),
+        sha256: rundir::sha256_hex(&bytes),
+        config_toml: trainer.config().to_toml_string()?,
+    };
+    rundir::write_atomic(&ckpt.with_extension("json"), serde_json::to_string_pretty(&side)?.as_bytes())?;
+    rundir::write_atomic(
+        &dir.join("checkpoints").join("latest.json"),
+        serde_json::to_string_pretty(&json!({"file": name, "step": step}))?.as_bytes(),
+    )?;
+    metrics.sync_all()?;
+    timing.sync_all()?;
+    let state = StateMeta {
+        env_steps: step,
+        metrics_len: metrics.metadata()?.len(),
+        timing_len: timing.metadata()?.len(),
+    };
+    rundir::write_atomic(&dir.join("trainer_state.safetensors"), &trainer.state_bytes()?)?;
+    rundir::write_atomic(&dir.join("trainer_state.json"), serde_json::to_string_pretty(&state)?.as_bytes())?;
+    Ok(())
+}

@@ -1,0 +1,46 @@
+//! Errors of panels and evaluation, naming the file, condition and field at fault.
+
+use std::path::PathBuf;
+
+/// Everything the evaluator refuses or fails at.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// A panel file could not be read.
+    #[error("cannot read panel {path}: {source}")]
+    PanelIo {
+        /// Panel file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A panel file is malformed or holds an impossible value.
+    #[error("panel {path}: {message}")]
+    Panel {
+        /// Panel file (or `<string>` when parsed from text).
+        path: PathBuf,
+        /// What is wrong, naming the condition and field where there is one.
+        message: String,
+    },
+    /// The environment failed.
+    #[error(transparent)]
+    Task(#[from] task::TaskError),
+    /// Writing results failed.
+    #[error("writing {path}: {source}")]
+    Output {
+        /// File being written.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The audit sink refused a record.
+    #[error("audit log: {0}")]
+    Audit(String),
+    /// The evaluation was interrupted (Ctrl-C) before every episode ran.
+    #[error("evaluation interrupted after {done} of {total} episodes; results are incomplete")]
+    Interrupted {
+        /// Episodes finished.
+        done: usize,
+        /// Episodes in the panel.
+        total: usize,
+    },
+}

@@ -1,0 +1,502 @@
+//! The one-pass evaluator (spec §"What an evaluation reports").
+//!
+//! Every episode of a panel (each seed under each condition) is played once with the greedy
+//! policy; every metric of a condition's row — success, return, reward terms, collisions, force
+//! spikes, TD-error quantiles, value bias, max-Q, actions, end reasons — is computed from those
+//! same transitions. Episodes run on worker threads, each with its own environment and policy
+//! instance; results are consumed in (condition, seed) order, so neither the metrics nor the
+//! audit log depend on the thread count.
+//!
+//! Values come through [`ValueModel`], an optional second trait: a policy without values
+//! (scripted, random) gets its value columns marked absent (`None`), never zero.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::mpsc;
+
+use gym::{Env, Policy};
+use serde::Serialize;
+use task::{ActionSet, Condition, PushEnv, RewardTerms};
+
+use crate::stats::{bootstrap_mean, quantiles, wilson};
+use crate::{EvalError, Panel};
+
+/// Q-values of a policy that has them (a DQN checkpoint): the online network for `Q(s, ·)`,
+/// the target network (or the online one when training had none) for the bootstrap.
+pub trait ValueModel {
+    /// Discount γ the values were trained with.
+    fn gamma(&self) -> f64;
+    /// `Q_online(s, ·)` for `n` observations (`obs` is `n × obs_dim`), row-major `n × A`.
+    fn q_values(&mut self, obs: &[f32], n: usize) -> Vec<f64>;
+    /// `B(s')` and the action that chose it, per next observation: double-Q
+    /// `Q_target(s', argmax Q_online(s', ·))` or plain `max Q_target(s', ·)`, as trained.
+    fn bootstrap(&mut self, next_obs: &[f32], n: usize) -> Vec<(f64, usize)>;
+    /// Which network supplied `B`: `"target"` or `"online"`.
+    fn bootstrap_source(&self) -> &'static str;
+}
+
+/// Builds one policy per worker thread.
+pub type PolicyFactory<'a> = &'a (dyn Fn() -> Box<dyn Policy + Send> + Sync);
+/// Builds one value model per worker thread.
+pub type ValueFactory<'a> = &'a (dyn Fn() -> Box<dyn ValueModel + Send> + Sync);
+
+/// Value detail of one transition.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TransitionValues {
+    /// `Q_online(s, ·)`.
+    pub q_all: Vec<f64>,
+    /// `Q_online(s, a)`.
+    pub online_q: f64,
+    /// `B(s')`.
+    pub next_value: f64,
+    /// The action `B` chose.
+    pub bootstrap_action: usize,
+    /// `γ·(1 − terminated)·B(s')`.
+    pub bootstrap: f64,
+    /// `r + bootstrap`.
+    pub target_y: f64,
+    /// `target_y − online_q`.
+    pub td_error: f64,
+    /// `argmax Q_online(s, ·)`.
+    pub greedy_action: usize,
+    /// `G_t`, the discounted return actually obtained from this step (bootstrapped at a truncation).
+    pub realised_return: f64,
+}
+
+/// Poses after a transition, for the audit's scene channel.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Poses {
+    /// `grip_center`.
+    pub gripper: [f64; 3],
+    /// Object centre.
+    pub object_pos: [f64; 3],
+    /// Object orientation (w, x, y, z).
+    pub object_quat: [f64; 4],
+    /// Goal.
+    pub goal: [f64; 2],
+}
+
+/// One evaluation transition.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EvalTransition {
+    /// Action index in the episode, from 0.
+    pub step: usize,
+    /// Stable hash of `s`.
+    pub obs_hash: u64,
+    /// Stable hash of `s'`.
+    pub next_obs_hash: u64,
+    /// Action id.
+    pub action: usize,
+    /// Reward (= the sum of `terms`).
+    pub reward: f64,
+    /// Reward terms.
+    pub terms: RewardTerms,
+    /// Terminated.
+    pub terminated: bool,
+    /// Truncated.
+    pub truncated: bool,
+    /// Values, when the policy has them.
+    pub values: Option<TransitionValues>,
+    /// Poses after the step.
+    pub poses: Poses,
+}
+
+/// One finished episode.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Episode {
+    /// Index of the condition in the panel.
+    pub condition: usize,
+    /// Episode seed.
+    pub seed: u64,
+    /// Episode id within the evaluation: `condition × seeds + seed index`.
+    pub id: u64,
+    /// Poses at reset.
+    pub start: Poses,
+    /// Its transitions, in order.
+    pub transitions: Vec<EvalTransition>,
+    /// How it ended.
+    pub end: task::EndReason,
+}
+
+/// Per-condition metrics, all from the same transitions.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ConditionMetrics {
+    /// Condition name.
+    pub condition: String,
+    /// Episodes.
+    pub episodes: u64,
+    /// Transitions.
+    pub transitions: u64,
+    /// Successful episodes.
+    pub successes: u64,
+    /// Success rate.
+    pub success_rate: f64,
+    /// 95% Wilson interval of the success rate.
+    pub success_ci95: [f64; 2],
+    /// Mean undiscounted return.
+    pub return_mean: f64,
+    /// 95% bootstrap interval of the mean return.
+    pub return_ci95: [f64; 2],
+    /// Mean per-episode sum of each reward term, by name.
+    pub reward_terms: BTreeMap<String, f64>,
+    /// Collision onsets per episode.
+    pub collisions_per_episode: f64,
+    /// Force-spike onsets per episode.
+    pub force_spikes_per_episode: f64,
+    /// Mean episode length, actions.
+    pub mean_length: f64,
+    /// p05…p99 of δ = y − Q_online(s, a); absent without values.
+    pub td_error_quantiles: Option<BTreeMap<String, f64>>,
+    /// p05…p99 of |δ|; absent without values.
+    pub abs_td_error_quantiles: Option<BTreeMap<String, f64>>,
+    /// Mean of Q_online(s_t, a_t) − G_t; absent without values.
+    pub value_bias: Option<f64>,
+    /// Mean of max_a Q_online(s_t, a); absent without values.
+    pub mean_max_q: Option<f64>,
+    /// Actions taken, by action name.
+    pub action_histogram: BTreeMap<String, u64>,
+    /// Episode end reasons, by name.
+    pub end_reasons: BTreeMap<String, u64>,
+}
+
+/// The result of one evaluation: one pass, one policy, one panel.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EvalReport {
+    /// Format tag.
+    pub format: String,
+    /// True only when every episode of the panel ran.
+    pub complete: bool,
+    /// Panel name.
+    pub panel: String,
+    /// Panel hash.
+    pub panel_hash: String,
+    /// Seeds (the same for every condition).
+    pub seeds: Vec<u64>,
+    /// Policy name (`dqn`, `scripted`, `random`).
+    pub policy: String,
+    /// Action set.
+    pub action_set: String,
+    /// Task version.
+    pub spec_version: String,
+    /// MuJoCo version.
+    pub mujoco_version: String,
+    /// γ of the values, when there are values.
+    pub gamma: Option<f64>,
+    /// Where B came from (`target`/`online`), when there are values.
+    pub bootstrap_source: Option<String>,
+    /// Caller-supplied provenance (checkpoint path and hash, commit, ...).
+    pub provenance: BTreeMap<String, String>,
+    /// Rows, in panel order.
+    pub conditions: Vec<ConditionMetrics>,
+}
+
+/// How to run an evaluation.
+#[derive(Debug)]
+pub struct EvalOptions<'a> {
+    /// Worker threads (≥ 1).
+    pub threads: usize,
+    /// MJCF scene.
+    pub scene: &'a Path,
+    /// Action set.
+    pub actions: ActionSet,
+    /// Set to stop early (Ctrl-C): workers finish their episode and the result is incomplete.
+    pub cancel: &'a AtomicBool,
+}
+
+fn poses(env: &PushEnv) -> Poses {
+    let s = env.sim();
+    Poses {
+        gripper: s.grip_pos(),
+        object_pos: s.object_pos(),
+        object_quat: s.object_quat(),
+        goal: env.goal(),
+    }
+}
+
+fn play(
+    env: &mut PushEnv,
+    policy: &mut dyn Policy,
+    values: Option<&mut Box<dyn ValueModel + Send>>,
+    cond: &Condition,
+    seed: u64,
+) -> Result<(Poses, Vec<EvalTransition>, task::EndReason), EvalError> {
+    let mut obs = env.reset(seed, cond)?;
+    policy.reset(seed);
+    let start = poses(env);
+    let mut all_obs = Vec::new();
+    let mut all_next = Vec::new();
+    let mut out = Vec::new();
+    let end = loop {
+        let a = policy.act(&obs);
+        let s = env.step(a)?;
+        out.push(EvalTransition {
+            step: s.info.step,
+            obs_hash: gym::hash_f32s(&obs),
+            next_obs_hash: gym::hash_f32s(&s.obs),
+            action: a,
+            reward: s.reward,
+            terms: s.info.terms,
+            terminated: s.terminated,
+            truncated: s.truncated,
+            values: None,
+            poses: poses(env),
+        });
+        all_obs.extend_from_slice(&obs);
+        all_next.extend_from_slice(&s.obs);
+        if let Some(end) = s.info.end {
+            break end;
+        }
+        obs = s.obs;
+    };
+    if let Some(v) = values {
+        let n = out.len();
+        let gamma = v.gamma();
+        let q = v.q_values(&all_obs, n);
+        let b = v.bootstrap(&all_next, n);
+        let na = q.len() / n.max(1);
+        // G_t backwards: bootstrapped with B at a truncation, 0 after a termination.
+        let last = &out[n - 1];
+        let mut g = if last.truncated { b[n - 1].0 } else { 0.0 };
+        let mut realised = vec![0.0; n];
+        for t in (0..n).rev() {
+            g = out[t].reward + gamma * g;
+            realised[t] = g;
+        }
+        for (t, tr) in out.iter_mut().enumerate() {
+            let q_all = q[t * na..(t + 1) * na].to_vec();
+            let online_q = q_all[tr.action];
+            let (next_value, bootstrap_action) = b[t];
+            let not_done = if tr.terminated { 0.0 } else { 1.0 };
+            let bootstrap = gamma * not_done * next_value;
+            let target_y = tr.reward + bootstrap;
+            let greedy_action = (0..na).fold(0, |best, i| if q_all[i] > q_all[best] { i } else { best });
+            tr.values = Some(TransitionValues {
+                q_all,
+                online_q,
+                next_value,
+                bootstrap_action,
+                bootstrap,
+                target_y,
+                td_error: target_y - online_q,
+                greedy_action,
+                realised_return: realised[t],
+            });
+        }
+    }
+    Ok((start, out, end))
+}
+
+/// Runs every episode of `panel` and computes the report. `on_episode` sees each episode in
+/// (condition, seed) order (to write the audit log); `on_progress` gets (done, total).
+pub fn evaluate(
+    panel: &Panel,
+    policy_factory: PolicyFactory<'_>,
+    value_factory: Option<ValueFactory<'_>>,
+    opts: &EvalOptions<'_>,
+    on_episode: &mut dyn FnMut(&Episode, &Condition) -> Result<(), String>,
+    on_progress: &mut dyn FnMut(usize, usize),
+) -> Result<EvalReport, EvalError> {
+    let total = panel.episodes();
+    let n_seeds = panel.seeds.len();
+    let next = AtomicUsize::new(0);
+    let (tx, rx) = mpsc::channel::<Result<Episode, EvalError>>();
+    let mut accumulators: Vec<Accumulator> =
+        panel.conditions.iter().map(|_| Accumulator::default()).collect();
+    let mut done = 0usize;
+    let mut failure: Option<EvalError> = None;
+    let (mut gamma, mut source) = (None, None);
+    if let Some(f) = value_factory {
+        let v = f();
+        gamma = Some(v.gamma());
+        source = Some(v.bootstrap_source().to_string());
+    }
+
+    std::thread::scope(|scope| {
+        for _ in 0..opts.threads.max(1) {
+            let tx = tx.clone();
+            let next = &next;
+            scope.spawn(move || {
+                let setup = || -> Result<PushEnv, EvalError> {
+                    let sim = sim::Sim::load(opts.scene).map_err(task::TaskError::from)?;
+                    Ok(PushEnv::with_scene(sim, opts.actions)?)
+                };
+                let mut env = match setup() {
+                    Ok(e) => e,
+                    Err(e) => {
+                        let _ = tx.send(Err(e));
+                        return;
+                    }
+                };
+                let mut policy = policy_factory();
+                let mut values = value_factory.map(|f| f());
+                loop {
+                    if opts.cancel.load(Ordering::SeqCst) {
+                        return;
+                    }
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    if i >= total {
+                        return;
+                    }
+                    let (c, s) = (i / n_seeds, i % n_seeds);
+                    let seed = panel.seeds[s];
+                    let r = play(&mut env, policy.as_mut(), values.as_mut(), &panel.conditions[c], seed).map(
+                        |(start, transitions, end)| Episode {
+                            condition: c,
+                            seed,
+                            id: i as u64,
+                            start,
+                            transitions,
+                            end,
+                        },
+                    );
+                    let failed = r.is_err();
+                    if tx.send(r).is_err() || failed {
+                        return;
+                    }
+                }
+            });
+        }
+        drop(tx);
+        // Consume in index order: buffer what arrives early.
+        let mut pending: BTreeMap<u64, Episode> = BTreeMap::new();
+        let mut want = 0u64;
+        for r in rx {
+            match r {
+                Err(e) => {
+                    opts.cancel.store(true, Ordering::SeqCst);
+                    failure.get_or_insert(e);
+                }
+                Ok(ep) => {
+                    pending.insert(ep.id, ep);
+                    while let Some(ep) = pending.remove(&want) {
+                        let cond = &panel.conditions[ep.condition];
+                        if failure.is_none()
+                            && let Err(msg) = on_episode(&ep, cond)
+                        {
+                            opts.cancel.store(true, Ordering::SeqCst);
+                            failure = Some(EvalError::Audit(msg));
+                        }
+                        accumulators[ep.condition].add(&ep, opts.actions);
+                        want += 1;
+                        done += 1;
+                        on_progress(done, total);
+                    }
+                }
+            }
+        }
+    });
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    let conditions = panel
+        .conditions
+        .iter()
+        .zip(accumulators)
+        .enumerate()
+        .map(|(i, (c, a))| a.finish(&c.name, i as u64))
+        .collect();
+    let report = EvalReport {
+        format: "pushbench-eval-v1".into(),
+        complete: done == total,
+        panel: panel.name.clone(),
+        panel_hash: panel.hash.clone(),
+        seeds: panel.seeds.clone(),
+        policy: policy_factory().name().to_string(),
+        action_set: opts.actions.name().into(),
+        spec_version: task::SPEC_VERSION.into(),
+        mujoco_version: sim::MUJOCO_VERSION.into(),
+        gamma,
+        bootstrap_source: source,
+        provenance: BTreeMap::new(),
+        conditions,
+    };
+    if done < total {
+        return Err(EvalError::Interrupted { done, total });
+    }
+    Ok(report)
+}
+
+#[derive(Default)]
+struct Accumulator {
+    episodes: u64,
+    transitions: u64,
+    successes: u64,
+    returns: Vec<f64>,
+    terms: [f64; 5],
+    collisions: u64,
+    spikes: u64,
+    length: u64,
+    td: Vec<f64>,
+    bias: Vec<f64>,
+    max_q: Vec<f64>,
+    has_values: bool,
+    actions: BTreeMap<String, u64>,
+    ends: BTreeMap<String, u64>,
+}
+
+impl Accumulator {
+    fn add(&mut self, ep: &Episode, actions: ActionSet) {
+        self.episodes += 1;
+        self.successes += u64::from(ep.end == task::EndReason::Success);
+        *self.ends.entry(ep.end.name().into()).or_default() += 1;
+        let mut ret = 0.0;
+        for t in &ep.transitions {
+            self.transitions += 1;
+            self.length += 1;
+            ret += t.reward;
+            for (acc, v) in self.terms.iter_mut().zip(t.terms.as_array()) {
+                *acc += v;
+            }
+            self.collisions += u64::from(t.terms.collision != 0.0);
+            self.spikes += u64::from(t.terms.force_spike != 0.0);
+            let name = actions.get(t.action).map(|a| a.name).unwrap_or("?");
+            *self.actions.entry(name.into()).or_default() += 1;
+            if let Some(v) = &t.values {
+                self.has_values = true;
+                self.td.push(v.td_error);
+                self.bias.push(v.online_q - v.realised_return);
+                self.max_q.push(v.q_all.iter().copied().fold(f64::NEG_INFINITY, f64::max));
+            }
+        }
+        self.returns.push(ret);
+        for a in actions.actions() {
+            self.actions.entry(a.name.into()).or_default();
+        }
+    }
+
+    fn finish(self, name: &str, index: u64) -> ConditionMetrics {
+        let n = self.episodes.max(1) as f64;
+        let (lo, hi) = wilson(self.successes, self.episodes);
+        let (mean, rlo, rhi) = bootstrap_mean(&self.returns, 2000, index);
+        let named = |q: [f64; 6]| -> BTreeMap<String, f64> {
+            crate::stats::QUANTILE_LEVELS.iter().zip(q).map(|((k, _), v)| ((*k).to_string(), v)).collect()
+        };
+        let abs: Vec<f64> = self.td.iter().map(|d| d.abs()).collect();
+        let avg = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        ConditionMetrics {
+            condition: name.into(),
+            episodes: self.episodes,
+            transitions: self.transitions,
+            successes: self.successes,
+            success_rate: self.successes as f64 / n,
+            success_ci95: [lo, hi],
+            return_mean: mean,
+            return_ci95: [rlo, rhi],
+            reward_terms: RewardTerms::NAMES
+                .iter()
+                .zip(self.terms)
+                .map(|(k, v)| ((*k).to_string(), v / n))
+                .collect(),
+            collisions_per_episode: self.collisions as f64 / n,
+            force_spikes_per_episode: self.spikes as f64 / n,
+            mean_length: self.length as f64 / n,
+            td_error_quantiles: self.has_values.then(|| named(quantiles(&self.td))),
+            abs_td_error_quantiles: self.has_values.then(|| named(quantiles(&abs))),
+            value_bias: self.has_values.then(|| avg(&self.bias)),
+            mean_max_q: self.has_values.then(|| avg(&self.max_q)),
+            action_histogram: self.actions,
+            end_reasons: self.ends,
+        }
+    }
+}

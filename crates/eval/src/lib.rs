@@ -1,0 +1,20 @@
+//! Evaluation: panels (`panels/*.toml`, hashed) × a policy → one greedy pass → every metric of
+//! the spec's §"What an evaluation reports", co-computed per condition from the same
+//! transitions.
+//!
+//! This crate depends on [`gym::Policy`] and its own [`ValueModel`] trait, never on the agent
+//! or a tensor library: the scripted policy, a random policy and any checkpoint are evaluated
+//! the same way.
+
+mod error;
+pub mod evaluate;
+pub mod output;
+pub mod panel;
+pub mod stats;
+
+pub use error::EvalError;
+pub use evaluate::{
+    ConditionMetrics, Episode, EvalOptions, EvalReport, EvalTransition, PolicyFactory, Poses,
+    TransitionValues, ValueFactory, ValueModel, evaluate,
+};
+pub use panel::Panel;

@@ -1,0 +1,167 @@
+//! The one-pass evaluator on real MuJoCo: metrics co-computed from the same transitions,
+//! independent of thread count, values absent (not zero) for policies without them, and the TD
+//! bookkeeping (termination stops the bootstrap, truncation bootstraps) as the spec defines it.
+
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+use eval::{EvalOptions, Panel, ValueModel, evaluate};
+use gym::Policy;
+use task::{ActionSet, RandomPolicy, ScriptedPolicy};
+
+fn panel(text: &str) -> Panel {
+    Panel::parse(text, Path::new("<test>")).unwrap()
+}
+
+const SMALL: &str = r#"
+name = "t"
+seeds = [1000, 1001, 1002, 1003]
+[[condition]]
+name = "nominal"
+[[condition]]
+name = "slippery"
+friction_scale = 0.3
+"#;
+
+fn run(
+    p: &Panel,
+    threads: usize,
+    policy: &(dyn Fn() -> Box<dyn Policy + Send> + Sync),
+    values: Option<eval::ValueFactory<'_>>,
+) -> (eval::EvalReport, Vec<eval::Episode>) {
+    let cancel = AtomicBool::new(false);
+    let scene = sim::default_scene_path();
+    let opts = EvalOptions { threads, scene: &scene, actions: ActionSet::Planar9, cancel: &cancel };
+    let mut episodes = Vec::new();
+    let report = evaluate(
+        p,
+        policy,
+        values,
+        &opts,
+        &mut |ep, _| {
+            episodes.push(ep.clone());
+            Ok(())
+        },
+        &mut |_, _| {},
+    )
+    .unwrap();
+    (report, episodes)
+}
+
+fn scripted() -> Box<dyn Policy + Send> {
+    Box::new(ScriptedPolicy::new(ActionSet::Planar9))
+}
+
+#[test]
+fn scripted_rows_are_co_computed_and_values_are_absent() {
+    let p = panel(SMALL);
+    let (r, episodes) = run(&p, 2, &scripted, None);
+    assert!(r.complete);
+    assert_eq!(r.conditions.len(), 2);
+    for (i, c) in r.conditions.iter().enumerate() {
+        let eps: Vec<_> = episodes.iter().filter(|e| e.condition == i).collect();
+        assert_eq!(c.episodes as usize, eps.len());
+        let successes = eps.iter().filter(|e| e.end == task::EndReason::Success).count();
+        assert_eq!(c.successes as usize, successes);
+        let transitions: usize = eps.iter().map(|e| e.transitions.len()).sum();
+        assert_eq!(c.transitions as usize, transitions);
+        let returns: f64 = eps.iter().flat_map(|e| &e.transitions).map(|t| t.reward).sum();
+        assert!((c.return_mean - returns / eps.len() as f64).abs() < 1e-12);
+        assert_eq!(c.action_histogram.values().sum::<u64>() as usize, transitions);
+        assert!(c.td_error_quantiles.is_none() && c.value_bias.is_none() && c.mean_max_q.is_none());
+        assert!(c.success_ci95[0] <= c.success_rate && c.success_rate <= c.success_ci95[1]);
+        let terms: f64 = c.reward_terms.values().sum();
+        assert!((terms - c.return_mean).abs() < 1e-9, "terms sum to the return");
+    }
+    assert!(r.conditions[0].success_rate >= 0.75, "scripted nominal {}", r.conditions[0].success_rate);
+    let md = eval::output::markdown(&r);
+    assert!(md.contains("| nominal |") && md.contains("absent"), "{md}");
+}
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let p = panel(SMALL);
+    let random = || -> Box<dyn Policy + Send> { Box::new(RandomPolicy::new(ActionSet::Planar9)) };
+    let (a, ea) = run(&p, 1, &random, None);
+    let (b, eb) = run(&p, 2, &random, None);
+    assert_eq!(serde_json::to_string(&a).unwrap(), serde_json::to_string(&b).unwrap());
+    assert_eq!(ea, eb);
+    assert_eq!(ea.iter().map(|e| e.id).collect::<Vec<_>>(), (0..8).collect::<Vec<_>>(), "in panel order");
+}
+
+/// Q(s, a) = c + k·a for every state: B = max = c + k·(A−1) (plain).
+struct Affine {
+    c: f64,
+    k: f64,
+    gamma: f64,
+}
+
+impl ValueModel for Affine {
+    fn gamma(&self) -> f64 {
+        self.gamma
+    }
+    fn q_values(&mut self, _obs: &[f32], n: usize) -> Vec<f64> {
+        (0..n).flat_map(|_| (0..9).map(|a| self.c + self.k * a as f64)).collect()
+    }
+    fn bootstrap(&mut self, _next: &[f32], n: usize) -> Vec<(f64, usize)> {
+        vec![(self.c + self.k * 8.0, 8); n]
+    }
+    fn bootstrap_source(&self) -> &'static str {
+        "target"
+    }
+}
+
+#[test]
+fn td_errors_bootstrap_through_truncation_and_not_through_termination() {
+    let p = panel(SMALL);
+    let make = || -> Box<dyn ValueModel + Send> { Box::new(Affine { c: 0.5, k: 0.01, gamma: 0.9 }) };
+    let policy = || -> Box<dyn Policy + Send> { Box::new(RandomPolicy::new(ActionSet::Planar9)) };
+    let (r, episodes) = run(&p, 2, &policy, Some(&make));
+    let b = 0.5 + 0.08;
+    let mut saw = (false, false);
+    for ep in &episodes {
+        for t in &ep.transitions {
+            let v = t.values.as_ref().unwrap();
+            let q = 0.5 + 0.01 * t.action as f64;
+            assert_eq!(v.online_q, q);
+            assert_eq!(v.greedy_action, 8);
+            let expect_boot = if t.terminated { 0.0 } else { 0.9 * b };
+            assert!((v.bootstrap - expect_boot).abs() < 1e-12);
+            assert!((v.td_error - (t.reward + expect_boot - q)).abs() < 1e-12);
+        }
+        let last = ep.transitions.last().unwrap();
+        let v = last.values.as_ref().unwrap();
+        if last.truncated {
+            saw.0 = true;
+            // G at a truncation is bootstrapped with B.
+            assert!((v.realised_return - (last.reward + 0.9 * b)).abs() < 1e-12);
+        }
+        if last.terminated {
+            saw.1 = true;
+            assert!((v.realised_return - last.reward).abs() < 1e-12);
+        }
+        // G_t = r_t + γ G_{t+1} along the episode.
+        for w in ep.transitions.windows(2) {
+            let (g0, g1) = (
+                w[0].values.as_ref().unwrap().realised_return,
+                w[1].values.as_ref().unwrap().realised_return,
+            );
+            assert!((g0 - (w[0].reward + 0.9 * g1)).abs() < 1e-9);
+        }
+    }
+    assert!(saw.0, "the random policy should hit the time limit at least once");
+    let c = &r.conditions[0];
+    assert!(c.td_error_quantiles.is_some() && c.value_bias.is_some());
+    assert!((c.mean_max_q.unwrap() - b).abs() < 1e-12);
+    assert_eq!(r.gamma, Some(0.9));
+}
+
+#[test]
+fn a_cancelled_evaluation_is_incomplete_not_passed_off_as_done() {
+    let p = panel(SMALL);
+    let cancel = AtomicBool::new(true);
+    let scene = sim::default_scene_path();
+    let opts = EvalOptions { threads: 1, scene: &scene, actions: ActionSet::Planar9, cancel: &cancel };
+    let err = evaluate(&p, &scripted, None, &opts, &mut |_, _| Ok(()), &mut |_, _| {}).unwrap_err();
+    assert!(matches!(err, eval::EvalError::Interrupted { done: 0, total: 8 }), "{err}");
+}
