@@ -26,6 +26,19 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 8)]
         envs: usize,
     },
+    /// DQN update time vs the GEMM FLOP floor, greedy-action time, and end-to-end training SPS
+    /// vs its floors (20 raw mj_step per env step; update time ÷ train_freq).
+    Agent {
+        /// Timed updates per network size.
+        #[arg(long, default_value_t = 300)]
+        iters: usize,
+        /// Environment steps of the end-to-end training measurement.
+        #[arg(long, default_value_t = 20_000)]
+        train_steps: u64,
+        /// Agent config for the end-to-end measurement.
+        #[arg(long, default_value = "configs/dqn.toml")]
+        config: std::path::PathBuf,
+    },
 }
 
 /// Output format.
@@ -79,6 +92,9 @@ fn record(total: usize) -> Result<Vec<Episode>> {
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Env { actions, repeats, envs } => bench_env(actions, repeats.max(1), envs.max(1)),
+        BenchCommand::Agent { iters, train_steps, config } => {
+            bench_agent(iters.max(10), train_steps, &config)
+        }
     }
 }
 
@@ -155,4 +171,64 @@ fn bench_env(total: usize, repeats: usize, n_envs: usize) -> Result<()> {
     println!("| VecEnv ({n_envs} envs), 1 thread | {one:.0} env steps/s | 1.00 |");
     println!("| VecEnv ({n_envs} envs), 2 threads | {two:.0} env steps/s | {:.2} × 1 thread |", two / one);
     Ok(())
+}
+
+fn bench_agent(iters: usize, train_steps: u64, config: &std::path::Path) -> Result<()> {
+    use agent::bench::{sgemm_gflops, time_updates, update_floor_us};
+    let obs = task::obs::OBS_DIM;
+    let n_actions = ActionSet::Planar9.len();
+    let gflops = sgemm_gflops(256, 50);
+    println!("pushbench bench agent — one thread, sgemm {gflops:.1} GFLOP/s (256³, measured now)");
+    println!("| measurement | value | floor | ratio |");
+    println!("| --- | --- | --- | --- |");
+    let mut update_256 = 0.0;
+    for hidden in [vec![256, 256], vec![64, 64]] {
+        let t = time_updates(&hidden, 256, obs, n_actions, iters)?;
+        let floor = update_floor_us(t.flops_per_update, gflops);
+        println!(
+            "| DQN update, batch 256, {obs}→{hidden:?}→{n_actions} | {:.0} µs | {floor:.0} µs ({:.1} MFLOP) | {:.2} × FLOP floor |",
+            t.us_per_update,
+            t.flops_per_update as f64 / 1e6,
+            t.us_per_update / floor
+        );
+        println!("| greedy action (1 obs), {hidden:?} | {:.1} µs | | |", t.us_per_action);
+        if hidden[0] == 256 {
+            update_256 = t.us_per_update;
+        }
+    }
+
+    // End to end: the real trainer on push-v1.
+    let mut cfg = agent::DqnConfig::from_toml_file(config)?;
+    cfg.total_timesteps = train_steps.max(cfg.learning_starts + 1000);
+    let mut env = PushEnv::new()?;
+    let mut trainer = agent::Trainer::new(&cfg, task::obs::OBS_DIM, n_actions, 0)?;
+    let warm = cfg.learning_starts + 500;
+    trainer.run_until(&mut env, &cond_nominal(), warm, |_| {})?;
+    let t = Instant::now();
+    trainer.run_until(&mut env, &cond_nominal(), cfg.total_timesteps, |_| {})?;
+    let steps = (cfg.total_timesteps - warm) as f64;
+    let sps = steps / t.elapsed().as_secs_f64();
+    // Floors: physics alone (20 raw mj_step per env step), and updates alone.
+    let mut sim = sim::Sim::load_default()?;
+    sim.set_initial_state(&PushEnv::draw_start(0, &Condition::nominal()));
+    let t = Instant::now();
+    for _ in 0..2000 {
+        sim.step_raw(sim::PHYSICS_STEPS_PER_ACTION);
+    }
+    let physics_us = t.elapsed().as_secs_f64() * 1e6 / 2000.0;
+    let update_us_per_step = update_256 * cfg.gradient_steps as f64 / cfg.train_freq as f64;
+    let floor_sps = 1e6 / (physics_us + update_us_per_step);
+    println!(
+        "| training SPS ({:?}, batch {}, train_freq {}) | {sps:.0} env steps/s | {floor_sps:.0} (physics {physics_us:.0} µs + updates {update_us_per_step:.0} µs per step) | {:.2} × floor; {:.2} × SB3's 380 |",
+        cfg.hidden,
+        cfg.batch_size,
+        cfg.train_freq,
+        sps / floor_sps,
+        sps / 380.0
+    );
+    Ok(())
+}
+
+fn cond_nominal() -> Condition {
+    Condition::nominal()
 }

@@ -2,6 +2,7 @@
 //! draws progress and turns typed errors into messages with context.
 
 mod bench;
+mod evalcmd;
 mod rollout;
 mod rundir;
 mod train;
@@ -41,6 +42,11 @@ enum Command {
     /// Example:
     ///   pushbench train --config configs/dqn.toml --seed 0 --out runs/dqn-s0
     Train(train::TrainArgs),
+    /// Evaluate a checkpoint (or --policy scripted|random) on a panel in one greedy pass.
+    ///
+    /// Example:
+    ///   pushbench eval --checkpoint runs/dqn-s0 --panel panels/default.toml --out runs/dqn-s0/eval
+    Eval(evalcmd::EvalArgs),
     /// Measure speed against floors measured in the same run.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -68,6 +74,11 @@ fn run(cli: Cli) -> Result<()> {
         Command::Demo => demo(),
         Command::Rollout(args) => rollout::run(args),
         Command::Train(args) => train::run(args, interrupt_flag()).map(|_| ()),
+        Command::Eval(args) => {
+            let report = evalcmd::run(&args, interrupt_flag())?;
+            evalcmd::print(&report, &args.out);
+            Ok(())
+        }
         Command::Bench(cmd) => bench::run(cmd),
     }
 }

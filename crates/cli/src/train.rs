@@ -202,7 +202,7 @@ pub fn run(args: TrainArgs, interrupted: &std::sync::atomic::AtomicBool) -> Resu
             );
         }
         let now = trainer.progress().env_steps;
-        let next_multiple = |every: u64| if every == 0 { total } else { (now / every + 1) * every };
+        let next_multiple = |every: u64| now.checked_div(every).map_or(total, |k| (k + 1) * every);
         let boundary = next_multiple(args.log_every)
             .min(next_multiple(args.eval_every))
             .min(next_multiple(args.checkpoint_every))
@@ -406,5 +406,6 @@ fn save(
     };
     rundir::write_atomic(&dir.join("trainer_state.safetensors"), &trainer.state_bytes()?)?;
     rundir::write_atomic(&dir.join("trainer_state.json"), serde_json::to_string_pretty(&state)?.as_bytes())?;
+    rundir::write_status(dir, "running", step, trainer.config().total_timesteps)?;
     Ok(())
 }

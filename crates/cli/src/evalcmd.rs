@@ -1,0 +1,179 @@
+//! `pushbench eval`: one greedy pass of a checkpoint (or the scripted / random policy) over a
+//! panel; writes metrics.json/.md/.csv (and the audit log, once the audit crate is wired) and
+//! prints the table.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+use agent::{Dqn, MlpQNetwork, QNetwork};
+use anyhow::{Context, Result};
+use clap::Args;
+use eval::{EvalOptions, Panel, ValueModel};
+use gym::Policy;
+use indicatif::{ProgressBar, ProgressStyle};
+use task::{ActionSet, RandomPolicy, ScriptedPolicy};
+
+use crate::rollout::PolicyKind;
+use crate::rundir;
+
+#[derive(Args, Debug, Clone)]
+pub struct EvalArgs {
+    /// Checkpoint to evaluate: a .safetensors file (with its .json sidecar) or a run directory
+    /// (its latest checkpoint).
+    #[arg(long, conflicts_with = "policy", required_unless_present = "policy")]
+    pub checkpoint: Option<PathBuf>,
+    /// Evaluate a built-in policy instead of a checkpoint.
+    #[arg(long, value_enum)]
+    pub policy: Option<PolicyKind>,
+    /// Evaluation panel.
+    #[arg(long, default_value = "panels/default.toml")]
+    pub panel: PathBuf,
+    /// Output directory (metrics.json, metrics.md, metrics.csv).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Worker threads (results do not depend on it).
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// MJCF scene.
+    #[arg(long, default_value = sim::DEFAULT_SCENE)]
+    pub scene: PathBuf,
+}
+
+/// A DQN checkpoint's values, per the spec: Q from the online net, B from the target net
+/// (double-Q: the target's value at the online argmax; plain: the target's max).
+pub struct DqnValues {
+    dqn: Dqn<MlpQNetwork>,
+    buf: Vec<f32>,
+    buf2: Vec<f32>,
+}
+
+impl DqnValues {
+    /// From checkpoint bytes.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+        let info = agent::checkpoint::checkpoint_info(bytes)?;
+        let config = info.config()?;
+        let dqn = agent::checkpoint::load_checkpoint(bytes, &config, info.obs_dim, info.n_actions)?;
+        Ok(Self { dqn, buf: Vec::new(), buf2: Vec::new() })
+    }
+}
+
+fn argmax(row: &[f32]) -> usize {
+    (0..row.len()).fold(0, |b, i| if row[i] > row[b] { i } else { b })
+}
+
+impl ValueModel for DqnValues {
+    fn gamma(&self) -> f64 {
+        self.dqn.config().gamma
+    }
+
+    fn q_values(&mut self, obs: &[f32], n: usize) -> Vec<f64> {
+        let a = self.dqn.online().n_actions();
+        self.buf.resize(n * a, 0.0);
+        self.dqn.online_mut().forward(obs, n, &mut self.buf);
+        self.buf.iter().map(|&v| f64::from(v)).collect()
+    }
+
+    fn bootstrap(&mut self, next_obs: &[f32], n: usize) -> Vec<(f64, usize)> {
+        let a = self.dqn.online().n_actions();
+        let double = self.dqn.config().double_q;
+        self.buf.resize(n * a, 0.0);
+        self.buf2.resize(n * a, 0.0);
+        self.dqn.online_mut().forward(next_obs, n, &mut self.buf);
+        let online = &self.buf;
+        let target = match self.dqn.target_mut() {
+            Some(t) => {
+                t.forward(next_obs, n, &mut self.buf2);
+                &self.buf2
+            }
+            None => online,
+        };
+        (0..n)
+            .map(|i| {
+                let (o, t) = (&online[i * a..(i + 1) * a], &target[i * a..(i + 1) * a]);
+                let pick = if double { argmax(o) } else { argmax(t) };
+                (f64::from(t[pick]), pick)
+            })
+            .collect()
+    }
+
+    fn bootstrap_source(&self) -> &'static str {
+        if self.dqn.target().is_some() { "target" } else { "online" }
+    }
+}
+
+/// Runs the evaluation; returns the report (also written to `args.out`).
+pub fn run(args: &EvalArgs, cancel: &AtomicBool) -> Result<eval::EvalReport> {
+    let panel = Panel::load(&args.panel)?;
+    let mut provenance = BTreeMap::new();
+    provenance.insert("commit".to_string(), rundir::git_commit());
+    provenance.insert("panel_path".to_string(), args.panel.display().to_string());
+    let (actions, checkpoint) = match &args.checkpoint {
+        Some(path) => {
+            let ck = rundir::load_checkpoint(path)?;
+            provenance.insert("checkpoint".into(), ck.path.display().to_string());
+            provenance.insert("checkpoint_sha256".into(), ck.meta.sha256.clone());
+            provenance.insert("checkpoint_step".into(), ck.meta.step.to_string());
+            provenance.insert("checkpoint_commit".into(), ck.meta.commit.clone());
+            provenance.insert("train_seed".into(), ck.meta.seed.to_string());
+            (ActionSet::from_name(&ck.meta.action_set)?, Some(ck.bytes))
+        }
+        None => (ActionSet::Planar9, None),
+    };
+    if let Some(bytes) = &checkpoint {
+        // Fail here, once, with context, rather than in every worker.
+        DqnValues::from_bytes(bytes).context("loading the checkpoint's networks")?;
+    }
+    let kind = args.policy;
+    let bytes = checkpoint.clone();
+    let policy_factory = move || -> Box<dyn Policy + Send> {
+        match (&bytes, kind) {
+            (Some(b), _) => Box::new(agent::checkpoint::load_greedy_policy(b).expect("verified above")),
+            (None, Some(PolicyKind::Random)) => Box::new(RandomPolicy::new(actions)),
+            (None, _) => Box::new(ScriptedPolicy::new(actions)),
+        }
+    };
+    let value_bytes = checkpoint.clone();
+    let value_factory = move || -> Box<dyn ValueModel + Send> {
+        Box::new(
+            DqnValues::from_bytes(value_bytes.as_ref().expect("only with a checkpoint"))
+                .expect("verified above"),
+        )
+    };
+    let values: Option<eval::ValueFactory<'_>> =
+        if checkpoint.is_some() { Some(&value_factory) } else { None };
+
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    rundir::write_status(&args.out, "running", 0, panel.episodes() as u64)?;
+    let bar = ProgressBar::new(panel.episodes() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} episodes  {elapsed}").expect("static template"),
+    );
+    let opts = EvalOptions { threads: args.threads, scene: &args.scene, actions, cancel };
+    let result = eval::evaluate(
+        &panel,
+        &policy_factory,
+        values,
+        &opts,
+        &mut |_episode, _cond| Ok(()),
+        &mut |done, _| bar.set_position(done as u64),
+    );
+    bar.finish_and_clear();
+    let mut report = match result {
+        Ok(r) => r,
+        Err(e) => {
+            let _ = rundir::write_status(&args.out, "interrupted", 0, panel.episodes() as u64);
+            return Err(e).context(format!("evaluation into {} is incomplete", args.out.display()));
+        }
+    };
+    report.provenance = provenance;
+    eval::output::write_report(&args.out, &report)?;
+    rundir::write_status(&args.out, "complete", panel.episodes() as u64, panel.episodes() as u64)?;
+    Ok(report)
+}
+
+/// Prints a report's table.
+pub fn print(report: &eval::EvalReport, out: &Path) {
+    println!("{}", eval::output::markdown(report));
+    println!("written: {}/metrics.{{json,md,csv}}", out.display());
+}
