@@ -10,7 +10,7 @@ mod train;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser, Debug)]
@@ -29,23 +29,27 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// The README's main job.
-    Demo,
+    /// The README's main job: train DQN (300k steps), evaluate it and the scripted policy on
+    /// the published panel, print the tables. Re-running resumes or re-evaluates.
+    Demo(DemoArgs),
     /// Play episodes from seeds or an explicit state; print every step as a JSON line.
     ///
     /// Examples:
     ///   pushbench rollout --seeds 3 --actions 3,3,1,0
     ///   pushbench rollout --policy scripted --seeds 1000..1050 --summary
+    #[command(verbatim_doc_comment)]
     Rollout(rollout::RolloutArgs),
     /// Train DQN on push-v1 into a run directory (resumable with --resume).
     ///
     /// Example:
     ///   pushbench train --config configs/dqn.toml --seed 0 --out runs/dqn-s0
+    #[command(verbatim_doc_comment)]
     Train(train::TrainArgs),
     /// Evaluate a checkpoint (or --policy scripted|random) on a panel in one greedy pass.
     ///
     /// Example:
     ///   pushbench eval --checkpoint runs/dqn-s0 --panel panels/default.toml --out runs/dqn-s0/eval
+    #[command(verbatim_doc_comment)]
     Eval(evalcmd::EvalArgs),
     /// Measure speed against floors measured in the same run.
     #[command(subcommand)]
@@ -71,7 +75,7 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Demo => demo(),
+        Command::Demo(args) => demo(args),
         Command::Rollout(args) => rollout::run(args),
         Command::Train(args) => train::run(args, interrupt_flag()).map(|_| ()),
         Command::Eval(args) => {
@@ -100,13 +104,61 @@ fn interrupt_flag() -> &'static AtomicBool {
     &INTERRUPTED
 }
 
-fn demo() -> Result<()> {
-    println!("MuJoCo {} · {}", sim::check_mujoco_version()?, task::SPEC_VERSION);
-    rollout::run(
-        <rollout::RolloutArgs as clap::FromArgMatches>::from_arg_matches(
-            &<rollout::RolloutArgs as clap::Args>::augment_args(clap::Command::new("demo"))
-                .get_matches_from(["demo", "--policy", "scripted", "--seeds", "1000..1050", "--summary"]),
-        )
-        .context("building the demo's rollout")?,
-    )
+/// The README's main job: train the default agent (or resume it), evaluate it and the scripted
+/// reference on the published panel in one pass each, print both tables.
+fn demo(args: DemoArgs) -> Result<()> {
+    let interrupted = interrupt_flag();
+    println!("MuJoCo {} · {} · pushbench {}", sim::check_mujoco_version()?, task::SPEC_VERSION, env!("CARGO_PKG_VERSION"));
+    let run = args.out.clone();
+    let status = std::fs::read_to_string(run.join("status.json")).unwrap_or_default();
+    if status.contains("\"complete\"") {
+        println!("{} is already trained; evaluating it (delete the folder to train again)", run.display());
+    } else {
+        let resume = run.join("run.json").exists();
+        let train_args = train::TrainArgs {
+            config: (!resume).then(|| args.config.clone()),
+            seed: args.seed,
+            out: (!resume).then(|| run.clone()),
+            resume: resume.then(|| run.clone()),
+            total_timesteps: None,
+            eval_every: 25_000,
+            eval_seeds: 50,
+            checkpoint_every: 25_000,
+            log_every: 1_000,
+            action_set: "planar-9".into(),
+        };
+        train::run(train_args, interrupted)?;
+    }
+    for (policy, checkpoint, out) in [
+        (Some(rollout::PolicyKind::Scripted), None, run.join("eval-scripted")),
+        (None, Some(run.clone()), run.join("eval")),
+    ] {
+        let eval_args = evalcmd::EvalArgs {
+            checkpoint,
+            policy,
+            panel: args.panel.clone(),
+            out: out.clone(),
+            threads: 2,
+            scene: sim::DEFAULT_SCENE.into(),
+        };
+        let report = evalcmd::run(&eval_args, interrupted)?;
+        evalcmd::print(&report, &out);
+    }
+    Ok(())
+}
+
+#[derive(clap::Args, Debug)]
+struct DemoArgs {
+    /// Agent config.
+    #[arg(long, default_value = "configs/dqn.toml")]
+    config: std::path::PathBuf,
+    /// Run seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Run directory (re-running resumes or re-evaluates it).
+    #[arg(long, default_value = "runs/demo")]
+    out: std::path::PathBuf,
+    /// Evaluation panel.
+    #[arg(long, default_value = "panels/default.toml")]
+    panel: std::path::PathBuf,
 }
