@@ -1,0 +1,43 @@
+//! The pushbench audit log.
+//!
+//! Every number in a pushbench table must trace back to the transitions that produced it. The
+//! audit log is an MCAP file (uncompressed, chunked; readable by Foxglove and the `mcap` CLI)
+//! with
+//!
+//! * channel `/transitions` (schema `pushbench.Transition`, `jsonschema`, JSON messages): one
+//!   [`TransitionRecord`] per transition (training: sampled replay batches; evaluation: every
+//!   transition);
+//! * channel `/scene` (schema `foxglove.FrameTransforms`, `jsonschema`, JSON messages): frames
+//!   `gripper`, `object`, `goal` under `world`, so Foxglove's 3D panel replays an episode;
+//! * metadata record `pushbench`: the caller's key/values (spec version, MuJoCo version, panel
+//!   hash, checkpoint hash, commit, ...).
+//!
+//! [`AuditWriter`] writes it, [`read_audit`] reads it back (also a crash-cut or damaged file,
+//! up to what is intact, saying what was lost), and [`summary`], [`worst`], [`episode`] and
+//! [`verify`] are the analyses `pushbench audit` prints.
+//!
+//! This crate depends on nothing else of the project.
+
+mod analysis;
+mod error;
+mod reader;
+mod record;
+mod schema;
+mod writer;
+
+pub use analysis::{
+    Check, ConditionSummary, QUANTILE_LEVELS, Quantiles, VERIFY_TOLERANCE, VerifyFailure, VerifyReport,
+    agrees, episode, quantile, render_record, render_records, render_summary, summary, verify,
+    verify_with_tolerance, worst,
+};
+pub use error::AuditError;
+pub use reader::{AuditFile, Completeness, DamagedRecord, read_audit};
+pub use record::{
+    RewardTermsRecord, ScenePoses, TransitionRecord, f64_from_json, f64_to_json, obs_hash, source_kind,
+};
+pub use schema::{
+    GOAL_FRAME, GRIPPER_FRAME, MESSAGE_ENCODING, METADATA_NAME, OBJECT_FRAME, SCENE_SCHEMA_NAME, SCENE_TOPIC,
+    SCHEMA_ENCODING, TRANSITIONS_SCHEMA_NAME, TRANSITIONS_TOPIC, WORLD_FRAME, scene_from_message,
+    scene_json_schema, scene_message, transition_json_schema,
+};
+pub use writer::{AuditWriter, CHUNK_SIZE, EPISODE_SPACING_NS, STEP_NS, WriteStats, episode_log_time};

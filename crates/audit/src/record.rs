@@ -1,0 +1,325 @@
+//! The record schema: one [`TransitionRecord`] per transition, one [`ScenePoses`] per scene
+//! frame.
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+/// The five reward terms of the push task. A record's `reward` is their sum
+/// (`progress + reach + success + collision + force_spike`, in that order).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct RewardTermsRecord {
+    #[serde(with = "json_f64")]
+    pub progress: f64,
+    #[serde(with = "json_f64")]
+    pub reach: f64,
+    #[serde(with = "json_f64")]
+    pub success: f64,
+    #[serde(with = "json_f64")]
+    pub collision: f64,
+    #[serde(with = "json_f64")]
+    pub force_spike: f64,
+}
+
+impl RewardTermsRecord {
+    /// `progress + reach + success + collision + force_spike`, summed in that order.
+    pub fn sum(&self) -> f64 {
+        self.progress + self.reach + self.success + self.collision + self.force_spike
+    }
+}
+
+/// One transition `(s, a, r, s')` with everything needed to recompute its TD target.
+///
+/// Value fields (`gamma` .. `greedy_action`, except `epsilon`) are `None` (JSON `null`) for
+/// policies without values (scripted, random): absent, never 0.
+///
+/// Non-finite floats are written as the JSON strings `"NaN"`, `"Infinity"`, `"-Infinity"` (plain
+/// JSON has no such numbers, and serde_json would otherwise write `null`, which reads back as
+/// "absent") and read back as the same non-finite value.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TransitionRecord {
+    /// Run name.
+    pub run: String,
+    /// Episode id, unique within the file.
+    pub episode: u64,
+    /// Action index within the episode, from 0.
+    pub step: u32,
+    /// Episode seed.
+    pub seed: u64,
+    /// Panel condition name.
+    pub condition: String,
+    /// Where the transition came from: `"rollout: <condition>"` (evaluation) or
+    /// `"replay: <condition>"` (a sampled replay transition, naming the condition it was
+    /// collected under). The part before the first `:` is the source kind.
+    pub source: String,
+    /// [`obs_hash`] of `s`.
+    pub obs_hash: String,
+    /// [`obs_hash`] of `s'`.
+    pub next_obs_hash: String,
+    pub action_id: u32,
+    pub action_name: String,
+    #[serde(with = "json_f64")]
+    pub reward: f64,
+    /// `reward == terms.sum()`.
+    pub terms: RewardTermsRecord,
+    pub terminated: bool,
+    pub truncated: bool,
+    #[serde(with = "json_f64_opt")]
+    pub gamma: Option<f64>,
+    /// `Q_online(s, a)`.
+    #[serde(with = "json_f64_opt")]
+    pub online_q: Option<f64>,
+    /// `Q_online(s, ·)`, indexed by action id.
+    #[serde(with = "json_f64_vec_opt")]
+    pub q_all: Option<Vec<f64>>,
+    /// `B(s')`: double-Q `Q_target(s', argmax Q_online(s', ·))` or plain `max Q_target(s', ·)`.
+    #[serde(with = "json_f64_opt")]
+    pub next_value: Option<f64>,
+    /// The action the max / argmax chose for `B`.
+    pub bootstrap_action: Option<u32>,
+    /// Which network supplied `B`: `"target"` or `"online"` (no target network).
+    pub bootstrap_source: Option<String>,
+    /// `γ·(1 − terminated)·B`.
+    #[serde(with = "json_f64_opt")]
+    pub bootstrap: Option<f64>,
+    /// `reward + bootstrap`.
+    #[serde(with = "json_f64_opt")]
+    pub target_y: Option<f64>,
+    /// `target_y − online_q`.
+    #[serde(with = "json_f64_opt")]
+    pub td_error: Option<f64>,
+    #[serde(with = "json_f64")]
+    pub epsilon: f64,
+    /// `argmax Q_online(s, ·)`.
+    pub greedy_action: Option<u32>,
+}
+
+impl TransitionRecord {
+    /// The source kind: the part of `source` before the first `:`, trimmed
+    /// (`"replay: low-friction"` → `"replay"`); the whole `source` if it has no `:`.
+    pub fn source_kind(&self) -> &str {
+        source_kind(&self.source)
+    }
+
+    /// The field names in declaration (and JSON) order.
+    pub const FIELD_NAMES: [&'static str; 25] = [
+        "run",
+        "episode",
+        "step",
+        "seed",
+        "condition",
+        "source",
+        "obs_hash",
+        "next_obs_hash",
+        "action_id",
+        "action_name",
+        "reward",
+        "terms",
+        "terminated",
+        "truncated",
+        "gamma",
+        "online_q",
+        "q_all",
+        "next_value",
+        "bootstrap_action",
+        "bootstrap_source",
+        "bootstrap",
+        "target_y",
+        "td_error",
+        "epsilon",
+        "greedy_action",
+    ];
+}
+
+/// The part of a `source` string before the first `:`, trimmed.
+pub fn source_kind(source: &str) -> &str {
+    source.split(':').next().unwrap_or(source).trim()
+}
+
+/// The poses one scene frame shows, in the world frame (metres; quaternion `w, x, y, z` as
+/// MuJoCo stores it).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ScenePoses {
+    pub episode: u64,
+    pub step: u32,
+    pub gripper: [f64; 3],
+    pub object_pos: [f64; 3],
+    pub object_quat_wxyz: [f64; 4],
+    /// Goal position on the table plane (x, y).
+    pub goal: [f64; 2],
+}
+
+/// Stable 16-hex-digit hash of an observation: the first 8 bytes of SHA-256 over the
+/// little-endian bytes of the `f32`s, as lowercase hex. Same on every platform; `-0.0` and `0.0`
+/// (and different NaN payloads) hash differently, as their bytes differ.
+pub fn obs_hash(obs: &[f32]) -> String {
+    let mut hasher = Sha256::new();
+    for x in obs {
+        hasher.update(x.to_le_bytes());
+    }
+    let digest = hasher.finalize();
+    digest[..8].iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The JSON value for an `f64`: a number when finite, else the string `"NaN"`, `"Infinity"` or
+/// `"-Infinity"`.
+pub fn f64_to_json(x: f64) -> serde_json::Value {
+    match serde_json::Number::from_f64(x) {
+        Some(n) => serde_json::Value::Number(n),
+        None => serde_json::Value::String(non_finite_name(x).to_string()),
+    }
+}
+
+/// The inverse of [`f64_to_json`]: a number, or one of the three non-finite names.
+pub fn f64_from_json(v: &serde_json::Value) -> Option<f64> {
+    match v {
+        serde_json::Value::Number(n) => n.as_f64(),
+        serde_json::Value::String(s) => non_finite_from_name(s),
+        _ => None,
+    }
+}
+
+fn non_finite_name(x: f64) -> &'static str {
+    if x.is_nan() {
+        "NaN"
+    } else if x > 0.0 {
+        "Infinity"
+    } else {
+        "-Infinity"
+    }
+}
+
+fn non_finite_from_name(s: &str) -> Option<f64> {
+    match s {
+        "NaN" => Some(f64::NAN),
+        "Infinity" => Some(f64::INFINITY),
+        "-Infinity" => Some(f64::NEG_INFINITY),
+        _ => None,
+    }
+}
+
+/// A JSON number, or a non-finite name; serde adapter for one `f64`.
+struct JsonF64(f64);
+
+impl Serialize for JsonF64 {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        if self.0.is_finite() { s.serialize_f64(self.0) } else { s.serialize_str(non_finite_name(self.0)) }
+    }
+}
+
+impl<'de> Deserialize<'de> for JsonF64 {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = JsonF64;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("a number or one of \"NaN\", \"Infinity\", \"-Infinity\"")
+            }
+            fn visit_f64<E>(self, v: f64) -> Result<JsonF64, E> {
+                Ok(JsonF64(v))
+            }
+            fn visit_i64<E>(self, v: i64) -> Result<JsonF64, E> {
+                Ok(JsonF64(v as f64))
+            }
+            fn visit_u64<E>(self, v: u64) -> Result<JsonF64, E> {
+                Ok(JsonF64(v as f64))
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<JsonF64, E> {
+                non_finite_from_name(v)
+                    .map(JsonF64)
+                    .ok_or_else(|| E::invalid_value(serde::de::Unexpected::Str(v), &self))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+mod json_f64 {
+    use super::JsonF64;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
+        JsonF64(*x).serialize(s)
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        JsonF64::deserialize(d).map(|v| v.0)
+    }
+}
+
+mod json_f64_opt {
+    use super::JsonF64;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(x: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+        x.map(JsonF64).serialize(s)
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+        Option::<JsonF64>::deserialize(d).map(|v| v.map(|v| v.0))
+    }
+}
+
+mod json_f64_vec_opt {
+    use super::JsonF64;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(x: &Option<Vec<f64>>, s: S) -> Result<S::Ok, S::Error> {
+        x.as_ref().map(|v| v.iter().map(|&x| JsonF64(x)).collect::<Vec<_>>()).serialize(s)
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Vec<f64>>, D::Error> {
+        Option::<Vec<JsonF64>>::deserialize(d).map(|v| v.map(|v| v.into_iter().map(|x| x.0).collect()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn obs_hash_is_16_hex_digits_and_stable() {
+        let h = obs_hash(&[0.0, 1.5, -2.25]);
+        assert_eq!(h.len(), 16);
+        assert!(h.chars().all(|c| c.is_ascii_hexdigit() && !c.is_ascii_uppercase()));
+        assert_eq!(h, obs_hash(&[0.0, 1.5, -2.25]));
+        assert_ne!(h, obs_hash(&[0.0, 1.5, -2.0]));
+        // Pinned: SHA-256 of the empty input starts e3b0c44298fc1c14.
+        assert_eq!(obs_hash(&[]), "e3b0c44298fc1c14");
+    }
+
+    #[test]
+    fn source_kind_is_prefix_before_colon() {
+        assert_eq!(source_kind("replay: low-friction"), "replay");
+        assert_eq!(source_kind("rollout: nominal"), "rollout");
+        assert_eq!(source_kind("scripted"), "scripted");
+    }
+
+    #[test]
+    fn non_finite_values_round_trip_as_strings() {
+        let terms = RewardTermsRecord {
+            progress: f64::NAN,
+            reach: f64::INFINITY,
+            success: f64::NEG_INFINITY,
+            collision: 0.1,
+            force_spike: 3.0,
+        };
+        let text = serde_json::to_string(&terms).unwrap();
+        assert_eq!(
+            text,
+            r#"{"progress":"NaN","reach":"Infinity","success":"-Infinity","collision":0.1,"force_spike":3.0}"#
+        );
+        let back: RewardTermsRecord = serde_json::from_str(&text).unwrap();
+        assert!(back.progress.is_nan());
+        assert_eq!(back.reach, f64::INFINITY);
+        assert_eq!(back.success, f64::NEG_INFINITY);
+        assert_eq!(back.collision, 0.1);
+        // An integer-looking number reads as f64 too.
+        let back: RewardTermsRecord =
+            serde_json::from_str(r#"{"progress":1,"reach":-2,"success":0,"collision":0,"force_spike":0}"#)
+                .unwrap();
+        assert_eq!(back.sum(), -1.0);
+        assert!(
+            serde_json::from_str::<RewardTermsRecord>(
+                r#"{"progress":"nan","reach":0,"success":0,"collision":0,"force_spike":0}"#
+            )
+            .is_err()
+        );
+    }
+}
