@@ -1,6 +1,6 @@
 //! `pushbench eval`: one greedy pass of a checkpoint (or the scripted / random policy) over a
-//! panel; writes metrics.json/.md/.csv (and the audit log, once the audit crate is wired) and
-//! prints the table.
+//! panel; writes metrics.json/.md/.csv and the audit log `audit.mcap` (one record per
+//! transition, plus the scene channel) from the same pass, and prints the table.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -102,6 +102,63 @@ impl ValueModel for DqnValues {
     }
 }
 
+/// The audit record of one evaluation transition.
+fn record(
+    run: &str,
+    ep: &eval::Episode,
+    cond: &task::Condition,
+    t: &eval::EvalTransition,
+    actions: ActionSet,
+    gamma: Option<f64>,
+    source: Option<&str>,
+) -> audit::TransitionRecord {
+    let v = t.values.as_ref();
+    audit::TransitionRecord {
+        run: run.to_string(),
+        episode: ep.id,
+        step: t.step as u32,
+        seed: ep.seed,
+        condition: cond.name.clone(),
+        source: format!("rollout: {}", cond.name),
+        obs_hash: format!("{:016x}", t.obs_hash),
+        next_obs_hash: format!("{:016x}", t.next_obs_hash),
+        action_id: t.action as u32,
+        action_name: actions.get(t.action).map(|a| a.name).unwrap_or("?").to_string(),
+        reward: t.reward,
+        terms: audit::RewardTermsRecord {
+            progress: t.terms.progress,
+            reach: t.terms.reach,
+            success: t.terms.success,
+            collision: t.terms.collision,
+            force_spike: t.terms.force_spike,
+        },
+        terminated: t.terminated,
+        truncated: t.truncated,
+        gamma: v.and(gamma),
+        online_q: v.map(|v| v.online_q),
+        q_all: v.map(|v| v.q_all.clone()),
+        next_value: v.map(|v| v.next_value),
+        bootstrap_action: v.map(|v| v.bootstrap_action as u32),
+        bootstrap_source: v.and(source).map(String::from),
+        bootstrap: v.map(|v| v.bootstrap),
+        target_y: v.map(|v| v.target_y),
+        td_error: v.map(|v| v.td_error),
+        epsilon: 0.0,
+        greedy_action: v.map(|v| v.greedy_action as u32),
+    }
+}
+
+fn scene(ep: &eval::Episode, step: u32, p: &eval::Poses) -> audit::ScenePoses {
+    audit::ScenePoses {
+        episode: ep.id,
+        step,
+        gripper: p.gripper,
+        object_pos: p.object_pos,
+        object_quat_wxyz: p.object_quat,
+        goal: p.goal,
+    }
+}
+
 /// Runs the evaluation; returns the report (also written to `args.out`).
 pub fn run(args: &EvalArgs, cancel: &AtomicBool) -> Result<eval::EvalReport> {
     let panel = Panel::load(&args.panel)?;
@@ -150,15 +207,47 @@ pub fn run(args: &EvalArgs, cancel: &AtomicBool) -> Result<eval::EvalReport> {
         ProgressStyle::with_template("{bar:30} {pos}/{len} episodes  {elapsed}").expect("static template"),
     );
     let opts = EvalOptions { threads: args.threads, scene: &args.scene, actions, cancel };
+    let run_name = match &args.checkpoint {
+        Some(p) => p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+        None => policy_factory().name().to_string(),
+    };
+    let mut meta = provenance.clone();
+    meta.insert("spec_version".into(), task::SPEC_VERSION.into());
+    meta.insert("mujoco_version".into(), sim::MUJOCO_VERSION.into());
+    meta.insert("panel".into(), panel.name.clone());
+    meta.insert("panel_hash".into(), panel.hash.clone());
+    meta.insert("policy".into(), policy_factory().name().to_string());
+    let audit_path = args.out.join("audit.mcap");
+    let mut writer = audit::AuditWriter::create(&audit_path, &meta)?;
+    let (gamma, source) = match values {
+        Some(f) => {
+            let v = f();
+            (Some(v.gamma()), Some(v.bootstrap_source()))
+        }
+        None => (None, None),
+    };
     let result = eval::evaluate(
         &panel,
         &policy_factory,
         values,
         &opts,
-        &mut |_episode, _cond| Ok(()),
+        &mut |ep, cond| {
+            let write = |w: &mut audit::AuditWriter| -> Result<(), audit::AuditError> {
+                w.write_scene(&scene(ep, 0, &ep.start), audit::episode_log_time(ep.id, 0))?;
+                for t in &ep.transitions {
+                    let time = audit::episode_log_time(ep.id, t.step as u32 + 1);
+                    w.write_transition(&record(&run_name, ep, cond, t, actions, gamma, source), time)?;
+                    w.write_scene(&scene(ep, t.step as u32 + 1, &t.poses), time)?;
+                }
+                Ok(())
+            };
+            write(&mut writer).map_err(|e| e.to_string())
+        },
         &mut |done, _| bar.set_position(done as u64),
     );
     bar.finish_and_clear();
+    // Finished on success, failure or Ctrl-C alike: the log holds every episode that ran.
+    writer.finish().with_context(|| format!("finishing {}", audit_path.display()))?;
     let mut report = match result {
         Ok(r) => r,
         Err(e) => {

@@ -1,6 +1,7 @@
 //! `pushbench`: the command line. Thin by design: it parses, wires the library crates together,
 //! draws progress and turns typed errors into messages with context.
 
+mod auditcmd;
 mod bench;
 mod evalcmd;
 mod rollout;
@@ -51,6 +52,14 @@ enum Command {
     ///   pushbench eval --checkpoint runs/dqn-s0 --panel panels/default.toml --out runs/dqn-s0/eval
     #[command(verbatim_doc_comment)]
     Eval(evalcmd::EvalArgs),
+    /// Inspect an audit log: summary per condition, --worst N, --episode ID, --verify.
+    ///
+    /// Examples:
+    ///   pushbench audit runs/dqn-s0/eval/audit.mcap
+    ///   pushbench audit runs/dqn-s0/eval/audit.mcap --worst 5
+    ///   pushbench audit runs/dqn-s0/eval/audit.mcap --verify
+    #[command(verbatim_doc_comment)]
+    Audit(auditcmd::AuditArgs),
     /// Measure speed against floors measured in the same run.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -84,6 +93,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Bench(cmd) => bench::run(cmd),
+        Command::Audit(args) => auditcmd::run(&args),
     }
 }
 
@@ -108,7 +118,12 @@ fn interrupt_flag() -> &'static AtomicBool {
 /// reference on the published panel in one pass each, print both tables.
 fn demo(args: DemoArgs) -> Result<()> {
     let interrupted = interrupt_flag();
-    println!("MuJoCo {} · {} · pushbench {}", sim::check_mujoco_version()?, task::SPEC_VERSION, env!("CARGO_PKG_VERSION"));
+    println!(
+        "MuJoCo {} · {} · pushbench {}",
+        sim::check_mujoco_version()?,
+        task::SPEC_VERSION,
+        env!("CARGO_PKG_VERSION")
+    );
     let run = args.out.clone();
     let status = std::fs::read_to_string(run.join("status.json")).unwrap_or_default();
     if status.contains("\"complete\"") {

@@ -1,0 +1,430 @@
+//! `pushbench sweep`: ablation grids. A sweep is a list of independent cells (variant × seed);
+//! a cell is a pure function of its config and seed — train, then evaluate on the panel — and
+//! writes a self-describing run directory `OUT/cells/VARIANT/seed-N/` with a `cell.json`.
+//!
+//! Execution: locally, cells run as child processes (`pushbench sweep-cell`), as many at once
+//! as `--jobs`; a crash costs one cell, re-running skips finished cells and resumes interrupted
+//! ones. With `--slurm` the same cells are submitted as one job array (each array task runs the
+//! cell `SLURM_ARRAY_TASK_ID`); running the same command after the array finished merges.
+//! Merging is only reading the cells: the table comes from `pushbench report`'s code.
+//!
+//! Concurrency: the sweep holds `OUT/.sweep.lock` while it runs cells and each cell holds its
+//! own `.lock`, so two sweeps on one directory never run (or write) the same cell twice.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use agent::DqnConfig;
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use serde::{Deserialize, Serialize};
+
+use crate::rundir;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SweepFile {
+    name: String,
+    base_config: PathBuf,
+    panel: PathBuf,
+    seeds: Vec<u64>,
+    total_timesteps: Option<u64>,
+    eval_every: Option<u64>,
+    eval_seeds: Option<u64>,
+    checkpoint_every: Option<u64>,
+    #[serde(default)]
+    axis: Vec<Axis>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Axis {
+    name: String,
+    value: Vec<AxisValue>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AxisValue {
+    label: String,
+    #[serde(default)]
+    patch: toml::Table,
+}
+
+/// A loaded, validated sweep: every cell's config has been built and checked.
+#[derive(Debug)]
+pub struct Sweep {
+    /// Sweep name.
+    pub name: String,
+    /// The sweep file.
+    pub path: PathBuf,
+    /// Panel to evaluate every cell on.
+    pub panel: PathBuf,
+    /// (variant name, full config) in grid order.
+    pub variants: Vec<(String, DqnConfig)>,
+    /// Seeds, each run for every variant.
+    pub seeds: Vec<u64>,
+    eval_every: u64,
+    eval_seeds: u64,
+    checkpoint_every: u64,
+}
+
+/// One cell of the grid.
+#[derive(Debug, Clone)]
+pub struct Cell {
+    /// Index in grid order (the Slurm array index).
+    pub index: usize,
+    /// Variant name.
+    pub variant: String,
+    /// Run seed.
+    pub seed: u64,
+}
+
+/// What `cell.json` says.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct CellStatus {
+    /// Sweep name.
+    pub sweep: String,
+    /// Variant name.
+    pub variant: String,
+    /// Run seed.
+    pub seed: u64,
+    /// `running`, `complete` or `failed`.
+    pub state: String,
+    /// The error of a failed cell.
+    pub error: Option<String>,
+}
+
+impl Sweep {
+    /// Reads and validates a sweep file (every cell config is built and validated here).
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading sweep {}", path.display()))?;
+        let file: SweepFile = toml::from_str(&text).with_context(|| format!("parsing sweep {}", path.display()))?;
+        let ctx = |what: String| format!("sweep {}: {what}", path.display());
+        if file.seeds.is_empty() {
+            bail!(ctx("field `seeds` is empty".into()));
+        }
+        let base_text = std::fs::read_to_string(&file.base_config)
+            .with_context(|| ctx(format!("reading base_config {}", file.base_config.display())))?;
+        let base: toml::Table =
+            toml::from_str(&base_text).with_context(|| ctx(format!("parsing {}", file.base_config.display())))?;
+        if !file.panel.is_file() {
+            bail!(ctx(format!("panel {} does not exist", file.panel.display())));
+        }
+        eval::Panel::load(&file.panel).with_context(|| ctx("loading its panel".into()))?;
+        // Cartesian product of axis values, first axis slowest.
+        let mut combos: Vec<Vec<&AxisValue>> = vec![vec![]];
+        for axis in &file.axis {
+            if axis.value.is_empty() {
+                bail!(ctx(format!("axis '{}' has no values", axis.name)));
+            }
+            combos = combos
+                .into_iter()
+                .flat_map(|c| {
+                    axis.value.iter().map(move |v| {
+                        let mut c = c.clone();
+                        c.push(v);
+                        c
+                    })
+                })
+                .collect();
+        }
+        let mut variants = Vec::new();
+        for combo in combos {
+            let mut table = base.clone();
+            let mut name_parts = Vec::new();
+            for (axis, value) in file.axis.iter().zip(&combo) {
+                name_parts.push(format!("{}-{}", axis.name, value.label));
+                for (k, v) in &value.patch {
+                    table.insert(k.clone(), v.clone());
+                }
+            }
+            if let Some(t) = file.total_timesteps {
+                table.insert("total_timesteps".into(), toml::Value::Integer(t as i64));
+            }
+            let name = if name_parts.is_empty() { "base".to_string() } else { name_parts.join("_") };
+            let text = toml::to_string(&table)?;
+            let config = DqnConfig::from_toml_str(&text).with_context(|| ctx(format!("variant {name}")))?;
+            variants.push((name, config));
+        }
+        Ok(Self {
+            name: file.name,
+            path: path.to_path_buf(),
+            panel: file.panel,
+            variants,
+            seeds: file.seeds,
+            eval_every: file.eval_every.unwrap_or(25_000),
+            eval_seeds: file.eval_seeds.unwrap_or(50),
+            checkpoint_every: file.checkpoint_every.unwrap_or(25_000),
+        })
+    }
+
+    /// Every cell, variant-major.
+    pub fn cells(&self) -> Vec<Cell> {
+        let mut out = Vec::new();
+        for (variant, _) in &self.variants {
+            for &seed in &self.seeds {
+                out.push(Cell { index: out.len(), variant: variant.clone(), seed });
+            }
+        }
+        out
+    }
+
+    fn cell_dir(out: &Path, c: &Cell) -> PathBuf {
+        out.join("cells").join(&c.variant).join(format!("seed-{}", c.seed))
+    }
+}
+
+fn read_status(dir: &Path) -> Option<CellStatus> {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("cell.json")).ok()?).ok()
+}
+
+fn write_cell(dir: &Path, sweep: &Sweep, c: &Cell, state: &str, error: Option<String>) -> Result<()> {
+    let s = CellStatus { sweep: sweep.name.clone(), variant: c.variant.clone(), seed: c.seed, state: state.into(), error };
+    rundir::write_atomic(&dir.join("cell.json"), serde_json::to_string_pretty(&s)?.as_bytes())
+}
+
+#[derive(Args, Debug)]
+pub struct SweepArgs {
+    /// Sweep grid (TOML), e.g. sweeps/stabilizers.toml.
+    pub sweep: PathBuf,
+    /// Output directory: cells/VARIANT/seed-N/ and report/.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Cells run at once locally (default: the number of cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Submit the unfinished cells to Slurm as one job array instead of running them here;
+    /// when every cell is finished, merge instead.
+    #[arg(long)]
+    pub slurm: bool,
+    /// Extra argument passed to sbatch (repeatable), e.g. --sbatch-arg=--partition=gpu.
+    #[arg(long = "sbatch-arg", allow_hyphen_values = true)]
+    pub sbatch_args: Vec<String>,
+    /// Baseline variant for probability of improvement (default: the first variant).
+    #[arg(long)]
+    pub baseline: Option<String>,
+}
+
+#[derive(Args, Debug)]
+pub struct SweepCellArgs {
+    /// Sweep grid (TOML).
+    pub sweep: PathBuf,
+    /// The sweep's output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Cell index in grid order (Slurm: $SLURM_ARRAY_TASK_ID).
+    #[arg(long)]
+    pub index: Option<usize>,
+}
+
+/// Runs one cell in this process: train (or resume), evaluate, mark complete or failed.
+pub fn run_cell(args: &SweepCellArgs, interrupted: &'static AtomicBool) -> Result<()> {
+    let sweep = Sweep::load(&args.sweep)?;
+    let index = match args.index {
+        Some(i) => i,
+        None => std::env::var("SLURM_ARRAY_TASK_ID")
+            .context("--index not given and SLURM_ARRAY_TASK_ID not set")?
+            .parse()
+            .context("SLURM_ARRAY_TASK_ID is not a number")?,
+    };
+    let cells = sweep.cells();
+    let cell = cells.get(index).with_context(|| format!("cell index {index} out of range (sweep has {})", cells.len()))?;
+    let dir = Sweep::cell_dir(&args.out, cell);
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let lock = File::create(dir.join(".lock"))?;
+    if lock.try_lock().is_err() {
+        bail!("cell {} ({} seed {}) is being run by another process", index, cell.variant, cell.seed);
+    }
+    if read_status(&dir).is_some_and(|s| s.state == "complete") {
+        eprintln!("cell {index} ({} seed {}) is already complete", cell.variant, cell.seed);
+        return Ok(());
+    }
+    write_cell(&dir, &sweep, cell, "running", None)?;
+    let result = (|| -> Result<()> {
+        let config = &sweep.variants.iter().find(|(n, _)| *n == cell.variant).expect("variant of a cell").1;
+        let config_path = dir.join("cell-config.toml");
+        rundir::write_atomic(&config_path, config.to_toml_string()?.as_bytes())?;
+        let status = std::fs::read_to_string(dir.join("status.json")).unwrap_or_default();
+        if !status.contains("\"complete\"") {
+            let resume = dir.join("run.json").exists();
+            crate::train::run(
+                crate::train::TrainArgs {
+                    config: (!resume).then(|| config_path.clone()),
+                    seed: cell.seed,
+                    out: (!resume).then(|| dir.clone()),
+                    resume: resume.then(|| dir.clone()),
+                    total_timesteps: None,
+                    eval_every: sweep.eval_every,
+                    eval_seeds: sweep.eval_seeds,
+                    checkpoint_every: sweep.checkpoint_every,
+                    log_every: 1000,
+                    action_set: "planar-9".into(),
+                },
+                interrupted,
+            )?;
+        }
+        let eval_args = crate::evalcmd::EvalArgs {
+            checkpoint: Some(dir.clone()),
+            policy: None,
+            panel: sweep.panel.clone(),
+            out: dir.join("eval"),
+            threads: 1,
+            scene: sim::DEFAULT_SCENE.into(),
+        };
+        crate::evalcmd::run(&eval_args, interrupted)?;
+        Ok(())
+    })();
+    match result {
+        Ok(()) => write_cell(&dir, &sweep, cell, "complete", None),
+        Err(e) if interrupted.load(Ordering::SeqCst) => {
+            // Leave it `running`-free for the next attempt: resumable, not failed.
+            let _ = std::fs::remove_file(dir.join("cell.json"));
+            Err(e)
+        }
+        Err(e) => {
+            write_cell(&dir, &sweep, cell, "failed", Some(format!("{e:#}")))?;
+            Err(e)
+        }
+    }
+}
+
+/// Runs (or submits, or merges) a sweep.
+pub fn run(args: &SweepArgs, interrupted: &'static AtomicBool) -> Result<()> {
+    let sweep = Sweep::load(&args.sweep)?;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let lock = File::create(args.out.join(".sweep.lock"))?;
+    if lock.try_lock().is_err() {
+        bail!("another sweep is running in {} (it holds .sweep.lock); refusing to run a second one", args.out.display());
+    }
+    let cells = sweep.cells();
+    let todo: Vec<&Cell> = cells
+        .iter()
+        .filter(|c| !read_status(&Sweep::cell_dir(&args.out, c)).is_some_and(|s| s.state == "complete"))
+        .collect();
+    eprintln!(
+        "sweep {}: {} variants × {} seeds = {} cells, {} finished, {} to run",
+        sweep.name,
+        sweep.variants.len(),
+        sweep.seeds.len(),
+        cells.len(),
+        cells.len() - todo.len(),
+        todo.len()
+    );
+    if args.slurm && !todo.is_empty() {
+        drop(lock);
+        return submit_slurm(&sweep, args, &todo);
+    }
+    let failed = if todo.is_empty() { 0 } else { run_local(&sweep, args, &todo, interrupted)? };
+    drop(lock);
+    merge(&sweep, args)?;
+    if failed > 0 {
+        bail!("{failed} cell(s) failed; see their cell.json and log.txt; re-run the same command to retry them");
+    }
+    Ok(())
+}
+
+fn run_local(sweep: &Sweep, args: &SweepArgs, todo: &[&Cell], interrupted: &AtomicBool) -> Result<usize> {
+    let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
+    let exe = std::env::current_exe()?;
+    let bar = indicatif::ProgressBar::new(todo.len() as u64);
+    bar.set_style(indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} cells  {msg}").expect("template"));
+    let mut queue: std::collections::VecDeque<&Cell> = todo.iter().copied().collect();
+    let mut running: BTreeMap<usize, (std::process::Child, &Cell)> = BTreeMap::new();
+    let (mut done, mut failed) = (0usize, 0usize);
+    while !queue.is_empty() || !running.is_empty() {
+        while running.len() < jobs && !interrupted.load(Ordering::SeqCst) {
+            let Some(c) = queue.pop_front() else { break };
+            let dir = Sweep::cell_dir(&args.out, c);
+            std::fs::create_dir_all(&dir)?;
+            let log = File::create(dir.join("log.txt"))?;
+            let child = Command::new(&exe)
+                .arg("sweep-cell")
+                .arg(&args.sweep)
+                .arg("--out")
+                .arg(&args.out)
+                .arg("--index")
+                .arg(c.index.to_string())
+                .stdout(Stdio::from(log.try_clone()?))
+                .stderr(Stdio::from(log))
+                .spawn()
+                .context("starting a sweep cell")?;
+            running.insert(c.index, (child, c));
+        }
+        if interrupted.load(Ordering::SeqCst) && running.is_empty() {
+            bail!("sweep interrupted; finished cells are kept, re-run the same command to continue");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        let finished: Vec<usize> = running
+            .iter_mut()
+            .filter_map(|(i, (child, _))| child.try_wait().ok().flatten().map(|_| *i))
+            .collect();
+        for i in finished {
+            let (mut child, c) = running.remove(&i).expect("present");
+            let ok = child.wait()?.success();
+            done += 1;
+            if !ok {
+                failed += 1;
+                let dir = Sweep::cell_dir(&args.out, c);
+                if read_status(&dir).is_none_or(|s| s.state != "failed") && !interrupted.load(Ordering::SeqCst) {
+                    // The process died without recording why (killed, crashed): record it.
+                    write_cell(&dir, sweep, c, "failed", Some("the cell's process exited abnormally; see log.txt".into()))?;
+                }
+                bar.println(format!("cell {} ({} seed {}) FAILED: see {}", c.index, c.variant, c.seed, dir.join("log.txt").display()));
+            }
+            bar.set_position(done as u64);
+            bar.set_message(format!("{} running · {failed} failed", running.len()));
+        }
+    }
+    bar.finish_and_clear();
+    eprintln!("sweep {}: {done} cells run, {failed} failed", sweep.name);
+    Ok(failed)
+}
+
+fn submit_slurm(sweep: &Sweep, args: &SweepArgs, todo: &[&Cell]) -> Result<()> {
+    let out = std::path::absolute(&args.out)?;
+    let slurm_dir = out.join("slurm");
+    std::fs::create_dir_all(&slurm_dir)?;
+    let exe = std::env::current_exe()?;
+    let sweep_file = std::path::absolute(&args.sweep)?;
+    let script = slurm_dir.join("cell.sbatch");
+    let text = format!(
+        "#!/bin/bash\n# One pushbench sweep cell per array task (written by `pushbench sweep --slurm`).\n\
+         #SBATCH --job-name=pushbench-{name}\n#SBATCH --output={dir}/%A_%a.out\n#SBATCH --error={dir}/%A_%a.err\n\
+         exec '{exe}' sweep-cell '{sweep}' --out '{out}' --index \"$SLURM_ARRAY_TASK_ID\"\n",
+        name = sweep.name,
+        dir = slurm_dir.display(),
+        exe = exe.display(),
+        sweep = sweep_file.display(),
+        out = out.display()
+    );
+    rundir::write_atomic(&script, text.as_bytes())?;
+    let indices: Vec<String> = todo.iter().map(|c| c.index.to_string()).collect();
+    let cwd = std::env::current_dir()?;
+    let o = Command::new("sbatch")
+        .arg("--parsable")
+        .arg(format!("--array={}", indices.join(",")))
+        .arg(format!("--chdir={}", cwd.display()))
+        .args(&args.sbatch_args)
+        .arg(&script)
+        .output()
+        .context("running sbatch (is Slurm installed and SLURM_CONF set?)")?;
+    if !o.status.success() {
+        bail!("sbatch failed: {}", String::from_utf8_lossy(&o.stderr).trim());
+    }
+    let job = String::from_utf8_lossy(&o.stdout).trim().to_string();
+    rundir::write_atomic(&slurm_dir.join("job.txt"), format!("{job}\n").as_bytes())?;
+    println!(
+        "submitted job array {job} ({} cells); when it has finished, run the same command again to merge",
+        todo.len()
+    );
+    Ok(())
+}
+
+fn merge(sweep: &Sweep, args: &SweepArgs) -> Result<()> {
+    let baseline = args.baseline.clone().or_else(|| sweep.variants.first().map(|(n, _)| n.clone()));
+    crate::reportcmd::report(&[args.out.join("cells")], &args.out.join("report"), baseline.as_deref())
+}
