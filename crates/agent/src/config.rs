@@ -57,6 +57,11 @@ pub struct DqnConfig {
     /// Double DQN: the online net picks argmax_a Q(s', a), the target net values it.
     #[serde(default)]
     pub double_q: bool,
+    /// Fixed per-feature multipliers applied to every observation at the network's input
+    /// (a non-trainable first layer, part of the checkpoint through this config); empty = none.
+    /// Length must equal the observation length; each value finite and > 0.
+    #[serde(default)]
+    pub obs_scale: Vec<f32>,
     /// Experience replay.
     #[serde(default)]
     pub replay: ReplayConfig,
@@ -210,6 +215,7 @@ impl Default for DqnConfig {
             gradient_steps: default_gradient_steps(),
             n_step: default_n_step(),
             double_q: false,
+            obs_scale: Vec::new(),
             replay: ReplayConfig::default(),
             target: TargetConfig::default(),
             exploration: ExplorationConfig::default(),
@@ -258,6 +264,11 @@ impl DqnConfig {
         check(self.batch_size > 0, "batch_size", "must be > 0")?;
         check(!self.hidden.is_empty(), "hidden", "must list at least one layer")?;
         check(self.hidden.iter().all(|&h| h > 0), "hidden", "every width must be > 0")?;
+        check(
+            self.obs_scale.iter().all(|s| s.is_finite() && *s > 0.0),
+            "obs_scale",
+            "every multiplier must be finite and > 0",
+        )?;
         check(
             self.max_grad_norm > 0.0 && !self.max_grad_norm.is_nan(),
             "max_grad_norm",
@@ -391,7 +402,13 @@ mod tests {
     fn shipped_configs_parse() {
         let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs");
         let plain = DqnConfig::from_toml_file(format!("{dir}/dqn.toml")).unwrap();
-        assert_eq!(plain, DqnConfig::default(), "configs/dqn.toml spells out the defaults");
+        // The agent's defaults are env-agnostic; the push config adds only its input scaling.
+        assert_eq!(plain.obs_scale.len(), 21, "one multiplier per push-v1 observation value");
+        assert_eq!(
+            DqnConfig { obs_scale: vec![], ..plain.clone() },
+            DqnConfig::default(),
+            "configs/dqn.toml spells out the defaults"
+        );
         let double = DqnConfig::from_toml_file(format!("{dir}/double-dqn.toml")).unwrap();
         assert!(double.double_q);
         assert_eq!(DqnConfig { double_q: false, ..double }, plain);

@@ -56,6 +56,7 @@ pub fn mlp_spec(config: &DqnConfig, obs_dim: usize, n_actions: usize) -> MlpSpec
         lr: config.lr as f32,
         adam_eps: config.adam_eps as f32,
         batch_capacity: config.batch_size,
+        input_scale: config.obs_scale.clone(),
     }
 }
 
@@ -73,6 +74,13 @@ impl Dqn<MlpQNetwork> {
         }
         if n_actions == 0 {
             return Err(AgentError::shape("n_actions (must be > 0)", 1, 0));
+        }
+        if !config.obs_scale.is_empty() && config.obs_scale.len() != obs_dim {
+            return Err(AgentError::shape(
+                "obs_scale (one multiplier per observation value)",
+                obs_dim,
+                config.obs_scale.len(),
+            ));
         }
         let online = MlpQNetwork::new(&mlp_spec(config, obs_dim, n_actions), init_seed);
         let target = online.clone();

@@ -336,6 +336,8 @@ pub struct MlpSpec {
     pub adam_eps: f32,
     /// Largest batch the update will see (buffers are preallocated for it).
     pub batch_capacity: usize,
+    /// Fixed per-feature input multipliers (empty: none).
+    pub input_scale: Vec<f32>,
 }
 
 /// An [`Mlp`] with its Adam state and preallocated buffers: the CPU [`QNetwork`].
@@ -345,6 +347,19 @@ pub struct MlpQNetwork {
     adam: Adam,
     grads: Vec<f32>,
     acts: Activations,
+    /// Fixed input multipliers (empty: identity) and the buffer holding scaled inputs.
+    input_scale: Vec<f32>,
+    scaled: Vec<f32>,
+}
+
+/// `obs` with `scale` applied per feature (into `buf`), or `obs` itself when there is no scale.
+fn scale_input<'a>(obs: &'a [f32], scale: &[f32], buf: &'a mut Vec<f32>) -> &'a [f32] {
+    if scale.is_empty() {
+        return obs;
+    }
+    buf.clear();
+    buf.extend(obs.chunks_exact(scale.len()).flat_map(|row| row.iter().zip(scale).map(|(x, s)| x * s)));
+    buf
 }
 
 impl MlpQNetwork {
@@ -353,7 +368,14 @@ impl MlpQNetwork {
         let mlp = Mlp::new(spec.obs_dim, &spec.hidden, spec.n_actions, seed);
         let n = mlp.params().len();
         let acts = Activations::new(mlp.sizes(), spec.batch_capacity.max(1));
-        Self { adam: Adam::new(n, spec.lr, spec.adam_eps), grads: vec![0.0; n], acts, mlp }
+        Self {
+            adam: Adam::new(n, spec.lr, spec.adam_eps),
+            grads: vec![0.0; n],
+            acts,
+            mlp,
+            input_scale: spec.input_scale.clone(),
+            scaled: Vec::new(),
+        }
     }
 
     /// The underlying MLP.
@@ -386,6 +408,7 @@ impl MlpQNetwork {
         assert_eq!(targets.len(), batch, "targets length");
         assert_eq!(td_errors.len(), batch, "td_errors length");
         let n_actions = self.n_actions();
+        let obs = scale_input(obs, &self.input_scale, &mut self.scaled);
         self.mlp.forward_cached(obs, batch, &mut self.acts);
         let inv_batch = 1.0 / batch as f32;
         let mut loss_sum = 0.0f64;
@@ -468,6 +491,7 @@ impl QNetwork for MlpQNetwork {
     fn forward(&mut self, obs: &[f32], batch: usize, q: &mut [f32]) {
         let n = batch * self.n_actions();
         assert_eq!(q.len(), n, "forward: output length");
+        let obs = scale_input(obs, &self.input_scale, &mut self.scaled);
         self.mlp.forward_cached(obs, batch, &mut self.acts);
         q.copy_from_slice(&self.acts.output()[..n]);
     }
@@ -575,6 +599,7 @@ mod tests {
             lr: 1e-3,
             adam_eps: 1e-8,
             batch_capacity: 4,
+            input_scale: vec![],
         };
         let net = MlpQNetwork::new(&spec, 11);
         let mut rng = ChaCha8Rng::seed_from_u64(3);
@@ -616,6 +641,27 @@ mod tests {
     }
 
     #[test]
+    fn input_scale_is_a_fixed_first_layer() {
+        // A network with input_scale s on x computes what the same weights compute on s·x,
+        // and its gradient is that of the unscaled network at s·x.
+        let (plain, obs, actions, targets) = small_problem();
+        let scale = vec![10.0, 0.5, 1.0, 2.0, 0.04];
+        let mut scaled = plain.clone();
+        scaled.input_scale = scale.clone();
+        let pre: Vec<f32> = obs.chunks(5).flat_map(|r| r.iter().zip(&scale).map(|(x, s)| x * s)).collect();
+        let (mut a, mut b) = (plain, scaled);
+        let (mut qa, mut qb) = (vec![0.0; 12], vec![0.0; 12]);
+        a.forward(&pre, 4, &mut qa);
+        b.forward(&obs, 4, &mut qb);
+        assert_eq!(qa, qb);
+        let (mut ea, mut eb) = (vec![0.0; 4], vec![0.0; 4]);
+        let ga = a.loss_and_gradient(&pre, &actions, &targets, crate::loss::Loss::Huber, &mut ea).2.to_vec();
+        let gb = b.loss_and_gradient(&obs, &actions, &targets, crate::loss::Loss::Huber, &mut eb).2.to_vec();
+        assert_eq!(ga, gb);
+        assert_eq!(ea, eb);
+    }
+
+    #[test]
     fn gradient_matches_finite_differences_huber() {
         check_gradient(Loss::Huber);
     }
@@ -654,6 +700,7 @@ mod tests {
                 lr: 1e-3,
                 adam_eps: 1e-8,
                 batch_capacity: 1,
+                input_scale: vec![],
             },
             11,
         );
@@ -683,6 +730,7 @@ mod tests {
             lr: 1e-3,
             adam_eps: 1e-8,
             batch_capacity: 4,
+            input_scale: vec![],
         };
         let b = MlpQNetwork::new(&spec, 99);
         let a0 = a.mlp().params().to_vec();
