@@ -1,0 +1,406 @@
+//! Reading run directories into [`RunRecord`]s.
+//!
+//! A directory with `run.json` or `cell.json` is a run; any other directory is searched for
+//! runs in its subdirectories, up to three levels down (a sweep output folder, a folder of
+//! sweeps, …). Problems with one run never stop the others: they become its [`RunStatus`].
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::ReportError;
+
+/// How deep below a given directory to look for runs.
+const MAX_DEPTH: usize = 3;
+
+/// What became of a run.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(tag = "state", content = "reason", rename_all = "lowercase")]
+pub enum RunStatus {
+    /// Trained, evaluated on a whole panel: enters the statistics.
+    Complete,
+    /// The sweep cell failed, or one of its files does not parse (the reason names it).
+    Failed(String),
+    /// Not finished: a missing file (named), still running / interrupted, not evaluated, or
+    /// an incomplete evaluation.
+    Incomplete(String),
+}
+
+impl RunStatus {
+    /// `complete`, `failed` or `incomplete`.
+    pub fn label(&self) -> &'static str {
+        match self {
+            RunStatus::Complete => "complete",
+            RunStatus::Failed(_) => "failed",
+            RunStatus::Incomplete(_) => "incomplete",
+        }
+    }
+
+    /// The reason, for a run that is not complete.
+    pub fn reason(&self) -> Option<&str> {
+        match self {
+            RunStatus::Complete => None,
+            RunStatus::Failed(r) | RunStatus::Incomplete(r) => Some(r),
+        }
+    }
+}
+
+/// `run.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunInfo {
+    /// Format tag (`pushbench-run-v1`).
+    pub format: String,
+    /// Task version.
+    #[serde(default)]
+    pub spec_version: String,
+    /// MuJoCo version.
+    #[serde(default)]
+    pub mujoco_version: String,
+    /// Git commit that trained it.
+    #[serde(default)]
+    pub commit: String,
+    /// Run seed.
+    pub seed: u64,
+    /// Action set.
+    #[serde(default)]
+    pub action_set: String,
+    /// The config file it was created from.
+    #[serde(default)]
+    pub config_source: String,
+}
+
+/// `cell.json`, in sweep cells.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CellInfo {
+    /// Sweep name.
+    #[serde(default)]
+    pub sweep: String,
+    /// Variant label.
+    pub variant: String,
+    /// Seed.
+    pub seed: u64,
+    /// `complete`, `failed` or `running`.
+    pub state: String,
+    /// Error message of a failed cell.
+    #[serde(default)]
+    pub error: Option<String>,
+}
+
+#[derive(Debug, Deserialize)]
+struct StatusFile {
+    state: String,
+    #[serde(default)]
+    progress: Option<u64>,
+    #[serde(default)]
+    total: Option<u64>,
+}
+
+/// One condition of `eval/metrics.json` (the fields the report uses; others are ignored).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ConditionEval {
+    /// Condition name.
+    pub condition: String,
+    /// Episodes.
+    #[serde(default)]
+    pub episodes: u64,
+    /// Success rate over the episodes.
+    pub success_rate: f64,
+    /// Mean undiscounted return.
+    pub return_mean: f64,
+    /// Collision onsets per episode.
+    pub collisions_per_episode: f64,
+    /// Force-spike onsets per episode.
+    pub force_spikes_per_episode: f64,
+    /// Quantiles of |δ| (`p05` … `p99`); `None` for a policy without Q-values.
+    #[serde(default)]
+    pub abs_td_error_quantiles: Option<BTreeMap<String, f64>>,
+    /// Mean of Q(s, a) − G; `None` without Q-values.
+    #[serde(default)]
+    pub value_bias: Option<f64>,
+    /// Mean of max_a Q(s, a); `None` without Q-values.
+    #[serde(default)]
+    pub mean_max_q: Option<f64>,
+}
+
+/// `eval/metrics.json` (the fields the report uses).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalMetrics {
+    /// Format tag (`pushbench-eval-v1`).
+    pub format: String,
+    /// True only when every episode of the panel ran.
+    pub complete: bool,
+    /// Panel name.
+    pub panel: String,
+    /// Panel hash.
+    pub panel_hash: String,
+    /// Episode seeds.
+    #[serde(default)]
+    pub seeds: Vec<u64>,
+    /// Policy name.
+    #[serde(default)]
+    pub policy: String,
+    /// Task version.
+    #[serde(default)]
+    pub spec_version: String,
+    /// MuJoCo version.
+    #[serde(default)]
+    pub mujoco_version: String,
+    /// Checkpoint, its hash, commit, …
+    #[serde(default)]
+    pub provenance: BTreeMap<String, serde_json::Value>,
+    /// Per-condition metrics, in panel order.
+    pub conditions: Vec<ConditionEval>,
+}
+
+/// One periodic greedy evaluation from `metrics.jsonl`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CurvePoint {
+    /// Environment steps.
+    pub step: u64,
+    /// Success rate on the nominal seeds.
+    pub success: f64,
+}
+
+/// One run directory (or sweep cell), whatever state it is in.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunRecord {
+    /// The directory.
+    pub dir: PathBuf,
+    /// `cell.json` variant, else the file stem of `run.json` `config_source`, else the
+    /// directory name.
+    pub variant: String,
+    /// `cell.json` seed, else `run.json` seed; `None` when neither could be read.
+    pub seed: Option<u64>,
+    /// Sweep name, for a sweep cell.
+    pub sweep: Option<String>,
+    /// Complete, failed or incomplete (with why).
+    pub status: RunStatus,
+    /// `run.json`, when it parsed.
+    pub run: Option<RunInfo>,
+    /// `eval/metrics.json`, when it parsed (also for an incomplete evaluation).
+    pub eval: Option<EvalMetrics>,
+    /// Learning curve from the `eval/…` lines of `metrics.jsonl`, by step.
+    pub curve: Vec<CurvePoint>,
+}
+
+/// Finds and reads every run under `dirs`. Records are sorted by (variant, seed, directory);
+/// a directory reached twice is read once.
+///
+/// Errors only for a directory that does not exist or cannot be listed, one that holds no
+/// run, or two directories claiming the same variant and seed; everything wrong *inside* a
+/// run becomes its [`RunStatus`].
+pub fn collect(dirs: &[PathBuf]) -> Result<Vec<RunRecord>, ReportError> {
+    let mut found = Vec::new();
+    for d in dirs {
+        if !d.is_dir() {
+            return Err(ReportError::NotFound(d.clone()));
+        }
+        let before = found.len();
+        find_runs(d, 0, &mut found)?;
+        if found.len() == before {
+            return Err(ReportError::NoRuns(d.clone()));
+        }
+    }
+    // One record per directory, however it was reached.
+    let mut seen = std::collections::BTreeSet::new();
+    found.retain(|d: &PathBuf| seen.insert(std::fs::canonicalize(d).unwrap_or_else(|_| d.clone())));
+    let mut records: Vec<RunRecord> = found.iter().map(|d| read_run(d)).collect();
+    records.sort_by(|a, b| (&a.variant, a.seed, &a.dir).cmp(&(&b.variant, b.seed, &b.dir)));
+    for w in records.windows(2) {
+        if let (Some(s), true) = (w[0].seed, w[0].variant == w[1].variant && w[0].seed == w[1].seed) {
+            return Err(ReportError::DuplicateRun {
+                variant: w[0].variant.clone(),
+                seed: s,
+                first: w[0].dir.clone(),
+                second: w[1].dir.clone(),
+            });
+        }
+    }
+    Ok(records)
+}
+
+fn is_run_dir(d: &Path) -> bool {
+    d.join("run.json").is_file() || d.join("cell.json").is_file()
+}
+
+fn find_runs(d: &Path, depth: usize, out: &mut Vec<PathBuf>) -> Result<(), ReportError> {
+    if is_run_dir(d) {
+        out.push(d.to_path_buf());
+        return Ok(());
+    }
+    if depth >= MAX_DEPTH {
+        return Ok(());
+    }
+    let io = |source| ReportError::Io { path: d.to_path_buf(), source };
+    let mut subs = Vec::new();
+    for e in std::fs::read_dir(d).map_err(io)? {
+        let p = e.map_err(io)?.path();
+        if p.is_dir() {
+            subs.push(p);
+        }
+    }
+    subs.sort();
+    for s in subs {
+        find_runs(&s, depth + 1, out)?;
+    }
+    Ok(())
+}
+
+/// Problems found while reading one run, in the order found.
+#[derive(Default)]
+struct Problems {
+    failed: Vec<String>,
+    incomplete: Vec<String>,
+}
+
+impl Problems {
+    fn status(self) -> RunStatus {
+        if !self.failed.is_empty() {
+            let mut all = self.failed;
+            all.extend(self.incomplete);
+            RunStatus::Failed(all.join("; "))
+        } else if !self.incomplete.is_empty() {
+            RunStatus::Incomplete(self.incomplete.join("; "))
+        } else {
+            RunStatus::Complete
+        }
+    }
+}
+
+/// Reads and parses `dir/name`: `Ok(None)` when it does not exist, a failure when it cannot
+/// be read or parsed (message names the file).
+fn read_json<T: serde::de::DeserializeOwned>(dir: &Path, name: &str) -> Result<Option<T>, String> {
+    let path = dir.join(name);
+    if !path.exists() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    serde_json::from_str(&text).map(Some).map_err(|e| format!("{}: malformed: {e}", path.display()))
+}
+
+fn read_curve(path: &Path) -> Result<Vec<CurvePoint>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut by_step = BTreeMap::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let v: serde_json::Value = serde_json::from_str(line)
+            .map_err(|e| format!("{}: line {}: malformed: {e}", path.display(), i + 1))?;
+        let Some(success) = v.get("eval/success_rate") else { continue };
+        let bad = |what: &str| format!("{}: line {}: {what}", path.display(), i + 1);
+        let success = success.as_f64().ok_or_else(|| bad("eval/success_rate is not a number"))?;
+        let step = v
+            .get("global_step")
+            .and_then(serde_json::Value::as_u64)
+            .ok_or_else(|| bad("eval line without an integer global_step"))?;
+        // A repeated step (a resumed run re-logging) keeps the last value.
+        by_step.insert(step, success);
+    }
+    Ok(by_step.into_iter().map(|(step, success)| CurvePoint { step, success }).collect())
+}
+
+/// Reads one run directory; never fails, problems go into the status.
+fn read_run(dir: &Path) -> RunRecord {
+    let mut p = Problems::default();
+    let cell: Option<CellInfo> = read_json(dir, "cell.json").unwrap_or_else(|e| {
+        p.failed.push(e);
+        None
+    });
+    if let Some(c) = &cell {
+        match c.state.as_str() {
+            "complete" => {}
+            "failed" => p.failed.push(format!(
+                "sweep cell failed: {}",
+                c.error.as_deref().filter(|e| !e.is_empty()).unwrap_or("no error message")
+            )),
+            s => p.incomplete.push(format!("cell.json: state {s}")),
+        }
+    }
+
+    let run: Option<RunInfo> = match read_json(dir, "run.json") {
+        Ok(Some(r)) => Some(r),
+        Ok(None) => {
+            p.incomplete.push("missing run.json".into());
+            None
+        }
+        Err(e) => {
+            p.failed.push(e);
+            None
+        }
+    };
+    if let Some(r) = &run
+        && r.format != "pushbench-run-v1"
+    {
+        p.failed.push(format!("{}: unknown format `{}`", dir.join("run.json").display(), r.format));
+    }
+
+    match read_json::<StatusFile>(dir, "status.json") {
+        Ok(Some(s)) if s.state == "complete" => {}
+        Ok(Some(s)) => p.incomplete.push(match (s.progress, s.total) {
+            (Some(a), Some(b)) => format!("status.json: state {} ({a} of {b})", s.state),
+            _ => format!("status.json: state {}", s.state),
+        }),
+        Ok(None) => p.incomplete.push("missing status.json".into()),
+        Err(e) => p.failed.push(e),
+    }
+
+    let metrics = dir.join("metrics.jsonl");
+    let curve = if metrics.exists() {
+        read_curve(&metrics).unwrap_or_else(|e| {
+            p.failed.push(e);
+            Vec::new()
+        })
+    } else {
+        p.incomplete.push("missing metrics.jsonl".into());
+        Vec::new()
+    };
+
+    let eval_name = "eval/metrics.json";
+    let eval: Option<EvalMetrics> = match read_json(dir, eval_name) {
+        Ok(Some(e)) => Some(e),
+        Ok(None) => {
+            p.incomplete.push(format!("missing {eval_name} (not evaluated)"));
+            None
+        }
+        Err(e) => {
+            p.failed.push(e);
+            None
+        }
+    };
+    if let Some(e) = &eval {
+        let path = dir.join(eval_name);
+        if e.format != "pushbench-eval-v1" {
+            p.failed.push(format!("{}: unknown format `{}`", path.display(), e.format));
+        } else if e.conditions.is_empty() {
+            p.failed.push(format!("{}: no conditions", path.display()));
+        } else if !e.complete {
+            p.incomplete.push(format!("{}: complete = false (evaluation interrupted)", path.display()));
+        }
+    }
+
+    let variant = cell
+        .as_ref()
+        .map(|c| c.variant.clone())
+        .or_else(|| {
+            run.as_ref().and_then(|r| {
+                Path::new(&r.config_source).file_stem().map(|s| s.to_string_lossy().into_owned())
+            })
+        })
+        .filter(|v| !v.is_empty())
+        .unwrap_or_else(|| {
+            dir.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "unknown".into())
+        });
+    let seed = cell.as_ref().map(|c| c.seed).or(run.as_ref().map(|r| r.seed));
+    RunRecord {
+        dir: dir.to_path_buf(),
+        variant,
+        seed,
+        sweep: cell.map(|c| c.sweep).filter(|s| !s.is_empty()),
+        status: p.status(),
+        run,
+        eval,
+        curve,
+    }
+}

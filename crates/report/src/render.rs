@@ -1,0 +1,235 @@
+//! `table.md`, `table.csv`, `table.json` and writing every output.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use crate::table::{AGGREGATE_CONDITION, Estimate, Report, Row};
+use crate::{ReportError, stats};
+
+/// What Markdown and CSV show for a value no run had.
+pub(crate) const ABSENT: &str = "absent";
+
+fn opt(v: Option<f64>, digits: usize) -> String {
+    v.map(|x| format!("{x:.digits$}")).unwrap_or_else(|| ABSENT.into())
+}
+
+fn est(e: &Estimate, digits: usize) -> String {
+    format!("{:.digits$} [{:.digits$}, {:.digits$}]", e.value, e.ci95[0], e.ci95[1])
+}
+
+/// Text safe inside a Markdown table cell.
+fn cell(s: &str) -> String {
+    s.replace('|', "\\|").replace(['\n', '\r'], " ")
+}
+
+fn poi_cell(r: &Row, has_base: bool) -> String {
+    match &r.poi {
+        Some(p) => format!("{:.3} [{:.3}, {:.3}]", p.value, p.ci95[0], p.ci95[1]),
+        None if r.is_baseline => "baseline".into(),
+        None if has_base => "n/a".into(),
+        None => "—".into(),
+    }
+}
+
+impl Report {
+    /// The tables as Markdown (`table.md`).
+    pub fn markdown(&self) -> String {
+        let mut s = String::from("# pushbench report\n\n");
+        let _ = writeln!(
+            s,
+            "Success: interquartile mean (IQM) over seeds of each run's success rate, with a 95% \
+             percentile bootstrap interval over runs ({} resamples, ChaCha8, base seed {:#x}); the \
+             \"{AGGREGATE_CONDITION}\" row takes the IQM over every (run, condition) score with a \
+             bootstrap stratified by condition. Return, collisions, spikes, |δ| quantiles and value \
+             bias are means over seeds; \"{ABSENT}\" means no run had that value (a policy without \
+             Q-values). P(improvement) is P(variant > baseline) over all pairs of runs, ties count \
+             ½, averaged over conditions, with a 95% bootstrap interval. Only complete runs are in \
+             the statistics; the others are counted in `n` and listed below.\n",
+            stats::BOOTSTRAP_RESAMPLES,
+            self.bootstrap.base_seed,
+        );
+        if self.panels.is_empty() {
+            s.push_str("No complete run: nothing to tabulate.\n\n");
+        }
+        for p in &self.panels {
+            let _ = writeln!(s, "## Panel `{}` · `{}`\n", p.panel, p.panel_hash);
+            let _ = writeln!(s, "Conditions: {}.\n", p.conditions.join(", "));
+            let poi_head = match &self.baseline {
+                Some(b) => format!("P(improvement vs {b}) [95% CI]"),
+                None => "P(improvement vs baseline)".into(),
+            };
+            let _ = writeln!(
+                s,
+                "| variant | condition | n seeds | success IQM [95% CI] | return | collisions/ep | \
+                 spikes/ep | \\|δ\\| p50 | \\|δ\\| p95 | \\|δ\\| p99 | value bias | {} |",
+                cell(&poi_head)
+            );
+            s.push_str("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+            let has_base = self.baseline.is_some();
+            for r in &p.rows {
+                let bold = |t: String| if r.aggregate { format!("**{t}**") } else { t };
+                let td = r.abs_td;
+                let _ = writeln!(
+                    s,
+                    "| {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {} | {} |",
+                    cell(&r.variant),
+                    bold(cell(&r.condition)),
+                    r.seeds.describe(),
+                    bold(est(&r.success_iqm, 3)),
+                    r.return_mean,
+                    r.collisions_per_episode,
+                    r.force_spikes_per_episode,
+                    opt(td.map(|t| t.p50), 4),
+                    opt(td.map(|t| t.p95), 4),
+                    opt(td.map(|t| t.p99), 4),
+                    opt(r.value_bias, 4),
+                    poi_cell(r, has_base),
+                );
+            }
+            s.push_str("\nRuns:\n\n");
+            for v in &p.variants {
+                let r = p.rows.iter().find(|r| &r.variant == v).expect("every variant has rows");
+                let dirs: Vec<String> = r.run_dirs.iter().map(|d| format!("`{}`", d.display())).collect();
+                let seeds: Vec<String> = r.run_seeds.iter().map(u64::to_string).collect();
+                let _ = writeln!(s, "- `{v}` (seeds {}): {}", seeds.join(", "), dirs.join(", "));
+            }
+            for n in &p.notes {
+                let _ = writeln!(s, "\nNote: {n}");
+            }
+            s.push('\n');
+        }
+        if !self.unevaluated.is_empty() {
+            s.push_str("## Variants without a complete run\n\n");
+            for u in &self.unevaluated {
+                let _ = writeln!(s, "- `{}`: {}", u.variant, u.seeds.describe());
+            }
+            s.push('\n');
+        }
+        s.push_str("## Missing or failed runs\n\n");
+        if self.missing.is_empty() {
+            s.push_str("None: every run is complete.\n");
+        } else {
+            s.push_str("| variant | seed | status | reason | directory |\n| --- | --- | --- | --- | --- |\n");
+            for m in &self.missing {
+                let _ = writeln!(
+                    s,
+                    "| {} | {} | {} | {} | `{}` |",
+                    cell(&m.variant),
+                    m.seed.map(|x| x.to_string()).unwrap_or_else(|| "?".into()),
+                    m.status,
+                    cell(&m.reason),
+                    cell(&m.dir.display().to_string()),
+                );
+            }
+        }
+        s
+    }
+
+    /// One CSV row per panel × variant × condition (aggregate rows included, `aggregate`
+    /// = true); absent values are empty cells; run directories joined by `;`.
+    pub fn csv(&self) -> String {
+        let header = [
+            "panel",
+            "panel_hash",
+            "variant",
+            "condition",
+            "aggregate",
+            "n_used",
+            "n_total",
+            "n_failed",
+            "n_incomplete",
+            "success_iqm",
+            "success_lo",
+            "success_hi",
+            "return_mean",
+            "collisions_per_episode",
+            "force_spikes_per_episode",
+            "abs_td_p50",
+            "abs_td_p95",
+            "abs_td_p99",
+            "value_bias",
+            "baseline",
+            "poi",
+            "poi_lo",
+            "poi_hi",
+            "run_seeds",
+            "run_dirs",
+        ];
+        let mut s = header.join(",") + "\n";
+        let o = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
+        for p in &self.panels {
+            for r in &p.rows {
+                let td = r.abs_td;
+                let row = [
+                    p.panel.clone(),
+                    p.panel_hash.clone(),
+                    r.variant.clone(),
+                    r.condition.clone(),
+                    r.aggregate.to_string(),
+                    r.seeds.used.to_string(),
+                    r.seeds.total.to_string(),
+                    r.seeds.failed.to_string(),
+                    r.seeds.incomplete.to_string(),
+                    r.success_iqm.value.to_string(),
+                    r.success_iqm.ci95[0].to_string(),
+                    r.success_iqm.ci95[1].to_string(),
+                    r.return_mean.to_string(),
+                    r.collisions_per_episode.to_string(),
+                    r.force_spikes_per_episode.to_string(),
+                    o(td.map(|t| t.p50)),
+                    o(td.map(|t| t.p95)),
+                    o(td.map(|t| t.p99)),
+                    o(r.value_bias),
+                    self.baseline.clone().unwrap_or_default(),
+                    o(r.poi.as_ref().map(|p| p.value)),
+                    o(r.poi.as_ref().map(|p| p.ci95[0])),
+                    o(r.poi.as_ref().map(|p| p.ci95[1])),
+                    r.run_seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(";"),
+                    r.run_dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(";"),
+                ];
+                s += &(row.iter().map(|f| csv_field(f)).collect::<Vec<_>>().join(",") + "\n");
+            }
+        }
+        s
+    }
+
+    /// `table.json`: the whole report, provenance included; absent values are `null`.
+    pub fn json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a report serialises") + "\n"
+    }
+
+    /// The learning-curve figure (`learning_curves.svg`).
+    pub fn learning_curves_svg(&self) -> String {
+        crate::svg::learning_curves(self)
+    }
+
+    /// The |δ| quantile figure (`td_quantiles.svg`).
+    pub fn td_quantiles_svg(&self) -> String {
+        crate::svg::td_quantiles(self)
+    }
+
+    /// Writes `table.md`, `table.csv`, `learning_curves.svg`, `td_quantiles.svg` and, last,
+    /// `table.json` into `out_dir` (created if missing). Each file is written under a
+    /// temporary name and renamed into place.
+    pub fn write(&self, out_dir: &Path) -> Result<(), ReportError> {
+        std::fs::create_dir_all(out_dir)
+            .map_err(|source| ReportError::Write { path: out_dir.into(), source })?;
+        write(&out_dir.join("table.md"), &self.markdown())?;
+        write(&out_dir.join("table.csv"), &self.csv())?;
+        write(&out_dir.join("learning_curves.svg"), &self.learning_curves_svg())?;
+        write(&out_dir.join("td_quantiles.svg"), &self.td_quantiles_svg())?;
+        write(&out_dir.join("table.json"), &self.json())
+    }
+}
+
+fn csv_field(f: &str) -> String {
+    if f.contains([',', '"', '\n', '\r']) { format!("\"{}\"", f.replace('"', "\"\"")) } else { f.into() }
+}
+
+fn write(path: &Path, text: &str) -> Result<(), ReportError> {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = path.with_file_name(format!("{name}.tmp"));
+    let err = |source| ReportError::Write { path: path.into(), source };
+    std::fs::write(&tmp, text).map_err(err)?;
+    std::fs::rename(&tmp, path).map_err(err)
+}

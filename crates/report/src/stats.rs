@@ -1,0 +1,260 @@
+//! Aggregate statistics over runs, after rliable (Agarwal et al., 2021, "Deep Reinforcement
+//! Learning at the Edge of the Statistical Precipice").
+//!
+//! - [`iqm`]: interquartile mean, the mean of the middle 50% of the scores. The bottom and
+//!   top 25% are trimmed with *fractional* weights when `n` is not a multiple of 4: sorted
+//!   score `i` (0-based) covers `[i, i + 1)` and gets weight `|[i, i + 1) ∩ [n/4, 3n/4]|`,
+//!   weights summing to `n/2`. (For `n % 4 == 0` this equals `scipy.stats.trim_mean(x, 0.25)`,
+//!   which rliable calls; for other `n` scipy trims whole scores only.)
+//! - [`probability_of_improvement`]: `P(X > Y)`, the Mann–Whitney U over `n·m`: mean over all
+//!   pairs `(x, y)` of `[x > y] + ½[x = y]`; over several conditions, the mean of the
+//!   per-condition values.
+//! - Percentile bootstrap intervals, [`BOOTSTRAP_RESAMPLES`] resamples, ChaCha8 seeded:
+//!   [`stratified_bootstrap_iqm`] resamples runs with replacement *within each condition*
+//!   independently and takes the IQM over all (run, condition) scores (rliable's
+//!   `StratifiedBootstrap`; with one condition it is the plain bootstrap over runs);
+//!   [`bootstrap_poi`] resamples the runs of X and of Y independently within each condition.
+//!   Interval ends are the 2.5% and 97.5% percentiles of the resampled statistic, with linear
+//!   interpolation between order statistics (`numpy.percentile`'s default).
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Bootstrap resamples per interval.
+pub const BOOTSTRAP_RESAMPLES: usize = 2000;
+/// Coverage of every interval.
+pub const CONFIDENCE: f64 = 0.95;
+const LOWER_Q: f64 = 0.025;
+const UPPER_Q: f64 = 0.975;
+
+/// Interquartile mean with fractional trimming; `None` for no scores.
+pub fn iqm(scores: &[f64]) -> Option<f64> {
+    if scores.is_empty() {
+        return None;
+    }
+    let mut v = scores.to_vec();
+    v.sort_by(f64::total_cmp);
+    Some(iqm_sorted(&v))
+}
+
+fn iqm_sorted(v: &[f64]) -> f64 {
+    let n = v.len() as f64;
+    let (lo, hi) = (0.25 * n, 0.75 * n);
+    let mut sum = 0.0;
+    for (i, x) in v.iter().enumerate() {
+        let w = ((i + 1) as f64).min(hi) - (i as f64).max(lo);
+        if w > 0.0 {
+            sum += w * x;
+        }
+    }
+    sum / (hi - lo)
+}
+
+/// Arithmetic mean; `None` for no values.
+pub fn mean(v: &[f64]) -> Option<f64> {
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// `P(X > Y)` for one condition: mean over all pairs of `[x > y] + ½[x = y]`; `None` when
+/// either side is empty.
+pub fn probability_of_improvement(x: &[f64], y: &[f64]) -> Option<f64> {
+    if x.is_empty() || y.is_empty() {
+        return None;
+    }
+    let mut u = 0.0;
+    for a in x {
+        for b in y {
+            u += if a > b {
+                1.0
+            } else if a == b {
+                0.5
+            } else {
+                0.0
+            };
+        }
+    }
+    Some(u / (x.len() * y.len()) as f64)
+}
+
+/// Mean over conditions of [`probability_of_improvement`]; `xs[c]`, `ys[c]` are the runs'
+/// scores on condition `c`. `None` if any condition has an empty side or there are none.
+pub fn probability_of_improvement_over(xs: &[Vec<f64>], ys: &[Vec<f64>]) -> Option<f64> {
+    if xs.is_empty() || xs.len() != ys.len() {
+        return None;
+    }
+    let per: Option<Vec<f64>> = xs.iter().zip(ys).map(|(x, y)| probability_of_improvement(x, y)).collect();
+    mean(&per?)
+}
+
+/// The `[2.5%, 97.5%]` percentiles of `stats` (sorted in place), linear interpolation.
+pub fn percentile_interval(stats: &mut [f64]) -> [f64; 2] {
+    stats.sort_by(f64::total_cmp);
+    [percentile_sorted(stats, LOWER_Q), percentile_sorted(stats, UPPER_Q)]
+}
+
+fn percentile_sorted(s: &[f64], q: f64) -> f64 {
+    let pos = q * (s.len() - 1) as f64;
+    let i = pos.floor() as usize;
+    let f = pos - i as f64;
+    if i + 1 < s.len() { s[i] + f * (s[i + 1] - s[i]) } else { s[i] }
+}
+
+/// A seed for one bootstrap from a description of what it estimates (FNV-1a 64 of `key`
+/// mixed with `base`), so intervals do not depend on the order they are computed in.
+pub fn seed_for(base: u64, key: &str) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325 ^ base;
+    for b in key.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+/// IQM over all scores of `strata` (one vector of run scores per condition) with its
+/// stratified percentile bootstrap interval; `None` if any stratum is empty or there are
+/// none.
+pub fn stratified_bootstrap_iqm(strata: &[Vec<f64>], resamples: usize, seed: u64) -> Option<(f64, [f64; 2])> {
+    if strata.is_empty() || strata.iter().any(Vec::is_empty) {
+        return None;
+    }
+    let all: Vec<f64> = strata.iter().flatten().copied().collect();
+    let point = iqm(&all)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut buf = Vec::with_capacity(all.len());
+    let mut stats = Vec::with_capacity(resamples);
+    for _ in 0..resamples {
+        buf.clear();
+        for s in strata {
+            for _ in 0..s.len() {
+                buf.push(s[rng.random_range(0..s.len())]);
+            }
+        }
+        buf.sort_by(f64::total_cmp);
+        stats.push(iqm_sorted(&buf));
+    }
+    Some((point, percentile_interval(&mut stats)))
+}
+
+/// [`probability_of_improvement_over`] with a percentile bootstrap interval: in each
+/// resample the runs of X and of Y are drawn with replacement, independently, per condition.
+pub fn bootstrap_poi(
+    xs: &[Vec<f64>],
+    ys: &[Vec<f64>],
+    resamples: usize,
+    seed: u64,
+) -> Option<(f64, [f64; 2])> {
+    let point = probability_of_improvement_over(xs, ys)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut draw =
+        |s: &[f64]| -> Vec<f64> { (0..s.len()).map(|_| s[rng.random_range(0..s.len())]).collect() };
+    let mut stats = Vec::with_capacity(resamples);
+    for _ in 0..resamples {
+        let mut total = 0.0;
+        for (x, y) in xs.iter().zip(ys) {
+            let (rx, ry) = (draw(x), draw(y));
+            total += probability_of_improvement(&rx, &ry).expect("non-empty");
+        }
+        stats.push(total / xs.len() as f64);
+    }
+    Some((point, percentile_interval(&mut stats)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn close(a: f64, b: f64) -> bool {
+        (a - b).abs() < 1e-12
+    }
+
+    #[test]
+    fn iqm_hand_computed() {
+        // n = 8: trim 2 each side, mean(3, 4, 5, 6).
+        let v: Vec<f64> = (1..=8).map(f64::from).collect();
+        assert!(close(iqm(&v).unwrap(), 4.5));
+        // Order does not matter.
+        assert!(close(iqm(&[8.0, 1.0, 7.0, 2.0, 6.0, 3.0, 5.0, 4.0]).unwrap(), 4.5));
+        // n = 4: mean of the middle two.
+        assert!(close(iqm(&[1.0, 2.0, 3.0, 40.0]).unwrap(), 2.5));
+        // n = 5: weights 0, .75, 1, .75, 0 over 2.5: (.75·1 + 2 + .75·4) / 2.5 = 2.3.
+        assert!(close(iqm(&[8.0, 0.0, 4.0, 1.0, 2.0]).unwrap(), 2.3));
+        // n = 8 with outliers: (0.2 + 0.3 + 0.4 + 0.5) / 4.
+        assert!(close(iqm(&[-100.0, 0.0, 0.2, 0.3, 0.4, 0.5, 0.9, 100.0]).unwrap(), 0.35));
+        // n = 1, 2: the value, the mean.
+        assert!(close(iqm(&[0.7]).unwrap(), 0.7));
+        assert!(close(iqm(&[0.2, 0.6]).unwrap(), 0.4));
+        // n = 6: lo 1.5, hi 4.5: weights 0, .5, 1, 1, .5, 0 over 3.
+        assert!(close(iqm(&[0.0, 1.0, 2.0, 3.0, 4.0, 5.0]).unwrap(), (0.5 + 2.0 + 3.0 + 2.0) / 3.0));
+        assert_eq!(iqm(&[]), None);
+    }
+
+    #[test]
+    fn poi_hand_computed() {
+        assert_eq!(probability_of_improvement(&[0.9, 0.8], &[0.1, 0.2, 0.3]), Some(1.0));
+        assert_eq!(probability_of_improvement(&[0.1, 0.2], &[0.8, 0.9]), Some(0.0));
+        let same = [0.3, 0.5, 0.7];
+        assert_eq!(probability_of_improvement(&same, &same), Some(0.5));
+        // x = [0.5, 0.7], y = [0.5, 0.6, 0.8]:
+        // 0.5 vs: tie .5, lose, lose = 0.5; 0.7 vs: win, win, lose = 2; 2.5 / 6.
+        let p = probability_of_improvement(&[0.5, 0.7], &[0.5, 0.6, 0.8]).unwrap();
+        assert!(close(p, 2.5 / 6.0));
+        // Two conditions average: 1 and 2.5/6.
+        let over =
+            probability_of_improvement_over(&[vec![0.9], vec![0.5, 0.7]], &[vec![0.1], vec![0.5, 0.6, 0.8]])
+                .unwrap();
+        assert!(close(over, (1.0 + 2.5 / 6.0) / 2.0));
+        assert_eq!(probability_of_improvement(&[], &[1.0]), None);
+    }
+
+    #[test]
+    fn percentile_interpolates() {
+        let mut s: Vec<f64> = (0..=100).map(f64::from).rev().collect();
+        assert_eq!(percentile_interval(&mut s), [2.5, 97.5]);
+        let mut t = vec![0.0, 1.0];
+        assert_eq!(percentile_interval(&mut t), [0.025, 0.975]);
+    }
+
+    #[test]
+    fn stratified_bootstrap_brackets_and_reproduces() {
+        let strata =
+            vec![vec![0.1, 0.4, 0.5, 0.9, 0.6], vec![0.2, 0.3, 0.8, 0.7, 0.5], vec![0.0, 1.0, 0.5, 0.5, 0.4]];
+        let (p, ci) = stratified_bootstrap_iqm(&strata, BOOTSTRAP_RESAMPLES, 7).unwrap();
+        let all: Vec<f64> = strata.iter().flatten().copied().collect();
+        assert!(close(p, iqm(&all).unwrap()));
+        assert!(ci[0] < p && p < ci[1], "{ci:?} does not bracket {p}");
+        assert!(ci[0] >= 0.0 && ci[1] <= 1.0);
+        assert_eq!(stratified_bootstrap_iqm(&strata, BOOTSTRAP_RESAMPLES, 7), Some((p, ci)));
+        let (_, other) = stratified_bootstrap_iqm(&strata, BOOTSTRAP_RESAMPLES, 8).unwrap();
+        assert_ne!(other, ci, "the seed must matter");
+        // Constant scores: a degenerate interval at the value.
+        let (p, ci) = stratified_bootstrap_iqm(&[vec![0.5; 4]], 100, 1).unwrap();
+        assert_eq!((p, ci), (0.5, [0.5, 0.5]));
+        assert_eq!(stratified_bootstrap_iqm(&[vec![0.5], vec![]], 100, 1), None);
+    }
+
+    #[test]
+    fn stratified_bootstrap_resamples_within_strata() {
+        // Stratum 0 is all 0, stratum 1 all 1: any resample keeps 3 zeros and 3 ones, so the
+        // IQM never moves; a pooled bootstrap would.
+        let (p, ci) = stratified_bootstrap_iqm(&[vec![0.0; 3], vec![1.0; 3]], 500, 3).unwrap();
+        assert_eq!((p, ci), (0.5, [0.5, 0.5]));
+    }
+
+    #[test]
+    fn bootstrap_poi_brackets() {
+        let xs = vec![vec![0.9, 0.8, 0.95], vec![0.7, 0.6, 0.65]];
+        let ys = vec![vec![0.1, 0.2, 0.3], vec![0.3, 0.2, 0.25]];
+        assert_eq!(bootstrap_poi(&xs, &ys, 500, 1), Some((1.0, [1.0, 1.0])));
+        let xs = vec![vec![0.5, 0.7, 0.2, 0.9]];
+        let ys = vec![vec![0.5, 0.6, 0.8, 0.1]];
+        let (p, ci) = bootstrap_poi(&xs, &ys, BOOTSTRAP_RESAMPLES, 2).unwrap();
+        assert!(ci[0] < p && p < ci[1]);
+        assert_eq!(bootstrap_poi(&xs, &ys, BOOTSTRAP_RESAMPLES, 2), Some((p, ci)));
+    }
+
+    #[test]
+    fn seeds_differ_by_key() {
+        assert_ne!(seed_for(0, "a|b"), seed_for(0, "a|c"));
+        assert_eq!(seed_for(5, "a|b"), seed_for(5, "a|b"));
+    }
+}
