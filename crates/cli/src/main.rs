@@ -4,8 +4,10 @@
 mod auditcmd;
 mod bench;
 mod evalcmd;
+mod reportcmd;
 mod rollout;
 mod rundir;
+mod sweep;
 mod train;
 
 use std::process::ExitCode;
@@ -60,6 +62,26 @@ enum Command {
     ///   pushbench audit runs/dqn-s0/eval/audit.mcap --verify
     #[command(verbatim_doc_comment)]
     Audit(auditcmd::AuditArgs),
+    /// Run an ablation grid: train and evaluate every (variant, seed) cell, then the table.
+    ///
+    /// Locally, cells run as child processes (--jobs at once; default: cores). Re-running skips
+    /// finished cells and resumes interrupted ones; a failed cell is recorded and the rest go on.
+    /// With --slurm, unfinished cells are submitted as one job array; the same command run again
+    /// after the array finished merges.
+    ///
+    /// Examples:
+    ///   pushbench sweep sweeps/stabilizers.toml --out sweeps/out/stabilizers
+    ///   pushbench sweep sweeps/stabilizers.toml --out /shared/stab --slurm --sbatch-arg=--time=2:00:00
+    #[command(verbatim_doc_comment)]
+    Sweep(sweep::SweepArgs),
+    /// Run one sweep cell in this process (what `sweep` and Slurm array tasks call).
+    SweepCell(sweep::SweepCellArgs),
+    /// Build the benchmark table (Markdown, CSV, JSON) and SVG plots from run directories.
+    ///
+    /// Example:
+    ///   pushbench report sweeps/out/stabilizers/cells --out report/ --baseline replay-on_target-hard_double-off
+    #[command(verbatim_doc_comment)]
+    Report(reportcmd::ReportArgs),
     /// Measure speed against floors measured in the same run.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -94,6 +116,9 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Bench(cmd) => bench::run(cmd),
         Command::Audit(args) => auditcmd::run(&args),
+        Command::Sweep(args) => sweep::run(&args, interrupt_flag()),
+        Command::SweepCell(args) => sweep::run_cell(&args, interrupt_flag()),
+        Command::Report(args) => reportcmd::run(&args),
     }
 }
 

@@ -18,7 +18,7 @@ use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use agent::DqnConfig;
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::Args;
 use serde::{Deserialize, Serialize};
 
@@ -59,8 +59,6 @@ struct AxisValue {
 pub struct Sweep {
     /// Sweep name.
     pub name: String,
-    /// The sweep file.
-    pub path: PathBuf,
     /// Panel to evaluate every cell on.
     pub panel: PathBuf,
     /// (variant name, full config) in grid order.
@@ -101,16 +99,18 @@ pub struct CellStatus {
 impl Sweep {
     /// Reads and validates a sweep file (every cell config is built and validated here).
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading sweep {}", path.display()))?;
-        let file: SweepFile = toml::from_str(&text).with_context(|| format!("parsing sweep {}", path.display()))?;
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading sweep {}", path.display()))?;
+        let file: SweepFile =
+            toml::from_str(&text).with_context(|| format!("parsing sweep {}", path.display()))?;
         let ctx = |what: String| format!("sweep {}: {what}", path.display());
         if file.seeds.is_empty() {
             bail!(ctx("field `seeds` is empty".into()));
         }
         let base_text = std::fs::read_to_string(&file.base_config)
             .with_context(|| ctx(format!("reading base_config {}", file.base_config.display())))?;
-        let base: toml::Table =
-            toml::from_str(&base_text).with_context(|| ctx(format!("parsing {}", file.base_config.display())))?;
+        let base: toml::Table = toml::from_str(&base_text)
+            .with_context(|| ctx(format!("parsing {}", file.base_config.display())))?;
         if !file.panel.is_file() {
             bail!(ctx(format!("panel {} does not exist", file.panel.display())));
         }
@@ -152,7 +152,6 @@ impl Sweep {
         }
         Ok(Self {
             name: file.name,
-            path: path.to_path_buf(),
             panel: file.panel,
             variants,
             seeds: file.seeds,
@@ -183,7 +182,13 @@ fn read_status(dir: &Path) -> Option<CellStatus> {
 }
 
 fn write_cell(dir: &Path, sweep: &Sweep, c: &Cell, state: &str, error: Option<String>) -> Result<()> {
-    let s = CellStatus { sweep: sweep.name.clone(), variant: c.variant.clone(), seed: c.seed, state: state.into(), error };
+    let s = CellStatus {
+        sweep: sweep.name.clone(),
+        variant: c.variant.clone(),
+        seed: c.seed,
+        state: state.into(),
+        error,
+    };
     rundir::write_atomic(&dir.join("cell.json"), serde_json::to_string_pretty(&s)?.as_bytes())
 }
 
@@ -232,7 +237,9 @@ pub fn run_cell(args: &SweepCellArgs, interrupted: &'static AtomicBool) -> Resul
             .context("SLURM_ARRAY_TASK_ID is not a number")?,
     };
     let cells = sweep.cells();
-    let cell = cells.get(index).with_context(|| format!("cell index {index} out of range (sweep has {})", cells.len()))?;
+    let cell = cells
+        .get(index)
+        .with_context(|| format!("cell index {index} out of range (sweep has {})", cells.len()))?;
     let dir = Sweep::cell_dir(&args.out, cell);
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let lock = File::create(dir.join(".lock"))?;
@@ -298,7 +305,10 @@ pub fn run(args: &SweepArgs, interrupted: &'static AtomicBool) -> Result<()> {
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let lock = File::create(args.out.join(".sweep.lock"))?;
     if lock.try_lock().is_err() {
-        bail!("another sweep is running in {} (it holds .sweep.lock); refusing to run a second one", args.out.display());
+        bail!(
+            "another sweep is running in {} (it holds .sweep.lock); refusing to run a second one",
+            args.out.display()
+        );
     }
     let cells = sweep.cells();
     let todo: Vec<&Cell> = cells
@@ -322,16 +332,21 @@ pub fn run(args: &SweepArgs, interrupted: &'static AtomicBool) -> Result<()> {
     drop(lock);
     merge(&sweep, args)?;
     if failed > 0 {
-        bail!("{failed} cell(s) failed; see their cell.json and log.txt; re-run the same command to retry them");
+        bail!(
+            "{failed} cell(s) failed; see their cell.json and log.txt; re-run the same command to retry them"
+        );
     }
     Ok(())
 }
 
 fn run_local(sweep: &Sweep, args: &SweepArgs, todo: &[&Cell], interrupted: &AtomicBool) -> Result<usize> {
-    let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
+    let jobs =
+        args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
     let exe = std::env::current_exe()?;
     let bar = indicatif::ProgressBar::new(todo.len() as u64);
-    bar.set_style(indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} cells  {msg}").expect("template"));
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} cells  {msg}").expect("template"),
+    );
     let mut queue: std::collections::VecDeque<&Cell> = todo.iter().copied().collect();
     let mut running: BTreeMap<usize, (std::process::Child, &Cell)> = BTreeMap::new();
     let (mut done, mut failed) = (0usize, 0usize);
@@ -369,11 +384,25 @@ fn run_local(sweep: &Sweep, args: &SweepArgs, todo: &[&Cell], interrupted: &Atom
             if !ok {
                 failed += 1;
                 let dir = Sweep::cell_dir(&args.out, c);
-                if read_status(&dir).is_none_or(|s| s.state != "failed") && !interrupted.load(Ordering::SeqCst) {
+                if read_status(&dir).is_none_or(|s| s.state != "failed")
+                    && !interrupted.load(Ordering::SeqCst)
+                {
                     // The process died without recording why (killed, crashed): record it.
-                    write_cell(&dir, sweep, c, "failed", Some("the cell's process exited abnormally; see log.txt".into()))?;
+                    write_cell(
+                        &dir,
+                        sweep,
+                        c,
+                        "failed",
+                        Some("the cell's process exited abnormally; see log.txt".into()),
+                    )?;
                 }
-                bar.println(format!("cell {} ({} seed {}) FAILED: see {}", c.index, c.variant, c.seed, dir.join("log.txt").display()));
+                bar.println(format!(
+                    "cell {} ({} seed {}) FAILED: see {}",
+                    c.index,
+                    c.variant,
+                    c.seed,
+                    dir.join("log.txt").display()
+                ));
             }
             bar.set_position(done as u64);
             bar.set_message(format!("{} running · {failed} failed", running.len()));
