@@ -313,7 +313,7 @@ pub fn run(args: &SweepArgs, interrupted: &'static AtomicBool) -> Result<()> {
     let cells = sweep.cells();
     let todo: Vec<&Cell> = cells
         .iter()
-        .filter(|c| !read_status(&Sweep::cell_dir(&args.out, c)).is_some_and(|s| s.state == "complete"))
+        .filter(|c| read_status(&Sweep::cell_dir(&args.out, c)).is_none_or(|s| s.state != "complete"))
         .collect();
     eprintln!(
         "sweep {}: {} variants × {} seeds = {} cells, {} finished, {} to run",
