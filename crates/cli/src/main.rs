@@ -166,6 +166,7 @@ fn demo(args: DemoArgs) -> Result<()> {
             checkpoint_every: 25_000,
             log_every: 1_000,
             action_set: "planar-9".into(),
+            scene: sim::DEFAULT_SCENE.into(),
         };
         train::run(train_args, interrupted)?;
     }

@@ -270,6 +270,7 @@ pub fn run_cell(args: &SweepCellArgs, interrupted: &'static AtomicBool) -> Resul
                     checkpoint_every: sweep.checkpoint_every,
                     log_every: 1000,
                     action_set: "planar-9".into(),
+                    scene: sim::DEFAULT_SCENE.into(),
                 },
                 interrupted,
             )?;

@@ -57,6 +57,9 @@ pub struct TrainArgs {
     /// Action set.
     #[arg(long, default_value = "planar-9")]
     pub action_set: String,
+    /// MJCF scene.
+    #[arg(long, default_value = sim::DEFAULT_SCENE)]
+    pub scene: PathBuf,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -163,9 +166,10 @@ pub fn run(args: TrainArgs, interrupted: &std::sync::atomic::AtomicBool) -> Resu
     let total = trainer.config().total_timesteps;
     let cond = Condition::nominal();
     let last_end = std::rc::Rc::new(std::cell::Cell::new(None));
-    let mut env =
-        Tracked { env: PushEnv::with_scene(sim::Sim::load_default()?, actions)?, last_end: last_end.clone() };
-    let mut eval_env = PushEnv::with_scene(sim::Sim::load_default()?, actions)?;
+    let load =
+        || sim::Sim::load(&args.scene).with_context(|| format!("loading scene {}", args.scene.display()));
+    let mut env = Tracked { env: PushEnv::with_scene(load()?, actions)?, last_end: last_end.clone() };
+    let mut eval_env = PushEnv::with_scene(load()?, actions)?;
 
     let open_append = |name: &str| -> Result<std::fs::File> {
         std::fs::OpenOptions::new()
