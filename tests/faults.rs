@@ -193,7 +193,8 @@ fn instability_ends_episodes_as_unstable_and_runs_continue() {
     assert!(std::fs::read_to_string(run.join("status.json")).unwrap().contains("complete"));
     let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
     let line: serde_json::Value = serde_json::from_str(metrics.lines().next().unwrap()).unwrap();
-    let (len, episodes) = (line["charts/episodic_length"].as_f64().unwrap(), line["charts/episodes"].as_u64().unwrap());
+    let (len, episodes) =
+        (line["charts/episodic_length"].as_f64().unwrap(), line["charts/episodes"].as_u64().unwrap());
     assert!(len < 2.0 && episodes > 100, "episodes end at the first move (unstable): {metrics}");
 }
 
