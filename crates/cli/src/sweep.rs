@@ -456,5 +456,38 @@ fn submit_slurm(sweep: &Sweep, args: &SweepArgs, todo: &[&Cell]) -> Result<()> {
 
 fn merge(sweep: &Sweep, args: &SweepArgs) -> Result<()> {
     let baseline = args.baseline.clone().or_else(|| sweep.variants.first().map(|(n, _)| n.clone()));
-    crate::reportcmd::report(&[args.out.join("cells")], &args.out.join("report"), baseline.as_deref())
+    let reference = scripted_reference(sweep, &args.out)?;
+    crate::reportcmd::report(
+        &[args.out.join("cells"), reference],
+        &args.out.join("report"),
+        baseline.as_deref(),
+    )
+}
+
+/// The scripted reference policy evaluated on the sweep's panel, as a run directory the report
+/// reads like any other (variant `scripted`): the reference row of every table.
+fn scripted_reference(sweep: &Sweep, out: &Path) -> Result<PathBuf> {
+    let dir = out.join("reference").join("scripted");
+    if std::fs::read_to_string(dir.join("status.json")).unwrap_or_default().contains("\"complete\"") {
+        return Ok(dir);
+    }
+    std::fs::create_dir_all(&dir)?;
+    let never = AtomicBool::new(false);
+    let eval_args = crate::evalcmd::EvalArgs {
+        checkpoint: None,
+        policy: Some(crate::rollout::PolicyKind::Scripted),
+        panel: sweep.panel.clone(),
+        out: dir.join("eval"),
+        threads: 2,
+        scene: sim::DEFAULT_SCENE.into(),
+    };
+    crate::evalcmd::run(&eval_args, &never)?;
+    let run = serde_json::json!({
+        "format": "pushbench-run-v1", "spec_version": task::SPEC_VERSION, "mujoco_version": sim::MUJOCO_VERSION,
+        "commit": rundir::git_commit(), "seed": 0, "action_set": "planar-9", "config_source": "scripted",
+    });
+    rundir::write_atomic(&dir.join("run.json"), serde_json::to_string_pretty(&run)?.as_bytes())?;
+    rundir::write_atomic(&dir.join("metrics.jsonl"), b"")?;
+    rundir::write_status(&dir, "complete", 0, 0)?;
+    Ok(dir)
 }
