@@ -23,7 +23,7 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 5)]
         repeats: usize,
         /// Environments in the VecEnv.
-        #[arg(long, default_value_t = 8)]
+        #[arg(long, default_value_t = 16)]
         envs: usize,
     },
     /// DQN update time vs the GEMM FLOP floor, greedy-action time, and end-to-end training SPS
@@ -159,6 +159,37 @@ fn bench_env(total: usize, repeats: usize, n_envs: usize) -> Result<()> {
     };
     let one = vec_throughput(1)?;
     let two = vec_throughput(2)?;
+    // The machine's own 2-core ceiling, measured now: raw physics on 1 vs 2 independent threads.
+    let raw_rate = |threads: usize| -> Result<f64> {
+        let per = (total / threads).max(1);
+        let mut samples = Vec::new();
+        for _ in 0..repeats {
+            let t = Instant::now();
+            std::thread::scope(|s| -> Result<()> {
+                let handles: Vec<_> = (0..threads)
+                    .map(|k| {
+                        s.spawn(move || -> Result<()> {
+                            let mut sim = sim::Sim::load_default()?;
+                            sim.set_initial_state(&PushEnv::draw_start(k as u64, &Condition::nominal()));
+                            for i in 0..per {
+                                let x = 0.1 * ((i % 20) as f64 / 10.0 - 1.0);
+                                sim.set_gripper_target([x, -0.15, 0.025]);
+                                sim.step_raw(sim::PHYSICS_STEPS_PER_ACTION);
+                            }
+                            Ok(())
+                        })
+                    })
+                    .collect();
+                for h in handles {
+                    h.join().expect("bench thread")?;
+                }
+                Ok(())
+            })?;
+            samples.push((per * threads) as f64 / t.elapsed().as_secs_f64());
+        }
+        Ok(median(samples))
+    };
+    let ceiling = raw_rate(2)? / raw_rate(1)?;
 
     println!(
         "pushbench bench env — {total} actions × {repeats} passes (median), MuJoCo {}",
@@ -170,6 +201,7 @@ fn bench_env(total: usize, repeats: usize, n_envs: usize) -> Result<()> {
     println!("| PushEnv::step | {:.1} µs/action | {:.3} × floor |", wrapped * 1e6, wrapped / raw);
     println!("| VecEnv ({n_envs} envs), 1 thread | {one:.0} env steps/s | 1.00 |");
     println!("| VecEnv ({n_envs} envs), 2 threads | {two:.0} env steps/s | {:.2} × 1 thread |", two / one);
+    println!("| machine ceiling: raw physics, 2 independent threads | | {ceiling:.2} × 1 thread |");
     Ok(())
 }
 
