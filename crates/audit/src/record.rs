@@ -2,7 +2,6 @@
 //! frame.
 
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
 /// The five reward terms of the push task. A record's `reward` is their sum
 /// (`progress + reach + success + collision + force_spike`, in that order).
@@ -148,16 +147,11 @@ pub struct ScenePoses {
     pub goal: [f64; 2],
 }
 
-/// Stable 16-hex-digit hash of an observation: the first 8 bytes of SHA-256 over the
-/// little-endian bytes of the `f32`s, as lowercase hex. Same on every platform; `-0.0` and `0.0`
-/// (and different NaN payloads) hash differently, as their bytes differ.
+/// Stable 16-hex-digit hash of an observation: the project's one observation hash,
+/// [`gym::hash_f32s`] (FNV-1a 64 over the little-endian bytes of the `f32`s), as lowercase hex.
+/// Same on every platform; `-0.0` and `0.0` (and different NaN payloads) hash differently.
 pub fn obs_hash(obs: &[f32]) -> String {
-    let mut hasher = Sha256::new();
-    for x in obs {
-        hasher.update(x.to_le_bytes());
-    }
-    let digest = hasher.finalize();
-    digest[..8].iter().map(|b| format!("{b:02x}")).collect()
+    format!("{:016x}", gym::hash_f32s(obs))
 }
 
 /// The JSON value for an `f64`: a number when finite, else the string `"NaN"`, `"Infinity"` or
@@ -280,8 +274,8 @@ mod tests {
         assert!(h.chars().all(|c| c.is_ascii_hexdigit() && !c.is_ascii_uppercase()));
         assert_eq!(h, obs_hash(&[0.0, 1.5, -2.25]));
         assert_ne!(h, obs_hash(&[0.0, 1.5, -2.0]));
-        // Pinned: SHA-256 of the empty input starts e3b0c44298fc1c14.
-        assert_eq!(obs_hash(&[]), "e3b0c44298fc1c14");
+        // Pinned: FNV-1a 64 of the empty input is its offset basis.
+        assert_eq!(obs_hash(&[]), "cbf29ce484222325");
     }
 
     #[test]

@@ -120,6 +120,7 @@ fn record(
         seed: ep.seed,
         condition: cond.name.clone(),
         source: format!("rollout: {}", cond.name),
+        // The same hash audit::obs_hash gives for the observation itself.
         obs_hash: format!("{:016x}", t.obs_hash),
         next_obs_hash: format!("{:016x}", t.next_obs_hash),
         action_id: t.action as u32,
