@@ -216,10 +216,11 @@ fn unwritable_or_full_outputs_fail_clearly_and_keep_earlier_results() {
         &["audit.mcap", "No space left"],
     );
     assert_eq!(
-        std::fs::read_to_string(out.join("metrics.md")).unwrap(),
+        std::fs::read_to_string(out.join("previous/metrics.md")).unwrap(),
         "earlier result\n",
-        "earlier results intact"
+        "earlier results intact, moved aside"
     );
+    assert!(!out.join("metrics.md").exists(), "no stale table next to a failed pass");
     assert!(!out.join("metrics.json").exists(), "no metrics.json passes for complete");
     let status = std::fs::read_to_string(out.join("status.json")).unwrap_or_default();
     assert!(!status.contains("complete"), "{status}");

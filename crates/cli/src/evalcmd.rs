@@ -202,6 +202,17 @@ pub fn run(args: &EvalArgs, cancel: &AtomicBool) -> Result<eval::EvalReport> {
         if checkpoint.is_some() { Some(&value_factory) } else { None };
 
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    // Results of an earlier pass are kept, but moved aside: a metrics file in `out` is always
+    // from the pass its status.json describes.
+    let previous = args.out.join("previous");
+    for name in ["metrics.json", "metrics.md", "metrics.csv", "audit.mcap"] {
+        let f = args.out.join(name);
+        if f.is_file() && !f.is_symlink() {
+            std::fs::create_dir_all(&previous)?;
+            std::fs::rename(&f, previous.join(name))
+                .with_context(|| format!("moving {} aside", f.display()))?;
+        }
+    }
     rundir::write_status(&args.out, "running", 0, panel.episodes() as u64)?;
     let bar = ProgressBar::new(panel.episodes() as u64);
     bar.set_style(
