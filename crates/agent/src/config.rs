@@ -402,10 +402,12 @@ mod tests {
     fn shipped_configs_parse() {
         let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs");
         let plain = DqnConfig::from_toml_file(format!("{dir}/dqn.toml")).unwrap();
-        // The agent's defaults are env-agnostic; the push config adds only its input scaling.
+        // The agent's defaults are env-agnostic (SB3's); the push config adds its input scaling
+        // and a learning rate halved for those O(1) inputs (measured; see the config's comment).
         assert_eq!(plain.obs_scale.len(), 21, "one multiplier per push-v1 observation value");
+        assert_eq!(plain.lr, 0.00025);
         assert_eq!(
-            DqnConfig { obs_scale: vec![], ..plain.clone() },
+            DqnConfig { obs_scale: vec![], lr: DqnConfig::default().lr, ..plain.clone() },
             DqnConfig::default(),
             "configs/dqn.toml spells out the defaults"
         );
