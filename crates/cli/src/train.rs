@@ -130,16 +130,6 @@ pub fn greedy_eval(policy: &mut dyn Policy, env: &mut PushEnv, n: u64) -> Result
     Ok((wins as f64 / k, ret / k, len as f64 / k))
 }
 
-fn quantile(sorted: &[f32], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let pos = q * (sorted.len() - 1) as f64;
-    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
-    let w = pos - lo as f64;
-    f64::from(sorted[lo]) * (1.0 - w) + f64::from(sorted[hi]) * w
-}
-
 /// Accumulates one log interval.
 #[derive(Default)]
 struct Window {
@@ -234,8 +224,8 @@ pub fn run(args: TrainArgs, interrupted: &std::sync::atomic::AtomicBool) -> Resu
 
         if at(args.log_every) || step == total {
             let w = std::mem::take(&mut window);
-            let mut abs_td = w.abs_td;
-            abs_td.sort_by(f32::total_cmp);
+            let mut abs_td: Vec<f64> = w.abs_td.iter().map(|&d| f64::from(d)).collect();
+            abs_td.sort_by(f64::total_cmp);
             let mut line = json!({"global_step": step, "charts/epsilon": trainer.epsilon()});
             let m = line.as_object_mut().expect("object");
             if let Some(v) = mean(&w.losses) {
@@ -243,7 +233,10 @@ pub fn run(args: TrainArgs, interrupted: &std::sync::atomic::AtomicBool) -> Resu
                 m.insert("losses/q_values".into(), json!(mean(&w.qs)));
                 m.insert("losses/grad_norm".into(), json!(mean(&w.grad_norms)));
                 for (name, q) in [("p50", 0.5), ("p95", 0.95), ("p99", 0.99)] {
-                    m.insert(format!("train/td_error_{name}"), json!(quantile(&abs_td, q)));
+                    m.insert(
+                        format!("train/td_error_{name}"),
+                        json!(eval::stats::quantile_sorted(&abs_td, q)),
+                    );
                 }
             }
             if let Some(v) = mean(&w.returns) {
