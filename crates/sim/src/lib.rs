@@ -46,6 +46,19 @@ pub fn check_mujoco_version() -> Result<&'static str, SimError> {
     }
 }
 
+/// MuJoCo appends every warning to `MUJOCO_LOG.TXT` in the working directory by default; a
+/// harness run in a user's folder must not litter it. Warnings still go to stderr, and
+/// instability is reported through [`ActionReadings::unstable`].
+fn quiet_log_file() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let config = mujoco_rs::wrappers::mj_logging::log_config().with_logto_file(false);
+        // SAFETY: runs once, before this process loads its first model (every load passes
+        // here first), so no other thread is inside MuJoCo.
+        unsafe { mujoco_rs::wrappers::mj_logging::set_log_config(config) };
+    });
+}
+
 /// Physical perturbations that live in the MuJoCo model.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PhysicsParams {
@@ -162,6 +175,7 @@ impl Sim {
     /// Loads `path`, checks the MuJoCo version and resolves every required element.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, SimError> {
         check_mujoco_version()?;
+        quiet_log_file();
         let path = path.as_ref().to_path_buf();
         if !path.is_file() {
             return Err(SimError::Load { path, message: "no such file".into() });
