@@ -106,6 +106,15 @@ fn a_run_killed_and_resumed_ends_with_the_same_bytes_as_a_straight_run() {
     let status = std::fs::read_to_string(crashed.join("status.json")).unwrap();
     assert!(status.contains("complete"), "{status}");
 
+    // Sampled replay minibatches were audited: records that verify on their own fields.
+    let train_audit = straight.join("train-audit-from-000000000.mcap");
+    let o = pushbench().arg("audit").arg(&train_audit).arg("--verify").output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(text.contains("all agree") && text.contains("16 records"), "{text}");
+    let o = pushbench().arg("audit").arg(&train_audit).output().unwrap();
+    assert!(String::from_utf8_lossy(&o.stdout).contains("replay  nominal"), "source names the condition");
+
     // A new run into an existing run directory is refused, not overwritten.
     let o = pushbench().args(TRAIN).arg("--out").arg(&straight).output().unwrap();
     assert!(!o.status.success());

@@ -41,28 +41,41 @@ fn p(path: &Path) -> &str {
     path.to_str().unwrap()
 }
 
+/// `text` with the value of the first `key = …` line replaced by `value` (panics if absent, so
+/// a case can never silently test the unmodified file).
+fn set_key(text: &str, key: &str, value: &str) -> String {
+    let prefix = format!("{key} =");
+    let mut done = false;
+    let out: Vec<String> = text
+        .lines()
+        .map(|l| {
+            if !done && l.trim_start().starts_with(&prefix) {
+                done = true;
+                format!("{prefix} {value}")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect();
+    assert!(done, "no `{key} =` line to replace");
+    out.join("\n")
+}
+
 #[test]
 fn bad_agent_configs_name_file_and_field() {
     let dir = tmp("configs");
     let base = std::fs::read_to_string(root().join("configs/dqn.toml")).unwrap();
     let cases = [
-        ("malformed.toml", base.replace("gamma = 0.98", "gamma = = 0.98"), vec!["malformed.toml", "line"]),
-        ("unknown.toml", base.replace("gamma = 0.98", "gama = 0.98"), vec!["unknown.toml", "gama"]),
-        (
-            "type.toml",
-            base.replace("batch_size = 256", "batch_size = \"big\""),
-            vec!["type.toml", "batch_size"],
-        ),
-        (
-            "capacity.toml",
-            base.replace("capacity = 100000", "capacity = -5"),
-            vec!["capacity.toml", "capacity"],
-        ),
-        ("gamma.toml", base.replace("gamma = 0.98", "gamma = 1.5"), vec!["gamma.toml", "gamma"]),
-        ("nan.toml", base.replace("lr = 0.0005", "lr = nan"), vec!["nan.toml", "lr"]),
-        ("scale.toml", base.replace("0.04,", "-0.04,"), vec!["scale.toml", "obs_scale"]),
+        ("malformed.toml", set_key(&base, "gamma", "= 0.98"), vec!["malformed.toml", "line"]),
+        ("unknown.toml", base.replacen("gamma =", "gama =", 1), vec!["unknown.toml", "gama"]),
+        ("type.toml", set_key(&base, "batch_size", "\"big\""), vec!["type.toml", "batch_size"]),
+        ("capacity.toml", set_key(&base, "capacity", "-5"), vec!["capacity.toml", "capacity"]),
+        ("gamma.toml", set_key(&base, "gamma", "1.5"), vec!["gamma.toml", "gamma"]),
+        ("nan.toml", set_key(&base, "lr", "nan"), vec!["nan.toml", "lr"]),
+        ("scale.toml", base.replacen("0.04,", "-0.04,", 1), vec!["scale.toml", "obs_scale"]),
     ];
     for (name, text, needles) in cases {
+        assert_ne!(text, base, "{name}: the edit must change the file");
         let f = dir.join(name);
         std::fs::write(&f, text).unwrap();
         let out = dir.join(format!("run-{name}"));
@@ -99,6 +112,7 @@ fn bad_panels_and_sweeps_name_file_condition_and_field() {
         ("nan.toml", smoke.replace("friction_scale = 0.3", "obs_noise_std = nan"), vec!["obs_noise_std"]),
     ];
     for (name, text, needles) in cases {
+        assert_ne!(text, smoke, "{name}: the edit must change the file");
         let f = dir.join(name);
         std::fs::write(&f, text).unwrap();
         let mut needles = needles.clone();
@@ -114,6 +128,7 @@ fn bad_panels_and_sweeps_name_file_condition_and_field() {
         ("grid-key.toml", sweep.replace("double_q = true", "double_qq = true"), "double_qq"),
         ("grid-field.toml", sweep.replace("eval_every = 1000", "eval_evry = 1000"), "eval_evry"),
     ] {
+        assert_ne!(text, sweep, "{name}: the edit must change the file");
         let f = dir.join(name);
         std::fs::write(&f, text).unwrap();
         fails_with(&["sweep", p(&f), "--out", p(&dir.join("sweep-out"))], &[name, needle]);
@@ -134,6 +149,7 @@ fn broken_scenes_are_named() {
         ("no-goal.xml", scene.replace("name=\"goal\"", "name=\"target\""), vec!["site", "'goal'"]),
         ("no-joint.xml", scene.replace("<joint name=\"z\"", "<joint name=\"lift\""), vec!["joint", "'z'"]),
     ] {
+        assert_ne!(text, scene, "{name}: the edit must change the file");
         let f = dir.join(name);
         std::fs::write(&f, text).unwrap();
         fails_with(&["rollout", "--scene", p(&f), "--actions", "0"], &needles);
@@ -297,6 +313,7 @@ fn sweep_file(dir: &Path, steps: u64) -> PathBuf {
     let text = std::fs::read_to_string(root().join("sweeps/smoke.toml"))
         .unwrap()
         .replace("total_timesteps = 2000", &format!("total_timesteps = {steps}"));
+    assert!(text.contains(&format!("total_timesteps = {steps}")), "sweeps/smoke.toml changed shape");
     let f = dir.join("sweep.toml");
     std::fs::write(&f, text).unwrap();
     f

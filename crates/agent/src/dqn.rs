@@ -47,6 +47,45 @@ pub struct Dqn<Q: QNetwork = MlpQNetwork> {
     gradient_steps: u64,
 }
 
+/// The last update's minibatch and what the learner computed from it (see [`Dqn::last_update`]).
+#[derive(Debug, Clone, Copy)]
+pub struct UpdateView<'a> {
+    /// The sampled minibatch (observations, actions, n-step rewards, flags, discounts γᵐ,
+    /// buffer indices).
+    pub batch: &'a Minibatch,
+    /// `Q_online(s, ·)` before the optimizer step (`batch × n_actions`), if the backend keeps it.
+    pub q_values: Option<&'a [f32]>,
+    /// `Q_online(s', ·)` (filled only with double-Q).
+    pub q_next_online: &'a [f32],
+    /// `Q(s', ·)` of the network that supplied the bootstrap (target, or online without one).
+    pub q_next_target: &'a [f32],
+    /// `B(s')` per row.
+    pub bootstrap: &'a [f32],
+    /// `y` per row.
+    pub targets: &'a [f32],
+    /// `y − Q(s, a)` per row.
+    pub td_errors: &'a [f32],
+    /// Whether B used the online argmax.
+    pub double_q: bool,
+    /// Number of actions.
+    pub n_actions: usize,
+    /// Which network supplied B: `"target"` or `"online"`.
+    pub bootstrap_source: &'static str,
+}
+
+impl UpdateView<'_> {
+    /// The action B chose for row `i`.
+    pub fn bootstrap_action(&self, i: usize) -> usize {
+        let a = self.n_actions;
+        let row = if self.double_q {
+            &self.q_next_online[i * a..(i + 1) * a]
+        } else {
+            &self.q_next_target[i * a..(i + 1) * a]
+        };
+        crate::qnet::argmax(row)
+    }
+}
+
 /// Construction parameters of the default MLP network from a config.
 pub fn mlp_spec(config: &DqnConfig, obs_dim: usize, n_actions: usize) -> MlpSpec {
     MlpSpec {
@@ -140,6 +179,24 @@ impl<Q: QNetwork> Dqn<Q> {
 
     pub(crate) fn set_gradient_steps(&mut self, n: u64) {
         self.gradient_steps = n;
+    }
+
+    /// Everything the last [`Dqn::update`] computed, row by row, for audit records.
+    pub fn last_update(&self) -> UpdateView<'_> {
+        let a = self.online.n_actions();
+        let n = self.batch.actions.len();
+        UpdateView {
+            batch: &self.batch,
+            q_values: self.online.last_td_q_values().map(|q| &q[..(n * a).min(q.len())]),
+            q_next_online: &self.q_next_online,
+            q_next_target: &self.q_next_target,
+            bootstrap: &self.bootstrap,
+            targets: &self.targets,
+            td_errors: &self.td_errors,
+            double_q: self.config.double_q && self.target.is_some(),
+            n_actions: a,
+            bootstrap_source: if self.target.is_some() { "target" } else { "online" },
+        }
     }
 
     /// TD errors `y − Q(s, a)` of the last update's minibatch (for p50/p95/p99 logging).

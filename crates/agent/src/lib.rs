@@ -23,7 +23,7 @@ pub mod seeding;
 pub mod trainer;
 
 pub use config::{DqnConfig, ExplorationConfig, ReplayConfig, TargetConfig};
-pub use dqn::{Dqn, GreedyPolicy, TransitionAudit, TransitionBatch, UpdateStats};
+pub use dqn::{Dqn, GreedyPolicy, TransitionAudit, TransitionBatch, UpdateStats, UpdateView};
 pub use error::AgentError;
 pub use loss::Loss;
 pub use mlp::MlpQNetwork;

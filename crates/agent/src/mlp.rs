@@ -510,6 +510,11 @@ impl QNetwork for MlpQNetwork {
         TdStepStats { loss, mean_q, grad_norm }
     }
 
+    fn last_td_q_values(&self) -> Option<&[f32]> {
+        // After td_step the cached forward pass is the batch's, taken before the Adam step.
+        Some(self.acts.output())
+    }
+
     fn copy_from(&mut self, other: &Self) {
         self.mlp.params.copy_from_slice(&other.mlp.params);
     }

@@ -46,6 +46,11 @@ pub trait QNetwork {
     fn n_actions(&self) -> usize;
     /// Q-values of `batch` row-major observations into `q` (`batch × n_actions`, row-major).
     fn forward(&mut self, obs: &[f32], batch: usize, q: &mut [f32]);
+    /// Q-values the last `td_step` computed for its batch, before its optimizer step
+    /// (`batch × n_actions`), when the backend keeps them; for audit records.
+    fn last_td_q_values(&self) -> Option<&[f32]> {
+        None
+    }
     /// One gradient step of `loss(Q(obs_i, action_i) − target_i)` averaged over the batch:
     /// forward, backward, clip, optimizer step. Writes the TD error `y − Q(s, a)` (before the step)
     /// per row into `td_errors`.

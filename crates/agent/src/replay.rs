@@ -34,6 +34,9 @@ pub struct ReplayBuffer {
     free_slots: Vec<u32>,
     /// Next observation of the newest transition when it did not end its episode.
     tail_next_obs: Vec<f32>,
+    /// Caller-chosen provenance of each transition (the trainer stores the training episode
+    /// index and the step within it), for audit records of sampled batches.
+    tags: Vec<[u32; 2]>,
     head: usize,
     len: usize,
 }
@@ -100,6 +103,8 @@ pub struct ReplaySnapshot {
     pub final_obs: Vec<f32>,
     /// Next observation of the newest transition (zeros if it ended its episode or none exist).
     pub tail_next_obs: Vec<f32>,
+    /// Tags ([`ReplayBuffer::tag`]), `len × 2` (episode, step) pairs.
+    pub tags: Vec<u32>,
 }
 
 impl ReplayBuffer {
@@ -117,9 +122,27 @@ impl ReplayBuffer {
             final_obs: Vec::new(),
             free_slots: Vec::new(),
             tail_next_obs: vec![0.0; obs_dim],
+            tags: vec![[0; 2]; capacity],
             head: 0,
             len: 0,
         }
+    }
+
+    /// Tags the newest transition (see [`ReplayBuffer::tag`]). No-op on an empty buffer.
+    pub fn tag_newest(&mut self, tag: [u32; 2]) {
+        if let Some(i) = self.newest() {
+            self.tags[i] = tag;
+        }
+    }
+
+    /// `(terminated, truncated)` of transition `i`.
+    pub fn flags(&self, i: usize) -> (bool, bool) {
+        (self.terminated[i], self.truncated[i])
+    }
+
+    /// The tag of transition `i` (what [`ReplayBuffer::tag_newest`] set; `[0, 0]` if never set).
+    pub fn tag(&self, i: usize) -> [u32; 2] {
+        self.tags[i]
     }
 
     /// Transitions stored.
@@ -292,6 +315,7 @@ impl ReplayBuffer {
             truncated: Vec::with_capacity(self.len),
             final_obs: Vec::new(),
             tail_next_obs: self.tail_next_obs.clone(),
+            tags: Vec::with_capacity(2 * self.len),
         };
         for i in self.chronological() {
             s.obs.extend_from_slice(self.row(i));
@@ -299,6 +323,7 @@ impl ReplayBuffer {
             s.rewards.push(self.rewards[i]);
             s.terminated.push(u8::from(self.terminated[i]));
             s.truncated.push(u8::from(self.truncated[i]));
+            s.tags.extend_from_slice(&self.tags[i]);
             if self.final_slot[i] != NO_SLOT {
                 s.final_obs.extend_from_slice(self.next_obs_of(i));
             }
@@ -323,6 +348,7 @@ impl ReplayBuffer {
         check("replay/terminated", len, snap.terminated.len())?;
         check("replay/truncated", len, snap.truncated.len())?;
         check("replay/tail_next_obs", obs_dim, snap.tail_next_obs.len())?;
+        check("replay/tags", 2 * len, snap.tags.len())?;
         if len > capacity || head >= capacity.max(1) || (len < capacity && head != len) {
             return Err(AgentError::Metadata(format!(
                 "replay: len {len}, head {head} inconsistent with capacity {capacity}"
@@ -343,6 +369,7 @@ impl ReplayBuffer {
             buf.rewards[i] = snap.rewards[k];
             buf.terminated[i] = snap.terminated[k] != 0;
             buf.truncated[i] = snap.truncated[k] != 0;
+            buf.tags[i] = [snap.tags[2 * k], snap.tags[2 * k + 1]];
             if buf.terminated[i] || buf.truncated[i] {
                 buf.final_slot[i] = next_final as u32;
                 next_final += 1;

@@ -71,6 +71,10 @@ pub enum TrainEvent<'a> {
         td_errors: &'a [f32],
         /// Env-step counter at the update.
         env_steps: u64,
+        /// The minibatch and what the learner computed from it.
+        view: crate::dqn::UpdateView<'a>,
+        /// The buffer it was sampled from (for the rows' tags).
+        replay: &'a ReplayBuffer,
     },
 }
 
@@ -181,6 +185,7 @@ impl Trainer<MlpQNetwork> {
             truncated: r.u8("replay/truncated", len)?,
             final_obs: r.f32_rows("replay/final_obs", d)?,
             tail_next_obs: r.f32("replay/tail_next_obs", &[d])?,
+            tags: r.u32("replay/tags", 2 * len)?,
         };
         let replay = ReplayBuffer::from_snapshot(config.buffer_capacity(), d, meta.replay_head, &snap)?;
         let episode = match meta.episode {
@@ -366,6 +371,8 @@ impl<Q: QNetwork> Trainer<Q> {
                 return Err(AgentError::shape("step observation", self.replay.obs_dim(), step.obs.len()));
             }
             self.replay.push(&ep.obs, action, step.reward, &step.obs, step.terminated, step.truncated)?;
+            // Provenance for audit records of sampled batches: (training episode, step in it).
+            self.replay.tag_newest([self.episodes as u32, ep.actions.len() as u32]);
             self.env_steps += 1;
             self.dqn.after_env_step(self.env_steps);
             ep.episode_return += step.reward;
@@ -394,6 +401,8 @@ impl<Q: QNetwork> Trainer<Q> {
                         stats,
                         td_errors: self.dqn.last_td_errors(),
                         env_steps: self.env_steps,
+                        view: self.dqn.last_update(),
+                        replay: &self.replay,
                     });
                 }
             }
@@ -417,6 +426,7 @@ impl<Q: QNetwork> Trainer<Q> {
         w.u8("replay/truncated", vec![len], &snap.truncated);
         w.f32("replay/final_obs", vec![snap.final_obs.len() / d.max(1), d], &snap.final_obs);
         w.f32("replay/tail_next_obs", vec![d], &snap.tail_next_obs);
+        w.u32("replay/tags", vec![2 * len], &snap.tags);
         if let Some(ep) = &self.episode {
             w.f32("episode/obs", vec![d], &ep.obs);
         }

@@ -384,15 +384,17 @@ pub fn verify_with_tolerance(records: &[TransitionRecord], tol: f64) -> VerifyRe
         };
         let mut checks = 0;
 
-        checks += 1;
-        let sum = r.terms.sum();
-        if !agrees(r.reward, sum, tol) {
-            fail(
-                Check::RewardSum,
-                Some(r.reward),
-                Some(sum),
-                format!("reward {} ≠ Σ terms {}", r.reward, sum),
-            );
+        if let Some(terms) = &r.terms {
+            checks += 1;
+            let sum = terms.sum();
+            if !agrees(r.reward, sum, tol) {
+                fail(
+                    Check::RewardSum,
+                    Some(r.reward),
+                    Some(sum),
+                    format!("reward {} ≠ Σ terms {}", r.reward, sum),
+                );
+            }
         }
 
         let core = [

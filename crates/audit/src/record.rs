@@ -58,8 +58,9 @@ pub struct TransitionRecord {
     pub action_name: String,
     #[serde(with = "json_f64")]
     pub reward: f64,
-    /// `reward == terms.sum()`.
-    pub terms: RewardTermsRecord,
+    /// `reward == terms.sum()`. `None` for a sampled replay transition: the buffer keeps the
+    /// (n-step, discounted) reward the learner used, not its terms.
+    pub terms: Option<RewardTermsRecord>,
     pub terminated: bool,
     pub truncated: bool,
     #[serde(with = "json_f64_opt")]

@@ -52,8 +52,8 @@ fn nullable_integer(description: &str) -> Value {
 /// The JSON Schema of [`crate::TransitionRecord`] (the `/transitions` channel's schema).
 pub fn transition_json_schema() -> Value {
     let terms = json!({
-        "type": "object",
-        "description": "Reward terms; reward is their sum.",
+        "type": ["object", "null"],
+        "description": "Reward terms; reward is their sum. Null for a sampled replay transition.",
         "properties": {
             "progress": number("Object progress toward the goal."),
             "reach": number("Gripper reaching term."),

@@ -126,13 +126,13 @@ fn record(
         action_id: t.action as u32,
         action_name: actions.get(t.action).map(|a| a.name).unwrap_or("?").to_string(),
         reward: t.reward,
-        terms: audit::RewardTermsRecord {
+        terms: Some(audit::RewardTermsRecord {
             progress: t.terms.progress,
             reach: t.terms.reach,
             success: t.terms.success,
             collision: t.terms.collision,
             force_spike: t.terms.force_spike,
-        },
+        }),
         terminated: t.terminated,
         truncated: t.truncated,
         gamma: v.and(gamma),

@@ -88,6 +88,12 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // `pushbench audit … | head`: a closed pipe ends the process quietly, as for any Unix tool,
+    // instead of a panic in println!.
+    // SAFETY: restoring the default disposition of SIGPIPE before any other thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         // A closed pipe (`pushbench rollout | head`) is the reader's choice, not a failure.
@@ -167,6 +173,8 @@ fn demo(args: DemoArgs) -> Result<()> {
             log_every: 1_000,
             action_set: "planar-9".into(),
             scene: sim::DEFAULT_SCENE.into(),
+            audit_every: 1000,
+            audit_rows: 16,
         };
         train::run(train_args, interrupted)?;
     }

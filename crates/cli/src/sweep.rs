@@ -271,6 +271,8 @@ pub fn run_cell(args: &SweepCellArgs, interrupted: &'static AtomicBool) -> Resul
                     log_every: 1000,
                     action_set: "planar-9".into(),
                     scene: sim::DEFAULT_SCENE.into(),
+                    audit_every: 1000,
+                    audit_rows: 16,
                 },
                 interrupted,
             )?;

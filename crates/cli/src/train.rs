@@ -60,6 +60,13 @@ pub struct TrainArgs {
     /// MJCF scene.
     #[arg(long, default_value = sim::DEFAULT_SCENE)]
     pub scene: PathBuf,
+    /// Every this many gradient steps, write rows of the sampled minibatch to the training
+    /// audit log `train-audit-from-STEP.mcap` (0 = off).
+    #[arg(long, default_value_t = 1000)]
+    pub audit_every: u64,
+    /// Rows of each audited minibatch written to the log.
+    #[arg(long, default_value_t = 16)]
+    pub audit_rows: usize,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -130,6 +137,68 @@ pub fn greedy_eval(policy: &mut dyn Policy, env: &mut PushEnv, n: u64) -> Result
     Ok((wins as f64 / k, ret / k, len as f64 / k))
 }
 
+/// Audit records of the first `rows` rows of a sampled minibatch. Values are recomputed in f64
+/// from the f32 quantities the learner used (its own δ agrees to f32 rounding), so each record
+/// passes `pushbench audit --verify` on its own fields.
+fn replay_records(
+    run: &str,
+    run_seed: u64,
+    view: &agent::UpdateView<'_>,
+    replay: &agent::replay::ReplayBuffer,
+    rows: usize,
+    epsilon: f64,
+    actions: ActionSet,
+) -> Vec<audit::TransitionRecord> {
+    let d = view.batch.obs.len() / view.batch.actions.len().max(1);
+    let a = view.n_actions;
+    (0..rows.min(view.batch.actions.len()))
+        .map(|i| {
+            let idx = view.batch.indices[i];
+            let [episode, step] = replay.tag(idx);
+            let (_, truncated) = replay.flags(idx);
+            let action = view.batch.actions[i];
+            let terminated = view.batch.terminated[i] != 0.0;
+            let q_all: Option<Vec<f64>> =
+                view.q_values.map(|q| q[i * a..(i + 1) * a].iter().map(|&v| f64::from(v)).collect());
+            let online_q = q_all.as_ref().map(|q| q[action]);
+            let gamma = f64::from(view.batch.discounts[i]);
+            let next_value = f64::from(view.bootstrap[i]);
+            let reward = f64::from(view.batch.rewards[i]);
+            let bootstrap = gamma * if terminated { 0.0 } else { 1.0 } * next_value;
+            let target_y = reward + bootstrap;
+            audit::TransitionRecord {
+                run: run.to_string(),
+                episode: u64::from(episode),
+                step,
+                seed: agent::seeding::episode_seed(run_seed, u64::from(episode)),
+                condition: "nominal".into(),
+                source: "replay: nominal".into(),
+                obs_hash: audit::obs_hash(&view.batch.obs[i * d..(i + 1) * d]),
+                next_obs_hash: audit::obs_hash(&view.batch.next_obs[i * d..(i + 1) * d]),
+                action_id: action as u32,
+                action_name: actions.get(action).map(|x| x.name).unwrap_or("?").into(),
+                reward,
+                terms: None,
+                terminated,
+                truncated: truncated && !terminated,
+                gamma: Some(gamma),
+                online_q,
+                greedy_action: q_all
+                    .as_ref()
+                    .map(|q| (0..a).fold(0, |b, j| if q[j] > q[b] { j } else { b }) as u32),
+                q_all,
+                next_value: Some(next_value),
+                bootstrap_action: Some(view.bootstrap_action(i) as u32),
+                bootstrap_source: Some(view.bootstrap_source.into()),
+                bootstrap: Some(bootstrap),
+                target_y: Some(target_y),
+                td_error: online_q.map(|q| target_y - q),
+                epsilon,
+            }
+        })
+        .collect()
+}
+
 /// Accumulates one log interval.
 #[derive(Default)]
 struct Window {
@@ -181,6 +250,11 @@ pub fn run(args: TrainArgs, interrupted: &std::sync::atomic::AtomicBool) -> Resu
     rundir::write_status(&dir, "running", trainer.progress().env_steps, total)?;
 
     let mut window = Window::default();
+    let run_name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let config = trainer.config().clone();
+    let mut audit_log: Option<audit::AuditWriter> = None;
+    let mut audit_error: Option<audit::AuditError> = None;
+    let audit_path = dir.join(format!("train-audit-from-{:09}.mcap", trainer.progress().env_steps));
     let mut recent: std::collections::VecDeque<bool> = Default::default();
     let mut last_eval = None;
     let started = std::time::Instant::now();
@@ -202,7 +276,39 @@ pub fn run(args: TrainArgs, interrupted: &std::sync::atomic::AtomicBool) -> Resu
             .min(next_multiple(args.checkpoint_every))
             .min(total);
         trainer.run_until(&mut env, &cond, boundary, |ev| match ev {
-            TrainEvent::Update { stats, td_errors, .. } => {
+            TrainEvent::Update { stats, td_errors, view, replay, env_steps } => {
+                if args.audit_every > 0
+                    && stats.gradient_step.is_multiple_of(args.audit_every)
+                    && audit_error.is_none()
+                {
+                    let records = replay_records(
+                        &run_name,
+                        run_meta.seed,
+                        &view,
+                        replay,
+                        args.audit_rows,
+                        config.epsilon_at(env_steps),
+                        actions,
+                    );
+                    let mut write = || -> Result<(), audit::AuditError> {
+                        if audit_log.is_none() {
+                            let mut meta = std::collections::BTreeMap::new();
+                            meta.insert("spec_version".to_string(), task::SPEC_VERSION.to_string());
+                            meta.insert("mujoco_version".to_string(), sim::MUJOCO_VERSION.to_string());
+                            meta.insert("run".to_string(), run_name.clone());
+                            meta.insert("source".to_string(), "sampled replay minibatches".to_string());
+                            audit_log = Some(audit::AuditWriter::create(&audit_path, &meta)?);
+                        }
+                        let w = audit_log.as_mut().expect("opened above");
+                        for r in &records {
+                            w.write_transition(r, stats.gradient_step * audit::STEP_NS)?;
+                        }
+                        Ok(())
+                    };
+                    if let Err(e) = write() {
+                        audit_error = Some(e);
+                    }
+                }
                 window.losses.push(f64::from(stats.loss));
                 window.qs.push(f64::from(stats.mean_q));
                 window.grad_norms.push(f64::from(stats.grad_norm));
@@ -219,6 +325,9 @@ pub fn run(args: TrainArgs, interrupted: &std::sync::atomic::AtomicBool) -> Resu
                 }
             }
         })?;
+        if let Some(e) = audit_error.take() {
+            return Err(e).context("writing the training audit log");
+        }
         let step = trainer.progress().env_steps;
         let at = |every: u64| every > 0 && step.is_multiple_of(every);
 
@@ -280,6 +389,9 @@ pub fn run(args: TrainArgs, interrupted: &std::sync::atomic::AtomicBool) -> Resu
         }
     }
     bar.finish();
+    if let Some(w) = audit_log.take() {
+        w.finish().with_context(|| format!("finishing {}", audit_path.display()))?;
+    }
     rundir::write_status(&dir, "complete", trainer.progress().env_steps, total)?;
     eprintln!(
         "trained {} steps in {:.1} s → {}",

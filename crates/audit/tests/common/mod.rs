@@ -64,7 +64,7 @@ pub fn valued_record(i: u64) -> TransitionRecord {
         action_id,
         action_name: format!("move_{action_id}"),
         reward,
-        terms,
+        terms: Some(terms),
         terminated,
         truncated: step == 39 && !terminated,
         gamma: Some(gamma),
