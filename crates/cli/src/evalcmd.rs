@@ -38,6 +38,9 @@ pub struct EvalArgs {
     /// MJCF scene.
     #[arg(long, default_value = sim::DEFAULT_SCENE)]
     pub scene: PathBuf,
+    /// Skip the audit log (audit.mcap); the metrics are the same.
+    #[arg(long)]
+    pub no_audit: bool,
 }
 
 /// A DQN checkpoint's values, per the spec: Q from the online net, B from the target net
@@ -230,7 +233,7 @@ pub fn run(args: &EvalArgs, cancel: &AtomicBool) -> Result<eval::EvalReport> {
     meta.insert("panel_hash".into(), panel.hash.clone());
     meta.insert("policy".into(), policy_factory().name().to_string());
     let audit_path = args.out.join("audit.mcap");
-    let mut writer = audit::AuditWriter::create(&audit_path, &meta)?;
+    let mut writer = if args.no_audit { None } else { Some(audit::AuditWriter::create(&audit_path, &meta)?) };
     let (gamma, source) = match values {
         Some(f) => {
             let v = f();
@@ -253,13 +256,18 @@ pub fn run(args: &EvalArgs, cancel: &AtomicBool) -> Result<eval::EvalReport> {
                 }
                 Ok(())
             };
-            write(&mut writer).map_err(|e| e.to_string())
+            match writer.as_mut() {
+                Some(w) => write(w).map_err(|e| e.to_string()),
+                None => Ok(()),
+            }
         },
         &mut |done, _| bar.set_position(done as u64),
     );
     bar.finish_and_clear();
     // Finished on success, failure or Ctrl-C alike: the log holds every episode that ran.
-    writer.finish().with_context(|| format!("finishing {}", audit_path.display()))?;
+    if let Some(w) = writer {
+        w.finish().with_context(|| format!("finishing {}", audit_path.display()))?;
+    }
     let mut report = match result {
         Ok(r) => r,
         Err(e) => {

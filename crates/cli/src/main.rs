@@ -189,6 +189,7 @@ fn demo(args: DemoArgs) -> Result<()> {
             out: out.clone(),
             threads: 2,
             scene: sim::DEFAULT_SCENE.into(),
+            no_audit: false,
         };
         let report = evalcmd::run(&eval_args, interrupted)?;
         evalcmd::print(&report, &out);

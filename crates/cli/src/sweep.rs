@@ -284,6 +284,7 @@ pub fn run_cell(args: &SweepCellArgs, interrupted: &'static AtomicBool) -> Resul
             out: dir.join("eval"),
             threads: 1,
             scene: sim::DEFAULT_SCENE.into(),
+            no_audit: false,
         };
         crate::evalcmd::run(&eval_args, interrupted)?;
         Ok(())
@@ -482,6 +483,7 @@ fn scripted_reference(sweep: &Sweep, out: &Path) -> Result<PathBuf> {
         out: dir.join("eval"),
         threads: 2,
         scene: sim::DEFAULT_SCENE.into(),
+        no_audit: false,
     };
     crate::evalcmd::run(&eval_args, &never)?;
     let run = serde_json::json!({
