@@ -8,6 +8,8 @@
   <option timestep="0.002" integrator="implicitfast"/>
   <visual>
     <global offwidth="640" offheight="480"/>
+    <!-- Cheap software rendering for evaluation videos: no multisampling, no shadows. -->
+    <quality offsamples="0"/>
   </visual>
 
   <default>
@@ -18,7 +20,7 @@
   </default>
 
   <worldbody>
-    <light name="top" pos="0 0 1.5" dir="0 0 -1" directional="true"/>
+    <light name="top" pos="0 0 1.5" dir="0 0 -1" directional="true" castshadow="false"/>
     <!-- Static table: top face at z = 0, 0.8 x 0.8, centred at the origin. -->
     <geom name="table" type="box" pos="0 0 -0.05" size="0.4 0.4 0.05" friction="1 0.005 0.0001"
           rgba="0.75 0.7 0.6 1"/>

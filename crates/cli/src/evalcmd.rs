@@ -41,6 +41,13 @@ pub struct EvalArgs {
     /// Skip the audit log (audit.mcap); the metrics are the same.
     #[arg(long)]
     pub no_audit: bool,
+    /// Render an MP4 of the first K seeds of each video condition into OUT/videos/ (headless,
+    /// 320×240 from the overhead camera; needs ffmpeg, skipped with a note without a GL context).
+    #[arg(long, default_value_t = 0)]
+    pub videos: usize,
+    /// Conditions to film (comma-separated names; default: all).
+    #[arg(long, value_delimiter = ',')]
+    pub video_conditions: Vec<String>,
 }
 
 /// A DQN checkpoint's values, per the spec: Q from the online net, B from the target net
@@ -166,6 +173,10 @@ fn scene(ep: &eval::Episode, step: u32, p: &eval::Poses) -> audit::ScenePoses {
 /// Runs the evaluation; returns the report (also written to `args.out`).
 pub fn run(args: &EvalArgs, cancel: &AtomicBool) -> Result<eval::EvalReport> {
     let panel = Panel::load(&args.panel)?;
+    if let Some(bad) = args.video_conditions.iter().find(|n| !panel.conditions.iter().any(|c| &c.name == *n))
+    {
+        anyhow::bail!("--video-conditions: panel {} has no condition '{bad}'", panel.name);
+    }
     let mut provenance = BTreeMap::new();
     provenance.insert("commit".to_string(), rundir::git_commit());
     provenance.insert("panel_path".to_string(), args.panel.display().to_string());
@@ -277,6 +288,20 @@ pub fn run(args: &EvalArgs, cancel: &AtomicBool) -> Result<eval::EvalReport> {
     };
     report.provenance = provenance;
     eval::output::write_report(&args.out, &report)?;
+    if args.videos > 0 {
+        let files = crate::video::record_panel(
+            &panel,
+            &args.scene,
+            actions,
+            args.videos,
+            &args.video_conditions,
+            &policy_factory,
+            &args.out.join("videos"),
+        )?;
+        if !files.is_empty() {
+            eprintln!("videos: {} files in {}", files.len(), args.out.join("videos").display());
+        }
+    }
     rundir::write_status(&args.out, "complete", panel.episodes() as u64, panel.episodes() as u64)?;
     Ok(report)
 }

@@ -9,6 +9,7 @@ mod rollout;
 mod rundir;
 mod sweep;
 mod train;
+mod video;
 
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -190,6 +191,8 @@ fn demo(args: DemoArgs) -> Result<()> {
             threads: 2,
             scene: sim::DEFAULT_SCENE.into(),
             no_audit: false,
+            videos: 0,
+            video_conditions: vec![],
         };
         let report = evalcmd::run(&eval_args, interrupted)?;
         evalcmd::print(&report, &out);

@@ -285,6 +285,8 @@ pub fn run_cell(args: &SweepCellArgs, interrupted: &'static AtomicBool) -> Resul
             threads: 1,
             scene: sim::DEFAULT_SCENE.into(),
             no_audit: false,
+            videos: 0,
+            video_conditions: vec![],
         };
         crate::evalcmd::run(&eval_args, interrupted)?;
         Ok(())
@@ -484,6 +486,8 @@ fn scripted_reference(sweep: &Sweep, out: &Path) -> Result<PathBuf> {
         threads: 2,
         scene: sim::DEFAULT_SCENE.into(),
         no_audit: false,
+        videos: 0,
+        video_conditions: vec![],
     };
     crate::evalcmd::run(&eval_args, &never)?;
     let run = serde_json::json!({

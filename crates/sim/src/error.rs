@@ -46,6 +46,9 @@ pub enum SimError {
         /// What is wrong with it.
         problem: String,
     },
+    /// Offscreen rendering failed (no EGL context, buffer too small, ...).
+    #[error("rendering: {0}")]
+    Render(String),
     /// A physical parameter was given an impossible value.
     #[error("invalid physics parameter `{field}` = {value}: {reason}")]
     InvalidParameter {

@@ -12,6 +12,8 @@
 //! other is larger. The pair's friction is exactly what acts.
 
 mod error;
+#[cfg(feature = "render")]
+mod render;
 mod scene;
 
 use std::path::{Path, PathBuf};
@@ -20,6 +22,8 @@ use mujoco_rs::mujoco_c::mjtWarning;
 use mujoco_rs::prelude::{MjData, MjModel};
 
 pub use error::SimError;
+#[cfg(feature = "render")]
+pub use render::FrameRenderer;
 pub use scene::SceneIds;
 
 /// The MuJoCo version every result of this build is computed with.
@@ -197,6 +201,12 @@ impl Sim {
             nominal_object_inertia,
             params: PhysicsParams::default(),
         })
+    }
+
+    /// The MuJoCo model and data, for the renderer.
+    #[cfg(feature = "render")]
+    pub(crate) fn data_mut(&mut self) -> &mut MjData<Box<MjModel>> {
+        &mut self.data
     }
 
     /// Loads the scene shipped in `models/push/`.
