@@ -14,6 +14,13 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
+/// `pushbench ARGS` run from the repository root.
+fn pushbench(args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_pushbench"));
+    c.current_dir(root()).args(args);
+    c
+}
+
 fn have(tool: &str) -> bool {
     Command::new("sh")
         .args(["-c", &format!("command -v {tool}")])
@@ -33,23 +40,21 @@ fn eval_films_the_chosen_episodes_frame_per_action() {
         return;
     }
     let out = tmp("films");
-    let o = Command::new(env!("CARGO_BIN_EXE_pushbench"))
-        .current_dir(root())
-        .args([
-            "eval",
-            "--policy",
-            "scripted",
-            "--panel",
-            "panels/smoke.toml",
-            "--videos",
-            "1",
-            "--video-conditions",
-            "nominal",
-            "--out",
-        ])
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = pushbench(&[
+        "eval",
+        "--policy",
+        "scripted",
+        "--panel",
+        "panels/smoke.toml",
+        "--videos",
+        "1",
+        "--video-conditions",
+        "nominal",
+        "--out",
+    ])
+    .arg(&out)
+    .output()
+    .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let err = String::from_utf8_lossy(&o.stderr);
     let video = out.join("videos/nominal-seed1000.mp4");
@@ -58,11 +63,7 @@ fn eval_films_the_chosen_episodes_frame_per_action() {
     assert_eq!(&bytes[4..8], b"ftyp", "an MP4 file");
     assert!(!out.join("videos/friction-x0.3-seed1000.mp4").exists(), "only the chosen condition");
     // One frame at reset and one per action: the episode's length + 1.
-    let r = Command::new(env!("CARGO_BIN_EXE_pushbench"))
-        .current_dir(root())
-        .args(["rollout", "--policy", "scripted", "--seeds", "1000", "--summary"])
-        .output()
-        .unwrap();
+    let r = pushbench(&["rollout", "--policy", "scripted", "--seeds", "1000", "--summary"]).output().unwrap();
     let text = String::from_utf8_lossy(&r.stdout);
     let actions: usize = text.lines().next().unwrap().split_whitespace().nth(3).unwrap().parse().unwrap();
     let probe = Command::new("ffprobe")
@@ -102,34 +103,39 @@ fn without_ffmpeg_the_evaluation_says_so_and_completes() {
     let out = tmp("no-ffmpeg");
     let empty = tmp("empty-path");
     std::fs::create_dir_all(&empty).unwrap();
-    let o = Command::new(env!("CARGO_BIN_EXE_pushbench"))
-        .current_dir(root())
-        .env("PATH", &empty)
-        .args(["eval", "--policy", "scripted", "--panel", "panels/smoke.toml", "--videos", "2", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = pushbench(&[
+        "eval",
+        "--policy",
+        "scripted",
+        "--panel",
+        "panels/smoke.toml",
+        "--videos",
+        "2",
+        "--out",
+    ])
+    .env("PATH", &empty)
+    .arg(&out)
+    .output()
+    .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(err.matches("no evaluation videos").count(), 1, "said once: {err}");
     assert!(out.join("metrics.json").exists());
-    let bad = Command::new(env!("CARGO_BIN_EXE_pushbench"))
-        .current_dir(root())
-        .args([
-            "eval",
-            "--policy",
-            "scripted",
-            "--panel",
-            "panels/smoke.toml",
-            "--videos",
-            "1",
-            "--video-conditions",
-            "moon",
-            "--out",
-        ])
-        .arg(tmp("bad"))
-        .output()
-        .unwrap();
+    let bad = pushbench(&[
+        "eval",
+        "--policy",
+        "scripted",
+        "--panel",
+        "panels/smoke.toml",
+        "--videos",
+        "1",
+        "--video-conditions",
+        "moon",
+        "--out",
+    ])
+    .arg(tmp("bad"))
+    .output()
+    .unwrap();
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("no condition 'moon'"));
 }

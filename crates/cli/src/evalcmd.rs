@@ -50,6 +50,24 @@ pub struct EvalArgs {
     pub video_conditions: Vec<String>,
 }
 
+impl EvalArgs {
+    /// An evaluation on `panel` into `out` with every other flag at its command-line default
+    /// (the caller sets `checkpoint` or `policy`; scripted until then).
+    pub fn defaults(panel: &Path, out: &Path) -> Self {
+        rundir::args_from(
+            "eval",
+            &[
+                "--policy".into(),
+                "scripted".into(),
+                "--panel".into(),
+                panel.into(),
+                "--out".into(),
+                out.into(),
+            ],
+        )
+    }
+}
+
 /// A DQN checkpoint's values, per the spec: Q from the online net, B from the target net
 /// (double-Q: the target's value at the online argmax; plain: the target's max).
 pub struct DqnValues {

@@ -157,43 +157,17 @@ fn demo(args: DemoArgs) -> Result<()> {
         env!("CARGO_PKG_VERSION")
     );
     let run = args.out.clone();
-    let status = std::fs::read_to_string(run.join("status.json")).unwrap_or_default();
-    if status.contains("\"complete\"") {
+    if rundir::is_complete(&run) {
         println!("{} is already trained; evaluating it (delete the folder to train again)", run.display());
     } else {
-        let resume = run.join("run.json").exists();
-        let train_args = train::TrainArgs {
-            config: (!resume).then(|| args.config.clone()),
-            seed: args.seed,
-            out: (!resume).then(|| run.clone()),
-            resume: resume.then(|| run.clone()),
-            total_timesteps: None,
-            eval_every: 25_000,
-            eval_seeds: 50,
-            checkpoint_every: 25_000,
-            log_every: 1_000,
-            action_set: "planar-9".into(),
-            scene: sim::DEFAULT_SCENE.into(),
-            audit_every: 1000,
-            audit_rows: 16,
-        };
-        train::run(train_args, interrupted)?;
+        train::run(train::TrainArgs::new_or_resume(&run, &args.config, args.seed), interrupted)?;
     }
     for (policy, checkpoint, out) in [
         (Some(rollout::PolicyKind::Scripted), None, run.join("eval-scripted")),
         (None, Some(run.clone()), run.join("eval")),
     ] {
-        let eval_args = evalcmd::EvalArgs {
-            checkpoint,
-            policy,
-            panel: args.panel.clone(),
-            out: out.clone(),
-            threads: 2,
-            scene: sim::DEFAULT_SCENE.into(),
-            no_audit: false,
-            videos: 0,
-            video_conditions: vec![],
-        };
+        let eval_args =
+            evalcmd::EvalArgs { checkpoint, policy, ..evalcmd::EvalArgs::defaults(&args.panel, &out) };
         let report = evalcmd::run(&eval_args, interrupted)?;
         evalcmd::print(&report, &out);
     }

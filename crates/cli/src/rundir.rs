@@ -134,6 +134,22 @@ pub struct Status {
     pub total: u64,
 }
 
+/// True when `dir/status.json` says `complete`.
+pub fn is_complete(dir: &Path) -> bool {
+    std::fs::read_to_string(dir.join("status.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<Status>(&t).ok())
+        .is_some_and(|s| s.state == "complete")
+}
+
+/// Parses `argv` (after the subcommand name) into the clap struct `A`, so programmatic callers
+/// get exactly the command line's defaults. `argv` is built by the caller and always valid.
+pub fn args_from<A: clap::Args + clap::FromArgMatches>(name: &'static str, argv: &[std::ffi::OsString]) -> A {
+    let cmd = A::augment_args(clap::Command::new(name).no_binary_name(true));
+    let matches = cmd.try_get_matches_from(argv).unwrap_or_else(|e| panic!("internal {name} arguments: {e}"));
+    A::from_arg_matches(&matches).unwrap_or_else(|e| panic!("internal {name} arguments: {e}"))
+}
+
 /// Writes `status.json` in `dir`.
 pub fn write_status(dir: &Path, state: &str, progress: u64, total: u64) -> Result<()> {
     let s = Status { state: state.into(), progress, total };

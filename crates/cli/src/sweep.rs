@@ -255,38 +255,20 @@ pub fn run_cell(args: &SweepCellArgs, interrupted: &'static AtomicBool) -> Resul
         let config = &sweep.variants.iter().find(|(n, _)| *n == cell.variant).expect("variant of a cell").1;
         let config_path = dir.join("cell-config.toml");
         rundir::write_atomic(&config_path, config.to_toml_string()?.as_bytes())?;
-        let status = std::fs::read_to_string(dir.join("status.json")).unwrap_or_default();
-        if !status.contains("\"complete\"") {
-            let resume = dir.join("run.json").exists();
-            crate::train::run(
-                crate::train::TrainArgs {
-                    config: (!resume).then(|| config_path.clone()),
-                    seed: cell.seed,
-                    out: (!resume).then(|| dir.clone()),
-                    resume: resume.then(|| dir.clone()),
-                    total_timesteps: None,
-                    eval_every: sweep.eval_every,
-                    eval_seeds: sweep.eval_seeds,
-                    checkpoint_every: sweep.checkpoint_every,
-                    log_every: 1000,
-                    action_set: "planar-9".into(),
-                    scene: sim::DEFAULT_SCENE.into(),
-                    audit_every: 1000,
-                    audit_rows: 16,
-                },
-                interrupted,
-            )?;
+        if !rundir::is_complete(&dir) {
+            let train_args = crate::train::TrainArgs {
+                eval_every: sweep.eval_every,
+                eval_seeds: sweep.eval_seeds,
+                checkpoint_every: sweep.checkpoint_every,
+                ..crate::train::TrainArgs::new_or_resume(&dir, &config_path, cell.seed)
+            };
+            crate::train::run(train_args, interrupted)?;
         }
         let eval_args = crate::evalcmd::EvalArgs {
             checkpoint: Some(dir.clone()),
             policy: None,
-            panel: sweep.panel.clone(),
-            out: dir.join("eval"),
             threads: 1,
-            scene: sim::DEFAULT_SCENE.into(),
-            no_audit: false,
-            videos: 0,
-            video_conditions: vec![],
+            ..crate::evalcmd::EvalArgs::defaults(&sweep.panel, &dir.join("eval"))
         };
         crate::evalcmd::run(&eval_args, interrupted)?;
         Ok(())
@@ -473,22 +455,12 @@ fn merge(sweep: &Sweep, args: &SweepArgs) -> Result<()> {
 /// reads like any other (variant `scripted`): the reference row of every table.
 fn scripted_reference(sweep: &Sweep, out: &Path) -> Result<PathBuf> {
     let dir = out.join("reference").join("scripted");
-    if std::fs::read_to_string(dir.join("status.json")).unwrap_or_default().contains("\"complete\"") {
+    if rundir::is_complete(&dir) {
         return Ok(dir);
     }
     std::fs::create_dir_all(&dir)?;
     let never = AtomicBool::new(false);
-    let eval_args = crate::evalcmd::EvalArgs {
-        checkpoint: None,
-        policy: Some(crate::rollout::PolicyKind::Scripted),
-        panel: sweep.panel.clone(),
-        out: dir.join("eval"),
-        threads: 2,
-        scene: sim::DEFAULT_SCENE.into(),
-        no_audit: false,
-        videos: 0,
-        video_conditions: vec![],
-    };
+    let eval_args = crate::evalcmd::EvalArgs::defaults(&sweep.panel, &dir.join("eval"));
     crate::evalcmd::run(&eval_args, &never)?;
     let run = serde_json::json!({
         "format": "pushbench-run-v1", "spec_version": task::SPEC_VERSION, "mujoco_version": sim::MUJOCO_VERSION,

@@ -69,6 +69,26 @@ pub struct TrainArgs {
     pub audit_rows: usize,
 }
 
+impl TrainArgs {
+    /// A new run of `config` with `seed` into `dir`, or the resumption of the run `dir` already
+    /// holds; every other flag at its command-line default.
+    pub fn new_or_resume(dir: &Path, config: &Path, seed: u64) -> Self {
+        let argv: Vec<std::ffi::OsString> = if dir.join("run.json").exists() {
+            vec!["--resume".into(), dir.into()]
+        } else {
+            vec![
+                "--config".into(),
+                config.into(),
+                "--out".into(),
+                dir.into(),
+                "--seed".into(),
+                seed.to_string().into(),
+            ]
+        };
+        rundir::args_from("train", &argv)
+    }
+}
+
 #[derive(Debug, Serialize, Deserialize)]
 struct RunMeta {
     format: String,
