@@ -25,6 +25,10 @@ pub struct DqnConfig {
     /// Adam learning rate (> 0).
     #[serde(default = "default_lr")]
     pub lr: f64,
+    /// Final learning rate of a linear decay: the rate goes from `lr` at step 0 to `lr_end` at
+    /// `total_timesteps` (SB3's `linear_schedule`). Absent = constant `lr`. Finite and ≥ 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lr_end: Option<f64>,
     /// Adam ε added to the root of the second moment (torch default 1e-8).
     #[serde(default = "default_adam_eps")]
     pub adam_eps: f64,
@@ -205,6 +209,7 @@ impl Default for DqnConfig {
             total_timesteps: default_total_timesteps(),
             gamma: default_gamma(),
             lr: default_lr(),
+            lr_end: None,
             adam_eps: default_adam_eps(),
             batch_size: default_batch_size(),
             hidden: default_hidden(),
@@ -260,6 +265,9 @@ impl DqnConfig {
         check(self.total_timesteps > 0, "total_timesteps", "must be > 0")?;
         check(in_unit_interval(self.gamma), "gamma", "must be in [0, 1]")?;
         check(self.lr.is_finite() && self.lr > 0.0, "lr", "must be finite and > 0")?;
+        if let Some(end) = self.lr_end {
+            check(end.is_finite() && end >= 0.0, "lr_end", "must be finite and >= 0")?;
+        }
         check(self.adam_eps.is_finite() && self.adam_eps > 0.0, "adam_eps", "must be finite and > 0")?;
         check(self.batch_size > 0, "batch_size", "must be > 0")?;
         check(!self.hidden.is_empty(), "hidden", "must list at least one layer")?;
@@ -303,6 +311,18 @@ impl DqnConfig {
         }
         let progress = (env_step as f64 / horizon).min(1.0);
         e.start + (e.end - e.start) * progress
+    }
+
+    /// Learning rate for the gradient steps taken after `env_step` environment steps: `lr`, or the
+    /// linear decay to `lr_end` over `total_timesteps` when that is set.
+    pub fn lr_at(&self, env_step: u64) -> f64 {
+        match self.lr_end {
+            None => self.lr,
+            Some(end) => {
+                let progress = (env_step as f64 / self.total_timesteps as f64).min(1.0);
+                self.lr + (end - self.lr) * progress
+            }
+        }
     }
 
     /// Transitions the buffer holds: `replay.capacity`, or `batch_size` when replay is off.
@@ -396,6 +416,29 @@ mod tests {
         assert!((c.epsilon_at(100) - 0.525).abs() < 1e-12);
         assert!((c.epsilon_at(200) - 0.05).abs() < 1e-12);
         assert!((c.epsilon_at(999) - 0.05).abs() < 1e-12);
+    }
+
+    #[test]
+    fn lr_schedule_is_linear_over_the_run() {
+        let constant = DqnConfig { total_timesteps: 1000, lr: 4e-4, ..DqnConfig::default() };
+        assert_eq!(constant.lr_at(0), 4e-4);
+        assert_eq!(constant.lr_at(999), 4e-4);
+        let decay = DqnConfig { lr_end: Some(0.0), ..constant };
+        assert_eq!(decay.lr_at(0), 4e-4);
+        assert!((decay.lr_at(250) - 3e-4).abs() < 1e-15);
+        assert_eq!(decay.lr_at(1000), 0.0);
+        assert_eq!(decay.lr_at(5000), 0.0, "clamped after the horizon");
+        assert!(DqnConfig { lr_end: Some(-1e-4), ..decay.clone() }.validate().is_err());
+        assert!(DqnConfig { lr_end: Some(f64::NAN), ..decay.clone() }.validate().is_err());
+        // Absent stays absent in the written config, and a written schedule reads back.
+        assert!(!constant_toml().contains("lr_end"));
+        let text = decay.to_toml_string().unwrap();
+        let back: DqnConfig = toml::from_str(&text).unwrap();
+        assert_eq!(back.lr_end, Some(0.0));
+    }
+
+    fn constant_toml() -> String {
+        DqnConfig::default().to_toml_string().unwrap()
     }
 
     #[test]

@@ -45,6 +45,8 @@ pub struct Dqn<Q: QNetwork = MlpQNetwork> {
     targets: Vec<f32>,
     td_errors: Vec<f32>,
     gradient_steps: u64,
+    /// Environment steps taken so far (from [`Dqn::after_env_step`]): the learning-rate clock.
+    env_steps: u64,
 }
 
 /// The last update's minibatch and what the learner computed from it (see [`Dqn::last_update`]).
@@ -142,6 +144,7 @@ impl<Q: QNetwork> Dqn<Q> {
             targets: vec![0.0; b],
             td_errors: vec![0.0; b],
             gradient_steps: 0,
+            env_steps: 0,
             online,
             target,
         }
@@ -232,7 +235,11 @@ impl<Q: QNetwork> Dqn<Q> {
         // 3. TD target y = R + γᵐ · (1 − terminated) · B(s').
         td_targets(&self.batch, &self.bootstrap, &mut self.targets);
         // 4. Loss on Q(s, a) − y, backward, global-norm clip, Adam step.
-        let settings = TdSettings { loss: self.config.loss, max_grad_norm: self.config.max_grad_norm as f32 };
+        let settings = TdSettings {
+            loss: self.config.loss,
+            max_grad_norm: self.config.max_grad_norm as f32,
+            lr: self.config.lr_at(self.env_steps) as f32,
+        };
         let step = self.online.td_step(
             &self.batch.obs,
             &self.batch.actions,
@@ -253,9 +260,11 @@ impl<Q: QNetwork> Dqn<Q> {
         }
     }
 
-    /// Hard target sync, counted in environment steps: copies online → target when
-    /// `env_steps` (steps taken so far) is a multiple of `target.period`.
+    /// Advances the learner's clock to `env_steps` (steps taken so far), which sets the learning
+    /// rate of the next updates, and does the hard target sync, counted in environment steps:
+    /// copies online → target when `env_steps` is a multiple of `target.period`.
     pub fn after_env_step(&mut self, env_steps: u64) {
+        self.env_steps = env_steps;
         if let (TargetConfig::Hard { period }, Some(target)) = (&self.config.target, self.target.as_mut())
             && env_steps.is_multiple_of(*period)
         {

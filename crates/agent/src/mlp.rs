@@ -506,6 +506,7 @@ impl QNetwork for MlpQNetwork {
     ) -> TdStepStats {
         let (loss, mean_q, _) = self.loss_and_gradient(obs, actions, targets, settings.loss, td_errors);
         let grad_norm = clip_by_global_norm(&mut self.grads, settings.max_grad_norm);
+        self.adam.lr = settings.lr;
         self.adam.step(&mut self.mlp.params, &self.grads);
         TdStepStats { loss, mean_q, grad_norm }
     }

@@ -25,6 +25,8 @@ pub struct TdSettings {
     pub loss: Loss,
     /// Global-norm clip (`inf` = off).
     pub max_grad_norm: f32,
+    /// Optimizer learning rate for this step (the config's schedule, [`crate::DqnConfig::lr_at`]).
+    pub lr: f32,
 }
 
 /// What one TD regression step measured (before the parameter update).

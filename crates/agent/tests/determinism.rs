@@ -2,7 +2,7 @@
 //! to a straight one.
 mod common;
 
-use agent::{DqnConfig, ExplorationConfig, TargetConfig, Trainer};
+use agent::{DqnConfig, ExplorationConfig, QNetwork, TargetConfig, Trainer};
 use common::Chain;
 
 const TOTAL: u64 = 3000;
@@ -38,9 +38,28 @@ fn configs() -> Vec<DqnConfig> {
         DqnConfig {
             replay: agent::ReplayConfig { enabled: false, capacity: 1 },
             target: TargetConfig::None,
-            ..base
+            ..base.clone()
         },
+        // A decaying learning rate: its clock is the env-step count, which resume must restore.
+        DqnConfig { lr_end: Some(0.0), ..base },
     ]
+}
+
+/// The learning-rate schedule reaches the optimizer: decaying to `lr` itself is the constant rate
+/// bit for bit, decaying to 0 changes the trained weights. (Weights, not checkpoint bytes: the
+/// checkpoint also records the config, which differs.)
+#[test]
+fn lr_schedule_reaches_the_optimizer() {
+    let weights = |config: &DqnConfig| {
+        let mut env = Chain::new(6, 9);
+        let mut t = Trainer::for_env(config, &env, 5).unwrap();
+        t.run_until(&mut env, &(), TOTAL, |_| {}).unwrap();
+        t.dqn().online().parameters()
+    };
+    let constant = configs().swap_remove(0);
+    let base = weights(&constant);
+    assert_eq!(base, weights(&DqnConfig { lr_end: Some(constant.lr), ..constant.clone() }));
+    assert_ne!(base, weights(&DqnConfig { lr_end: Some(0.0), ..constant }));
 }
 
 fn straight(config: &DqnConfig, seed: u64) -> (Vec<u8>, Vec<u8>) {
