@@ -37,6 +37,10 @@ struct SweepFile {
     checkpoint_every: Option<u64>,
     #[serde(default)]
     axis: Vec<Axis>,
+    /// Combinations left out of the product: a variant is dropped when it matches every
+    /// `axis = "label"` pair of one entry (a fractional design, e.g. one replay-off variant).
+    #[serde(default)]
+    exclude: Vec<BTreeMap<String, String>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -131,6 +135,32 @@ impl Sweep {
                     })
                 })
                 .collect();
+        }
+        for (i, rule) in file.exclude.iter().enumerate() {
+            if rule.is_empty() {
+                bail!(ctx(format!("exclude[{i}] is empty (it would drop every variant)")));
+            }
+            for (axis_name, label) in rule {
+                let Some(axis) = file.axis.iter().find(|a| &a.name == axis_name) else {
+                    bail!(ctx(format!(
+                        "exclude[{i}] names axis '{axis_name}', which the sweep does not have"
+                    )));
+                };
+                if !axis.value.iter().any(|v| &v.label == label) {
+                    bail!(ctx(format!("exclude[{i}]: axis '{axis_name}' has no value labelled '{label}'")));
+                }
+            }
+        }
+        let excluded = |combo: &[&AxisValue]| {
+            file.exclude.iter().any(|rule| {
+                rule.iter().all(|(axis_name, label)| {
+                    file.axis.iter().zip(combo).any(|(a, v)| &a.name == axis_name && &v.label == label)
+                })
+            })
+        };
+        combos.retain(|c| !excluded(c));
+        if combos.is_empty() {
+            bail!(ctx("`exclude` drops every variant".into()));
         }
         let mut variants = Vec::new();
         for combo in combos {
@@ -470,4 +500,103 @@ fn scripted_reference(sweep: &Sweep, out: &Path) -> Result<PathBuf> {
     rundir::write_atomic(&dir.join("metrics.jsonl"), b"")?;
     rundir::write_status(&dir, "complete", 0, 0)?;
     Ok(dir)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn root() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").canonicalize().unwrap()
+    }
+
+    /// Writes a sweep with replay × double axes (base config and panel from the repo) and `extra`.
+    fn load_with(name: &str, extra: &str) -> Result<Sweep> {
+        let r = root();
+        let dir = std::env::temp_dir().join(format!("pushbench-sweep-unit-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let text = format!(
+            "name = \"t\"\nbase_config = \"{}\"\npanel = \"{}\"\nseeds = [0]\n{extra}\n\
+             [[axis]]\nname = \"replay\"\nvalue = [{{ label = \"on\" }}, \
+             {{ label = \"off\", patch = {{ replay = {{ enabled = false, capacity = 10 }} }} }}]\n\
+             [[axis]]\nname = \"double\"\nvalue = [{{ label = \"off\" }}, \
+             {{ label = \"on\", patch = {{ double_q = true }} }}]\n",
+            r.join("configs/dqn.toml").display(),
+            r.join("panels/smoke.toml").display(),
+        );
+        let f = dir.join("sweep.toml");
+        std::fs::write(&f, text).unwrap();
+        Sweep::load(&f)
+    }
+
+    fn names(s: &Sweep) -> Vec<&str> {
+        s.variants.iter().map(|(n, _)| n.as_str()).collect()
+    }
+
+    #[test]
+    fn exclude_drops_exactly_the_matching_combinations() {
+        let full = load_with("full", "").unwrap();
+        assert_eq!(
+            names(&full),
+            ["replay-on_double-off", "replay-on_double-on", "replay-off_double-off", "replay-off_double-on"]
+        );
+        let pruned = load_with("pruned", "exclude = [{ replay = \"off\", double = \"on\" }]").unwrap();
+        assert_eq!(names(&pruned), ["replay-on_double-off", "replay-on_double-on", "replay-off_double-off"]);
+        let (_, off) = &pruned.variants[2];
+        assert!(!off.replay.enabled && !off.double_q, "the kept variant keeps its patch");
+        let one_axis = load_with("one-axis", "exclude = [{ replay = \"off\" }]").unwrap();
+        assert_eq!(names(&one_axis), ["replay-on_double-off", "replay-on_double-on"]);
+    }
+
+    /// Every shipped sweep loads; the published one is the 6-variant target × double factorial
+    /// with replay plus the one replay-off variant, 5 seeds each.
+    #[test]
+    fn shipped_sweeps_load() {
+        let r = root();
+        let tmp = std::env::temp_dir().join(format!("pushbench-sweep-unit-{}-shipped", std::process::id()));
+        std::fs::create_dir_all(&tmp).unwrap();
+        // Sweep files name their config and panel repo-relative; resolve them against the repo.
+        let repo = format!("\"{}/", r.display());
+        let loaded: Vec<(String, Result<Sweep>)> = std::fs::read_dir(r.join("sweeps"))
+            .unwrap()
+            .filter_map(|e| {
+                let p = e.unwrap().path();
+                (p.extension()? == "toml").then_some(p)
+            })
+            .map(|p| {
+                let text = std::fs::read_to_string(&p).unwrap();
+                let text = text
+                    .replace("\"configs/", &format!("{repo}configs/"))
+                    .replace("\"panels/", &format!("{repo}panels/"))
+                    .replace("\"tests/", &format!("{repo}tests/"));
+                let copy = tmp.join(p.file_name().unwrap());
+                std::fs::write(&copy, text).unwrap();
+                (p.display().to_string(), Sweep::load(&copy))
+            })
+            .collect();
+        assert!(loaded.len() >= 3);
+        for (path, sweep) in &loaded {
+            let sweep = sweep.as_ref().unwrap_or_else(|e| panic!("{path}: {e:#}"));
+            if path.ends_with("stabilizers.toml") {
+                assert_eq!(sweep.seeds, [0, 1, 2, 3, 4]);
+                let names = names(sweep);
+                assert_eq!(names.len(), 7, "{names:?}");
+                assert_eq!(names.iter().filter(|n| n.starts_with("replay-on")).count(), 6);
+                assert!(names.contains(&"replay-off_target-hard_double-off"));
+            }
+        }
+    }
+
+    #[test]
+    fn bad_exclusions_are_errors_naming_axis_and_label() {
+        for (extra, needle) in [
+            ("exclude = [{ replai = \"off\" }]", "axis 'replai'"),
+            ("exclude = [{ replay = \"of\" }]", "no value labelled 'of'"),
+            ("exclude = [{}]", "exclude[0] is empty"),
+            ("exclude = [{ replay = \"off\" }, { replay = \"on\" }]", "drops every variant"),
+        ] {
+            let e = format!("{:#}", load_with("bad", extra).unwrap_err());
+            assert!(e.contains(needle) && e.contains("sweep.toml"), "{extra}: {e}");
+        }
+    }
 }
