@@ -445,12 +445,14 @@ mod tests {
     fn shipped_configs_parse() {
         let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs");
         let plain = DqnConfig::from_toml_file(format!("{dir}/dqn.toml")).unwrap();
-        // The agent's defaults are env-agnostic (SB3's); the push config adds its input scaling
-        // and a learning rate halved for those O(1) inputs (measured; see the config's comment).
+        // The agent's defaults are env-agnostic (SB3's); the push config adds its input scaling,
+        // a learning rate halved for those O(1) inputs and γ = 0.95, which keeps the greedy
+        // policy out of `hold` traps (measured; see the config's comment).
         assert_eq!(plain.obs_scale.len(), 21, "one multiplier per push-v1 observation value");
-        assert_eq!(plain.lr, 0.00025);
+        assert_eq!((plain.lr, plain.gamma), (0.00025, 0.95));
+        let defaults = DqnConfig::default();
         assert_eq!(
-            DqnConfig { obs_scale: vec![], lr: DqnConfig::default().lr, ..plain.clone() },
+            DqnConfig { obs_scale: vec![], lr: defaults.lr, gamma: defaults.gamma, ..plain.clone() },
             DqnConfig::default(),
             "configs/dqn.toml spells out the defaults"
         );
