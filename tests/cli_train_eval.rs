@@ -139,6 +139,22 @@ fn a_run_killed_and_resumed_ends_with_the_same_bytes_as_a_straight_run() {
     assert!(m["conditions"][0]["td_error_quantiles"]["p50"].is_f64());
     assert!(m["provenance"]["checkpoint_sha256"].as_str().unwrap().starts_with("sha256:"));
 
+    // `audit --traps` counts, per condition, the truncated episodes stuck in a repeating tail.
+    let o =
+        pushbench().arg("audit").arg(eval_dir.join("audit.mcap")).args(["--traps", "5"]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8(o.stdout).unwrap();
+    let rows: Vec<Vec<&str>> = text.lines().skip(1).take(3).map(|l| l.split_whitespace().collect()).collect();
+    assert!(text.starts_with("condition") && rows.iter().any(|r| r[0] == "nominal"), "{text}");
+    let listed = text.lines().filter(|l| l.starts_with("episode ")).count();
+    let mut trapped = 0;
+    for r in &rows {
+        let n: Vec<usize> = r[1..].iter().map(|x| x.parse().unwrap()).collect();
+        assert!(n[0] == 3 && n[2] <= n[1] && n[1] <= n[0], "episodes ≥ truncated ≥ trapped: {text}");
+        trapped += n[2];
+    }
+    assert_eq!(trapped, listed, "{text}");
+
     // A bit-flipped or truncated checkpoint is refused by its hash, never loaded.
     let ck = straight.join("checkpoints/step-000006000.safetensors");
     let bytes = std::fs::read(&ck).unwrap();

@@ -190,6 +190,118 @@ fn render_table(table: &[Vec<String>]) -> String {
     out
 }
 
+/// An episode that ran into the time limit repeating a short cycle of actions: `hold` over and
+/// over, or two actions back and forth. Under a deterministic greedy policy such a tail is a
+/// trap the episode never leaves: the state barely changes, so the argmax does not either.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trap {
+    pub episode: u64,
+    pub seed: u64,
+    pub condition: String,
+    /// First step of the repeating tail.
+    pub from_step: u32,
+    /// Steps in the tail (up to the time limit).
+    pub steps: usize,
+    /// The repeated actions: one name, or two for a back-and-forth.
+    pub cycle: Vec<String>,
+    /// At the last step, Q of the chosen action minus the best other action's Q: how close the
+    /// policy was to leaving (absent without values).
+    pub action_gap: Option<f64>,
+}
+
+/// Episodes that ended truncated (time limit, not terminated) whose last `min_steps` or more
+/// actions repeat with period 1 or 2, in episode order.
+pub fn traps(records: &[TransitionRecord], min_steps: usize) -> Vec<Trap> {
+    let mut episodes: BTreeMap<u64, Vec<&TransitionRecord>> = BTreeMap::new();
+    for r in records {
+        episodes.entry(r.episode).or_default().push(r);
+    }
+    let min_steps = min_steps.max(2);
+    let mut out = Vec::new();
+    for (id, mut steps) in episodes {
+        steps.sort_by_key(|r| r.step);
+        let Some(last) = steps.last() else { continue };
+        if !last.truncated || last.terminated {
+            continue;
+        }
+        let names: Vec<&str> = steps.iter().map(|r| r.action_name.as_str()).collect();
+        // Length of the longest suffix in which every action equals the one `period` before it.
+        let tail = |period: usize| {
+            let mut len = period.min(names.len());
+            while len < names.len() && names[names.len() - 1 - len] == names[names.len() - 1 - len + period] {
+                len += 1;
+            }
+            len
+        };
+        let (period, len) = match (tail(1), tail(2)) {
+            (l1, _) if l1 >= min_steps => (1, l1),
+            (_, l2) if l2 >= min_steps => (2, l2),
+            _ => continue,
+        };
+        let from = names.len() - len;
+        let action_gap = last.q_all.as_ref().and_then(|q| {
+            let chosen = *q.get(last.action_id as usize)?;
+            let other = q
+                .iter()
+                .enumerate()
+                .filter(|&(a, _)| a != last.action_id as usize)
+                .map(|(_, &v)| v)
+                .fold(f64::NEG_INFINITY, f64::max);
+            other.is_finite().then_some(chosen - other)
+        });
+        out.push(Trap {
+            episode: id,
+            seed: last.seed,
+            condition: last.condition.clone(),
+            from_step: steps[from].step,
+            steps: len,
+            cycle: names[from..from + period].iter().map(|s| s.to_string()).collect(),
+            action_gap,
+        });
+    }
+    out
+}
+
+/// Per condition: trapped / truncated / all episodes, then one line per trap.
+pub fn render_traps(records: &[TransitionRecord], traps: &[Trap]) -> String {
+    let mut per: BTreeMap<&str, (usize, BTreeSet<u64>, BTreeSet<u64>)> = BTreeMap::new();
+    for r in records {
+        let e = per.entry(r.condition.as_str()).or_default();
+        e.2.insert(r.episode);
+        if r.truncated && !r.terminated {
+            e.1.insert(r.episode);
+        }
+    }
+    for t in traps {
+        if let Some(e) = per.get_mut(t.condition.as_str()) {
+            e.0 += 1;
+        }
+    }
+    let mut table = vec![["condition", "episodes", "truncated", "trapped"].map(String::from).to_vec()];
+    for (condition, (trapped, truncated, all)) in &per {
+        table.push(vec![
+            condition.to_string(),
+            all.len().to_string(),
+            truncated.len().to_string(),
+            trapped.to_string(),
+        ]);
+    }
+    let mut out = render_table(&table);
+    for t in traps {
+        let gap = t.action_gap.map(|g| format!(", action gap {g:.4}")).unwrap_or_default();
+        out.push_str(&format!(
+            "episode {} (seed {}, {}): {} from step {} for {} steps{gap}\n",
+            t.episode,
+            t.seed,
+            t.condition,
+            t.cycle.join(" ↔ "),
+            t.from_step,
+            t.steps
+        ));
+    }
+    out
+}
+
 /// The `n` records with the largest |`td_error`|, largest first (records without a TD error are
 /// left out; a NaN δ ranks above every number; ties keep file order).
 pub fn worst(records: &[TransitionRecord], n: usize) -> Vec<&TransitionRecord> {

@@ -227,3 +227,59 @@ fn verify_catches_bootstrapping_through_a_terminal_state() {
     r.truncated = true;
     assert!(verify(&[r]).ok());
 }
+
+/// One episode of `actions` (names from planar-9's ids), truncated at the end unless
+/// `terminated`; the last step's Q-values make `hold` lead `nudge_neg_y` by 0.001.
+fn episode_of(id: u64, actions: &[u32], terminated: bool) -> Vec<TransitionRecord> {
+    let names = ["hold", "push_pos_x", "push_neg_x", "push_pos_y", "push_neg_y", "nudge_pos_x"];
+    actions
+        .iter()
+        .enumerate()
+        .map(|(k, &a)| {
+            let mut r = valued_record(id * 1000 + k as u64);
+            r.episode = id;
+            r.step = k as u32;
+            r.seed = 1000 + id;
+            r.condition = "nominal".into();
+            r.action_id = a;
+            r.action_name = names[a as usize].into();
+            let last = k + 1 == actions.len();
+            r.terminated = last && terminated;
+            r.truncated = last && !terminated;
+            let mut q = vec![1.0; N_ACTIONS];
+            q[a as usize] = 1.042;
+            q[8] = 1.041;
+            r.q_all = Some(q);
+            r
+        })
+        .collect()
+}
+
+#[test]
+fn traps_are_repeating_tails_of_truncated_episodes() {
+    let mut records = Vec::new();
+    // 0: moves, then `hold` for the last 12 steps: a trap with the measured action gap.
+    records.extend(episode_of(0, &[[1, 3, 2, 4].repeat(3), vec![0; 12]].concat(), false));
+    // 1: a back-and-forth for 10 steps.
+    records.extend(episode_of(1, &[vec![1, 1, 2], [3, 4].repeat(5)].concat(), false));
+    // 2: holds for 12 steps but then succeeds: not a trap (terminated).
+    records.extend(episode_of(2, &[vec![1; 5], vec![0; 12]].concat(), true));
+    // 3: truncated, but its tail repeats for only 5 steps: below the threshold.
+    records.extend(episode_of(3, &[[1, 3, 2, 4].repeat(4), vec![0; 5]].concat(), false));
+    // 4: truncated wandering without a cycle.
+    records.extend(episode_of(4, &[1, 3, 2, 4].repeat(6), false));
+    let found = audit::traps(&records, 8);
+    assert_eq!(found.iter().map(|t| t.episode).collect::<Vec<_>>(), [0, 1]);
+    assert_eq!(
+        (found[0].cycle.clone(), found[0].from_step, found[0].steps),
+        (vec!["hold".to_string()], 12, 12)
+    );
+    close(found[0].action_gap.unwrap(), 1.042 - 1.041);
+    assert_eq!(found[1].cycle, ["push_pos_y", "push_neg_y"]);
+    assert_eq!((found[1].from_step, found[1].steps), (3, 10));
+    // A lower threshold catches episode 3's short tail too.
+    assert_eq!(audit::traps(&records, 5).len(), 3);
+    let text = audit::render_traps(&records, &found);
+    assert!(text.contains("nominal") && text.contains("hold from step 12 for 12 steps"), "{text}");
+    assert!(text.contains("push_pos_y ↔ push_neg_y"), "{text}");
+}

@@ -1,6 +1,7 @@
 //! `pushbench audit FILE.mcap`: read an audit log (also one cut short by a crash) and answer
 //! questions about it: a summary per condition, the worst TD errors, one episode step by step,
-//! or a verification that every record's target and TD error follow from its own fields.
+//! the episodes trapped in a repeating tail (`--traps`), or a verification that every record's
+//! target and TD error follow from its own fields.
 
 use std::path::PathBuf;
 
@@ -17,6 +18,10 @@ pub struct AuditArgs {
     /// Print one episode step by step.
     #[arg(long)]
     pub episode: Option<u64>,
+    /// List episodes that hit the time limit repeating `hold`, or two actions back and forth,
+    /// for their last N steps or more (default 10): traps of a deterministic greedy policy.
+    #[arg(long, value_name = "N", num_args = 0..=1, default_missing_value = "10")]
+    pub traps: Option<usize>,
     /// Recompute every record's bootstrap, target_y and td_error from its own fields; exit 1
     /// if any record disagrees.
     #[arg(long)]
@@ -37,6 +42,9 @@ pub fn run(args: &AuditArgs) -> Result<()> {
         }
         println!("{}", audit::render_records(&steps));
     }
+    if let Some(min_steps) = args.traps {
+        print!("{}", audit::render_traps(records, &audit::traps(records, min_steps)));
+    }
     if args.verify {
         let report = audit::verify(records);
         println!("{report}");
@@ -48,7 +56,7 @@ pub fn run(args: &AuditArgs) -> Result<()> {
             );
         }
     }
-    if args.worst.is_none() && args.episode.is_none() && !args.verify {
+    if args.worst.is_none() && args.episode.is_none() && args.traps.is_none() && !args.verify {
         println!("{}", audit::render_summary(&audit::summary(records)));
     }
     Ok(())

@@ -60,6 +60,7 @@ enum Command {
     /// Examples:
     ///   pushbench audit runs/dqn-s0/eval/audit.mcap
     ///   pushbench audit runs/dqn-s0/eval/audit.mcap --worst 5
+    ///   pushbench audit runs/dqn-s0/eval/audit.mcap --traps
     ///   pushbench audit runs/dqn-s0/eval/audit.mcap --verify
     #[command(verbatim_doc_comment)]
     Audit(auditcmd::AuditArgs),
