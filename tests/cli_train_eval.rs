@@ -203,3 +203,44 @@ fn scripted_evaluation_marks_value_columns_absent() {
     let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 3);
 }
+
+/// The trained bytes do not depend on how many threads the matrix products use: the published
+/// network size (where matrixmultiply does split the products) trained with 1, 2 and 3 threads.
+#[test]
+fn product_threads_do_not_change_the_trained_bytes() {
+    let dir = tmp("gemm-threads");
+    std::fs::create_dir_all(&dir).unwrap();
+    let fixture = std::fs::read_to_string(root().join("tests/fixtures/tiny-dqn.toml")).unwrap();
+    let wide = fixture
+        .replace("batch_size = 32", "batch_size = 256")
+        .replace("hidden = [32, 32]", "hidden = [256, 256]");
+    assert_ne!(wide, fixture, "tests/fixtures/tiny-dqn.toml changed shape");
+    let config = dir.join("wide.toml");
+    std::fs::write(&config, wide).unwrap();
+    let run = |threads: &str| {
+        let out = dir.join(format!("threads-{threads}"));
+        let o = pushbench()
+            .env("MATMUL_NUM_THREADS", threads)
+            .args([
+                "train",
+                "--seed",
+                "3",
+                "--total-timesteps",
+                "2000",
+                "--eval-every",
+                "0",
+                "--eval-seeds=1",
+            ])
+            .arg("--config")
+            .arg(&config)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::read(out.join("trainer_state.safetensors")).unwrap()
+    };
+    let one = run("1");
+    assert!(one == run("2"), "2 product threads changed the trained bytes");
+    assert!(one == run("3"), "3 product threads changed the trained bytes");
+}

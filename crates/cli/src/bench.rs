@@ -210,7 +210,12 @@ fn bench_agent(iters: usize, train_steps: u64, config: &std::path::Path) -> Resu
     let obs = task::obs::OBS_DIM;
     let n_actions = ActionSet::Planar9.len();
     let gflops = sgemm_gflops(256, 50);
-    println!("pushbench bench agent — one thread, sgemm {gflops:.1} GFLOP/s (256³, measured now)");
+    let threads = crate::gemm_threads::in_effect();
+    println!(
+        "pushbench bench agent — {threads} thread(s) for matrix products ({}; `{}=1` for one), sgemm {gflops:.1} GFLOP/s (256³, measured now)",
+        crate::gemm_threads::VAR,
+        crate::gemm_threads::VAR
+    );
     println!("| measurement | value | floor | ratio |");
     println!("| --- | --- | --- | --- |");
     let mut update_256 = 0.0;

@@ -4,6 +4,7 @@
 mod auditcmd;
 mod bench;
 mod evalcmd;
+mod gemm_threads;
 mod reportcmd;
 mod rollout;
 mod rundir;
@@ -96,7 +97,10 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    match run(Cli::parse()) {
+    let cli = Cli::parse();
+    // SAFETY: still single-threaded (nothing has spawned a thread yet).
+    unsafe { gemm_threads::configure(gemm_threads::wanted(&cli.command)) };
+    match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         // A closed pipe (`pushbench rollout | head`) is the reader's choice, not a failure.
         Err(e)

@@ -67,6 +67,10 @@ pub struct TrainArgs {
     /// Rows of each audited minibatch written to the log.
     #[arg(long, default_value_t = 16)]
     pub audit_rows: usize,
+    /// Threads for the Q-network's matrix products (default: every core; MATMUL_NUM_THREADS, if
+    /// set, wins). The trained bytes are the same for any count.
+    #[arg(long)]
+    pub threads: Option<usize>,
 }
 
 impl TrainArgs {
