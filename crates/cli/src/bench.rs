@@ -27,7 +27,8 @@ pub enum BenchCommand {
         envs: usize,
     },
     /// DQN update time vs the GEMM FLOP floor, greedy-action time, and end-to-end training SPS
-    /// vs its floors (20 raw mj_step per env step; update time ÷ train_freq).
+    /// vs its floors (20 raw mj_step per env step; update time ÷ train_freq). Matrix products
+    /// use every core, as in training; `MATMUL_NUM_THREADS=1 pushbench bench agent` for one.
     Agent {
         /// Timed updates per network size.
         #[arg(long, default_value_t = 300)]
