@@ -142,20 +142,4 @@ mod tests {
         assert!(sgemm_gflops(32, 2) > 0.0);
         assert!((update_floor_us(2_000, 1.0) - 2.0).abs() < 1e-12);
     }
-
-    /// `cargo test -p agent --release -- --ignored --nocapture bench_reference` prints the
-    /// reference numbers (no assertion on them).
-    #[test]
-    #[ignore]
-    fn bench_reference_update() {
-        let t = time_updates(&[256, 256], 256, 24, 9, 300).unwrap();
-        let g = sgemm_gflops(256, 20);
-        println!(
-            "update {:.1} µs, action {:.2} µs, sgemm {g:.1} GFLOP/s, floor {:.1} µs ({} FLOPs)",
-            t.us_per_update,
-            t.us_per_action,
-            update_floor_us(t.flops_per_update, g),
-            t.flops_per_update
-        );
-    }
 }
