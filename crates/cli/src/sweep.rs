@@ -41,6 +41,8 @@ struct SweepFile {
     /// `axis = "label"` pair of one entry (a fractional design, e.g. one replay-off variant).
     #[serde(default)]
     exclude: Vec<BTreeMap<String, String>>,
+    /// Variant the table's probability of improvement compares against (default: the first).
+    baseline: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -69,6 +71,8 @@ pub struct Sweep {
     pub variants: Vec<(String, DqnConfig)>,
     /// Seeds, each run for every variant.
     pub seeds: Vec<u64>,
+    /// The sweep file's baseline variant, if it names one.
+    pub baseline: Option<String>,
     eval_every: u64,
     eval_seeds: u64,
     checkpoint_every: u64,
@@ -180,11 +184,18 @@ impl Sweep {
             let config = DqnConfig::from_toml_str(&text).with_context(|| ctx(format!("variant {name}")))?;
             variants.push((name, config));
         }
+        if let Some(b) = &file.baseline
+            && !variants.iter().any(|(n, _)| n == b)
+        {
+            let names: Vec<&str> = variants.iter().map(|(n, _)| n.as_str()).collect();
+            bail!(ctx(format!("baseline `{b}` is not a variant (variants: {})", names.join(", "))));
+        }
         Ok(Self {
             name: file.name,
             panel: file.panel,
             variants,
             seeds: file.seeds,
+            baseline: file.baseline,
             eval_every: file.eval_every.unwrap_or(25_000),
             eval_seeds: file.eval_seeds.unwrap_or(50),
             checkpoint_every: file.checkpoint_every.unwrap_or(25_000),
@@ -239,7 +250,8 @@ pub struct SweepArgs {
     /// Extra argument passed to sbatch (repeatable), e.g. --sbatch-arg=--partition=gpu.
     #[arg(long = "sbatch-arg", allow_hyphen_values = true)]
     pub sbatch_args: Vec<String>,
-    /// Baseline variant for probability of improvement (default: the first variant).
+    /// Baseline variant for probability of improvement (default: the sweep file's `baseline`,
+    /// else its first variant).
     #[arg(long)]
     pub baseline: Option<String>,
 }
@@ -474,7 +486,11 @@ fn submit_slurm(sweep: &Sweep, args: &SweepArgs, todo: &[&Cell]) -> Result<()> {
 }
 
 fn merge(sweep: &Sweep, args: &SweepArgs) -> Result<()> {
-    let baseline = args.baseline.clone().or_else(|| sweep.variants.first().map(|(n, _)| n.clone()));
+    let baseline = args
+        .baseline
+        .clone()
+        .or_else(|| sweep.baseline.clone())
+        .or_else(|| sweep.variants.first().map(|(n, _)| n.clone()));
     let reference = scripted_reference(sweep, &args.out)?;
     crate::reportcmd::report(
         &[args.out.join("cells"), reference],
@@ -585,6 +601,7 @@ mod tests {
                 assert_eq!(names.len(), 7, "{names:?}");
                 assert_eq!(names.iter().filter(|n| n.starts_with("replay-on")).count(), 6);
                 assert!(names.contains(&"replay-off_target-hard_double-off"));
+                assert_eq!(sweep.baseline.as_deref(), Some("replay-on_target-hard_double-off"));
             }
         }
     }
@@ -595,6 +612,7 @@ mod tests {
             ("exclude = [{ replai = \"off\" }]", "axis 'replai'"),
             ("exclude = [{ replay = \"of\" }]", "no value labelled 'of'"),
             ("exclude = [{}]", "exclude[0] is empty"),
+            ("baseline = \"replay-of_double-off\"", "baseline `replay-of_double-off` is not a variant"),
             ("exclude = [{ replay = \"off\" }, { replay = \"on\" }]", "drops every variant"),
         ] {
             let e = format!("{:#}", load_with("bad", extra).unwrap_err());
