@@ -190,8 +190,8 @@ fn render_table(table: &[Vec<String>]) -> String {
     out
 }
 
-/// An episode that ran into the time limit repeating a short cycle of actions: `hold` over and
-/// over, or two actions back and forth. Under a deterministic greedy policy such a tail is a
+/// An episode that ran into the time limit repeating a short cycle of actions: one action over
+/// and over (`hold`, a push into a wall), or two actions back and forth. Under a deterministic greedy policy such a tail is a
 /// trap the episode never leaves: the state barely changes, so the argmax does not either.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trap {

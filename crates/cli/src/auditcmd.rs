@@ -18,8 +18,9 @@ pub struct AuditArgs {
     /// Print one episode step by step.
     #[arg(long)]
     pub episode: Option<u64>,
-    /// List episodes that hit the time limit repeating `hold`, or two actions back and forth,
-    /// for their last N steps or more (default 10): traps of a deterministic greedy policy.
+    /// List episodes that hit the time limit repeating one action (`hold`, a push into a wall)
+    /// or two actions back and forth for their last N steps or more (default 10): traps of a
+    /// deterministic greedy policy.
     #[arg(long, value_name = "N", num_args = 0..=1, default_missing_value = "10")]
     pub traps: Option<usize>,
     /// Recompute every record's bootstrap, target_y and td_error from its own fields; exit 1
