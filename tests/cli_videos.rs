@@ -21,6 +21,13 @@ fn pushbench(args: &[&str]) -> Command {
     c
 }
 
+/// `pushbench eval` of the scripted policy on the smoke panel with `flags`, into `out`.
+fn scripted_eval(flags: &[&str], out: &std::path::Path) -> Command {
+    let mut c = pushbench(&["eval", "--policy", "scripted", "--panel", "panels/smoke.toml"]);
+    c.args(flags).arg("--out").arg(out);
+    c
+}
+
 fn have(tool: &str) -> bool {
     Command::new("sh")
         .args(["-c", &format!("command -v {tool}")])
@@ -40,21 +47,7 @@ fn eval_films_the_chosen_episodes_frame_per_action() {
         return;
     }
     let out = tmp("films");
-    let o = pushbench(&[
-        "eval",
-        "--policy",
-        "scripted",
-        "--panel",
-        "panels/smoke.toml",
-        "--videos",
-        "1",
-        "--video-conditions",
-        "nominal",
-        "--out",
-    ])
-    .arg(&out)
-    .output()
-    .unwrap();
+    let o = scripted_eval(&["--videos", "1", "--video-conditions", "nominal"], &out).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let err = String::from_utf8_lossy(&o.stderr);
     let video = out.join("videos/nominal-seed1000.mp4");
@@ -103,39 +96,12 @@ fn without_ffmpeg_the_evaluation_says_so_and_completes() {
     let out = tmp("no-ffmpeg");
     let empty = tmp("empty-path");
     std::fs::create_dir_all(&empty).unwrap();
-    let o = pushbench(&[
-        "eval",
-        "--policy",
-        "scripted",
-        "--panel",
-        "panels/smoke.toml",
-        "--videos",
-        "2",
-        "--out",
-    ])
-    .env("PATH", &empty)
-    .arg(&out)
-    .output()
-    .unwrap();
+    let o = scripted_eval(&["--videos", "2"], &out).env("PATH", &empty).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(err.matches("no evaluation videos").count(), 1, "said once: {err}");
     assert!(out.join("metrics.json").exists());
-    let bad = pushbench(&[
-        "eval",
-        "--policy",
-        "scripted",
-        "--panel",
-        "panels/smoke.toml",
-        "--videos",
-        "1",
-        "--video-conditions",
-        "moon",
-        "--out",
-    ])
-    .arg(tmp("bad"))
-    .output()
-    .unwrap();
+    let bad = scripted_eval(&["--videos", "1", "--video-conditions", "moon"], &tmp("bad")).output().unwrap();
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("no condition 'moon'"));
 }

@@ -431,14 +431,10 @@ mod tests {
         assert!(DqnConfig { lr_end: Some(-1e-4), ..decay.clone() }.validate().is_err());
         assert!(DqnConfig { lr_end: Some(f64::NAN), ..decay.clone() }.validate().is_err());
         // Absent stays absent in the written config, and a written schedule reads back.
-        assert!(!constant_toml().contains("lr_end"));
+        assert!(!DqnConfig::default().to_toml_string().unwrap().contains("lr_end"));
         let text = decay.to_toml_string().unwrap();
         let back: DqnConfig = toml::from_str(&text).unwrap();
         assert_eq!(back.lr_end, Some(0.0));
-    }
-
-    fn constant_toml() -> String {
-        DqnConfig::default().to_toml_string().unwrap()
     }
 
     #[test]

@@ -370,8 +370,7 @@ pub fn run(args: &SweepArgs, interrupted: &'static AtomicBool) -> Result<()> {
 }
 
 fn run_local(sweep: &Sweep, args: &SweepArgs, todo: &[&Cell], interrupted: &AtomicBool) -> Result<usize> {
-    let jobs =
-        args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
+    let jobs = args.jobs.unwrap_or_else(crate::gemm_threads::cores).max(1);
     let exe = std::env::current_exe()?;
     let bar = indicatif::ProgressBar::new(todo.len() as u64);
     bar.set_style(
