@@ -1,5 +1,6 @@
 <!--
-  push-v1 scene (spec: ../shared/spec/push-task.md, section "Scene").
+  push-v1 scene (definition: docs/push-v1.md, section "Scene"; the choices this file fixes are in
+  its section "Choices this implementation fixes").
   Element names are part of the contract: tools and tests find parts by them.
   World frame: z up, table top at z = 0. Units: m, kg, s, N.
 -->

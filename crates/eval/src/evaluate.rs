@@ -1,4 +1,4 @@
-//! The one-pass evaluator (spec §"What an evaluation reports").
+//! The one-pass evaluator (docs/push-v1.md §"What an evaluation reports").
 //!
 //! Every episode of a panel (each seed under each condition) is played once with the greedy
 //! policy; every metric of a condition's row — success, return, reward terms, collisions, force

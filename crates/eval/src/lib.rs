@@ -1,5 +1,5 @@
 //! Evaluation: panels (`panels/*.toml`, hashed) × a policy → one greedy pass → every metric of
-//! the spec's §"What an evaluation reports", co-computed per condition from the same
+//! docs/push-v1.md §"What an evaluation reports", co-computed per condition from the same
 //! transitions.
 //!
 //! This crate depends on [`gym::Policy`] and its own [`ValueModel`] trait, never on the agent

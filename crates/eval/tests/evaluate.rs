@@ -1,6 +1,7 @@
 //! The one-pass evaluator on real MuJoCo: metrics co-computed from the same transitions,
 //! independent of thread count, values absent (not zero) for policies without them, and the TD
-//! bookkeeping (termination stops the bootstrap, truncation bootstraps) as the spec defines it.
+//! bookkeeping (termination stops the bootstrap, truncation bootstraps) as docs/push-v1.md
+//! defines it.
 
 use std::path::Path;
 use std::sync::atomic::AtomicBool;

@@ -1,5 +1,6 @@
-//! Name → id resolution, done once at load. Every element push-v1 names in its spec is looked
-//! up here; a missing one is an error naming it and the file, never a panic later.
+//! Name → id resolution, done once at load. Every element push-v1 names (docs/push-v1.md
+//! §Scene, row `names`) is looked up here; a missing one is an error naming it and the file,
+//! never a panic later.
 
 use std::path::Path;
 

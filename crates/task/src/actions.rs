@@ -30,7 +30,7 @@ const PLANAR_9: [Action; 9] = [
 /// The action sets push-v1 defines.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum ActionSet {
-    /// The default: hold, four coarse pushes (2 cm), four nudges (5 mm). Ids as in the spec.
+    /// The default: hold, four coarse pushes (2 cm), four nudges (5 mm). Ids as in docs/push-v1.md.
     #[default]
     Planar9,
     /// hold and the four coarse pushes only (ids 0–4 of `planar-9`).

@@ -1,4 +1,4 @@
-//! A panel condition: the spec's perturbation fields, as data (spec §Perturbations).
+//! A panel condition: push-v1's perturbation fields, as data (docs/push-v1.md §Perturbations).
 //!
 //! `sim` applies the physical ones (friction, mass); this crate applies the rest (object pose
 //! offsets at reset, the camera calibration error in perception, observation noise).

@@ -1,16 +1,20 @@
 //! push-v1 as a [`gym::Env`]: reset draws, control loop, observation, reward terms, events,
-//! termination vs truncation (spec §Control loop, §Events).
+//! termination vs truncation (docs/push-v1.md §Control loop, §Events).
 //!
-//! Choices the spec leaves open, fixed here:
+//! Choices the definition leaves open, fixed here (all listed in docs/push-v1.md, "Choices this
+//! implementation fixes"):
 //! - The goal's minimum distance (0.10 m) is checked against the *drawn* object position, before
 //!   a condition's `object_offset`: the same seed gives the same goal under every condition.
 //! - Reset draws use ChaCha8 stream 0 of the episode seed; observation noise uses stream 1 —
-//!   the spec's "stream seeded by (episode seed, 1)".
+//!   the definition's "stream seeded by (episode seed, 1)".
 //! - Priority when several endings coincide: unstable, then object lost, then success, then the
 //!   time limit. A step that ends `unstable` has all reward terms 0 and returns the previous
 //!   (finite) observation, so no NaN ever reaches a learner.
 //! - [`PushEnv::reset_to`] from an explicit initial state applies the condition's physics,
 //!   camera and noise but not its object offsets: an explicit state is the whole truth.
+//! - Every value read after an action (observation, distances, events) describes the state
+//!   after its last physics step: poses come from qpos, or from the kinematics that
+//!   [`Sim::step`] recomputes after its loop (the arrays `mj_step` fills lag one physics step).
 
 use gym::{Env, Step};
 use rand::{Rng, SeedableRng};
@@ -65,7 +69,7 @@ impl EndReason {
     }
 }
 
-/// The events of one step (spec §Events).
+/// The events of one step (docs/push-v1.md §Events).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
 pub struct Events {
     /// d < 0.03 after the action.
@@ -174,8 +178,8 @@ impl PushEnv {
         self.goal
     }
 
-    /// The start that `seed` draws under `condition` (spec §Control loop, Reset), without
-    /// touching the simulation.
+    /// The start that `seed` draws under `condition` (docs/push-v1.md §Control loop, Reset),
+    /// without touching the simulation.
     pub fn draw_start(seed: u64, condition: &Condition) -> Start {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let drawn = [rng.random_range(-0.10..=0.10), rng.random_range(-0.10..=0.10)];
@@ -234,7 +238,7 @@ impl PushEnv {
         (d, e)
     }
 
-    /// Fills `self.obs` from the current state (spec §Observation, in order).
+    /// Fills `self.obs` from the current state (docs/push-v1.md §Observation, in order).
     fn observe(&mut self) {
         let grip = self.sim.grip_pos();
         let vel = self.sim.grip_vel();

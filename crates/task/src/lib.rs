@@ -1,9 +1,9 @@
-//! push-v1, the benchmark task, exactly as `../shared/spec/push-task.md` defines it.
+//! push-v1, the benchmark task, exactly as `docs/push-v1.md` defines it.
 //!
 //! - [`ActionSet`]: named discrete action sets (`planar-9` default, `planar-5`).
 //! - [`obs`]: the 21-value observation as a named layout.
 //! - [`RewardTerms`]: reward as a struct of terms whose sum is the reward.
-//! - [`Condition`]: a panel condition (the spec's perturbations) as data.
+//! - [`Condition`]: a panel condition (push-v1's perturbations) as data.
 //! - [`Perception`]: the camera calibration model (true pose seen through the actual camera,
 //!   mapped back with the nominal one).
 //! - [`PushEnv`]: the [`gym::Env`] (Gymnasium semantics, never auto-resets) and [`VecEnv`],

@@ -1,10 +1,10 @@
-//! The 21-value observation as a named layout (spec §Observation). Logs, the audit and the TD
-//! diagnostics name values by these fields, never by bare index.
+//! The 21-value observation as a named layout (docs/push-v1.md §Observation). Logs, the audit
+//! and the TD diagnostics name values by these fields, never by bare index.
 
 /// One named field of the observation vector.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ObsField {
-    /// Field name as the spec spells it.
+    /// Field name as docs/push-v1.md spells it.
     pub name: &'static str,
     /// Index of its first value.
     pub offset: usize,

@@ -1,4 +1,4 @@
-//! The camera perception model (spec §Observation, "What the camera sees").
+//! The camera perception model (docs/push-v1.md §Observation, "What the camera sees").
 //!
 //! The object's true pose is expressed in the *actual* camera frame, then mapped back to the
 //! world with the *nominal* camera pose, as a calibrated robot would:

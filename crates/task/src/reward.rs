@@ -1,5 +1,5 @@
-//! Reward as a struct of terms (spec §Reward). The scalar is their sum, computed in one place
-//! ([`RewardTerms::total`]), so a near-term penalty can never hide inside a total.
+//! Reward as a struct of terms (docs/push-v1.md §Reward). The scalar is their sum, computed in
+//! one place ([`RewardTerms::total`]), so a near-term penalty can never hide inside a total.
 
 use serde::Serialize;
 
