@@ -367,6 +367,13 @@ impl Sim {
                 break;
             }
         }
+        // `mj_step` computes positions and orientations (xpos, site_xpos, xquat, …) *before* it
+        // integrates, so after the loop they describe the state one physics step ago while
+        // qpos/qvel are current. Recompute them from the current qpos so that every reading
+        // after an action describes the same instant (docs/push-v1.md, §Observation, fixed
+        // choices). Costs one `mj_kinematics` per action (`pushbench bench env` measures it);
+        // the physics itself is untouched: the next `mj_step` recomputes everything anyway.
+        self.data.kinematics();
         out
     }
 
@@ -413,9 +420,18 @@ impl Sim {
         if finite { None } else { Some(Instability::NonFinite) }
     }
 
-    /// `grip_center` position, world.
+    /// `grip_center` position, world, at the current state (kinematics are recomputed after
+    /// every [`Sim::step`] and at every reset, so this never lags qpos).
     pub fn grip_pos(&self) -> [f64; 3] {
         self.data.site_xpos()[self.ids.grip_center_site]
+    }
+
+    /// The gantry joints' positions (qpos of `x`, `y`, `z`). On the shipped scene each joint's
+    /// `ref` equals the gripper body's position and `grip_center` sits at the body origin, so
+    /// this equals [`Sim::grip_pos`]; tests use it as the independent reading of the same point.
+    pub fn gripper_joint_pos(&self) -> [f64; 3] {
+        let qpos = self.data.qpos();
+        std::array::from_fn(|axis| qpos[self.ids.gripper_qpos[axis]])
     }
 
     /// Gripper linear velocity (the x, y, z joint velocities: the gantry is Cartesian).

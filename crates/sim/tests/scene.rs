@@ -140,3 +140,30 @@ fn same_initial_state_gives_identical_state_hashes() {
     };
     assert_eq!(run(), run());
 }
+
+/// Every reading after an action describes the state after its last physics step. `mj_step`
+/// fills `site_xpos` before it integrates, so a reading taken from it straight after the loop
+/// lags one physics step (≈ 0.3 mm at push speed); qpos does not lag. The gantry's joint qpos
+/// is the fingertip centre's world coordinate on this scene, so the two must agree exactly.
+#[test]
+fn gripper_position_after_a_step_is_not_one_physics_step_stale() {
+    let mut sim = Sim::load_default().unwrap();
+    sim.set_initial_state(&nominal_state());
+    sim.set_gripper_target([0.02, -0.15, 0.025]);
+    for _ in 0..3 {
+        sim.step(5);
+        let (site, joints) = (sim.grip_pos(), sim.gripper_joint_pos());
+        let speed = sim.grip_vel()[0];
+        assert!(speed > 0.05, "the gripper should be moving at push speed, got {speed} m/s");
+        for axis in 0..3 {
+            assert!(
+                (site[axis] - joints[axis]).abs() < 1e-12,
+                "axis {axis}: grip_pos {} vs joint qpos {} (a lag of {:.2e} m is {:.2} physics steps at {speed} m/s)",
+                site[axis],
+                joints[axis],
+                joints[axis] - site[axis],
+                (joints[axis] - site[axis]) / (speed * sim.timestep()),
+            );
+        }
+    }
+}

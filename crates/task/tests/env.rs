@@ -41,7 +41,10 @@ fn one_push_moves_the_fingertips_2cm_within_the_control_period_without_overshoot
         env.step(id("hold")).unwrap();
         peak = peak.max(env.sim().grip_pos()[0] - x0);
     }
-    assert!(peak <= 0.022, "overshoot: peaked at {peak} m for a 0.02 m step");
+    // The axis is critically damped (kp 5000, kv 100, 0.5 kg): measured, it overshoots a
+    // 0.02 m step by 14 µm (0.07%), the discrete integrator's doing; docs/push-v1.md states
+    // "at most 0.1%", and this is that claim.
+    assert!(peak <= 0.02 * 1.001, "overshoot: peaked at {peak} m for a 0.02 m step (more than 0.1%)");
     assert!((env.sim().grip_pos()[0] - x0 - 0.02).abs() < 5e-4, "settles at the target");
 }
 
@@ -381,4 +384,24 @@ fn observation_noise_has_the_requested_spread_and_touches_only_the_seen_position
     quiet.reset(3, &Condition::nominal()).unwrap();
     env.reset(3, &cond).unwrap();
     assert_eq!(quiet.sim().state_hash(), env.sim().state_hash());
+}
+
+/// The observation describes the state after the action's last physics step: `grip_pos` and
+/// `obj_minus_grip` agree with the gantry's qpos (current), not with the position arrays that
+/// `mj_step` fills before integrating (one physics step old, ≈ 0.3 mm at push speed).
+#[test]
+fn observed_gripper_position_is_the_current_one() {
+    let mut env = env();
+    env.reset_to(&start([0.1, 0.1], [-0.1, 0.1]), &Condition::nominal(), 0).unwrap();
+    for a in ["push_pos_x", "push_pos_y", "push_neg_x", "nudge_pos_y"] {
+        let s = env.step(id(a)).unwrap();
+        let joints = env.sim().gripper_joint_pos();
+        let object = env.sim().object_pos();
+        let grip = field(&s.obs, "grip_pos");
+        let rel = field(&s.obs, "obj_minus_grip");
+        for axis in 0..3 {
+            assert_eq!(grip[axis], joints[axis] as f32, "grip_pos[{axis}] lags the state");
+            assert_eq!(rel[axis], (object[axis] - joints[axis]) as f32, "obj_minus_grip[{axis}]");
+        }
+    }
 }
