@@ -329,10 +329,76 @@ impl DqnConfig {
     pub fn buffer_capacity(&self) -> usize {
         if self.replay.enabled { self.replay.capacity } else { self.batch_size }
     }
+
+    /// Bytes a training run with this config holds at its peak for `obs_dim`-long
+    /// observations: the replay buffer three times over (the buffer, the snapshot a save copies
+    /// it into, and the serialized trainer state), the networks being negligible beside it.
+    /// `None` when that overflows `u64`.
+    pub fn peak_memory_bytes(&self, obs_dim: usize) -> Option<u64> {
+        crate::replay::ReplayBuffer::bytes_needed(self.buffer_capacity(), obs_dim)?.checked_mul(3)
+    }
+
+    /// Refuses, before anything is allocated, a config whose peak memory
+    /// ([`DqnConfig::peak_memory_bytes`]) exceeds `available` bytes (`None`: unknown, accepted).
+    pub fn check_memory(&self, obs_dim: usize, available: Option<u64>) -> Result<(), AgentError> {
+        let field = if self.replay.enabled { "replay.capacity" } else { "batch_size" };
+        let needed = self.peak_memory_bytes(obs_dim);
+        let Some(available) = available else { return Ok(()) };
+        if needed.is_some_and(|n| n <= available) {
+            return Ok(());
+        }
+        Err(AgentError::InsufficientMemory {
+            field: field.into(),
+            needed: needed.map_or_else(|| "more than 18 EB".into(), human_bytes),
+            available: human_bytes(available),
+            detail: format!(
+                "{} transitions of {obs_dim} f32 observations, held 3× at a save",
+                self.buffer_capacity()
+            ),
+        })
+    }
+}
+
+/// `MemAvailable` of `/proc/meminfo` in bytes (Linux); `None` where it cannot be read.
+pub fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    kib.checked_mul(1024)
+}
+
+/// Bytes for a person: `8.4 TB`, `512.0 MB` (decimal units).
+fn human_bytes(b: u64) -> String {
+    const UNITS: [&str; 7] = ["B", "kB", "MB", "GB", "TB", "PB", "EB"];
+    let mut v = b as f64;
+    let mut unit = 0;
+    while v >= 1000.0 && unit + 1 < UNITS.len() {
+        v /= 1000.0;
+        unit += 1;
+    }
+    if unit == 0 { format!("{b} B") } else { format!("{v:.1} {}", UNITS[unit]) }
 }
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_replay_that_cannot_fit_is_refused_naming_the_field_and_both_sizes() {
+        let mut c = DqnConfig::default();
+        c.replay.capacity = 100_000_000_000;
+        let err = c.check_memory(21, Some(24_000_000_000)).unwrap_err().to_string();
+        // 1e11 × (21·4 + 22) bytes × 3 = 31.8 TB.
+        assert!(
+            err.contains("replay.capacity") && err.contains("31.8 TB") && err.contains("24.0 GB"),
+            "{err}"
+        );
+        c.replay.capacity = usize::MAX;
+        let err = c.check_memory(21, Some(24_000_000_000)).unwrap_err().to_string();
+        assert!(err.contains("more than 18 EB"), "{err}");
+        c.replay.capacity = 100_000;
+        c.check_memory(21, Some(24_000_000_000)).unwrap();
+        assert_eq!(c.peak_memory_bytes(21), Some(100_000 * 106 * 3));
+    }
+
     use super::*;
 
     #[test]

@@ -286,6 +286,26 @@ impl<Q: QNetwork> Dqn<Q> {
         argmax(&q)
     }
 
+    /// `B(s′)` for each of `n` next observations (`next_obs` is `n × obs_dim`), computed by the
+    /// very function the update uses, with the action that supplied it (`a*`: the online argmax
+    /// with double-Q, the target's argmax otherwise). The evaluator's values come from here, so
+    /// a checkpoint is scored with the bootstrap it was trained with.
+    pub fn bootstrap_with_actions(&mut self, next_obs: &[f32], n: usize) -> Vec<(f32, usize)> {
+        let a = self.online.n_actions();
+        let (mut q_online, mut q_eval, mut boot) = (vec![0.0; n * a], vec![0.0; n * a], vec![0.0; n]);
+        bootstrap_values(
+            &mut self.online,
+            self.target.as_mut(),
+            self.config.double_q,
+            next_obs,
+            &mut q_online,
+            &mut q_eval,
+            &mut boot,
+        );
+        let chooser = if self.config.double_q { &q_online } else { &q_eval };
+        (0..n).map(|i| (boot[i], argmax(&chooser[i * a..(i + 1) * a]))).collect()
+    }
+
     /// Recomputes, for given one-step transitions, everything the update would use: the online
     /// `Q(s, ·)` and `Q(s, a)`, the bootstrap `B(s')` (from the target net; double-Q:
     /// `Q_target(s', argmax Q_online(s', ·))`, plain: `max Q_target(s', ·)`), the target
@@ -401,8 +421,7 @@ fn td_targets(batch: &Minibatch, bootstrap: &[f32], targets: &mut [f32]) {
     for (i, y) in targets.iter_mut().enumerate() {
         // Termination ends the return (no bootstrap); truncation (a time limit) keeps the
         // bootstrap: the replay sets `terminated` only for true terminal states.
-        let not_done = 1.0 - batch.terminated[i];
-        *y = batch.rewards[i] + batch.discounts[i] * not_done * bootstrap[i];
+        *y = gym::td_target(batch.rewards[i], batch.discounts[i], batch.terminated[i] != 0.0, bootstrap[i]);
     }
 }
 

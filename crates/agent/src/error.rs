@@ -16,6 +16,22 @@ pub enum AgentError {
         /// What the field must satisfy.
         reason: String,
     },
+    /// The config needs more memory than the machine has available: refused before anything
+    /// is allocated or written.
+    #[error(
+        "`{field}` needs {needed} of memory ({detail}), but this machine has {available} available; \
+         lower `{field}`"
+    )]
+    InsufficientMemory {
+        /// The config field that sets the size (`replay.capacity`).
+        field: String,
+        /// What the allocation needs, human-readable (`8.4 TB`).
+        needed: String,
+        /// `MemAvailable` from `/proc/meminfo`, human-readable.
+        available: String,
+        /// How `needed` was computed.
+        detail: String,
+    },
     /// The TOML text could not be parsed into a config (syntax error, unknown key, wrong type).
     #[error("cannot parse config: {0}")]
     ConfigParse(String),

@@ -108,6 +108,20 @@ pub struct ReplaySnapshot {
 }
 
 impl ReplayBuffer {
+    /// Bytes [`ReplayBuffer::new`] allocates for `capacity` transitions of `obs_dim`-long
+    /// observations (the per-transition arrays; final observations of episode ends come on top
+    /// as episodes end). `None` when the product overflows `u64`.
+    pub fn bytes_needed(capacity: usize, obs_dim: usize) -> Option<u64> {
+        use std::mem::size_of;
+        let per_transition = obs_dim as u64 * size_of::<f32>() as u64
+            + (size_of::<u32>()
+                + size_of::<f32>()
+                + 2 * size_of::<bool>()
+                + size_of::<u32>()
+                + size_of::<[u32; 2]>()) as u64;
+        (capacity as u64).checked_mul(per_transition)
+    }
+
     /// An empty buffer for `capacity` transitions of `obs_dim`-long observations.
     pub fn new(capacity: usize, obs_dim: usize) -> Self {
         Self {

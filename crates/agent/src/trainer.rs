@@ -146,7 +146,9 @@ fn env_err<E: std::error::Error + Send + Sync + 'static>(e: E) -> AgentError {
 
 impl Trainer<MlpQNetwork> {
     /// A fresh run: networks initialised from `seed`, empty replay, step 0.
+    /// Refuses (typed, before allocating) a replay that cannot fit in the available memory.
     pub fn new(config: &DqnConfig, obs_dim: usize, n_actions: usize, seed: u64) -> Result<Self, AgentError> {
+        config.check_memory(obs_dim, crate::config::available_memory())?;
         let dqn = Dqn::new(config, obs_dim, n_actions, derive_seed(seed, STREAM_INIT))?;
         Ok(Self::with_learner(dqn, seed))
     }

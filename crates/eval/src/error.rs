@@ -43,4 +43,16 @@ pub enum EvalError {
         /// Episodes in the panel.
         total: usize,
     },
+    /// A batch policy answered wrongly (wrong shape, an action out of range, a non-finite value)
+    /// or raised.
+    #[error("policy failed on {episodes}: {message}")]
+    Policy {
+        /// Which episodes of the panel were in the batch (or the one at fault).
+        episodes: String,
+        /// What was wrong.
+        message: String,
+    },
+    /// An environment worker thread panicked (a bug: reported, never an abort).
+    #[error("an evaluation worker panicked")]
+    WorkerPanic,
 }

@@ -204,7 +204,7 @@ pub struct EvalOptions<'a> {
     pub cancel: &'a AtomicBool,
 }
 
-fn poses(env: &PushEnv) -> Poses {
+pub(crate) fn poses(env: &PushEnv) -> Poses {
     let s = env.sim();
     Poses {
         gripper: s.grip_pos(),
@@ -251,40 +251,57 @@ fn play(
     };
     if let Some(v) = values {
         let n = out.len();
-        let gamma = v.gamma();
         let q = v.q_values(&all_obs, n);
         let b = v.bootstrap(&all_next, n);
-        let na = q.len() / n.max(1);
-        // G_t backwards: bootstrapped with B at a truncation, 0 after a termination.
-        let last = &out[n - 1];
-        let mut g = if last.truncated { b[n - 1].0 } else { 0.0 };
-        let mut realised = vec![0.0; n];
-        for t in (0..n).rev() {
-            g = out[t].reward + gamma * g;
-            realised[t] = g;
-        }
-        for (t, tr) in out.iter_mut().enumerate() {
-            let q_all = q[t * na..(t + 1) * na].to_vec();
-            let online_q = q_all[tr.action];
-            let (next_value, bootstrap_action) = b[t];
-            let not_done = if tr.terminated { 0.0 } else { 1.0 };
-            let bootstrap = gamma * not_done * next_value;
-            let target_y = tr.reward + bootstrap;
-            let greedy_action = (0..na).fold(0, |best, i| if q_all[i] > q_all[best] { i } else { best });
-            tr.values = Some(TransitionValues {
-                q_all,
-                online_q,
-                next_value,
-                bootstrap_action,
-                bootstrap,
-                target_y,
-                td_error: target_y - online_q,
-                greedy_action,
-                realised_return: realised[t],
-            });
-        }
+        attach_values(&mut out, &q, &b, v.gamma());
     }
     Ok((start, out, end))
+}
+
+/// Fills every transition's values of one finished episode, the only place the evaluator's TD
+/// target and realised return are computed (the checkpoint path and the batched path share it).
+///
+/// `q` is `Q_online(s_t, ·)` row-major (`n × A`), `b[t]` is `(B(s_{t+1}), the action B chose)`.
+/// `y = r + γ·(1 − terminated)·B(s')`, `δ = y − Q_online(s, a)`, and `G_t` runs backwards from
+/// the episode's end: bootstrapped with `B` at a truncation, 0 after a termination.
+pub(crate) fn attach_values(out: &mut [EvalTransition], q: &[f64], b: &[(f64, usize)], gamma: f64) {
+    let n = out.len();
+    if n == 0 {
+        return;
+    }
+    let na = q.len() / n;
+    let last = &out[n - 1];
+    let mut g = if last.truncated { b[n - 1].0 } else { 0.0 };
+    let mut realised = vec![0.0; n];
+    for t in (0..n).rev() {
+        g = out[t].reward + gamma * g;
+        realised[t] = g;
+    }
+    for (t, tr) in out.iter_mut().enumerate() {
+        let q_all = q[t * na..(t + 1) * na].to_vec();
+        let online_q = q_all[tr.action];
+        let (next_value, bootstrap_action) = b[t];
+        // γ·(1 − terminated)·B and r + that, both through the project's one TD formula.
+        let bootstrap = gym::td_target(0.0, gamma, tr.terminated, next_value);
+        let target_y = gym::td_target(tr.reward, gamma, tr.terminated, next_value);
+        let greedy_action = argmax(&q_all);
+        tr.values = Some(TransitionValues {
+            q_all,
+            online_q,
+            next_value,
+            bootstrap_action,
+            bootstrap,
+            target_y,
+            td_error: target_y - online_q,
+            greedy_action,
+            realised_return: realised[t],
+        });
+    }
+}
+
+/// Index of the largest value, the first on ties (as the learner's greedy action).
+pub(crate) fn argmax(row: &[f64]) -> usize {
+    (0..row.len()).fold(0, |best, i| if row[i] > row[best] { i } else { best })
 }
 
 /// Runs every episode of `panel` and computes the report. `on_episode` sees each episode in
@@ -389,6 +406,25 @@ pub fn evaluate(
     if let Some(e) = failure {
         return Err(e);
     }
+    let name = policy_factory().name().to_string();
+    finish_report(panel, accumulators, done, name, opts.actions, gamma, source)
+}
+
+/// The report from the per-condition accumulators: shared by every way of running a panel, so
+/// a row means the same whichever path produced it. `Err(Interrupted)` unless every episode ran.
+pub(crate) fn finish_report(
+    panel: &Panel,
+    accumulators: Vec<Accumulator>,
+    done: usize,
+    policy: String,
+    actions: ActionSet,
+    gamma: Option<f64>,
+    bootstrap_source: Option<String>,
+) -> Result<EvalReport, EvalError> {
+    let total = panel.episodes();
+    if done < total {
+        return Err(EvalError::Interrupted { done, total });
+    }
     let conditions = panel
         .conditions
         .iter()
@@ -396,29 +432,25 @@ pub fn evaluate(
         .enumerate()
         .map(|(i, (c, a))| a.finish(&c.name, i as u64))
         .collect();
-    let report = EvalReport {
+    Ok(EvalReport {
         format: "pushbench-eval-v1".into(),
-        complete: done == total,
+        complete: true,
         panel: panel.name.clone(),
         panel_hash: panel.hash.clone(),
         seeds: panel.seeds.clone(),
-        policy: policy_factory().name().to_string(),
-        action_set: opts.actions.name().into(),
+        policy,
+        action_set: actions.name().into(),
         spec_version: task::SPEC_VERSION.into(),
         mujoco_version: sim::MUJOCO_VERSION.into(),
         gamma,
-        bootstrap_source: source,
+        bootstrap_source,
         provenance: BTreeMap::new(),
         conditions,
-    };
-    if done < total {
-        return Err(EvalError::Interrupted { done, total });
-    }
-    Ok(report)
+    })
 }
 
 #[derive(Default)]
-struct Accumulator {
+pub(crate) struct Accumulator {
     episodes: u64,
     transitions: u64,
     successes: u64,
@@ -436,7 +468,7 @@ struct Accumulator {
 }
 
 impl Accumulator {
-    fn add(&mut self, ep: &Episode, actions: ActionSet) {
+    pub(crate) fn add(&mut self, ep: &Episode, actions: ActionSet) {
         self.episodes += 1;
         self.successes += u64::from(ep.end == task::EndReason::Success);
         *self.ends.entry(ep.end.name().into()).or_default() += 1;
@@ -465,7 +497,7 @@ impl Accumulator {
         }
     }
 
-    fn finish(self, name: &str, index: u64) -> ConditionMetrics {
+    pub(crate) fn finish(self, name: &str, index: u64) -> ConditionMetrics {
         let n = self.episodes.max(1) as f64;
         let (lo, hi) = wilson(self.successes, self.episodes);
         let (mean, rlo, rhi) = bootstrap_mean(&self.returns, 2000, index);

@@ -6,12 +6,14 @@
 //! or a tensor library: the scripted policy, a random policy and any checkpoint are evaluated
 //! the same way.
 
+pub mod batched;
 mod error;
 pub mod evaluate;
 pub mod output;
 pub mod panel;
 pub mod stats;
 
+pub use batched::{BatchDecision, BatchOptions, BatchPolicy, evaluate_batched};
 pub use error::EvalError;
 pub use evaluate::{
     ConditionMetrics, Episode, EvalOptions, EvalReport, EvalTransition, PolicyFactory, Poses,

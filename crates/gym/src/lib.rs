@@ -66,6 +66,18 @@ pub trait Policy {
     fn name(&self) -> &str;
 }
 
+/// The TD target `y = r + γ·(1 − terminated)·B(s′)`, the one place the project writes it (the
+/// learner's update, its training audit and the evaluator all call this): a termination ends
+/// the return, a truncation bootstraps through. `discount` is γ (γᵐ for an m-step return).
+/// The product is formed as `(γ · (1 − terminated)) · B`, in that order, for every caller.
+pub fn td_target<T>(reward: T, discount: T, terminated: bool, next_value: T) -> T
+where
+    T: Copy + From<u8> + std::ops::Add<Output = T> + std::ops::Mul<Output = T>,
+{
+    let not_done = T::from(u8::from(!terminated));
+    reward + discount * not_done * next_value
+}
+
 /// A stable 64-bit hash (FNV-1a) of bytes: the same on every build and platform, so a hash
 /// printed in a log identifies the same data anywhere. Not for security.
 pub fn stable_hash(bytes: &[u8]) -> u64 {
@@ -105,6 +117,13 @@ mod tests {
         assert_eq!(stable_hash(b""), 0xcbf29ce484222325);
         assert_eq!(stable_hash(b"a"), 0xaf63dc4c8601ec8c);
         assert_eq!(stable_hash(b"foobar"), 0x85944171f73967e8);
+    }
+
+    #[test]
+    fn td_target_stops_at_termination_and_bootstraps_through_truncation() {
+        assert_eq!(td_target(1.0f64, 0.5, false, 3.0), 2.5);
+        assert_eq!(td_target(1.0f64, 0.5, true, 3.0), 1.0);
+        assert_eq!(td_target(-0.25f32, 0.9, false, 2.0), -0.25 + 0.9 * 2.0);
     }
 
     #[test]
