@@ -20,7 +20,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use agent::DqnConfig;
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 
 use crate::rundir;
 
@@ -89,20 +89,7 @@ pub struct Cell {
     pub seed: u64,
 }
 
-/// What `cell.json` says.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct CellStatus {
-    /// Sweep name.
-    pub sweep: String,
-    /// Variant name.
-    pub variant: String,
-    /// Run seed.
-    pub seed: u64,
-    /// `running`, `complete` or `failed`.
-    pub state: String,
-    /// The error of a failed cell.
-    pub error: Option<String>,
-}
+pub use ::rundir::CellStatus;
 
 impl Sweep {
     /// Reads and validates a sweep file (every cell config is built and validated here).
@@ -219,7 +206,7 @@ impl Sweep {
 }
 
 fn read_status(dir: &Path) -> Option<CellStatus> {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("cell.json")).ok()?).ok()
+    ::rundir::read_cell(dir).ok().flatten()
 }
 
 fn write_cell(dir: &Path, sweep: &Sweep, c: &Cell, state: &str, error: Option<String>) -> Result<()> {
@@ -230,7 +217,7 @@ fn write_cell(dir: &Path, sweep: &Sweep, c: &Cell, state: &str, error: Option<St
         state: state.into(),
         error,
     };
-    rundir::write_atomic(&dir.join("cell.json"), serde_json::to_string_pretty(&s)?.as_bytes())
+    Ok(::rundir::write_cell(dir, &s)?)
 }
 
 #[derive(Args, Debug)]

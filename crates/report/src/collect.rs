@@ -46,55 +46,11 @@ impl RunStatus {
     }
 }
 
-/// `run.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RunInfo {
-    /// Format tag (`pushbench-run-v1`).
-    pub format: String,
-    /// Task version.
-    #[serde(default)]
-    pub spec_version: String,
-    /// MuJoCo version.
-    #[serde(default)]
-    pub mujoco_version: String,
-    /// Git commit that trained it.
-    #[serde(default)]
-    pub commit: String,
-    /// Run seed.
-    pub seed: u64,
-    /// Action set.
-    #[serde(default)]
-    pub action_set: String,
-    /// The config file it was created from.
-    #[serde(default)]
-    pub config_source: String,
-}
+/// `run.json` (the format's home is `rundir`).
+pub type RunInfo = rundir::RunMeta;
 
-/// `cell.json`, in sweep cells.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct CellInfo {
-    /// Sweep name.
-    #[serde(default)]
-    pub sweep: String,
-    /// Variant label.
-    pub variant: String,
-    /// Seed.
-    pub seed: u64,
-    /// `complete`, `failed` or `running`.
-    pub state: String,
-    /// Error message of a failed cell.
-    #[serde(default)]
-    pub error: Option<String>,
-}
-
-#[derive(Debug, Deserialize)]
-struct StatusFile {
-    state: String,
-    #[serde(default)]
-    progress: Option<u64>,
-    #[serde(default)]
-    total: Option<u64>,
-}
+/// `cell.json`, in sweep cells (the format's home is `rundir`).
+pub type CellInfo = rundir::CellStatus;
 
 /// One condition of `eval/metrics.json` (the fields the report uses; others are ignored).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -221,7 +177,7 @@ pub fn collect(dirs: &[PathBuf]) -> Result<Vec<RunRecord>, ReportError> {
 }
 
 fn is_run_dir(d: &Path) -> bool {
-    d.join("run.json").is_file() || d.join("cell.json").is_file()
+    d.join(rundir::RUN_FILE).is_file() || d.join(rundir::CELL_FILE).is_file()
 }
 
 fn find_runs(d: &Path, depth: usize, out: &mut Vec<PathBuf>) -> Result<(), ReportError> {
@@ -268,15 +224,14 @@ impl Problems {
     }
 }
 
-/// Reads and parses `dir/name`: `Ok(None)` when it does not exist, a failure when it cannot
-/// be read or parsed (message names the file).
+/// Reads and parses `dir/name` through `rundir`: `Ok(None)` when it does not exist, a failure
+/// when it cannot be read or parsed (message names the file).
 fn read_json<T: serde::de::DeserializeOwned>(dir: &Path, name: &str) -> Result<Option<T>, String> {
-    let path = dir.join(name);
-    if !path.exists() {
-        return Ok(None);
-    }
-    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-    serde_json::from_str(&text).map(Some).map_err(|e| format!("{}: malformed: {e}", path.display()))
+    rundir::read_json(&dir.join(name)).map_err(|e| match e {
+        rundir::RunDirError::Parse { path, source } => format!("{}: malformed: {source}", path.display()),
+        rundir::RunDirError::Io { path, source, .. } => format!("{}: {source}", path.display()),
+        other => other.to_string(),
+    })
 }
 
 fn read_curve(path: &Path) -> Result<Vec<CurvePoint>, String> {
@@ -304,25 +259,25 @@ fn read_curve(path: &Path) -> Result<Vec<CurvePoint>, String> {
 /// Reads one run directory; never fails, problems go into the status.
 fn read_run(dir: &Path) -> RunRecord {
     let mut p = Problems::default();
-    let cell: Option<CellInfo> = read_json(dir, "cell.json").unwrap_or_else(|e| {
+    let cell: Option<CellInfo> = read_json(dir, rundir::CELL_FILE).unwrap_or_else(|e| {
         p.failed.push(e);
         None
     });
     if let Some(c) = &cell {
         match c.state.as_str() {
-            "complete" => {}
-            "failed" => p.failed.push(format!(
+            s if s == rundir::CellState::Complete.as_str() => {}
+            s if s == rundir::CellState::Failed.as_str() => p.failed.push(format!(
                 "sweep cell failed: {}",
                 c.error.as_deref().filter(|e| !e.is_empty()).unwrap_or("no error message")
             )),
-            s => p.incomplete.push(format!("cell.json: state {s}")),
+            s => p.incomplete.push(format!("{}: state {s}", rundir::CELL_FILE)),
         }
     }
 
-    let run: Option<RunInfo> = match read_json(dir, "run.json") {
+    let run: Option<RunInfo> = match read_json(dir, rundir::RUN_FILE) {
         Ok(Some(r)) => Some(r),
         Ok(None) => {
-            p.incomplete.push("missing run.json".into());
+            p.incomplete.push(format!("missing {}", rundir::RUN_FILE));
             None
         }
         Err(e) => {
@@ -331,33 +286,33 @@ fn read_run(dir: &Path) -> RunRecord {
         }
     };
     if let Some(r) = &run
-        && r.format != "pushbench-run-v1"
+        && r.check_format(dir).is_err()
     {
-        p.failed.push(format!("{}: unknown format `{}`", dir.join("run.json").display(), r.format));
+        p.failed.push(format!("{}: unknown format `{}`", dir.join(rundir::RUN_FILE).display(), r.format));
     }
 
-    match read_json::<StatusFile>(dir, "status.json") {
-        Ok(Some(s)) if s.state == "complete" => {}
+    match read_json::<rundir::Status>(dir, rundir::STATUS_FILE) {
+        Ok(Some(s)) if s.is_complete() => {}
         Ok(Some(s)) => p.incomplete.push(match (s.progress, s.total) {
-            (Some(a), Some(b)) => format!("status.json: state {} ({a} of {b})", s.state),
-            _ => format!("status.json: state {}", s.state),
+            (Some(a), Some(b)) => format!("{}: state {} ({a} of {b})", rundir::STATUS_FILE, s.state),
+            _ => format!("{}: state {}", rundir::STATUS_FILE, s.state),
         }),
-        Ok(None) => p.incomplete.push("missing status.json".into()),
+        Ok(None) => p.incomplete.push(format!("missing {}", rundir::STATUS_FILE)),
         Err(e) => p.failed.push(e),
     }
 
-    let metrics = dir.join("metrics.jsonl");
+    let metrics = dir.join(rundir::METRICS_FILE);
     let curve = if metrics.exists() {
         read_curve(&metrics).unwrap_or_else(|e| {
             p.failed.push(e);
             Vec::new()
         })
     } else {
-        p.incomplete.push("missing metrics.jsonl".into());
+        p.incomplete.push(format!("missing {}", rundir::METRICS_FILE));
         Vec::new()
     };
 
-    let eval_name = "eval/metrics.json";
+    let eval_name = &format!("{}/{}", rundir::EVAL_DIR, rundir::EVAL_METRICS_FILE);
     let eval: Option<EvalMetrics> = match read_json(dir, eval_name) {
         Ok(Some(e)) => Some(e),
         Ok(None) => {
@@ -371,7 +326,7 @@ fn read_run(dir: &Path) -> RunRecord {
     };
     if let Some(e) = &eval {
         let path = dir.join(eval_name);
-        if e.format != "pushbench-eval-v1" {
+        if e.format != rundir::EVAL_FORMAT {
             p.failed.push(format!("{}: unknown format `{}`", path.display(), e.format));
         } else if e.conditions.is_empty() {
             p.failed.push(format!("{}: no conditions", path.display()));

@@ -1,0 +1,567 @@
+//! Run directories: the one home of their format, shared by the writers (`runs`: train, eval,
+//! sweep) and the reader (`report`).
+//!
+//! Why a crate of its own: the format is a contract between programs (a Python caller, the
+//! `pushbench` binary, the report), so it lives where none of them can drift from it, and it
+//! needs neither MuJoCo nor a command line.
+//!
+//! Self-describing, written so that a crash never leaves a file that passes for complete: every
+//! file is written to `NAME.tmp` and renamed into place ([`write_atomic`]); `status.json` says
+//! `running`, `complete` or `interrupted`; a checkpoint's sidecar carries its sha256 and a
+//! checkpoint whose bytes do not match is refused ([`load_checkpoint`]).
+//!
+//! Reading is lenient where the report always was (fields a reader does not need default), so
+//! older or hand-written directories still read; writing always writes every field.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+/// Format tag of `run.json` ([`RunMeta`]).
+pub const RUN_FORMAT: &str = "pushbench-run-v1";
+/// Format tag of a checkpoint sidecar ([`CheckpointMeta`]).
+pub const CHECKPOINT_FORMAT: &str = "pushbench-checkpoint-v1";
+/// Format tag of `eval/metrics.json` (written by the `eval` crate, checked by the report).
+pub const EVAL_FORMAT: &str = "pushbench-eval-v1";
+
+/// The run's identity: seed, action set, versions, commit.
+pub const RUN_FILE: &str = "run.json";
+/// The lifecycle marker ([`Status`]).
+pub const STATUS_FILE: &str = "status.json";
+/// A sweep cell's marker ([`CellStatus`]).
+pub const CELL_FILE: &str = "cell.json";
+/// The whole agent config of a run, as TOML.
+pub const CONFIG_FILE: &str = "config.toml";
+/// Training metrics, one JSON object per line (deterministic).
+pub const METRICS_FILE: &str = "metrics.jsonl";
+/// Training speed, one JSON object per line (wall-clock: not deterministic).
+pub const TIMING_FILE: &str = "timing.jsonl";
+/// The folder of checkpoints.
+pub const CHECKPOINTS_DIR: &str = "checkpoints";
+/// In [`CHECKPOINTS_DIR`]: which checkpoint is the latest ([`LatestCheckpoint`]).
+pub const LATEST_FILE: &str = "latest.json";
+/// Everything resume needs (networks, Adam moments, replay, RNGs, counters).
+pub const TRAINER_STATE_FILE: &str = "trainer_state.safetensors";
+/// The step of [`TRAINER_STATE_FILE`] and the log lengths at that step ([`TrainerStateMeta`]).
+pub const TRAINER_STATE_META_FILE: &str = "trainer_state.json";
+/// The evaluation's output folder inside a run directory.
+pub const EVAL_DIR: &str = "eval";
+/// The evaluation's metrics inside [`EVAL_DIR`].
+pub const EVAL_METRICS_FILE: &str = "metrics.json";
+
+/// What can go wrong reading or writing a run directory; every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum RunDirError {
+    /// A file could not be created, written, synced, renamed or read.
+    #[error("{action} {}", path.display())]
+    Io {
+        /// What was being done (`creating`, `reading`, …).
+        action: &'static str,
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A JSON file does not parse into its type (the cause names the field and line).
+    #[error("parsing {}", path.display())]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// A value could not be serialised (never for the types of this crate).
+    #[error("serializing {}", path.display())]
+    Serialize {
+        /// The file it was meant for.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// A file's `format` field is not the tag this build reads.
+    #[error("{}: format '{found}' is not {expected}", path.display())]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// Its tag.
+        found: String,
+        /// The tag expected.
+        expected: &'static str,
+    },
+    /// A directory given as a checkpoint has no `checkpoints/latest.json`.
+    #[error("{} is a directory without {}", dir.display(), latest.display())]
+    NoLatest {
+        /// The directory.
+        dir: PathBuf,
+        /// The file looked for.
+        latest: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A checkpoint without its `.json` sidecar.
+    #[error("checkpoint {} has no sidecar {}", checkpoint.display(), sidecar.display())]
+    NoSidecar {
+        /// The checkpoint.
+        checkpoint: PathBuf,
+        /// The sidecar looked for.
+        sidecar: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A checkpoint whose bytes do not hash to its sidecar's `sha256`.
+    #[error(
+        "checkpoint {} is corrupt or truncated: its sha256 is {actual}, the sidecar says {expected} ({len} bytes read); refusing to load it",
+        path.display()
+    )]
+    Corrupt {
+        /// The checkpoint.
+        path: PathBuf,
+        /// The hash of the bytes read.
+        actual: String,
+        /// The sidecar's hash.
+        expected: String,
+        /// Bytes read.
+        len: usize,
+    },
+}
+
+fn io<'a>(action: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> RunDirError + 'a {
+    move |source| RunDirError::Io { action, path: path.to_path_buf(), source }
+}
+
+/// Writes `bytes` to `path` atomically (temp file `NAME.EXT.tmp` in the same folder, fsync,
+/// rename): a reader sees the old file or the new one, never half of one.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunDirError> {
+    use std::io::Write;
+    let tmp = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
+    let mut f = std::fs::File::create(&tmp).map_err(io("creating", &tmp))?;
+    f.write_all(bytes).map_err(io("writing", &tmp))?;
+    f.sync_all().map_err(io("syncing", &tmp))?;
+    std::fs::rename(&tmp, path).map_err(io("renaming into place", &tmp))?;
+    Ok(())
+}
+
+/// `value` as pretty JSON, written with [`write_atomic`] (the layout every JSON file of a run
+/// directory has).
+pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), RunDirError> {
+    let text = serde_json::to_string_pretty(value)
+        .map_err(|source| RunDirError::Serialize { path: path.to_path_buf(), source })?;
+    write_atomic(path, text.as_bytes())
+}
+
+/// Reads and parses the JSON file `path`; `Ok(None)` when it does not exist.
+pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Option<T>, RunDirError> {
+    if !path.exists() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(path).map_err(io("reading", path))?;
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|source| RunDirError::Parse { path: path.to_path_buf(), source })
+}
+
+/// Like [`read_json`], but a missing file is an error too.
+fn read_json_required<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, RunDirError> {
+    let text = std::fs::read_to_string(path).map_err(io("reading", path))?;
+    serde_json::from_str(&text).map_err(|source| RunDirError::Parse { path: path.to_path_buf(), source })
+}
+
+/// `sha256:` + hex digest.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    let d = Sha256::digest(bytes);
+    format!("sha256:{}", d.iter().map(|b| format!("{b:02x}")).collect::<String>())
+}
+
+/// `run.json`: what produced the run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunMeta {
+    /// Format tag ([`RUN_FORMAT`]).
+    pub format: String,
+    /// Task definition version.
+    #[serde(default)]
+    pub spec_version: String,
+    /// MuJoCo version.
+    #[serde(default)]
+    pub mujoco_version: String,
+    /// Git commit of the code that trained it.
+    #[serde(default)]
+    pub commit: String,
+    /// Run seed.
+    pub seed: u64,
+    /// Action set name.
+    #[serde(default)]
+    pub action_set: String,
+    /// The config file it was created from (a label for the report: its file stem).
+    #[serde(default)]
+    pub config_source: String,
+}
+
+impl RunMeta {
+    /// Reads `dir/run.json` (a missing file is an error; the format tag is not checked, see
+    /// [`RunMeta::check_format`]).
+    pub fn read(dir: &Path) -> Result<Self, RunDirError> {
+        read_json_required(&dir.join(RUN_FILE))
+    }
+
+    /// Writes `dir/run.json`.
+    pub fn write(&self, dir: &Path) -> Result<(), RunDirError> {
+        write_json(&dir.join(RUN_FILE), self)
+    }
+
+    /// `Err` unless the format tag is [`RUN_FORMAT`]; `dir` names the file in the error.
+    pub fn check_format(&self, dir: &Path) -> Result<(), RunDirError> {
+        if self.format == RUN_FORMAT {
+            Ok(())
+        } else {
+            Err(RunDirError::Format {
+                path: dir.join(RUN_FILE),
+                found: self.format.clone(),
+                expected: RUN_FORMAT,
+            })
+        }
+    }
+}
+
+/// The states `status.json` names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunState {
+    /// Started and not finished (or killed without a chance to say so).
+    Running,
+    /// Finished: every step trained, or every episode evaluated.
+    Complete,
+    /// Stopped on request (Ctrl-C): resumable.
+    Interrupted,
+}
+
+impl RunState {
+    /// The name written into `status.json`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RunState::Running => "running",
+            RunState::Complete => "complete",
+            RunState::Interrupted => "interrupted",
+        }
+    }
+}
+
+/// `status.json`: the run's lifecycle marker.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Status {
+    /// A [`RunState`] name; kept as text so a reader can report a state it does not know.
+    pub state: String,
+    /// Environment steps done (train) or episodes done (eval); always written.
+    #[serde(default)]
+    pub progress: Option<u64>,
+    /// Target of `progress`; always written.
+    #[serde(default)]
+    pub total: Option<u64>,
+}
+
+impl Status {
+    /// True when the state is `complete`.
+    pub fn is_complete(&self) -> bool {
+        self.state == RunState::Complete.as_str()
+    }
+}
+
+/// Reads `dir/status.json`; `Ok(None)` when there is none.
+pub fn read_status(dir: &Path) -> Result<Option<Status>, RunDirError> {
+    read_json(&dir.join(STATUS_FILE))
+}
+
+/// Writes `dir/status.json`.
+pub fn write_status(dir: &Path, state: RunState, progress: u64, total: u64) -> Result<(), RunDirError> {
+    let s = Status { state: state.as_str().into(), progress: Some(progress), total: Some(total) };
+    write_json(&dir.join(STATUS_FILE), &s)
+}
+
+/// True when `dir/status.json` says `complete` (false when it is missing or unreadable).
+pub fn is_complete(dir: &Path) -> bool {
+    read_status(dir).ok().flatten().is_some_and(|s| s.is_complete())
+}
+
+/// The states `cell.json` names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CellState {
+    /// A process is running the cell (or died doing so).
+    Running,
+    /// Trained and evaluated.
+    Complete,
+    /// Failed; `error` says why.
+    Failed,
+}
+
+impl CellState {
+    /// The name written into `cell.json`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            CellState::Running => "running",
+            CellState::Complete => "complete",
+            CellState::Failed => "failed",
+        }
+    }
+}
+
+/// `cell.json`: a sweep cell's marker.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CellStatus {
+    /// Sweep name.
+    #[serde(default)]
+    pub sweep: String,
+    /// Variant name.
+    pub variant: String,
+    /// Run seed.
+    pub seed: u64,
+    /// A [`CellState`] name (text, so a reader can report one it does not know).
+    pub state: String,
+    /// The error of a failed cell.
+    #[serde(default)]
+    pub error: Option<String>,
+}
+
+impl CellStatus {
+    /// True when the state is `state`.
+    pub fn is(&self, state: CellState) -> bool {
+        self.state == state.as_str()
+    }
+}
+
+/// Reads `dir/cell.json`; `Ok(None)` when there is none.
+pub fn read_cell(dir: &Path) -> Result<Option<CellStatus>, RunDirError> {
+    read_json(&dir.join(CELL_FILE))
+}
+
+/// Writes `dir/cell.json`.
+pub fn write_cell(dir: &Path, status: &CellStatus) -> Result<(), RunDirError> {
+    write_json(&dir.join(CELL_FILE), status)
+}
+
+/// The sidecar written next to every checkpoint: what produced it, and its hash.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct CheckpointMeta {
+    /// Format tag ([`CHECKPOINT_FORMAT`]).
+    pub format: String,
+    /// Task definition version.
+    pub spec_version: String,
+    /// MuJoCo version.
+    pub mujoco_version: String,
+    /// Git commit of the code that trained it.
+    pub commit: String,
+    /// Run seed.
+    pub seed: u64,
+    /// Environment steps at the checkpoint.
+    pub step: u64,
+    /// Action set name.
+    pub action_set: String,
+    /// SHA-256 of the safetensors file ([`sha256_hex`]).
+    pub sha256: String,
+    /// The whole agent config, as TOML.
+    pub config_toml: String,
+}
+
+/// `checkpoints/latest.json`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct LatestCheckpoint {
+    /// File name inside `checkpoints/`.
+    pub file: String,
+    /// Its step.
+    pub step: u64,
+}
+
+/// `trainer_state.json`: the step of the resumable state and the byte length of the logs at
+/// that step (resume truncates them there and writes the rest again).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct TrainerStateMeta {
+    /// Environment steps in the saved state.
+    pub env_steps: u64,
+    /// Length of `metrics.jsonl` in bytes.
+    pub metrics_len: u64,
+    /// Length of `timing.jsonl` in bytes.
+    pub timing_len: u64,
+}
+
+/// The checkpoint file name of `step`.
+pub fn checkpoint_file_name(step: u64) -> String {
+    format!("step-{step:09}.safetensors")
+}
+
+/// Writes a checkpoint of run `dir`: `checkpoints/step-N.safetensors`, its `.json` sidecar,
+/// then `checkpoints/latest.json` (in that order, so `latest` never names a missing file).
+/// `meta.sha256` must be [`sha256_hex`] of `bytes`. Returns the checkpoint's path.
+pub fn write_checkpoint(dir: &Path, bytes: &[u8], meta: &CheckpointMeta) -> Result<PathBuf, RunDirError> {
+    let name = checkpoint_file_name(meta.step);
+    let ckpt = dir.join(CHECKPOINTS_DIR).join(&name);
+    write_atomic(&ckpt, bytes)?;
+    write_json(&ckpt.with_extension("json"), meta)?;
+    write_json(
+        &dir.join(CHECKPOINTS_DIR).join(LATEST_FILE),
+        &LatestCheckpoint { file: name, step: meta.step },
+    )?;
+    Ok(ckpt)
+}
+
+/// A checkpoint file and its sidecar, loaded and verified.
+#[derive(Debug)]
+pub struct VerifiedCheckpoint {
+    /// The safetensors bytes.
+    pub bytes: Vec<u8>,
+    /// The sidecar.
+    pub meta: CheckpointMeta,
+    /// Where it was read from.
+    pub path: PathBuf,
+}
+
+/// Resolves a checkpoint argument: a `.safetensors` file, or a run directory (its latest
+/// checkpoint).
+pub fn resolve_checkpoint(arg: &Path) -> Result<PathBuf, RunDirError> {
+    if arg.is_dir() {
+        let checkpoints = arg.join(CHECKPOINTS_DIR);
+        let latest = checkpoints.join(LATEST_FILE);
+        let text = std::fs::read_to_string(&latest).map_err(|source| RunDirError::NoLatest {
+            dir: arg.to_path_buf(),
+            latest: latest.clone(),
+            source,
+        })?;
+        let l: LatestCheckpoint =
+            serde_json::from_str(&text).map_err(|source| RunDirError::Parse { path: latest, source })?;
+        Ok(checkpoints.join(l.file))
+    } else {
+        Ok(arg.to_path_buf())
+    }
+}
+
+/// Reads a checkpoint and its `.json` sidecar and refuses it unless the bytes hash to the
+/// sidecar's `sha256` (a truncated or bit-flipped file is never loaded).
+pub fn load_checkpoint(arg: &Path) -> Result<VerifiedCheckpoint, RunDirError> {
+    let path = resolve_checkpoint(arg)?;
+    let bytes = std::fs::read(&path).map_err(io("reading checkpoint", &path))?;
+    let side = path.with_extension("json");
+    let text = std::fs::read_to_string(&side).map_err(|source| RunDirError::NoSidecar {
+        checkpoint: path.clone(),
+        sidecar: side.clone(),
+        source,
+    })?;
+    let meta: CheckpointMeta =
+        serde_json::from_str(&text).map_err(|source| RunDirError::Parse { path: side.clone(), source })?;
+    if meta.format != CHECKPOINT_FORMAT {
+        return Err(RunDirError::Format { path: side, found: meta.format, expected: CHECKPOINT_FORMAT });
+    }
+    let actual = sha256_hex(&bytes);
+    if actual != meta.sha256 {
+        return Err(RunDirError::Corrupt { path, actual, expected: meta.sha256, len: bytes.len() });
+    }
+    Ok(VerifiedCheckpoint { bytes, meta, path })
+}
+
+/// Reads `dir/trainer_state.json`.
+pub fn read_trainer_state_meta(dir: &Path) -> Result<TrainerStateMeta, RunDirError> {
+    read_json_required(&dir.join(TRAINER_STATE_META_FILE))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tmp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("rundir-unit-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(d.join(CHECKPOINTS_DIR)).unwrap();
+        d
+    }
+
+    fn meta(step: u64, bytes: &[u8]) -> CheckpointMeta {
+        CheckpointMeta {
+            format: CHECKPOINT_FORMAT.into(),
+            spec_version: "push-v1".into(),
+            mujoco_version: "3.17.0".into(),
+            commit: "c0ffee".into(),
+            seed: 3,
+            step,
+            action_set: "planar-9".into(),
+            sha256: sha256_hex(bytes),
+            config_toml: "gamma = 0.95\n".into(),
+        }
+    }
+
+    #[test]
+    fn sha256_matches_the_fips_vector() {
+        // FIPS 180-2, appendix B.1: SHA-256("abc").
+        assert_eq!(
+            sha256_hex(b"abc"),
+            "sha256:ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
+    }
+
+    #[test]
+    fn checkpoints_round_trip_and_a_flipped_byte_is_refused() {
+        let d = tmp("ckpt");
+        let bytes = b"not really safetensors".to_vec();
+        let path = write_checkpoint(&d, &bytes, &meta(250, &bytes)).unwrap();
+        assert_eq!(path, d.join("checkpoints/step-000000250.safetensors"));
+        let from_dir = load_checkpoint(&d).unwrap();
+        assert_eq!((from_dir.path, from_dir.bytes, from_dir.meta.step), (path.clone(), bytes.clone(), 250));
+        let mut bad = bytes.clone();
+        bad[0] ^= 1;
+        std::fs::write(&path, &bad).unwrap();
+        let e = load_checkpoint(&path).unwrap_err().to_string();
+        assert!(e.contains("corrupt or truncated") && e.contains("step-000000250"), "{e}");
+        std::fs::remove_file(path.with_extension("json")).unwrap();
+        assert!(matches!(load_checkpoint(&path), Err(RunDirError::NoSidecar { .. })));
+    }
+
+    #[test]
+    fn status_and_cell_files_round_trip_and_missing_fields_default() {
+        let d = tmp("status");
+        assert!(!is_complete(&d) && read_status(&d).unwrap().is_none());
+        write_status(&d, RunState::Running, 5, 10).unwrap();
+        assert_eq!(
+            std::fs::read_to_string(d.join(STATUS_FILE)).unwrap(),
+            "{\n  \"state\": \"running\",\n  \"progress\": 5,\n  \"total\": 10\n}"
+        );
+        assert!(!is_complete(&d));
+        write_status(&d, RunState::Complete, 10, 10).unwrap();
+        assert!(is_complete(&d));
+        std::fs::write(d.join(STATUS_FILE), "{\"state\":\"interrupted\"}").unwrap();
+        assert_eq!(read_status(&d).unwrap().unwrap().progress, None);
+        std::fs::write(d.join(STATUS_FILE), "{\"stat\":\"complete\"}").unwrap();
+        let e = read_status(&d).unwrap_err();
+        let chain = format!("{e}: {}", std::error::Error::source(&e).unwrap());
+        assert!(chain.contains("status.json") && chain.contains("state"), "{chain}");
+        let c = CellStatus {
+            sweep: "s".into(),
+            variant: "v".into(),
+            seed: 1,
+            state: CellState::Failed.as_str().into(),
+            error: Some("boom".into()),
+        };
+        write_cell(&d, &c).unwrap();
+        let back = read_cell(&d).unwrap().unwrap();
+        assert!(back.is(CellState::Failed) && back == c);
+    }
+
+    #[test]
+    fn run_meta_format_is_checked_and_names_the_file() {
+        let d = tmp("run");
+        let m = RunMeta {
+            format: "pushbench-run-v0".into(),
+            spec_version: "push-v1".into(),
+            mujoco_version: "3.17.0".into(),
+            commit: "x".into(),
+            seed: 0,
+            action_set: "planar-9".into(),
+            config_source: "configs/dqn.toml".into(),
+        };
+        m.write(&d).unwrap();
+        let back = RunMeta::read(&d).unwrap();
+        assert_eq!(back, m);
+        let e = back.check_format(&d).unwrap_err().to_string();
+        assert!(e.contains("run.json") && e.contains("pushbench-run-v0"), "{e}");
+        assert!(!d.join("run.json.tmp").exists(), "the temporary file is renamed away");
+    }
+}
