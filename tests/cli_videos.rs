@@ -1,6 +1,8 @@
 //! Evaluation videos: headless MP4s of chosen episodes, one frame per action; without ffmpeg
 //! (or a GL context) the evaluation says so once and completes anyway.
 
+mod common;
+
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -39,11 +41,11 @@ fn have(tool: &str) -> bool {
 #[test]
 fn eval_films_the_chosen_episodes_frame_per_action() {
     if !have("ffmpeg") || !have("ffprobe") {
-        assert!(
-            std::env::var_os("PUSHBENCH_REQUIRE_VIDEO").is_none(),
-            "PUSHBENCH_REQUIRE_VIDEO is set but ffmpeg is missing"
+        common::cannot_run(
+            "cli_videos",
+            "PUSHBENCH_SKIP_VIDEO",
+            "no ffmpeg/ffprobe (./dev test as root installs ffmpeg and Mesa's EGL)",
         );
-        eprintln!("SKIPPED: no ffmpeg/ffprobe (apt-get install ffmpeg)");
         return;
     }
     let out = tmp("films");

@@ -3,8 +3,10 @@
 //! table equals the one from a local run of the same sweep. Every daemon started is stopped.
 //!
 //! Needs root and the slurm packages (`./dev test` installs them when run as root). Without
-//! them the test says so and passes only if PUSHBENCH_REQUIRE_SLURM is unset; `./dev test`
-//! sets it, so CI cannot skip this silently.
+//! them the test fails, unless PUSHBENCH_SKIP_SLURM=1 opts out (then the skip is listed in
+//! `./dev test`'s summary).
+
+mod common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -45,12 +47,10 @@ fn slurm_job_array_gives_the_same_table_as_a_local_run() {
         .args(["-c", "command -v slurmctld && command -v sbatch && command -v munged"])
         .output();
     if !is_root || !have.map(|o| o.status.success()).unwrap_or(false) {
-        assert!(
-            std::env::var_os("PUSHBENCH_REQUIRE_SLURM").is_none(),
-            "PUSHBENCH_REQUIRE_SLURM is set but Slurm is not available (root: {is_root}); run scripts/slurm-cluster.sh install"
-        );
-        eprintln!(
-            "SKIPPED: Slurm integration test needs root and slurm packages (scripts/slurm-cluster.sh install)"
+        common::cannot_run(
+            "slurm_sweep",
+            "PUSHBENCH_SKIP_SLURM",
+            &format!("needs root and Slurm's packages (root: {is_root}); ./dev test as root installs them (scripts/slurm-cluster.sh install)"),
         );
         return;
     }
