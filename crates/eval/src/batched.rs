@@ -242,7 +242,7 @@ fn step_all(live: &mut [Live], actions: &[usize], threads: usize) -> Result<(), 
                 })
             })
             .collect();
-        handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err(EvalError::WorkerPanic))).collect()
+        handles.into_iter().map(|h| h.join().unwrap_or(Err(EvalError::WorkerPanic))).collect()
     });
     results.into_iter().collect()
 }

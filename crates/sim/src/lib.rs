@@ -12,6 +12,7 @@
 //! other is larger. The pair's friction is exactly what acts.
 
 mod error;
+mod identity;
 #[cfg(feature = "render")]
 mod render;
 mod scene;
@@ -22,6 +23,7 @@ use mujoco_rs::mujoco_c::mjtWarning;
 use mujoco_rs::prelude::{MjData, MjModel};
 
 pub use error::SimError;
+pub use identity::{SHIPPED_SCENE_SHA256, SceneIdentity};
 #[cfg(feature = "render")]
 pub use render::FrameRenderer;
 pub use scene::SceneIds;

@@ -167,3 +167,48 @@ fn gripper_position_after_a_step_is_not_one_physics_step_stale() {
         }
     }
 }
+
+#[test]
+fn the_shipped_scene_hash_is_pinned_and_only_it_is_push_v1() {
+    let shipped = sim::SceneIdentity::of(&sim::default_scene_path()).unwrap();
+    assert_eq!(shipped.files, vec!["scene.xml".to_string()]);
+    assert_eq!(
+        shipped.sha256,
+        sim::SHIPPED_SCENE_SHA256,
+        "models/push/scene.xml changed: if on purpose, update SHIPPED_SCENE_SHA256 and revisit the task version"
+    );
+    assert!(shipped.is_shipped());
+    assert_eq!(shipped.task_label("push-v1"), "push-v1");
+
+    // One changed number is another scene, and never called push-v1.
+    let dir = std::env::temp_dir().join(format!("pushbench-sim-ident-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(sim::default_scene_path()).unwrap();
+    let modified = dir.join("scene.xml");
+    std::fs::write(&modified, text.replace("timestep=\"0.002\"", "timestep=\"0.0021\"")).unwrap();
+    let other = sim::SceneIdentity::of(&modified).unwrap();
+    assert_ne!(other.sha256, shipped.sha256);
+    assert!(!other.is_shipped());
+    assert!(other.task_label("push-v1").contains("modified scene"), "{}", other.task_label("push-v1"));
+}
+
+#[test]
+fn the_scene_hash_covers_included_files_and_names_a_missing_one() {
+    let dir = std::env::temp_dir().join(format!("pushbench-sim-include-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let main = dir.join("main.xml");
+    std::fs::write(
+        &main,
+        r#"<mujoco><!-- <include file="ghost.xml"/> --><include file="part.xml"/></mujoco>"#,
+    )
+    .unwrap();
+    std::fs::write(dir.join("part.xml"), "<mujoco><worldbody/></mujoco>").unwrap();
+    let a = sim::SceneIdentity::of(&main).unwrap();
+    assert_eq!(a.files, vec!["main.xml".to_string(), "part.xml".to_string()]);
+    std::fs::write(dir.join("part.xml"), "<mujoco><worldbody></worldbody></mujoco>").unwrap();
+    let b = sim::SceneIdentity::of(&main).unwrap();
+    assert_ne!(a.sha256, b.sha256, "changing an included file changes the hash");
+    std::fs::remove_file(dir.join("part.xml")).unwrap();
+    let err = sim::SceneIdentity::of(&main).unwrap_err().to_string();
+    assert!(err.contains("part.xml"), "{err}");
+}
