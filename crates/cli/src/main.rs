@@ -5,6 +5,7 @@ mod auditcmd;
 mod bench;
 mod evalcmd;
 mod gemm_threads;
+mod progress;
 mod reportcmd;
 mod rollout;
 mod rundir;
@@ -120,7 +121,7 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo(args) => demo(args),
         Command::Rollout(args) => rollout::run(args),
-        Command::Train(args) => train::run(args, interrupt_flag()).map(|_| ()),
+        Command::Train(args) => train::run(&args, interrupt_flag()).map(|_| ()),
         Command::Eval(args) => {
             let report = evalcmd::run(&args, interrupt_flag())?;
             evalcmd::print(&report, &args.out);
@@ -165,7 +166,12 @@ fn demo(args: DemoArgs) -> Result<()> {
     if rundir::is_complete(&run) {
         println!("{} is already trained; evaluating it (delete the folder to train again)", run.display());
     } else {
-        train::run(train::TrainArgs::new_or_resume(&run, &args.config, args.seed), interrupted)?;
+        runs::train(
+            &runs::TrainTarget::new_or_resume(&run, &args.config, args.seed),
+            &runs::TrainOptions::default(),
+            &mut progress::Bars::default(),
+            interrupted,
+        )?;
     }
     for (policy, checkpoint, out) in [
         (Some(rollout::PolicyKind::Scripted), None, run.join("eval-scripted")),

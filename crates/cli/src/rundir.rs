@@ -3,29 +3,8 @@
 
 use std::path::Path;
 
-pub use ::rundir::{
-    CHECKPOINT_FORMAT, CheckpointMeta, is_complete, load_checkpoint, sha256_hex, write_atomic,
-};
-
-/// The git commit of the working tree the binary runs in, `+dirty` if it has changes.
-pub fn git_commit() -> String {
-    let run = |args: &[&str]| {
-        std::process::Command::new("git")
-            .args(args)
-            .output()
-            .ok()
-            .filter(|o| o.status.success())
-            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-    };
-    match run(&["rev-parse", "HEAD"]) {
-        Some(c) if !c.is_empty() => {
-            let dirty =
-                run(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
-            if dirty { format!("{c}+dirty") } else { c }
-        }
-        _ => "unknown".into(),
-    }
-}
+pub use ::rundir::{is_complete, load_checkpoint, write_atomic};
+pub use runs::git_commit;
 
 /// Parses `argv` (after the subcommand name) into the clap struct `A`, so programmatic callers
 /// get exactly the command line's defaults. `argv` is built by the caller and always valid.

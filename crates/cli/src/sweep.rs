@@ -285,13 +285,14 @@ pub fn run_cell(args: &SweepCellArgs, interrupted: &'static AtomicBool) -> Resul
         let config_path = dir.join("cell-config.toml");
         rundir::write_atomic(&config_path, config.to_toml_string()?.as_bytes())?;
         if !rundir::is_complete(&dir) {
-            let train_args = crate::train::TrainArgs {
+            let opts = runs::TrainOptions {
                 eval_every: sweep.eval_every,
                 eval_seeds: sweep.eval_seeds,
                 checkpoint_every: sweep.checkpoint_every,
-                ..crate::train::TrainArgs::new_or_resume(&dir, &config_path, cell.seed)
+                ..runs::TrainOptions::default()
             };
-            crate::train::run(train_args, interrupted)?;
+            let target = runs::TrainTarget::new_or_resume(&dir, &config_path, cell.seed);
+            runs::train(&target, &opts, &mut crate::progress::Bars::default(), interrupted)?;
         }
         let eval_args = crate::evalcmd::EvalArgs {
             checkpoint: Some(dir.clone()),

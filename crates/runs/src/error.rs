@@ -1,0 +1,134 @@
+//! The drivers' errors: one enum, each variant naming the file, field or value at fault; the
+//! cause (a library's own typed error) is its `source`.
+
+use std::path::{Path, PathBuf};
+
+/// Everything a driver can fail with.
+#[derive(Debug, thiserror::Error)]
+pub enum RunsError {
+    /// Reading or writing the run-directory format.
+    #[error(transparent)]
+    RunDir(#[from] rundir::RunDirError),
+    /// A file or folder operation outside the format's own files.
+    #[error("{action} {}", path.display())]
+    Io {
+        /// What was being done.
+        action: &'static str,
+        /// The file or folder.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The agent (config, trainer, checkpoint) refused.
+    #[error(transparent)]
+    Agent(#[from] agent::AgentError),
+    /// The task (action set, condition, episode) refused.
+    #[error(transparent)]
+    Task(#[from] task::TaskError),
+    /// MuJoCo refused (version check).
+    #[error(transparent)]
+    Sim(#[from] sim::SimError),
+    /// The scene file could not be loaded.
+    #[error("loading scene {}", path.display())]
+    Scene {
+        /// The scene.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: sim::SimError,
+    },
+    /// An agent config file is invalid (the cause names the field).
+    #[error("config {}", path.display())]
+    Config {
+        /// The config file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: agent::AgentError,
+    },
+    /// The `total_timesteps` override is invalid.
+    #[error("--total-timesteps")]
+    TotalTimesteps {
+        /// The cause.
+        #[source]
+        source: agent::AgentError,
+    },
+    /// A new run into a directory that already holds one.
+    #[error(
+        "{} already holds a run; use --resume {} to continue it, or choose another --out",
+        dir.display(),
+        dir.display()
+    )]
+    RunExists {
+        /// The directory.
+        dir: PathBuf,
+    },
+    /// The resumable state could not be loaded.
+    #[error("loading {}", path.display())]
+    LoadState {
+        /// `trainer_state.safetensors`.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: agent::AgentError,
+    },
+    /// `trainer_state.json` and the state file disagree on the step.
+    #[error("{}: trainer_state.json says step {meta_step}, the state file holds step {state_step}", dir.display())]
+    StateMismatch {
+        /// The run directory.
+        dir: PathBuf,
+        /// The step `trainer_state.json` names.
+        meta_step: u64,
+        /// The step the state file holds.
+        state_step: u64,
+    },
+    /// Training stopped on request; the run is resumable.
+    #[error(
+        "interrupted at step {step}; `pushbench train --resume {}` continues from the last saved state",
+        dir.display()
+    )]
+    TrainInterrupted {
+        /// Steps done.
+        step: u64,
+        /// The run directory.
+        dir: PathBuf,
+    },
+    /// The training audit log could not be written.
+    #[error("writing the training audit log")]
+    TrainAudit {
+        /// The cause.
+        #[source]
+        source: audit::AuditError,
+    },
+    /// An audit log could not be created or written.
+    #[error(transparent)]
+    Audit(#[from] audit::AuditError),
+    /// An audit log could not be finished.
+    #[error("finishing {}", path.display())]
+    AuditFinish {
+        /// The log.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: audit::AuditError,
+    },
+}
+
+/// `error` and its causes joined by `: ` (the form `anyhow` prints with `{:#}`; what a failed
+/// sweep cell records in `cell.json`).
+pub fn error_chain(error: &(dyn std::error::Error + 'static)) -> String {
+    let mut text = error.to_string();
+    let mut next = error.source();
+    while let Some(e) = next {
+        text.push_str(": ");
+        text.push_str(&e.to_string());
+        next = e.source();
+    }
+    text
+}
+
+/// `RunsError::Io` for `path`, for `map_err`.
+pub(crate) fn io<'a>(action: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> RunsError + 'a {
+    move |source| RunsError::Io { action, path: path.to_path_buf(), source }
+}
