@@ -19,4 +19,4 @@ pub use evaluate::{
     ConditionMetrics, Episode, EvalOptions, EvalReport, EvalTransition, PolicyFactory, Poses,
     TransitionValues, ValueFactory, ValueModel, evaluate,
 };
-pub use panel::Panel;
+pub use panel::{Panel, TUNING_SEED_START};

@@ -25,6 +25,11 @@ use task::Condition;
 
 use crate::EvalError;
 
+/// First seed of the tuning panel (`panels/tune.toml`: nominal, seeds 2000..2049). Training-time
+/// greedy evaluation and tuning sweeps use these seeds, which no published panel uses; the
+/// published panel's seeds are for the final evaluation only.
+pub const TUNING_SEED_START: u64 = 2000;
+
 /// A loaded, validated panel.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Panel {

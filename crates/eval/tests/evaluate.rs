@@ -117,7 +117,9 @@ fn td_errors_bootstrap_through_truncation_and_not_through_termination() {
     let p = panel(SMALL);
     let make = || -> Box<dyn ValueModel + Send> { Box::new(Affine { c: 0.5, k: 0.01, gamma: 0.9 }) };
     let policy = || -> Box<dyn Policy + Send> { Box::new(RandomPolicy::new(ActionSet::Planar9)) };
-    let (r, episodes) = run(&p, 2, &policy, Some(&make));
+    let (r, mut episodes) = run(&p, 2, &policy, Some(&make));
+    // The random policy hits the time limit; the scripted one reaches the goal (termination).
+    episodes.extend(run(&p, 2, &scripted, Some(&make)).1);
     let b = 0.5 + 0.08;
     let mut saw = (false, false);
     for ep in &episodes {
@@ -151,6 +153,7 @@ fn td_errors_bootstrap_through_truncation_and_not_through_termination() {
         }
     }
     assert!(saw.0, "the random policy should hit the time limit at least once");
+    assert!(saw.1, "the scripted policy should reach the goal (a termination) at least once");
     let c = &r.conditions[0];
     assert!(c.td_error_quantiles.is_some() && c.value_bias.is_some());
     assert!((c.mean_max_q.unwrap() - b).abs() < 1e-12);
@@ -165,4 +168,24 @@ fn a_cancelled_evaluation_is_incomplete_not_passed_off_as_done() {
     let opts = EvalOptions { threads: 1, scene: &scene, actions: ActionSet::Planar9, cancel: &cancel };
     let err = evaluate(&p, &scripted, None, &opts, &mut |_, _| Ok(()), &mut |_, _| {}).unwrap_err();
     assert!(matches!(err, eval::EvalError::Interrupted { done: 0, total: 8 }), "{err}");
+}
+
+/// Tuning never sees the evaluation seeds: the tuning panel (training-time evaluation and
+/// tuning sweeps) shares no seed with any published panel, and its seeds are the ones the
+/// training loop uses.
+#[test]
+fn tuning_seeds_are_disjoint_from_every_published_panel() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let tune = Panel::load(root.join("panels/tune.toml")).unwrap();
+    assert_eq!(tune.seeds.first(), Some(&eval::TUNING_SEED_START));
+    assert_eq!(tune.seeds.len(), 50);
+    for published in ["panels/default.toml"] {
+        let p = Panel::load(root.join(published)).unwrap();
+        let shared: Vec<_> = p.seeds.iter().filter(|s| tune.seeds.contains(s)).collect();
+        assert!(shared.is_empty(), "{published} shares seeds {shared:?} with panels/tune.toml");
+    }
+    for sweep in ["sweeps/tune-a.toml", "sweeps/tune-b.toml", "sweeps/tune-c.toml"] {
+        let text = std::fs::read_to_string(root.join(sweep)).unwrap();
+        assert!(text.contains("panel = \"panels/tune.toml\""), "{sweep} must be scored on the tuning panel");
+    }
 }
