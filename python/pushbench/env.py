@@ -1,0 +1,180 @@
+"""``PushEnv``: push-v1 as a ``gymnasium.Env``, delegating every reset and step to Rust.
+
+Why a pure-Python class: SB3 and Gymnasium's checkers require ``isinstance(env,
+gymnasium.Env)``, which a Rust (PyO3) class cannot satisfy. This class only validates input,
+names the fields of what Rust returns, and keeps Gymnasium's seeding contract.
+
+Seeding. ``reset(seed=s)`` plays episode seed ``s`` exactly as ``pushbench rollout --seeds s``
+does (same observations, rewards and MuJoCo state, bit for bit) and seeds ``np_random`` with
+``s``; ``reset()`` without a seed draws the next episode seed (a u64) from ``np_random``, so a
+run seeded once is reproducible from then on.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from . import _native
+
+RENDER_WIDTH, RENDER_HEIGHT = 320, 240
+"""Frame size of ``render()``: the size of the binary's evaluation videos."""
+
+_OPTION_KEYS = ("condition", "init")
+
+
+def observation_space() -> spaces.Box:
+    """``Box(float32, (21,))`` with the bounds that hold by construction.
+
+    Declared bounds: ``obj_yaw_seen`` (sin, cos) in [-1, 1], ``contact`` in [0, 1], and
+    ``grip_load`` and ``finger_gap`` ≥ 0. Everything else is unbounded: positions can pass the
+    workspace clip (the object can leave the table, noise is Gaussian), velocities and forces have
+    no hard limit, and a Box must contain every observation the env returns (both checkers test
+    it). Scale inputs for a network with a wrapper, as ``examples/sb3_dqn.py`` does.
+    """
+    low = np.full(_native.OBS_DIM, -np.inf, dtype=np.float32)
+    high = np.full(_native.OBS_DIM, np.inf, dtype=np.float32)
+    for name, offset, length in _native.OBS_FIELDS:
+        window = slice(offset, offset + length)
+        if name == "obj_yaw_seen":
+            low[window], high[window] = -1.0, 1.0
+        elif name == "contact":
+            low[window], high[window] = 0.0, 1.0
+        elif name in ("grip_load", "finger_gap"):
+            low[window] = 0.0
+    return spaces.Box(low, high, dtype=np.float32)
+
+
+def draw_episode_seed(rng: np.random.Generator) -> int:
+    """The next episode seed (a u64) from a Gymnasium ``np_random`` generator; the single env and
+    every sub-env of the vector env draw through this one function, so they agree."""
+    return int(rng.integers(0, 2**64, dtype=np.uint64))
+
+
+def check_condition(condition: Any, where: str) -> dict | None:
+    """``None`` or a dict (the panel's field names; Rust checks every key and value)."""
+    if condition is None or isinstance(condition, dict):
+        return condition
+    raise TypeError(f"{where}: a condition is a dict of panel fields or None, got {type(condition).__name__} {condition!r}")
+
+
+def check_options(options: Any) -> tuple[dict | None, dict | None]:
+    """``(condition, init)`` from ``reset``'s options, refusing unknown keys."""
+    if options is None:
+        return None, None
+    if not isinstance(options, dict):
+        raise TypeError(f"reset options must be a dict or None, got {type(options).__name__}")
+    unknown = [k for k in options if k not in _OPTION_KEYS]
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown} (known: {list(_OPTION_KEYS)})")
+    init = options.get("init")
+    if init is not None and not isinstance(init, dict):
+        raise TypeError(f"reset option 'init' must be a dict (gripper, object_pos, object_yaw, goal), got {init!r}")
+    return check_condition(options.get("condition"), "reset option 'condition'"), init
+
+
+def action_int(action: Any) -> int:
+    """A discrete action as a Python int; anything but an integer (or a one-element integer
+    array) is a ``TypeError`` naming it. The range is checked in Rust."""
+    if type(action) is int:
+        return action
+    if isinstance(action, (bool, np.bool_)):
+        raise TypeError(f"action must be an integer action id, got the bool {action!r}")
+    if isinstance(action, np.integer):
+        return int(action)
+    if isinstance(action, np.ndarray) and action.size == 1 and action.dtype.kind in "iu":
+        return int(action.reshape(()))
+    raise TypeError(f"action must be an integer action id, got {type(action).__name__} {action!r}")
+
+
+def step_info(raw: tuple, episode_seed: int) -> dict[str, Any]:
+    """Names the fields of the info tuple the Rust env returns."""
+    step, terms, events, end, clipped, peak_table, peak_object, goal_distance = raw
+    return {
+        "step": step,
+        "reward_terms": dict(zip(_native.REWARD_TERMS, terms)),
+        "events": dict(zip(_native.EVENTS, events)),
+        "is_success": events[0],
+        "end_reason": end,
+        "clipped": clipped,
+        "peak_table_force": peak_table,
+        "peak_object_force": peak_object,
+        "goal_distance": goal_distance,
+        "episode_seed": episode_seed,
+    }
+
+
+class PushEnv(gymnasium.Env):
+    """push-v1 (``../shared/spec/push-task.md``) as a Gymnasium 1.x environment.
+
+    Args:
+        condition: a panel condition as a dict of its fields (``friction_scale``,
+            ``object_offset``, ``obs_noise_std``, …; see ``panels/default.toml``) applied at every
+            reset; ``None`` is nominal. ``reset(options={"condition": …})`` overrides it for one
+            episode.
+        action_set: ``"planar-9"`` (default) or ``"planar-5"``.
+        scene: an MJCF path (default: the shipped ``models/push/scene.xml``).
+        render_mode: ``None`` or ``"rgb_array"`` (the overhead camera, 320 × 240, headless EGL).
+
+    ``reset(seed=None, options=None)``: options may carry ``"condition"`` (a dict) and
+    ``"init"`` (an explicit initial state ``{"gripper": [x, y, z], "object_pos": [x, y, z],
+    "object_yaw": r, "goal": [x, y]}``, as ``pushbench rollout --init``; the condition's physics,
+    camera and noise apply, its object offsets do not).
+
+    ``step(a)`` returns Gymnasium's 5-tuple; ``info`` has ``reward_terms`` (each term; their sum
+    is the reward), ``events``, ``is_success``, ``end_reason`` (``success``, ``object_lost``,
+    ``unstable``, ``time_limit`` or ``None``), ``clipped``, the peak forces, ``goal_distance``,
+    ``step`` and ``episode_seed``. The episode ends itself at 100 actions (``truncated``).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+
+    def __init__(
+        self,
+        condition: dict | None = None,
+        action_set: str = "planar-9",
+        scene: str | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self._condition = check_condition(condition, "PushEnv(condition=…)")
+        self._native = _native.NativeEnv(action_set, None if scene is None else str(scene))
+        self.render_mode = render_mode
+        self.observation_space = observation_space()
+        self.action_space = spaces.Discrete(self._native.n_actions)
+        self.action_names = self._native.action_names
+        self._renderer = None
+        self._episode_seed: int | None = None
+
+    @property
+    def native(self) -> "_native.NativeEnv":
+        """The Rust env (``state_hash()``, ``goal()``), for tests and tools."""
+        return self._native
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        condition, init = check_options(options)
+        if condition is None:
+            condition = self._condition
+        self._episode_seed = seed if seed is not None else draw_episode_seed(self.np_random)
+        obs = self._native.reset(self._episode_seed, condition, init)
+        return obs, {"episode_seed": self._episode_seed}
+
+    def step(self, action):
+        obs, reward, terminated, truncated, raw = self._native.step(action_int(action))
+        return obs, reward, terminated, truncated, step_info(raw, self._episode_seed)
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            self._renderer = _native.NativeRenderer(self._native, RENDER_WIDTH, RENDER_HEIGHT)
+        rgb = self._renderer.render(self._native)
+        return np.frombuffer(rgb, dtype=np.uint8).reshape(RENDER_HEIGHT, RENDER_WIDTH, 3)
+
+    def close(self) -> None:
+        self._renderer = None
