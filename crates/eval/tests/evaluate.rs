@@ -179,13 +179,54 @@ fn tuning_seeds_are_disjoint_from_every_published_panel() {
     let tune = Panel::load(root.join("panels/tune.toml")).unwrap();
     assert_eq!(tune.seeds.first(), Some(&eval::TUNING_SEED_START));
     assert_eq!(tune.seeds.len(), 50);
-    for published in ["panels/default.toml"] {
-        let p = Panel::load(root.join(published)).unwrap();
+    // Every panel in panels/ is published except the tuning panel itself and CI's smoke panel.
+    let published: Vec<_> = std::fs::read_dir(root.join("panels"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| !p.ends_with("tune.toml") && !p.ends_with("smoke.toml"))
+        .collect();
+    assert!(published.iter().any(|p| p.ends_with("default.toml")), "{published:?}");
+    for published in published {
+        let published = published.display();
+        let p = Panel::load(published.to_string()).unwrap();
         let shared: Vec<_> = p.seeds.iter().filter(|s| tune.seeds.contains(s)).collect();
         assert!(shared.is_empty(), "{published} shares seeds {shared:?} with panels/tune.toml");
     }
     for sweep in ["sweeps/tune-a.toml", "sweeps/tune-b.toml", "sweeps/tune-c.toml"] {
         let text = std::fs::read_to_string(root.join(sweep)).unwrap();
         assert!(text.contains("panel = \"panels/tune.toml\""), "{sweep} must be scored on the tuning panel");
+    }
+}
+
+/// Holds still: every episode runs to the time limit.
+struct Hold;
+impl Policy for Hold {
+    fn act(&mut self, _obs: &[f32]) -> usize {
+        0
+    }
+    fn name(&self) -> &str {
+        "hold"
+    }
+}
+
+/// Value bias as a number, from the definition: with Q ≡ c everywhere and a policy that holds
+/// still (reward 0 at every step, truncation at T = 100), G_t = γ^(T−t)·c, so the bias
+/// mean_t (c − G_t) is c·(1 − (1/T)·Σ_{k=1..T} γ^k) = 0.5·(1 − 0.9·(1 − 0.9¹⁰⁰)/(0.1·100)).
+#[test]
+fn value_bias_of_a_constant_q_under_holding_is_the_closed_form_number() {
+    let p = panel(SMALL);
+    let make = || -> Box<dyn ValueModel + Send> { Box::new(Affine { c: 0.5, k: 0.0, gamma: 0.9 }) };
+    let hold = || -> Box<dyn Policy + Send> { Box::new(Hold) };
+    let (r, episodes) = run(&p, 2, &hold, Some(&make));
+    let rewards: f64 = episodes.iter().flat_map(|e| &e.transitions).map(|t| t.reward.abs()).sum();
+    // The gripper settles by a few µm after reset: rewards are ~1e-6, not exactly 0, and they
+    // move the bias by at most their sum per episode.
+    assert!(rewards < 1e-4, "holding at home should earn (almost) nothing, got Σ|r| = {rewards}");
+    let expected = 0.5 * (1.0 - 0.9 * (1.0 - 0.9f64.powi(100)) / (0.1 * 100.0));
+    assert!((expected - 0.4550).abs() < 1e-4, "closed form {expected}");
+    for c in &r.conditions {
+        assert_eq!(c.mean_length, 100.0);
+        let bias = c.value_bias.unwrap();
+        assert!((bias - expected).abs() < 1e-5, "{}: value bias {bias}, expected {expected}", c.condition);
     }
 }

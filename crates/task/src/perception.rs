@@ -73,6 +73,72 @@ mod tests {
         assert!(yaw.abs() < 1e-12);
     }
 
+    type M3 = [[f64; 3]; 3];
+
+    fn mul(a: &M3, b: &M3) -> M3 {
+        std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| a[i][k] * b[k][j]).sum()))
+    }
+    fn apply(a: &M3, v: [f64; 3]) -> [f64; 3] {
+        std::array::from_fn(|i| (0..3).map(|k| a[i][k] * v[k]).sum())
+    }
+    fn transpose(a: &M3) -> M3 {
+        std::array::from_fn(|i| std::array::from_fn(|j| a[j][i]))
+    }
+    fn rx(t: f64) -> M3 {
+        [[1.0, 0.0, 0.0], [0.0, t.cos(), -t.sin()], [0.0, t.sin(), t.cos()]]
+    }
+    fn ry(t: f64) -> M3 {
+        [[t.cos(), 0.0, t.sin()], [0.0, 1.0, 0.0], [-t.sin(), 0.0, t.cos()]]
+    }
+    fn rz(t: f64) -> M3 {
+        [[t.cos(), -t.sin(), 0.0], [t.sin(), t.cos(), 0.0], [0.0, 0.0, 1.0]]
+    }
+
+    /// `p_seen = p_nom + R_nom · R_actᵀ · (p − p_act)` with `R_act = R_nom · R_off`,
+    /// `p_act = p_nom + R_nom · t_off`, for an offset rotation `r_off`: written out by hand.
+    fn seen_by_hand(nom: &M3, p_nom: [f64; 3], t_off: [f64; 3], r_off: &M3, p: [f64; 3]) -> [f64; 3] {
+        let r_act = mul(nom, r_off);
+        let shift = apply(nom, t_off);
+        let p_act: [f64; 3] = std::array::from_fn(|i| p_nom[i] + shift[i]);
+        let rel: [f64; 3] = std::array::from_fn(|i| p[i] - p_act[i]);
+        let in_cam = apply(&transpose(&r_act), rel);
+        let back = apply(nom, in_cam);
+        std::array::from_fn(|i| p_nom[i] + back[i])
+    }
+
+    /// The camera-frame rule with a tilted, turned nominal camera and an offset with all three
+    /// angles and a translation: only `T_actual = T_nominal · T_offset` with the offset
+    /// rotation `Rz(yaw)·Ry(pitch)·Rx(roll)` matches, and the other conventions (`Rx·Ry·Rz`,
+    /// or the offset composed in the world frame) are far off — so this test tells them apart.
+    #[test]
+    fn camera_offset_is_composed_in_the_nominal_frame_as_rz_ry_rx() {
+        let nom = mul(&rz(0.7), &rx(2.6)); // looks down and sideways, turned about z
+        let p_nom = [0.1, -0.2, 0.6];
+        let (t_off, [roll, pitch, yaw]) = ([0.01, -0.02, 0.015], [4.0f64, -3.0, 5.0]);
+        let (r, pi, y) = (roll.to_radians(), pitch.to_radians(), yaw.to_radians());
+        let flat: [f64; 9] = std::array::from_fn(|k| nom[k / 3][k % 3]);
+        let p = Perception::new(p_nom, flat, t_off, [roll, pitch, yaw]);
+        let truth = [0.05, 0.03, 0.025];
+        let (got, _) = p.see(truth, [1.0, 0.0, 0.0, 0.0]);
+        let want = seen_by_hand(&nom, p_nom, t_off, &mul(&mul(&rz(y), &ry(pi)), &rx(r)), truth);
+        for i in 0..3 {
+            assert!((got[i] - want[i]).abs() < 1e-12, "axis {i}: {got:?} vs {want:?}");
+        }
+        let far = |other: [f64; 3]| (0..3).map(|i| (other[i] - got[i]).abs()).fold(0.0, f64::max) > 1e-3;
+        let xyz = seen_by_hand(&nom, p_nom, t_off, &mul(&mul(&rx(r), &ry(pi)), &rz(y)), truth);
+        assert!(far(xyz), "Rx·Ry·Rz would give {xyz:?}, too close to {got:?} to tell apart");
+        // World-frame composition: T_actual = T_offset · T_nominal.
+        let world = {
+            let r_off = mul(&mul(&rz(y), &ry(pi)), &rx(r));
+            let r_act = mul(&r_off, &nom);
+            let p_act: [f64; 3] = std::array::from_fn(|i| apply(&r_off, p_nom)[i] + t_off[i]);
+            let rel: [f64; 3] = std::array::from_fn(|i| truth[i] - p_act[i]);
+            let back = apply(&nom, apply(&transpose(&r_act), rel));
+            std::array::from_fn(|i| p_nom[i] + back[i])
+        };
+        assert!(far(world), "a world-frame offset would give {world:?}, too close to {got:?}");
+    }
+
     #[test]
     fn camera_yawed_turns_the_seen_pose_the_other_way() {
         let p = Perception::new([0.0, 0.0, 0.6], DOWN, [0.0; 3], [0.0, 0.0, 3.0]);

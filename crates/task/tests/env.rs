@@ -405,3 +405,32 @@ fn observed_gripper_position_is_the_current_one() {
         }
     }
 }
+
+/// The reward's weights are the spec's numbers: 10 on object progress, 2 on gripper approach,
+/// −0.05 on a force-spike onset (and −0.1 on a collision onset, 1.0 on success: tested
+/// above), each term recomputed here from the true state before and after the action.
+#[test]
+fn reward_terms_carry_the_spec_weights() {
+    let mut env = env();
+    let goal = [0.0, 0.15];
+    env.reset_to(&start([0.0, -0.06], goal), &Condition::nominal(), 0).unwrap();
+    let distances = |env: &PushEnv| {
+        let (o, g) = (env.sim().object_pos(), env.sim().gripper_joint_pos());
+        let d = (o[0] - goal[0]).hypot(o[1] - goal[1]);
+        let e = ((o[0] - g[0]).powi(2) + (o[1] - g[1]).powi(2) + (o[2] - g[2]).powi(2)).sqrt();
+        (d, e)
+    };
+    let mut spike_seen = false;
+    for _ in 0..6 {
+        let (d0, e0) = distances(&env);
+        let s = env.step(id("push_pos_y")).unwrap();
+        let (d1, e1) = distances(&env);
+        let t = s.info.terms;
+        assert!((t.progress - 10.0 * (d0 - d1)).abs() < 1e-12, "progress {} vs 10·Δd", t.progress);
+        assert!((t.reach - 2.0 * (e0 - e1)).abs() < 1e-12, "reach {} vs 2·Δe", t.reach);
+        let spike = if s.info.events.force_spike_onset { -0.05 } else { 0.0 };
+        assert_eq!(t.force_spike, spike);
+        spike_seen |= s.info.events.force_spike_onset;
+    }
+    assert!(spike_seen, "coarse pushes into the block should raise a force spike");
+}

@@ -1,10 +1,10 @@
-//! The scripted reference policy solves push-v1: ≥ 90% success on 50 nominal seeds.
+//! The scripted reference policy solves push-v1: all 50 nominal seeds, as the README says.
 
 use gym::{Env, Policy};
 use task::{ActionSet, Condition, EndReason, PushEnv, ScriptedPolicy};
 
 #[test]
-fn scripted_policy_succeeds_on_at_least_90_percent_of_50_nominal_seeds() {
+fn scripted_policy_succeeds_on_all_50_nominal_seeds() {
     let mut env = PushEnv::new().unwrap();
     let mut policy = ScriptedPolicy::new(ActionSet::Planar9);
     let nominal = Condition::nominal();
@@ -33,5 +33,5 @@ fn scripted_policy_succeeds_on_at_least_90_percent_of_50_nominal_seeds() {
         "scripted: {successes}/50 successes, {:.1} actions/episode, {collisions} collisions, {spikes} force spikes; failures {failures:?}",
         steps as f64 / 50.0
     );
-    assert!(successes >= 45, "{successes}/50 successes; failures: {failures:?}");
+    assert_eq!(successes, 50, "{successes}/50 successes; failures: {failures:?}");
 }
