@@ -37,7 +37,8 @@ pub fn update_flops(hidden: &[usize], batch: usize, obs_dim: usize, n_actions: u
 }
 
 /// Times `iters` plain-DQN updates (default hyperparameters, Huber, clip 10, hard target) on
-/// a replay buffer of 10 000 random transitions, after 5 warm-up updates, single-threaded.
+/// a replay buffer of 10 000 random transitions, after 5 warm-up updates, with as many threads
+/// as matrixmultiply was given (`pushbench bench agent` prints how many).
 pub fn time_updates(
     hidden: &[usize],
     batch: usize,

@@ -2,8 +2,9 @@
 //!
 //! Why one struct: the update needs the online net, the target net, the minibatch buffers and
 //! the gradient-step counter together; the trainer decides *when* to call it, this module *what*
-//! one update is. Everything is preallocated at construction (no allocation per update), and the
-//! maths is single-threaded so results do not depend on the thread count.
+//! one update is. Everything is preallocated at construction (no allocation per update). The
+//! matrix products may use several threads (matrixmultiply splits the rows of each product, so
+//! every sum keeps its order): results do not depend on the thread count (tested).
 //!
 //! Target-network synchronisation:
 //! - `target.kind = "hard"`: copy every `period` **environment** steps ([`Dqn::after_env_step`],

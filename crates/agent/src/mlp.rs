@@ -2,7 +2,8 @@
 //!
 //! Why hand-written: the DQN update for the push task is small (24→256→256→9, batch 256), so
 //! framework overhead dominates; one GEMM per product on plain row-major slices is faster than
-//! PyTorch on this machine and keeps the maths single-threaded and bit-reproducible.
+//! PyTorch on this machine and bit-reproducible: with matrixmultiply's threading each thread
+//! computes whole rows of a product, so sums keep their order for any thread count.
 //!
 //! Layout: all parameters live in one flat `Vec<f32>`; layer `l` is a weight `[out, in]`
 //! (torch's `nn.Linear` convention) followed by its bias `[out]`. Hidden layers use ReLU, the head

@@ -254,15 +254,23 @@ fn bench_agent(iters: usize, train_steps: u64, config: &std::path::Path) -> Resu
         sim.step_raw(sim::PHYSICS_STEPS_PER_ACTION);
     }
     let physics_us = t.elapsed().as_secs_f64() * 1e6 / 2000.0;
-    let update_us_per_step = update_256 * cfg.gradient_steps as f64 / cfg.train_freq as f64;
+    // The update floor is measured for the configuration being trained (its network and
+    // batch), not the [256, 256] row above, unless that is the same.
+    let update_us = if cfg.hidden == [256, 256] && cfg.batch_size == 256 {
+        update_256
+    } else {
+        time_updates(&cfg.hidden, cfg.batch_size, obs, n_actions, iters)?.us_per_update
+    };
+    let update_us_per_step = update_us * cfg.gradient_steps as f64 / cfg.train_freq as f64;
     let floor_sps = 1e6 / (physics_us + update_us_per_step);
+    // No peer figure here: a ratio to another program appears only where that program ran in
+    // the same command.
     println!(
-        "| training SPS ({:?}, batch {}, train_freq {}) | {sps:.0} env steps/s | {floor_sps:.0} (physics {physics_us:.0} µs + updates {update_us_per_step:.0} µs per step) | {:.2} × floor; {:.2} × SB3's 380 |",
+        "| training SPS ({:?}, batch {}, train_freq {}) | {sps:.0} env steps/s | {floor_sps:.0} (physics {physics_us:.0} µs + updates {update_us_per_step:.0} µs per step) | {:.2} × floor |",
         cfg.hidden,
         cfg.batch_size,
         cfg.train_freq,
         sps / floor_sps,
-        sps / 380.0
     );
     Ok(())
 }
