@@ -173,13 +173,11 @@ fn demo(args: DemoArgs) -> Result<()> {
             interrupted,
         )?;
     }
-    for (policy, checkpoint, out) in [
-        (Some(rollout::PolicyKind::Scripted), None, run.join("eval-scripted")),
-        (None, Some(run.clone()), run.join("eval")),
+    for (policy, out) in [
+        (runs::PolicySpec::Scripted, run.join("eval-scripted")),
+        (runs::PolicySpec::Checkpoint(run.clone()), run.join("eval")),
     ] {
-        let eval_args =
-            evalcmd::EvalArgs { checkpoint, policy, ..evalcmd::EvalArgs::defaults(&args.panel, &out) };
-        let report = evalcmd::run(&eval_args, interrupted)?;
+        let report = evalcmd::evaluate(&policy, &runs::EvalOptions::new(&args.panel, &out), interrupted)?;
         evalcmd::print(&report, &out);
     }
     Ok(())

@@ -294,13 +294,9 @@ pub fn run_cell(args: &SweepCellArgs, interrupted: &'static AtomicBool) -> Resul
             let target = runs::TrainTarget::new_or_resume(&dir, &config_path, cell.seed);
             runs::train(&target, &opts, &mut crate::progress::Bars::default(), interrupted)?;
         }
-        let eval_args = crate::evalcmd::EvalArgs {
-            checkpoint: Some(dir.clone()),
-            policy: None,
-            threads: 1,
-            ..crate::evalcmd::EvalArgs::defaults(&sweep.panel, &dir.join("eval"))
-        };
-        crate::evalcmd::run(&eval_args, interrupted)?;
+        let opts =
+            runs::EvalOptions { threads: 1, ..runs::EvalOptions::new(&sweep.panel, &dir.join("eval")) };
+        crate::evalcmd::evaluate(&runs::PolicySpec::Checkpoint(dir.clone()), &opts, interrupted)?;
         Ok(())
     })();
     match result {
@@ -495,8 +491,8 @@ fn scripted_reference(sweep: &Sweep, out: &Path) -> Result<PathBuf> {
     }
     std::fs::create_dir_all(&dir)?;
     let never = AtomicBool::new(false);
-    let eval_args = crate::evalcmd::EvalArgs::defaults(&sweep.panel, &dir.join("eval"));
-    crate::evalcmd::run(&eval_args, &never)?;
+    let opts = runs::EvalOptions::new(&sweep.panel, &dir.join("eval"));
+    crate::evalcmd::evaluate(&runs::PolicySpec::Scripted, &opts, &never)?;
     let run = serde_json::json!({
         "format": "pushbench-run-v1", "spec_version": task::SPEC_VERSION, "mujoco_version": sim::MUJOCO_VERSION,
         "commit": rundir::git_commit(), "seed": 0, "action_set": "planar-9", "config_source": "scripted",

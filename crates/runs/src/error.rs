@@ -113,6 +113,39 @@ pub enum RunsError {
         #[source]
         source: audit::AuditError,
     },
+    /// The panel or the evaluator refused.
+    #[error(transparent)]
+    Eval(#[from] eval::EvalError),
+    /// A checkpoint's networks could not be built from its bytes.
+    #[error("loading the checkpoint's networks")]
+    CheckpointNetworks {
+        /// The cause.
+        #[source]
+        source: agent::AgentError,
+    },
+    /// A video condition the panel does not have.
+    #[error("--video-conditions: panel {panel} has no condition '{name}'")]
+    UnknownVideoCondition {
+        /// Panel name.
+        panel: String,
+        /// The condition asked for.
+        name: String,
+    },
+    /// Videos were asked for without a recorder.
+    #[error("videos asked for, but this front end records none (no VideoRecorder given)")]
+    NoVideoRecorder,
+    /// The evaluation stopped before every episode ran (cancelled or failed).
+    #[error("evaluation into {} is incomplete", out.display())]
+    EvalIncomplete {
+        /// The output directory.
+        out: PathBuf,
+        /// The cause.
+        #[source]
+        source: eval::EvalError,
+    },
+    /// The video recorder failed.
+    #[error(transparent)]
+    Video(Box<dyn std::error::Error + Send + Sync>),
 }
 
 /// `error` and its causes joined by `: ` (the form `anyhow` prints with `{:#}`; what a failed

@@ -16,10 +16,14 @@
 //! cancellation is an `&AtomicBool` that the drivers poll (set it from a signal handler).
 
 mod error;
+mod evaluation;
 mod progress;
 mod train;
 
 pub use error::{RunsError, error_chain};
+pub use evaluation::{
+    DqnValues, EvalOptions, EvalRequest, PolicySpec, VideoJob, VideoRecorder, evaluate, evaluate_with,
+};
 pub use progress::{Finish, Progress, Silent, Unit};
 pub use train::{NewRun, TrainOptions, TrainTarget, greedy_eval, train};
 

@@ -1,0 +1,453 @@
+//! Evaluation: one greedy pass of a policy over a panel; writes metrics.json/.md/.csv and the
+//! audit log `audit.mcap` (one record per transition, plus the scene channel) from the same
+//! pass.
+//!
+//! Two entry points: [`evaluate`] for a policy named by a [`PolicySpec`] (a checkpoint, or a
+//! built-in policy), and [`evaluate_with`] for a policy a caller has already built (factories
+//! and the provenance to record), which is what a caller with its own policies uses.
+//!
+//! Videos need the renderer, which this crate does not link: a front end that records them
+//! passes a [`VideoRecorder`].
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+use agent::{Dqn, MlpQNetwork, QNetwork};
+use eval::{Panel, ValueModel};
+use gym::Policy;
+use rundir::RunState;
+use task::{ActionSet, RandomPolicy, ScriptedPolicy};
+
+use crate::error::io;
+use crate::{Finish, Progress, RunsError, Unit};
+
+/// The policy to evaluate, by name.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum PolicySpec {
+    /// A `.safetensors` checkpoint (with its `.json` sidecar) or a run directory (its latest
+    /// checkpoint): greedy on the online network, with Q-values and bootstraps.
+    Checkpoint(PathBuf),
+    /// The scripted reference policy (no values).
+    Scripted,
+    /// Uniform random actions from the episode seed (no values).
+    Random,
+}
+
+/// Where and how to evaluate (the defaults are the command line's).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalOptions {
+    /// Evaluation panel.
+    pub panel: PathBuf,
+    /// Output directory (metrics.json, metrics.md, metrics.csv, audit.mcap, status.json).
+    pub out: PathBuf,
+    /// Worker threads (results do not depend on it).
+    pub threads: usize,
+    /// MJCF scene.
+    pub scene: PathBuf,
+    /// Write the audit log (audit.mcap); the metrics are the same without it.
+    pub audit: bool,
+    /// Videos of the first K seeds of each video condition into OUT/videos/ (0 = none; needs
+    /// a [`VideoRecorder`]).
+    pub videos: usize,
+    /// Conditions to film (default: all).
+    pub video_conditions: Vec<String>,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        Self {
+            panel: PathBuf::from("panels/default.toml"),
+            out: PathBuf::from("eval"),
+            threads: 2,
+            scene: PathBuf::from(sim::DEFAULT_SCENE),
+            audit: true,
+            videos: 0,
+            video_conditions: Vec::new(),
+        }
+    }
+}
+
+impl EvalOptions {
+    /// An evaluation on `panel` into `out`, everything else at its default.
+    pub fn new(panel: &Path, out: &Path) -> Self {
+        Self { panel: panel.to_path_buf(), out: out.to_path_buf(), ..Self::default() }
+    }
+}
+
+/// A policy already built: what [`evaluate_with`] evaluates.
+#[derive(Clone, Copy)]
+pub struct EvalRequest<'a> {
+    /// Builds one policy per worker thread.
+    pub policy: eval::PolicyFactory<'a>,
+    /// Builds one value model per worker thread, for a policy with values.
+    pub values: Option<eval::ValueFactory<'a>>,
+    /// The action set the policy acts in.
+    pub actions: ActionSet,
+    /// The `run` field of every audit record (default: the policy's name).
+    pub run_name: Option<&'a str>,
+    /// Recorded in metrics.json's `provenance` (checkpoint, its hash, …); `commit` and
+    /// `panel_path` are added unless given.
+    pub provenance: &'a BTreeMap<String, String>,
+}
+
+impl std::fmt::Debug for EvalRequest<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("EvalRequest")
+            .field("values", &self.values.is_some())
+            .field("actions", &self.actions)
+            .field("run_name", &self.run_name)
+            .field("provenance", &self.provenance)
+            .finish_non_exhaustive()
+    }
+}
+
+/// What a [`VideoRecorder`] is asked to film, after the metrics are written.
+pub struct VideoJob<'a> {
+    /// The panel evaluated.
+    pub panel: &'a Panel,
+    /// MJCF scene.
+    pub scene: &'a Path,
+    /// Action set.
+    pub actions: ActionSet,
+    /// First K seeds of each condition.
+    pub per_condition: usize,
+    /// Conditions to film (all when empty; every name is one of the panel's).
+    pub conditions: &'a [String],
+    /// Builds the policy (episodes are deterministic: a replay is the evaluated episode).
+    pub policy: &'a dyn Fn() -> Box<dyn Policy + Send>,
+    /// Folder for the videos.
+    pub dir: PathBuf,
+}
+
+impl std::fmt::Debug for VideoJob<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("VideoJob")
+            .field("panel", &self.panel.name)
+            .field("per_condition", &self.per_condition)
+            .field("conditions", &self.conditions)
+            .field("dir", &self.dir)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Records evaluation videos (the renderer lives with the front end).
+pub trait VideoRecorder {
+    /// Films `job`; an error fails the evaluation (unavailable rendering should be a note
+    /// and `Ok`).
+    fn record(&self, job: &VideoJob<'_>) -> Result<(), Box<dyn std::error::Error + Send + Sync>>;
+}
+
+/// A DQN checkpoint's values, per the spec: Q from the online net, B from the target net
+/// (double-Q: the target's value at the online argmax; plain: the target's max).
+#[derive(Debug)]
+pub struct DqnValues {
+    dqn: Dqn<MlpQNetwork>,
+    buf: Vec<f32>,
+    buf2: Vec<f32>,
+}
+
+impl DqnValues {
+    /// From checkpoint bytes.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, agent::AgentError> {
+        let info = agent::checkpoint::checkpoint_info(bytes)?;
+        let config = info.config()?;
+        let dqn = agent::checkpoint::load_checkpoint(bytes, &config, info.obs_dim, info.n_actions)?;
+        Ok(Self { dqn, buf: Vec::new(), buf2: Vec::new() })
+    }
+}
+
+fn argmax(row: &[f32]) -> usize {
+    (0..row.len()).fold(0, |b, i| if row[i] > row[b] { i } else { b })
+}
+
+impl ValueModel for DqnValues {
+    fn gamma(&self) -> f64 {
+        self.dqn.config().gamma
+    }
+
+    fn q_values(&mut self, obs: &[f32], n: usize) -> Vec<f64> {
+        let a = self.dqn.online().n_actions();
+        self.buf.resize(n * a, 0.0);
+        self.dqn.online_mut().forward(obs, n, &mut self.buf);
+        self.buf.iter().map(|&v| f64::from(v)).collect()
+    }
+
+    fn bootstrap(&mut self, next_obs: &[f32], n: usize) -> Vec<(f64, usize)> {
+        let a = self.dqn.online().n_actions();
+        let double = self.dqn.config().double_q;
+        self.buf.resize(n * a, 0.0);
+        self.buf2.resize(n * a, 0.0);
+        self.dqn.online_mut().forward(next_obs, n, &mut self.buf);
+        let online = &self.buf;
+        let target = match self.dqn.target_mut() {
+            Some(t) => {
+                t.forward(next_obs, n, &mut self.buf2);
+                &self.buf2
+            }
+            None => online,
+        };
+        (0..n)
+            .map(|i| {
+                let (o, t) = (&online[i * a..(i + 1) * a], &target[i * a..(i + 1) * a]);
+                let pick = if double { argmax(o) } else { argmax(t) };
+                (f64::from(t[pick]), pick)
+            })
+            .collect()
+    }
+
+    fn bootstrap_source(&self) -> &'static str {
+        if self.dqn.target().is_some() { "target" } else { "online" }
+    }
+}
+
+/// The audit record of one evaluation transition.
+fn record(
+    run: &str,
+    ep: &eval::Episode,
+    cond: &task::Condition,
+    t: &eval::EvalTransition,
+    actions: ActionSet,
+    gamma: Option<f64>,
+    source: Option<&str>,
+) -> audit::TransitionRecord {
+    let v = t.values.as_ref();
+    audit::TransitionRecord {
+        run: run.to_string(),
+        episode: ep.id,
+        step: t.step as u32,
+        seed: ep.seed,
+        condition: cond.name.clone(),
+        source: format!("rollout: {}", cond.name),
+        // The same hash audit::obs_hash gives for the observation itself.
+        obs_hash: format!("{:016x}", t.obs_hash),
+        next_obs_hash: format!("{:016x}", t.next_obs_hash),
+        action_id: t.action as u32,
+        action_name: actions.get(t.action).map(|a| a.name).unwrap_or("?").to_string(),
+        reward: t.reward,
+        terms: Some(audit::RewardTermsRecord {
+            progress: t.terms.progress,
+            reach: t.terms.reach,
+            success: t.terms.success,
+            collision: t.terms.collision,
+            force_spike: t.terms.force_spike,
+        }),
+        terminated: t.terminated,
+        truncated: t.truncated,
+        gamma: v.and(gamma),
+        online_q: v.map(|v| v.online_q),
+        q_all: v.map(|v| v.q_all.clone()),
+        next_value: v.map(|v| v.next_value),
+        bootstrap_action: v.map(|v| v.bootstrap_action as u32),
+        bootstrap_source: v.and(source).map(String::from),
+        bootstrap: v.map(|v| v.bootstrap),
+        target_y: v.map(|v| v.target_y),
+        td_error: v.map(|v| v.td_error),
+        epsilon: 0.0,
+        greedy_action: v.map(|v| v.greedy_action as u32),
+    }
+}
+
+fn scene(ep: &eval::Episode, step: u32, p: &eval::Poses) -> audit::ScenePoses {
+    audit::ScenePoses {
+        episode: ep.id,
+        step,
+        gripper: p.gripper,
+        object_pos: p.object_pos,
+        object_quat_wxyz: p.object_quat,
+        goal: p.goal,
+    }
+}
+
+/// Evaluates the policy `policy` names per `opts`; returns the report (also written to
+/// `opts.out`). A checkpoint is verified (sha256) before anything runs; its networks give the
+/// values.
+pub fn evaluate(
+    policy: &PolicySpec,
+    opts: &EvalOptions,
+    videos: Option<&dyn VideoRecorder>,
+    progress: &mut dyn Progress,
+    cancel: &AtomicBool,
+) -> Result<eval::EvalReport, RunsError> {
+    let panel = load_panel(opts)?;
+    let mut provenance = BTreeMap::new();
+    provenance.insert("commit".to_string(), crate::git_commit());
+    provenance.insert("panel_path".to_string(), opts.panel.display().to_string());
+    let (actions, checkpoint) = match policy {
+        PolicySpec::Checkpoint(path) => {
+            let ck = rundir::load_checkpoint(path)?;
+            provenance.insert("checkpoint".into(), ck.path.display().to_string());
+            provenance.insert("checkpoint_sha256".into(), ck.meta.sha256.clone());
+            provenance.insert("checkpoint_step".into(), ck.meta.step.to_string());
+            provenance.insert("checkpoint_commit".into(), ck.meta.commit.clone());
+            provenance.insert("train_seed".into(), ck.meta.seed.to_string());
+            (ActionSet::from_name(&ck.meta.action_set)?, Some(ck.bytes))
+        }
+        PolicySpec::Scripted | PolicySpec::Random => (ActionSet::Planar9, None),
+    };
+    if let Some(bytes) = &checkpoint {
+        // Fail here, once, with context, rather than in every worker.
+        DqnValues::from_bytes(bytes).map_err(|source| RunsError::CheckpointNetworks { source })?;
+        agent::checkpoint::load_greedy_policy(bytes)
+            .map_err(|source| RunsError::CheckpointNetworks { source })?;
+    }
+    let random = *policy == PolicySpec::Random;
+    let bytes = checkpoint.clone();
+    let policy_factory = move || -> Box<dyn Policy + Send> {
+        match &bytes {
+            Some(b) => Box::new(agent::checkpoint::load_greedy_policy(b).expect("verified above")),
+            None if random => Box::new(RandomPolicy::new(actions)),
+            None => Box::new(ScriptedPolicy::new(actions)),
+        }
+    };
+    let value_bytes = checkpoint.clone();
+    let value_factory = move || -> Box<dyn ValueModel + Send> {
+        Box::new(
+            DqnValues::from_bytes(value_bytes.as_ref().expect("only with a checkpoint"))
+                .expect("verified above"),
+        )
+    };
+    let run_name = match policy {
+        PolicySpec::Checkpoint(p) => {
+            Some(p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default())
+        }
+        _ => None,
+    };
+    let request = EvalRequest {
+        policy: &policy_factory,
+        values: if checkpoint.is_some() { Some(&value_factory) } else { None },
+        actions,
+        run_name: run_name.as_deref(),
+        provenance: &provenance,
+    };
+    run(&panel, &request, opts, videos, progress, cancel)
+}
+
+/// Evaluates an already-built policy per `opts`; returns the report (also written to
+/// `opts.out`).
+pub fn evaluate_with(
+    request: &EvalRequest<'_>,
+    opts: &EvalOptions,
+    videos: Option<&dyn VideoRecorder>,
+    progress: &mut dyn Progress,
+    cancel: &AtomicBool,
+) -> Result<eval::EvalReport, RunsError> {
+    let panel = load_panel(opts)?;
+    let mut provenance = request.provenance.clone();
+    provenance.entry("commit".to_string()).or_insert_with(crate::git_commit);
+    provenance.entry("panel_path".to_string()).or_insert_with(|| opts.panel.display().to_string());
+    run(&panel, &EvalRequest { provenance: &provenance, ..*request }, opts, videos, progress, cancel)
+}
+
+/// The panel, with the video conditions checked against it.
+fn load_panel(opts: &EvalOptions) -> Result<Panel, RunsError> {
+    let panel = Panel::load(&opts.panel)?;
+    if let Some(bad) = opts.video_conditions.iter().find(|n| !panel.conditions.iter().any(|c| &c.name == *n))
+    {
+        return Err(RunsError::UnknownVideoCondition { panel: panel.name.clone(), name: bad.clone() });
+    }
+    Ok(panel)
+}
+
+fn run(
+    panel: &Panel,
+    request: &EvalRequest<'_>,
+    opts: &EvalOptions,
+    videos: Option<&dyn VideoRecorder>,
+    progress: &mut dyn Progress,
+    cancel: &AtomicBool,
+) -> Result<eval::EvalReport, RunsError> {
+    let out = &opts.out;
+    let actions = request.actions;
+    let policy_factory = request.policy;
+    let values = request.values;
+    if opts.videos > 0 && videos.is_none() {
+        return Err(RunsError::NoVideoRecorder);
+    }
+    std::fs::create_dir_all(out).map_err(io("creating", out))?;
+    // Results of an earlier pass are kept, but moved aside: a metrics file in `out` is always
+    // from the pass its status.json describes.
+    let previous = out.join("previous");
+    for name in ["metrics.json", "metrics.md", "metrics.csv", "audit.mcap"] {
+        let f = out.join(name);
+        if f.is_file() && !f.is_symlink() {
+            std::fs::create_dir_all(&previous).map_err(io("creating", &previous))?;
+            std::fs::rename(&f, previous.join(name)).map_err(io("moving aside", &f))?;
+        }
+    }
+    let episodes = panel.episodes() as u64;
+    rundir::write_status(out, RunState::Running, 0, episodes)?;
+    progress.begin(Unit::Episodes, episodes, 0);
+    let eval_opts = eval::EvalOptions { threads: opts.threads, scene: &opts.scene, actions, cancel };
+    let run_name = match request.run_name {
+        Some(n) => n.to_string(),
+        None => policy_factory().name().to_string(),
+    };
+    let mut meta = request.provenance.clone();
+    meta.insert("spec_version".into(), task::SPEC_VERSION.into());
+    meta.insert("mujoco_version".into(), sim::MUJOCO_VERSION.into());
+    meta.insert("panel".into(), panel.name.clone());
+    meta.insert("panel_hash".into(), panel.hash.clone());
+    meta.insert("policy".into(), policy_factory().name().to_string());
+    let audit_path = out.join("audit.mcap");
+    let mut writer = if opts.audit { Some(audit::AuditWriter::create(&audit_path, &meta)?) } else { None };
+    let (gamma, source) = match values {
+        Some(f) => {
+            let v = f();
+            (Some(v.gamma()), Some(v.bootstrap_source()))
+        }
+        None => (None, None),
+    };
+    let result = eval::evaluate(
+        panel,
+        policy_factory,
+        values,
+        &eval_opts,
+        &mut |ep, cond| {
+            let write = |w: &mut audit::AuditWriter| -> Result<(), audit::AuditError> {
+                w.write_scene(&scene(ep, 0, &ep.start), audit::episode_log_time(ep.id, 0))?;
+                for t in &ep.transitions {
+                    let time = audit::episode_log_time(ep.id, t.step as u32 + 1);
+                    w.write_transition(&record(&run_name, ep, cond, t, actions, gamma, source), time)?;
+                    w.write_scene(&scene(ep, t.step as u32 + 1, &t.poses), time)?;
+                }
+                Ok(())
+            };
+            match writer.as_mut() {
+                Some(w) => write(w).map_err(|e| e.to_string()),
+                None => Ok(()),
+            }
+        },
+        &mut |done, _| progress.set_position(done as u64),
+    );
+    progress.finish(Finish::Clear);
+    // Finished on success, failure or Ctrl-C alike: the log holds every episode that ran.
+    if let Some(w) = writer {
+        w.finish().map_err(|source| RunsError::AuditFinish { path: audit_path.clone(), source })?;
+    }
+    let mut report = match result {
+        Ok(r) => r,
+        Err(source) => {
+            let _ = rundir::write_status(out, RunState::Interrupted, 0, episodes);
+            return Err(RunsError::EvalIncomplete { out: out.clone(), source });
+        }
+    };
+    report.provenance = request.provenance.clone();
+    eval::output::write_report(out, &report)?;
+    if opts.videos > 0
+        && let Some(recorder) = videos
+    {
+        let job = VideoJob {
+            panel,
+            scene: &opts.scene,
+            actions,
+            per_condition: opts.videos,
+            conditions: &opts.video_conditions,
+            policy: policy_factory,
+            dir: out.join("videos"),
+        };
+        recorder.record(&job).map_err(RunsError::Video)?;
+    }
+    rundir::write_status(out, RunState::Complete, episodes, episodes)?;
+    Ok(report)
+}
