@@ -1,0 +1,60 @@
+"""render_mode="rgb_array" returns the overhead camera as an (H, W, 3) uint8 array.
+
+Rendering needs an EGL implementation (Mesa's software EGL on machines without a GPU; `./dev
+test` as root installs it). Where none is available this test FAILS, unless
+PUSHBENCH_ALLOW_NO_EGL=1 is set, which turns it into a skip: a missing renderer must be a
+decision, not an accident.
+
+The frames are rendered in a child process: Mesa's EGL loaded into a process before torch builds
+its first optimizer crashed that process (a segfault inside torch.optim.Adam, torch 2.15), and
+the SB3 test shares this pytest process. (Importing and using torch first, then rendering, works.)
+"""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+CHILD = r"""
+import json, sys
+import numpy as np
+import pushbench
+env = pushbench.PushEnv(render_mode="rgb_array")
+env.reset(seed=0)
+try:
+    first = env.render()
+except RuntimeError as e:
+    print(json.dumps({"error": str(e)}))
+    sys.exit(0)
+for _ in range(10):
+    env.step(1)
+moved = env.render()
+np.save(sys.argv[1], np.stack([first, moved]))
+print(json.dumps({"ok": True}))
+"""
+
+
+def test_render_returns_an_rgb_frame_that_shows_the_scene(tmp_path):
+    out = tmp_path / "frames.npy"
+    result = subprocess.run([sys.executable, "-c", CHILD, str(out)], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    status = json.loads(result.stdout.strip().splitlines()[-1])
+    if "error" in status:
+        if os.environ.get("PUSHBENCH_ALLOW_NO_EGL") == "1":
+            pytest.skip(f"no EGL (PUSHBENCH_ALLOW_NO_EGL=1): {status['error']}")
+        pytest.fail(f"rendering failed: {status['error']} (install Mesa's EGL, or set PUSHBENCH_ALLOW_NO_EGL=1 to skip)")
+    first, moved = np.load(out)
+    assert first.shape == (240, 320, 3) and first.dtype == np.uint8
+    assert first.std() > 5  # a scene, not a blank buffer
+    assert not np.array_equal(first, moved)  # the gripper moved: so did its pixels
+
+
+def test_no_render_mode_renders_nothing():
+    import pushbench
+
+    env = pushbench.PushEnv()
+    env.reset(seed=0)
+    assert env.render() is None
