@@ -1,6 +1,9 @@
 //! Evaluation outputs: `metrics.json` (everything, with provenance), `metrics.md` (the table
 //! as printed) and `metrics.csv` (one row per condition). Each file is written whole under a
 //! temporary name and renamed, so a file that exists is complete.
+//!
+//! Cell and field quoting follows the project's one rule for tables ([`report::markdown_cell`],
+//! [`report::csv_record`]): a condition named `wet, "cold" | 2` stays one cell and one field.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -32,14 +35,14 @@ pub fn markdown(r: &EvalReport) -> String {
         if r.complete { "" } else { " · **INCOMPLETE**" }
     );
     s.push_str(
-        "| condition | success [95% CI] | return [95% CI] | collisions/ep | spikes/ep | |δ| p50 | |δ| p95 | |δ| p99 | value bias | mean max-Q |\n",
+        "| condition | success [95% CI] | return [95% CI] | collisions/ep | spikes/ep | \\|δ\\| p50 | \\|δ\\| p95 | \\|δ\\| p99 | value bias | mean max-Q |\n",
     );
     s.push_str("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
     for c in &r.conditions {
         let _ = writeln!(
             s,
             "| {} | {:.2} [{:.2}, {:.2}] | {:.3} [{:.3}, {:.3}] | {:.2} | {:.2} | {} | {} | {} | {} | {} |",
-            c.condition,
+            report::markdown_cell(&c.condition),
             c.success_rate,
             c.success_ci95[0],
             c.success_ci95[1],
@@ -86,7 +89,7 @@ pub fn csv(r: &EvalReport) -> String {
     header.extend(levels.iter().map(|l| format!("td_{l}")));
     header.extend(levels.iter().map(|l| format!("abs_td_{l}")));
     header.extend(["value_bias", "mean_max_q"].map(String::from));
-    let mut s = header.join(",") + "\n";
+    let mut s = report::csv_record(&header);
     let opt = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
     for c in &r.conditions {
         let mut row = vec![
@@ -112,7 +115,7 @@ pub fn csv(r: &EvalReport) -> String {
         row.extend(levels.iter().map(|l| opt(q(&c.abs_td_error_quantiles, l))));
         row.push(opt(c.value_bias));
         row.push(opt(c.mean_max_q));
-        s += &(row.join(",") + "\n");
+        s += &report::csv_record(&row);
     }
     s
 }

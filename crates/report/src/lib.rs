@@ -32,6 +32,7 @@ mod table;
 use std::path::PathBuf;
 
 pub use collect::{CellInfo, ConditionEval, CurvePoint, EvalMetrics, RunInfo, RunRecord, RunStatus, collect};
+pub use render::{csv_field, csv_record, markdown_cell};
 pub use stats::{BOOTSTRAP_RESAMPLES, CONFIDENCE};
 pub use table::{
     AGGREGATE_CONDITION, BOOTSTRAP_BASE_SEED, BootstrapSettings, CurveSummary, Estimate, MissingRun,

@@ -1,5 +1,10 @@
 //! `table.md`, `table.csv`, `table.json` and writing every output.
+//!
+//! Also the one home of the quoting rules for every table pushbench writes ([`csv_record`],
+//! [`markdown_cell`]): eval's `metrics.csv` / `metrics.md` use them too. They live here because
+//! `report` depends on no other project crate, so `eval` can use them without a cycle.
 
+use std::borrow::Cow;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -17,9 +22,44 @@ fn est(e: &Estimate, digits: usize) -> String {
     format!("{:.digits$} [{:.digits$}, {:.digits$}]", e.value, e.ci95[0], e.ci95[1])
 }
 
-/// Text safe inside a Markdown table cell.
-fn cell(s: &str) -> String {
-    s.replace('|', "\\|").replace(['\n', '\r'], " ")
+/// Text safe inside a Markdown (GFM) table cell: `|` would end the cell and a line break the
+/// row, so `|` becomes `\|`, a backslash `\\` (else `a\|b` would turn into an escaped
+/// backslash and a cell border), and CR/LF become spaces. Everything else is left as written.
+pub fn markdown_cell(s: &str) -> String {
+    let mut o = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '\\' => o.push_str("\\\\"),
+            '|' => o.push_str("\\|"),
+            '\n' | '\r' => o.push(' '),
+            c => o.push(c),
+        }
+    }
+    o
+}
+
+/// One CSV field as RFC 4180 writes it: quoted when it holds `,`, `"`, CR or LF, with every
+/// inner `"` doubled; otherwise as is.
+pub fn csv_field(f: &str) -> Cow<'_, str> {
+    if f.contains([',', '"', '\n', '\r']) {
+        Cow::Owned(format!("\"{}\"", f.replace('"', "\"\"")))
+    } else {
+        Cow::Borrowed(f)
+    }
+}
+
+/// One CSV record: the fields quoted by [`csv_field`], joined by `,`, ended by `\n` (RFC 4180
+/// says CRLF; every CSV reader takes LF, and the files stay diff-friendly).
+pub fn csv_record<S: AsRef<str>>(fields: impl IntoIterator<Item = S>) -> String {
+    let mut line = String::new();
+    for (i, f) in fields.into_iter().enumerate() {
+        if i > 0 {
+            line.push(',');
+        }
+        line.push_str(&csv_field(f.as_ref()));
+    }
+    line.push('\n');
+    line
 }
 
 fn poi_cell(r: &Row, has_base: bool) -> String {
@@ -62,7 +102,7 @@ impl Report {
                 s,
                 "| variant | condition | n seeds | success IQM [95% CI] | return | collisions/ep | \
                  spikes/ep | \\|δ\\| p50 | \\|δ\\| p95 | \\|δ\\| p99 | value bias | {} |",
-                cell(&poi_head)
+                markdown_cell(&poi_head)
             );
             s.push_str("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
             let has_base = self.baseline.is_some();
@@ -72,8 +112,8 @@ impl Report {
                 let _ = writeln!(
                     s,
                     "| {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {} | {} |",
-                    cell(&r.variant),
-                    bold(cell(&r.condition)),
+                    markdown_cell(&r.variant),
+                    bold(markdown_cell(&r.condition)),
                     r.seeds.describe(),
                     bold(est(&r.success_iqm, 3)),
                     r.return_mean,
@@ -114,11 +154,11 @@ impl Report {
                 let _ = writeln!(
                     s,
                     "| {} | {} | {} | {} | `{}` |",
-                    cell(&m.variant),
+                    markdown_cell(&m.variant),
                     m.seed.map(|x| x.to_string()).unwrap_or_else(|| "?".into()),
                     m.status,
-                    cell(&m.reason),
-                    cell(&m.dir.display().to_string()),
+                    markdown_cell(&m.reason),
+                    markdown_cell(&m.dir.display().to_string()),
                 );
             }
         }
@@ -155,7 +195,7 @@ impl Report {
             "run_seeds",
             "run_dirs",
         ];
-        let mut s = header.join(",") + "\n";
+        let mut s = csv_record(header);
         let o = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
         for p in &self.panels {
             for r in &p.rows {
@@ -187,7 +227,7 @@ impl Report {
                     r.run_seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(";"),
                     r.run_dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(";"),
                 ];
-                s += &(row.iter().map(|f| csv_field(f)).collect::<Vec<_>>().join(",") + "\n");
+                s += &csv_record(&row);
             }
         }
         s
@@ -220,10 +260,6 @@ impl Report {
         write(&out_dir.join("td_quantiles.svg"), &self.td_quantiles_svg())?;
         write(&out_dir.join("table.json"), &self.json())
     }
-}
-
-fn csv_field(f: &str) -> String {
-    if f.contains([',', '"', '\n', '\r']) { format!("\"{}\"", f.replace('"', "\"\"")) } else { f.into() }
 }
 
 fn write(path: &Path, text: &str) -> Result<(), ReportError> {
