@@ -1,4 +1,12 @@
 //! Hand-written SVG figures: plain text, fixed two-decimal coordinates, deterministic.
+//!
+//! SVG has no layout: a label is drawn where it is put, and cut off if it runs past the canvas.
+//! So every margin that holds text (the learning curves' legend, the TD figure's row labels, the
+//! canvas width itself) is sized from the longest label it must hold, measured with
+//! [`text_width`], an upper estimate of the advance width in the font the figures name (Helvetica
+//! or Arial, or the reader's sans-serif fallback, usually DejaVu Sans, the widest of the three).
+//! The tests lay the files out with a real SVG library and check that every text lies inside the
+//! canvas and that no two texts overlap.
 
 use std::fmt::Write as _;
 
@@ -29,6 +37,29 @@ pub(crate) fn esc(s: &str) -> String {
         }
     }
     o
+}
+
+/// The font size of labels and of the title (px).
+const FONT: f64 = 12.0;
+const TITLE_FONT: f64 = 14.0;
+
+/// An upper estimate of the width of `text` at `size` px in the figures' sans-serif font: per
+/// character, the em width of the widest of its class in DejaVu Sans (narrow punctuation and
+/// `fijlrt` 0.42, other lowercase and digits 0.65, capitals and operators 0.85, `mwMW@%&` and
+/// anything beyond ASCII 1.0). Helvetica and Arial are narrower, so a label sized this way fits.
+pub(crate) fn text_width(text: &str, size: f64, bold: bool) -> f64 {
+    let em: f64 = text
+        .chars()
+        .map(|c| match c {
+            ' ' | '!' | '\'' | '(' | ')' | ',' | '-' | '.' | '/' | ':' | ';' | '[' | ']' | '\\' | '|'
+            | 'f' | 'i' | 'j' | 'l' | 'r' | 't' | 'I' | 'J' => 0.42,
+            'm' | 'w' | 'M' | 'W' | '@' | '%' | '&' => 1.0,
+            'A'..='Z' | '#' | '+' | '<' | '=' | '>' | '^' | '~' => 0.85,
+            c if c.is_ascii() => 0.65,
+            _ => 1.0,
+        })
+        .sum();
+    em * size * if bold { 1.12 } else { 1.0 }
 }
 
 /// Ticks `0, step, …` covering `[0, max]` with a 1-2-5 step; the last tick ≥ `max`.
@@ -72,11 +103,19 @@ fn header(s: &mut String, w: f64, h: f64, title: &str) {
 /// Success rate vs environment steps: per variant the IQM over its complete runs with a
 /// shaded 95% bootstrap band, one line per variant, legend on the right.
 pub(crate) fn learning_curves(r: &Report) -> String {
-    let (w, h) = (820.0, 460.0);
-    let (l, right, t, b) = (70.0, 230.0, 40.0, 60.0);
-    let (pw, ph) = (w - l - right, h - t - b);
+    const TITLE: &str = "Success rate vs environment steps (IQM over seeds, 95% bootstrap band)";
+    let drawn: Vec<_> = r.curves.iter().filter(|c| !c.points.is_empty()).collect();
+    let labels: Vec<String> = drawn.iter().map(|c| format!("{} (n = {})", c.variant, c.runs)).collect();
+    // Legend: 16 px gap, an 18 px swatch and 6 px, the longest label, 16 px margin; at least
+    // room for half the last x tick label.
+    let longest = labels.iter().map(|x| text_width(x, FONT, false)).fold(0.0, f64::max);
+    let (l, t, b, pw) = (70.0, 40.0, 60.0, 520.0);
+    let right = (16.0 + 24.0 + longest + 16.0).max(40.0);
+    let ph = (20.0 * labels.len() as f64 + 10.0).max(360.0);
+    let w = (l + pw + right).max(text_width(TITLE, TITLE_FONT, false) + 40.0).ceil();
+    let h = t + ph + b;
     let mut s = String::new();
-    header(&mut s, w, h, "Success rate vs environment steps (IQM over seeds, 95% bootstrap band)");
+    header(&mut s, w, h, TITLE);
     let max_step = r.curves.iter().flat_map(|c| c.points.iter().map(|p| p.step)).max().unwrap_or(0);
     let (xt, xstep) = ticks(max_step as f64, 6);
     let xmax = *xt.last().expect("ticks");
@@ -124,7 +163,6 @@ pub(crate) fn learning_curves(r: &Report) -> String {
         "<text x=\"18\" y=\"{0:.2}\" text-anchor=\"middle\" transform=\"rotate(-90 18 {0:.2})\">success rate (greedy evaluation)</text>",
         t + ph / 2.0
     );
-    let drawn: Vec<_> = r.curves.iter().filter(|c| !c.points.is_empty()).collect();
     if drawn.is_empty() {
         let _ = writeln!(
             s,
@@ -175,21 +213,15 @@ pub(crate) fn learning_curves(r: &Report) -> String {
     }
     // Legend.
     let lx = l + pw + 16.0;
-    for (i, c) in drawn.iter().enumerate() {
-        let ly = t + 10.0 + 20.0 * i as f64;
+    for (i, (c, label)) in drawn.iter().zip(&labels).enumerate() {
+        let ly = t + 14.0 + 20.0 * i as f64;
         let col = color(r, &c.variant);
         let _ = writeln!(
             s,
             "<rect x=\"{lx:.2}\" y=\"{:.2}\" width=\"18\" height=\"10\" fill=\"{col}\" fill-opacity=\"0.35\" stroke=\"{col}\"/>",
             ly - 9.0
         );
-        let _ = writeln!(
-            s,
-            "<text x=\"{:.2}\" y=\"{ly:.2}\">{} (n = {})</text>",
-            lx + 24.0,
-            esc(&c.variant),
-            c.runs
-        );
+        let _ = writeln!(s, "<text x=\"{:.2}\" y=\"{ly:.2}\">{}</text>", lx + 24.0, esc(label));
     }
     s.push_str("</svg>\n");
     s
@@ -220,16 +252,28 @@ fn marker(s: &mut String, shape: &str, cx: f64, cy: f64, col: &str) {
 /// |δ| p50 / p95 / p99 per variant, one facet per (panel, condition): a dot plot, markers
 /// joined by a line; variants without Q-values say "absent".
 pub(crate) fn td_quantiles(r: &Report) -> String {
-    let (w, l, right) = (820.0, 200.0, 40.0);
-    let pw = w - l - right;
+    const TITLE: &str = "|δ| quantiles per condition (mean over seeds)";
     let (row_h, facet_head, facet_foot) = (20.0, 26.0, 34.0);
     let facets: Vec<(&PanelTable, &str)> =
         r.panels.iter().flat_map(|p| p.conditions.iter().map(move |c| (p, c.as_str()))).collect();
+    let facet_title = |p: &PanelTable, cond: &str| format!("{cond} · panel {}", p.panel);
+    // The left margin holds the longest row label (right-aligned 10 px before the axis) and 10 px
+    // of margin; the canvas is wide enough for the plot, the title and every facet title.
+    let longest_label =
+        r.panels.iter().flat_map(|p| &p.variants).map(|v| text_width(v, FONT, false)).fold(0.0, f64::max);
+    let (pw, right) = (580.0, 40.0);
+    let l = (10.0 + longest_label + 10.0).max(80.0).ceil();
+    let longest_title =
+        facets.iter().map(|(p, c)| text_width(&facet_title(p, c), FONT, true)).fold(0.0, f64::max);
+    let w = (l + pw + right)
+        .max(text_width(TITLE, TITLE_FONT, false) + 40.0)
+        .max(10.0 + longest_title + 10.0)
+        .ceil();
     let body: f64 =
         facets.iter().map(|(p, _)| facet_head + row_h * p.variants.len() as f64 + facet_foot).sum::<f64>();
     let h = 70.0 + body.max(40.0);
     let mut s = String::new();
-    header(&mut s, w, h, "|δ| quantiles per condition (mean over seeds)");
+    header(&mut s, w, h, TITLE);
     // Legend of the markers.
     let mut lx = l;
     for (name, shape) in MARKERS {
@@ -257,11 +301,10 @@ pub(crate) fn td_quantiles(r: &Report) -> String {
         let rows_h = row_h * p.variants.len() as f64;
         let _ = writeln!(
             s,
-            "<g class=\"facet\" data-condition=\"{}\">\n<text x=\"10\" y=\"{:.2}\" font-weight=\"bold\">{} · panel {}</text>",
+            "<g class=\"facet\" data-condition=\"{}\">\n<text x=\"10\" y=\"{:.2}\" font-weight=\"bold\">{}</text>",
             esc(cond),
             top + 16.0,
-            esc(cond),
-            esc(&p.panel)
+            esc(&facet_title(p, cond))
         );
         let (y0, y1) = (top + facet_head, top + facet_head + rows_h);
         for v in &xt {
