@@ -330,6 +330,30 @@ impl DqnConfig {
         if self.replay.enabled { self.replay.capacity } else { self.batch_size }
     }
 
+    /// The config with every setting that cannot change what is trained put at its plain
+    /// value, so two configs that train the same bytes compare equal. A sweep runs each distinct
+    /// effective config once and says which variants were the same.
+    /// - Double-Q without a target network is plain DQN: the online net both picks and values
+    ///   the next action, and `Q(s′, argmax Q(s′, ·)) = max Q(s′, ·)`.
+    /// - Without replay the capacity is unused (the FIFO holds `batch_size`).
+    /// - A learning-rate decay to `lr` itself is the constant rate.
+    ///
+    /// The weights trained by a config and by its effective config are identical (tested); the
+    /// checkpoint files differ only in the config they record.
+    pub fn effective(&self) -> Self {
+        let mut c = self.clone();
+        if c.target == TargetConfig::None {
+            c.double_q = false;
+        }
+        if !c.replay.enabled {
+            c.replay.capacity = default_capacity();
+        }
+        if c.lr_end == Some(c.lr) {
+            c.lr_end = None;
+        }
+        c
+    }
+
     /// Bytes a training run with this config holds at its peak for `obs_dim`-long
     /// observations: the replay buffer three times over (the buffer, the snapshot a save copies
     /// it into, and the serialized trainer state), the networks being negligible beside it.

@@ -138,3 +138,35 @@ fn resume_on_a_different_env_is_an_error() {
     let err = resumed.run_until(&mut Chain::new(6, 2), &(), 2000, |_| {}).unwrap_err();
     assert!(matches!(err, agent::AgentError::EnvReplayMismatch { .. }), "{err}");
 }
+
+/// `DqnConfig::effective` only merges configs that train the same weights: double-Q without a
+/// target network, an unused replay capacity and a decay to the same rate give the very
+/// weights of the plain config; a setting it keeps (double-Q *with* a target) does not.
+#[test]
+fn effective_config_merges_only_configs_that_train_the_same_weights() {
+    let weights = |config: &DqnConfig| {
+        let mut env = Chain::new(6, 9);
+        let mut t = Trainer::for_env(config, &env, 3).unwrap();
+        t.run_until(&mut env, &(), TOTAL, |_| {}).unwrap();
+        t.dqn().online().parameters()
+    };
+    let plain = configs().swap_remove(0);
+    let no_target = DqnConfig { target: TargetConfig::None, ..plain.clone() };
+    let no_target_double = DqnConfig { double_q: true, ..no_target.clone() };
+    assert_eq!(no_target_double.effective(), no_target.effective());
+    assert_eq!(weights(&no_target_double), weights(&no_target));
+
+    let no_replay =
+        DqnConfig { replay: agent::ReplayConfig { enabled: false, capacity: 10 }, ..plain.clone() };
+    let no_replay_other =
+        DqnConfig { replay: agent::ReplayConfig { enabled: false, capacity: 99 }, ..plain.clone() };
+    assert_eq!(no_replay.effective(), no_replay_other.effective());
+    assert_eq!(weights(&no_replay), weights(&no_replay_other));
+
+    let decay_to_same = DqnConfig { lr_end: Some(plain.lr), ..plain.clone() };
+    assert_eq!(decay_to_same.effective(), plain.effective());
+
+    let double_with_target = DqnConfig { double_q: true, ..plain.clone() };
+    assert_ne!(double_with_target.effective(), plain.effective());
+    assert_ne!(weights(&double_with_target), weights(&plain), "double-Q with a target changes training");
+}
