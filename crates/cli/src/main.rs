@@ -8,7 +8,6 @@ mod gemm_threads;
 mod progress;
 mod reportcmd;
 mod rollout;
-mod rundir;
 mod sweep;
 mod train;
 mod video;

@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Args;
 
 #[derive(Args, Debug)]
@@ -18,16 +18,14 @@ pub struct ReportArgs {
     pub baseline: Option<String>,
 }
 
-/// Collects the runs under `dirs`, builds the table, writes it into `out` and prints it.
-pub fn report(dirs: &[PathBuf], out: &Path, baseline: Option<&str>) -> Result<()> {
-    let records = report::collect(dirs)?;
-    let table = report::build(&records, baseline)?;
-    table.write(out).with_context(|| format!("writing the report into {}", out.display()))?;
+/// Prints a built table and where it was written.
+pub fn print(table: &report::Report, out: &Path) {
     println!("{}", table.markdown());
     println!("written: {}/table.{{md,csv,json}}, learning_curves.svg, td_quantiles.svg", out.display());
-    Ok(())
 }
 
 pub fn run(args: &ReportArgs) -> Result<()> {
-    report(&args.dirs, &args.out, args.baseline.as_deref())
+    let table = runs::build_report(&args.dirs, &args.out, args.baseline.as_deref())?;
+    print(&table, &args.out);
+    Ok(())
 }

@@ -146,6 +146,102 @@ pub enum RunsError {
     /// The video recorder failed.
     #[error(transparent)]
     Video(Box<dyn std::error::Error + Send + Sync>),
+    /// A sweep file that is not valid TOML of the sweep's shape (the cause names the field).
+    #[error("parsing sweep {}", path.display())]
+    SweepParse {
+        /// The sweep file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: toml::de::Error,
+    },
+    /// A sweep file whose content is refused.
+    #[error("sweep {}: {what}", path.display())]
+    Sweep {
+        /// The sweep file.
+        path: PathBuf,
+        /// What is wrong (names the field, axis, label or variant).
+        what: String,
+        /// The cause, where another library refused.
+        #[source]
+        source: Option<Box<dyn std::error::Error + Send + Sync>>,
+    },
+    /// No cell index given and none in the environment.
+    #[error("--index not given and SLURM_ARRAY_TASK_ID not set")]
+    NoCellIndex,
+    /// `SLURM_ARRAY_TASK_ID` is not a number.
+    #[error("SLURM_ARRAY_TASK_ID is not a number: '{value}'")]
+    BadSlurmTaskId {
+        /// Its value.
+        value: String,
+    },
+    /// A cell index past the grid.
+    #[error("cell index {index} out of range (sweep has {cells})")]
+    CellIndexOutOfRange {
+        /// The index given.
+        index: usize,
+        /// Cells in the grid.
+        cells: usize,
+    },
+    /// Another process holds the cell's lock.
+    #[error("cell {index} ({variant} seed {seed}) is being run by another process")]
+    CellBusy {
+        /// Cell index.
+        index: usize,
+        /// Its variant.
+        variant: String,
+        /// Its seed.
+        seed: u64,
+    },
+    /// Another sweep holds the output directory's lock.
+    #[error("another sweep is running in {} (it holds .sweep.lock); refusing to run a second one", out.display())]
+    SweepBusy {
+        /// The sweep output directory.
+        out: PathBuf,
+    },
+    /// The local sweep stopped on request.
+    #[error("sweep interrupted; finished cells are kept, re-run the same command to continue")]
+    SweepInterrupted,
+    /// A cell process could not be started or waited for.
+    #[error("starting a sweep cell ({})", exe.display())]
+    Spawn {
+        /// The executable.
+        exe: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// `sbatch` could not be run.
+    #[error("running sbatch (is Slurm installed and SLURM_CONF set?)")]
+    SbatchMissing {
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// `sbatch` refused the job array.
+    #[error("sbatch failed: {stderr}")]
+    SbatchFailed {
+        /// What it printed.
+        stderr: String,
+    },
+    /// The report could not be built from the run directories.
+    #[error(transparent)]
+    Report(Box<report::ReportError>),
+    /// The report could not be written.
+    #[error("writing the report into {}", out.display())]
+    ReportWrite {
+        /// The folder.
+        out: PathBuf,
+        /// The cause.
+        #[source]
+        source: Box<report::ReportError>,
+    },
+}
+
+impl From<report::ReportError> for RunsError {
+    fn from(e: report::ReportError) -> Self {
+        RunsError::Report(Box::new(e))
+    }
 }
 
 /// `error` and its causes joined by `: ` (the form `anyhow` prints with `{:#}`; what a failed

@@ -320,7 +320,7 @@ pub fn evaluate(
         run_name: run_name.as_deref(),
         provenance: &provenance,
     };
-    run(&panel, &request, opts, videos, progress, cancel)
+    run(&panel, Player::PerEpisode(&request), opts, videos, progress, cancel)
 }
 
 /// Evaluates an already-built policy per `opts`; returns the report (also written to
@@ -336,7 +336,7 @@ pub fn evaluate_with(
     let mut provenance = request.provenance.clone();
     provenance.entry("commit".to_string()).or_insert_with(crate::git_commit);
     provenance.entry("panel_path".to_string()).or_insert_with(|| opts.panel.display().to_string());
-    run(&panel, &EvalRequest { provenance: &provenance, ..*request }, opts, videos, progress, cancel)
+    run(&panel, Player::PerEpisode(&EvalRequest { provenance: &provenance, ..*request }), opts, videos, progress, cancel)
 }
 
 /// The panel, with the video conditions checked against it.
@@ -349,18 +349,85 @@ fn load_panel(opts: &EvalOptions) -> Result<Panel, RunsError> {
     Ok(panel)
 }
 
+/// Who plays the panel: a policy built per worker (the per-episode evaluator), or one batch
+/// policy called once per round for every live episode.
+enum Player<'p, 'a> {
+    PerEpisode(&'p EvalRequest<'a>),
+    Batched(&'p mut BatchedRequest<'a>),
+}
+
+/// A batch policy to evaluate: what [`evaluate_batched`] takes.
+pub struct BatchedRequest<'a> {
+    /// The policy (a Python callable behind `pushbench.evaluate`, say).
+    pub policy: &'a mut dyn eval::BatchPolicy,
+    /// Batch size and the γ for the TD targets when the policy returns values.
+    pub batch: eval::BatchOptions,
+    /// The action set the policy acts in.
+    pub actions: ActionSet,
+    /// The `run` field of every audit record (default: the policy's name).
+    pub run_name: Option<&'a str>,
+    /// Recorded in metrics.json's `provenance` (which policy, which package version, …);
+    /// `commit` and `panel_path` are added unless given.
+    pub provenance: &'a BTreeMap<String, String>,
+}
+
+impl std::fmt::Debug for BatchedRequest<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BatchedRequest")
+            .field("policy", &self.policy.name())
+            .field("batch", &self.batch)
+            .field("actions", &self.actions)
+            .field("provenance", &self.provenance)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Evaluates a batch policy per `opts` through the batched evaluator: the same files, the
+/// same metrics, status and audit log as [`evaluate`]; interrupted (`cancel`), the output
+/// directory is marked `interrupted`. Videos are not filmed for a batch policy (its episodes
+/// can only be replayed by calling it again): `opts.videos` must be 0.
+pub fn evaluate_batched(
+    request: &mut BatchedRequest<'_>,
+    opts: &EvalOptions,
+    progress: &mut dyn Progress,
+    cancel: &AtomicBool,
+) -> Result<eval::EvalReport, RunsError> {
+    if opts.videos > 0 {
+        return Err(RunsError::NoVideoRecorder);
+    }
+    let panel = load_panel(opts)?;
+    let mut provenance = request.provenance.clone();
+    provenance.entry("commit".to_string()).or_insert_with(crate::git_commit);
+    provenance.entry("panel_path".to_string()).or_insert_with(|| opts.panel.display().to_string());
+    let mut with = BatchedRequest {
+        policy: &mut *request.policy,
+        batch: request.batch,
+        actions: request.actions,
+        run_name: request.run_name,
+        provenance: &provenance,
+    };
+    run(&panel, Player::Batched(&mut with), opts, None, progress, cancel)
+}
+
 fn run(
     panel: &Panel,
-    request: &EvalRequest<'_>,
+    mut player: Player<'_, '_>,
     opts: &EvalOptions,
     videos: Option<&dyn VideoRecorder>,
     progress: &mut dyn Progress,
     cancel: &AtomicBool,
 ) -> Result<eval::EvalReport, RunsError> {
     let out = &opts.out;
-    let actions = request.actions;
-    let policy_factory = request.policy;
-    let values = request.values;
+    let (actions, policy_name, run_name, provenance) = match &player {
+        Player::PerEpisode(r) => {
+            let name = (r.policy)().name().to_string();
+            (r.actions, name.clone(), r.run_name.map_or(name, String::from), r.provenance.clone())
+        }
+        Player::Batched(r) => {
+            let name = r.policy.name().to_string();
+            (r.actions, name.clone(), r.run_name.map_or(name, String::from), r.provenance.clone())
+        }
+    };
     if opts.videos > 0 && videos.is_none() {
         return Err(RunsError::NoVideoRecorder);
     }
@@ -379,47 +446,49 @@ fn run(
     rundir::write_status(out, RunState::Running, 0, episodes)?;
     progress.begin(Unit::Episodes, episodes, 0);
     let eval_opts = eval::EvalOptions { threads: opts.threads, scene: &opts.scene, actions, cancel };
-    let run_name = match request.run_name {
-        Some(n) => n.to_string(),
-        None => policy_factory().name().to_string(),
-    };
-    let mut meta = request.provenance.clone();
+    let mut meta = provenance.clone();
     meta.insert("spec_version".into(), task::SPEC_VERSION.into());
     meta.insert("mujoco_version".into(), sim::MUJOCO_VERSION.into());
     meta.insert("panel".into(), panel.name.clone());
     meta.insert("panel_hash".into(), panel.hash.clone());
-    meta.insert("policy".into(), policy_factory().name().to_string());
+    meta.insert("policy".into(), policy_name);
     let audit_path = out.join("audit.mcap");
     let mut writer = if opts.audit { Some(audit::AuditWriter::create(&audit_path, &meta)?) } else { None };
-    let (gamma, source) = match values {
-        Some(f) => {
-            let v = f();
-            (Some(v.gamma()), Some(v.bootstrap_source()))
-        }
-        None => (None, None),
-    };
-    let result = eval::evaluate(
-        panel,
-        policy_factory,
-        values,
-        &eval_opts,
-        &mut |ep, cond| {
-            let write = |w: &mut audit::AuditWriter| -> Result<(), audit::AuditError> {
-                w.write_scene(&scene(ep, 0, &ep.start), audit::episode_log_time(ep.id, 0))?;
-                for t in &ep.transitions {
-                    let time = audit::episode_log_time(ep.id, t.step as u32 + 1);
-                    w.write_transition(&record(&run_name, ep, cond, t, actions, gamma, source), time)?;
-                    w.write_scene(&scene(ep, t.step as u32 + 1, &t.poses), time)?;
-                }
-                Ok(())
-            };
-            match writer.as_mut() {
-                Some(w) => write(w).map_err(|e| e.to_string()),
-                None => Ok(()),
+    let (gamma, source) = match &player {
+        Player::PerEpisode(r) => match r.values {
+            Some(f) => {
+                let v = f();
+                (Some(v.gamma()), Some(v.bootstrap_source()))
             }
+            None => (None, None),
         },
-        &mut |done, _| progress.set_position(done as u64),
-    );
+        // Used only for transitions that carry values, i.e. when the policy returned Q.
+        Player::Batched(r) => (Some(r.batch.gamma), Some(eval::BATCH_BOOTSTRAP_SOURCE)),
+    };
+    let mut on_episode = |ep: &eval::Episode, cond: &task::Condition| {
+        let write = |w: &mut audit::AuditWriter| -> Result<(), audit::AuditError> {
+            w.write_scene(&scene(ep, 0, &ep.start), audit::episode_log_time(ep.id, 0))?;
+            for t in &ep.transitions {
+                let time = audit::episode_log_time(ep.id, t.step as u32 + 1);
+                w.write_transition(&record(&run_name, ep, cond, t, actions, gamma, source), time)?;
+                w.write_scene(&scene(ep, t.step as u32 + 1, &t.poses), time)?;
+            }
+            Ok(())
+        };
+        match writer.as_mut() {
+            Some(w) => write(w).map_err(|e| e.to_string()),
+            None => Ok(()),
+        }
+    };
+    let mut on_progress = |done: usize, _total: usize| progress.set_position(done as u64);
+    let result = match &mut player {
+        Player::PerEpisode(r) => {
+            eval::evaluate(panel, r.policy, r.values, &eval_opts, &mut on_episode, &mut on_progress)
+        }
+        Player::Batched(r) => {
+            eval::evaluate_batched(panel, r.policy, &eval_opts, &r.batch, &mut on_episode, &mut on_progress)
+        }
+    };
     progress.finish(Finish::Clear);
     // Finished on success, failure or Ctrl-C alike: the log holds every episode that ran.
     if let Some(w) = writer {
@@ -432,10 +501,10 @@ fn run(
             return Err(RunsError::EvalIncomplete { out: out.clone(), source });
         }
     };
-    report.provenance = request.provenance.clone();
+    report.provenance = provenance;
     eval::output::write_report(out, &report)?;
     if opts.videos > 0
-        && let Some(recorder) = videos
+        && let (Some(recorder), Player::PerEpisode(r)) = (videos, &player)
     {
         let job = VideoJob {
             panel,
@@ -443,7 +512,7 @@ fn run(
             actions,
             per_condition: opts.videos,
             conditions: &opts.video_conditions,
-            policy: policy_factory,
+            policy: r.policy,
             dir: out.join("videos"),
         };
         recorder.record(&job).map_err(RunsError::Video)?;

@@ -17,14 +17,18 @@
 
 mod error;
 mod evaluation;
+pub mod gemm_threads;
 mod progress;
+mod sweep;
 mod train;
 
 pub use error::{RunsError, error_chain};
 pub use evaluation::{
-    DqnValues, EvalOptions, EvalRequest, PolicySpec, VideoJob, VideoRecorder, evaluate, evaluate_with,
+    BatchedRequest, DqnValues, EvalOptions, EvalRequest, PolicySpec, VideoJob, VideoRecorder, evaluate,
+    evaluate_batched, evaluate_with,
 };
 pub use progress::{Finish, Progress, Silent, Unit};
+pub use sweep::{Cell, CellOptions, Sweep, SweepOptions, SweepOutcome, build_report, run_cell, run_sweep};
 pub use train::{NewRun, TrainOptions, TrainTarget, greedy_eval, train};
 
 /// The git commit of the working tree the process runs in, `+dirty` if it has changes

@@ -1,0 +1,671 @@
+//! Sweeps: ablation grids. A sweep is a list of independent cells (variant × seed);
+//! a cell is a pure function of its config and seed — train, then evaluate on the panel — and
+//! writes a self-describing run directory `OUT/cells/VARIANT/seed-N/` with a `cell.json`.
+//!
+//! Execution: locally, cells run as child processes (`pushbench sweep-cell`), as many at once
+//! as `--jobs`; a crash costs one cell, re-running skips finished cells and resumes interrupted
+//! ones. With `--slurm` the same cells are submitted as one job array (each array task runs the
+//! cell `SLURM_ARRAY_TASK_ID`); running the same command after the array finished merges.
+//! Merging is only reading the cells: the table comes from the report's code ([`build_report`]).
+//!
+//! Concurrency: the sweep holds `OUT/.sweep.lock` while it runs cells and each cell holds its
+//! own `.lock`, so two sweeps on one directory never run (or write) the same cell twice.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use agent::DqnConfig;
+use rundir::{CellState, CellStatus, RunState};
+use serde::Deserialize;
+
+use crate::error::io;
+use crate::{Finish, Progress, RunsError, Unit};
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SweepFile {
+    name: String,
+    base_config: PathBuf,
+    panel: PathBuf,
+    seeds: Vec<u64>,
+    total_timesteps: Option<u64>,
+    eval_every: Option<u64>,
+    eval_seeds: Option<u64>,
+    checkpoint_every: Option<u64>,
+    #[serde(default)]
+    axis: Vec<Axis>,
+    /// Combinations left out of the product: a variant is dropped when it matches every
+    /// `axis = "label"` pair of one entry (a fractional design, e.g. one replay-off variant).
+    #[serde(default)]
+    exclude: Vec<BTreeMap<String, String>>,
+    /// Variant the table's probability of improvement compares against (default: the first).
+    baseline: Option<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Axis {
+    name: String,
+    value: Vec<AxisValue>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AxisValue {
+    label: String,
+    #[serde(default)]
+    patch: toml::Table,
+}
+
+/// A loaded, validated sweep: every cell's config has been built and checked.
+#[derive(Debug)]
+pub struct Sweep {
+    /// Sweep name.
+    pub name: String,
+    /// Panel to evaluate every cell on.
+    pub panel: PathBuf,
+    /// (variant name, full config) in grid order.
+    pub variants: Vec<(String, DqnConfig)>,
+    /// Seeds, each run for every variant.
+    pub seeds: Vec<u64>,
+    /// The sweep file's baseline variant, if it names one.
+    pub baseline: Option<String>,
+    eval_every: u64,
+    eval_seeds: u64,
+    checkpoint_every: u64,
+}
+
+/// One cell of the grid.
+#[derive(Debug, Clone)]
+pub struct Cell {
+    /// Index in grid order (the Slurm array index).
+    pub index: usize,
+    /// Variant name.
+    pub variant: String,
+    /// Run seed.
+    pub seed: u64,
+}
+
+impl Sweep {
+    /// Reads and validates a sweep file (every cell config is built and validated here).
+    pub fn load(path: &Path) -> Result<Self, RunsError> {
+        let text = std::fs::read_to_string(path).map_err(io("reading sweep", path))?;
+        let file: SweepFile = toml::from_str(&text)
+            .map_err(|source| RunsError::SweepParse { path: path.to_path_buf(), source })?;
+        let ctx = |what: String| RunsError::Sweep { path: path.to_path_buf(), what, source: None };
+        let ctx_by = |what: String, source: Box<dyn std::error::Error + Send + Sync>| RunsError::Sweep {
+            path: path.to_path_buf(),
+            what,
+            source: Some(source),
+        };
+        if file.seeds.is_empty() {
+            return Err(ctx("field `seeds` is empty".into()));
+        }
+        let base_text = std::fs::read_to_string(&file.base_config)
+            .map_err(|e| ctx_by(format!("reading base_config {}", file.base_config.display()), e.into()))?;
+        let base: toml::Table = toml::from_str(&base_text)
+            .map_err(|e| ctx_by(format!("parsing {}", file.base_config.display()), e.into()))?;
+        if !file.panel.is_file() {
+            return Err(ctx(format!("panel {} does not exist", file.panel.display())));
+        }
+        eval::Panel::load(&file.panel).map_err(|e| ctx_by("loading its panel".into(), e.into()))?;
+        // Cartesian product of axis values, first axis slowest.
+        let mut combos: Vec<Vec<&AxisValue>> = vec![vec![]];
+        for axis in &file.axis {
+            if axis.value.is_empty() {
+                return Err(ctx(format!("axis '{}' has no values", axis.name)));
+            }
+            combos = combos
+                .into_iter()
+                .flat_map(|c| {
+                    axis.value.iter().map(move |v| {
+                        let mut c = c.clone();
+                        c.push(v);
+                        c
+                    })
+                })
+                .collect();
+        }
+        for (i, rule) in file.exclude.iter().enumerate() {
+            if rule.is_empty() {
+                return Err(ctx(format!("exclude[{i}] is empty (it would drop every variant)")));
+            }
+            for (axis_name, label) in rule {
+                let Some(axis) = file.axis.iter().find(|a| &a.name == axis_name) else {
+                    return Err(ctx(format!(
+                        "exclude[{i}] names axis '{axis_name}', which the sweep does not have"
+                    )));
+                };
+                if !axis.value.iter().any(|v| &v.label == label) {
+                    return Err(ctx(format!(
+                        "exclude[{i}]: axis '{axis_name}' has no value labelled '{label}'"
+                    )));
+                }
+            }
+        }
+        let excluded = |combo: &[&AxisValue]| {
+            file.exclude.iter().any(|rule| {
+                rule.iter().all(|(axis_name, label)| {
+                    file.axis.iter().zip(combo).any(|(a, v)| &a.name == axis_name && &v.label == label)
+                })
+            })
+        };
+        combos.retain(|c| !excluded(c));
+        if combos.is_empty() {
+            return Err(ctx("`exclude` drops every variant".into()));
+        }
+        let mut variants = Vec::new();
+        for combo in combos {
+            let mut table = base.clone();
+            let mut name_parts = Vec::new();
+            for (axis, value) in file.axis.iter().zip(&combo) {
+                name_parts.push(format!("{}-{}", axis.name, value.label));
+                for (k, v) in &value.patch {
+                    table.insert(k.clone(), v.clone());
+                }
+            }
+            if let Some(t) = file.total_timesteps {
+                table.insert("total_timesteps".into(), toml::Value::Integer(t as i64));
+            }
+            let name = if name_parts.is_empty() { "base".to_string() } else { name_parts.join("_") };
+            let text = toml::to_string(&table).map_err(|e| ctx_by(format!("variant {name}"), e.into()))?;
+            let config =
+                DqnConfig::from_toml_str(&text).map_err(|e| ctx_by(format!("variant {name}"), e.into()))?;
+            variants.push((name, config));
+        }
+        if let Some(b) = &file.baseline
+            && !variants.iter().any(|(n, _)| n == b)
+        {
+            let names: Vec<&str> = variants.iter().map(|(n, _)| n.as_str()).collect();
+            return Err(ctx(format!("baseline `{b}` is not a variant (variants: {})", names.join(", "))));
+        }
+        Ok(Self {
+            name: file.name,
+            panel: file.panel,
+            variants,
+            seeds: file.seeds,
+            baseline: file.baseline,
+            eval_every: file.eval_every.unwrap_or(25_000),
+            eval_seeds: file.eval_seeds.unwrap_or(50),
+            checkpoint_every: file.checkpoint_every.unwrap_or(25_000),
+        })
+    }
+
+    /// Every cell, variant-major.
+    pub fn cells(&self) -> Vec<Cell> {
+        let mut out = Vec::new();
+        for (variant, _) in &self.variants {
+            for &seed in &self.seeds {
+                out.push(Cell { index: out.len(), variant: variant.clone(), seed });
+            }
+        }
+        out
+    }
+
+    /// The run directory of cell `c` under the sweep output `out`.
+    pub fn cell_dir(out: &Path, c: &Cell) -> PathBuf {
+        out.join("cells").join(&c.variant).join(format!("seed-{}", c.seed))
+    }
+}
+
+fn read_status(dir: &Path) -> Option<CellStatus> {
+    rundir::read_cell(dir).ok().flatten()
+}
+
+fn write_cell(
+    dir: &Path,
+    sweep: &Sweep,
+    c: &Cell,
+    state: CellState,
+    error: Option<String>,
+) -> Result<(), RunsError> {
+    let s = CellStatus {
+        sweep: sweep.name.clone(),
+        variant: c.variant.clone(),
+        seed: c.seed,
+        state: state.as_str().into(),
+        error,
+    };
+    Ok(rundir::write_cell(dir, &s)?)
+}
+
+/// A sweep to run, submit or merge (the defaults are the command line's).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct SweepOptions {
+    /// Sweep grid (TOML), e.g. sweeps/stabilizers.toml.
+    pub sweep: PathBuf,
+    /// Output directory: cells/VARIANT/seed-N/ and report/.
+    pub out: PathBuf,
+    /// Cells run at once locally (default: the number of cores).
+    pub jobs: Option<usize>,
+    /// Submit the unfinished cells to Slurm as one job array instead of running them here;
+    /// when every cell is finished, merge instead.
+    pub slurm: bool,
+    /// Extra arguments passed to sbatch, e.g. `--partition=gpu`.
+    pub sbatch_args: Vec<String>,
+    /// Baseline variant for probability of improvement (default: the sweep file's `baseline`,
+    /// else its first variant).
+    pub baseline: Option<String>,
+    /// The `pushbench` binary that runs a cell (`EXE sweep-cell SWEEP --out OUT --index I`),
+    /// locally or in a Slurm task (default: the running executable).
+    pub exe: Option<PathBuf>,
+}
+
+/// One cell to run in this process.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct CellOptions {
+    /// Sweep grid (TOML).
+    pub sweep: PathBuf,
+    /// The sweep's output directory.
+    pub out: PathBuf,
+    /// Cell index in grid order (default: `$SLURM_ARRAY_TASK_ID`).
+    pub index: Option<usize>,
+}
+
+/// What [`run_sweep`] did.
+#[derive(Debug)]
+pub enum SweepOutcome {
+    /// The unfinished cells were submitted as a Slurm job array; run again after it finished
+    /// to merge.
+    Submitted {
+        /// The job id sbatch printed.
+        job: String,
+        /// Cells submitted.
+        cells: usize,
+    },
+    /// The cells ran (or had run) and the table was written.
+    Merged {
+        /// The table.
+        report: Box<report::Report>,
+        /// Where it was written (`OUT/report`).
+        dir: PathBuf,
+        /// Cells that failed in this run (recorded in their cell.json; a re-run retries them).
+        failed: usize,
+    },
+}
+
+/// Runs one cell in this process: train (or resume), evaluate, mark complete or failed.
+pub fn run_cell(
+    opts: &CellOptions,
+    progress: &mut dyn Progress,
+    cancel: &AtomicBool,
+) -> Result<(), RunsError> {
+    let sweep = Sweep::load(&opts.sweep)?;
+    let index = match opts.index {
+        Some(i) => i,
+        None => {
+            let v = std::env::var("SLURM_ARRAY_TASK_ID").map_err(|_| RunsError::NoCellIndex)?;
+            v.parse().map_err(|_| RunsError::BadSlurmTaskId { value: v })?
+        }
+    };
+    let cells = sweep.cells();
+    let cell = cells.get(index).ok_or(RunsError::CellIndexOutOfRange { index, cells: cells.len() })?;
+    let dir = Sweep::cell_dir(&opts.out, cell);
+    std::fs::create_dir_all(&dir).map_err(io("creating", &dir))?;
+    let lock_path = dir.join(".lock");
+    let lock = File::create(&lock_path).map_err(io("creating", &lock_path))?;
+    if lock.try_lock().is_err() {
+        return Err(RunsError::CellBusy { index, variant: cell.variant.clone(), seed: cell.seed });
+    }
+    if read_status(&dir).is_some_and(|s| s.is(CellState::Complete)) {
+        progress.note(&format!("cell {index} ({} seed {}) is already complete", cell.variant, cell.seed));
+        return Ok(());
+    }
+    write_cell(&dir, &sweep, cell, CellState::Running, None)?;
+    let mut run = || -> Result<(), RunsError> {
+        let config = &sweep.variants.iter().find(|(n, _)| *n == cell.variant).expect("variant of a cell").1;
+        let config_path = dir.join("cell-config.toml");
+        rundir::write_atomic(&config_path, config.to_toml_string()?.as_bytes())?;
+        if !rundir::is_complete(&dir) {
+            let opts = crate::TrainOptions {
+                eval_every: sweep.eval_every,
+                eval_seeds: sweep.eval_seeds,
+                checkpoint_every: sweep.checkpoint_every,
+                ..crate::TrainOptions::default()
+            };
+            let target = crate::TrainTarget::new_or_resume(&dir, &config_path, cell.seed);
+            crate::train(&target, &opts, progress, cancel)?;
+        }
+        let opts = crate::EvalOptions {
+            threads: 1,
+            ..crate::EvalOptions::new(&sweep.panel, &dir.join(rundir::EVAL_DIR))
+        };
+        crate::evaluate(&crate::PolicySpec::Checkpoint(dir.clone()), &opts, None, progress, cancel)?;
+        Ok(())
+    };
+    match run() {
+        Ok(()) => write_cell(&dir, &sweep, cell, CellState::Complete, None),
+        Err(e) if cancel.load(Ordering::SeqCst) => {
+            // Leave it `running`-free for the next attempt: resumable, not failed.
+            let _ = std::fs::remove_file(dir.join(rundir::CELL_FILE));
+            Err(e)
+        }
+        Err(e) => {
+            write_cell(&dir, &sweep, cell, CellState::Failed, Some(crate::error_chain(&e)))?;
+            Err(e)
+        }
+    }
+}
+
+/// Runs (or submits, or merges) a sweep.
+pub fn run_sweep(
+    opts: &SweepOptions,
+    progress: &mut dyn Progress,
+    cancel: &AtomicBool,
+) -> Result<SweepOutcome, RunsError> {
+    let sweep = Sweep::load(&opts.sweep)?;
+    std::fs::create_dir_all(&opts.out).map_err(io("creating", &opts.out))?;
+    let lock_path = opts.out.join(".sweep.lock");
+    let lock = File::create(&lock_path).map_err(io("creating", &lock_path))?;
+    if lock.try_lock().is_err() {
+        return Err(RunsError::SweepBusy { out: opts.out.clone() });
+    }
+    let cells = sweep.cells();
+    let todo: Vec<&Cell> = cells
+        .iter()
+        .filter(|c| read_status(&Sweep::cell_dir(&opts.out, c)).is_none_or(|s| !s.is(CellState::Complete)))
+        .collect();
+    progress.note(&format!(
+        "sweep {}: {} variants × {} seeds = {} cells, {} finished, {} to run",
+        sweep.name,
+        sweep.variants.len(),
+        sweep.seeds.len(),
+        cells.len(),
+        cells.len() - todo.len(),
+        todo.len()
+    ));
+    if opts.slurm && !todo.is_empty() {
+        drop(lock);
+        return submit_slurm(&sweep, opts, &todo);
+    }
+    let failed = if todo.is_empty() { 0 } else { run_local(&sweep, opts, &todo, progress, cancel)? };
+    drop(lock);
+    let (report, dir) = merge(&sweep, opts, progress)?;
+    Ok(SweepOutcome::Merged { report: Box::new(report), dir, failed })
+}
+
+fn executable(opts: &SweepOptions) -> Result<PathBuf, RunsError> {
+    match &opts.exe {
+        Some(e) => Ok(e.clone()),
+        None => std::env::current_exe().map_err(io("finding", Path::new("the running executable"))),
+    }
+}
+
+fn run_local(
+    sweep: &Sweep,
+    opts: &SweepOptions,
+    todo: &[&Cell],
+    progress: &mut dyn Progress,
+    cancel: &AtomicBool,
+) -> Result<usize, RunsError> {
+    let jobs = opts.jobs.unwrap_or_else(crate::gemm_threads::cores).max(1);
+    let exe = executable(opts)?;
+    progress.begin(Unit::Cells, todo.len() as u64, 0);
+    let mut queue: std::collections::VecDeque<&Cell> = todo.iter().copied().collect();
+    let mut running: BTreeMap<usize, (std::process::Child, &Cell)> = BTreeMap::new();
+    let (mut done, mut failed) = (0usize, 0usize);
+    while !queue.is_empty() || !running.is_empty() {
+        while running.len() < jobs && !cancel.load(Ordering::SeqCst) {
+            let Some(c) = queue.pop_front() else { break };
+            let dir = Sweep::cell_dir(&opts.out, c);
+            std::fs::create_dir_all(&dir).map_err(io("creating", &dir))?;
+            let log_path = dir.join("log.txt");
+            let log = File::create(&log_path).map_err(io("creating", &log_path))?;
+            let log_err = log.try_clone().map_err(io("opening", &log_path))?;
+            let child = Command::new(&exe)
+                .arg("sweep-cell")
+                .arg(&opts.sweep)
+                .arg("--out")
+                .arg(&opts.out)
+                .arg("--index")
+                .arg(c.index.to_string())
+                .stdout(Stdio::from(log_err))
+                .stderr(Stdio::from(log))
+                .spawn()
+                .map_err(|source| RunsError::Spawn { exe: exe.clone(), source })?;
+            running.insert(c.index, (child, c));
+        }
+        if cancel.load(Ordering::SeqCst) && running.is_empty() {
+            return Err(RunsError::SweepInterrupted);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        let finished: Vec<usize> = running
+            .iter_mut()
+            .filter_map(|(i, (child, _))| child.try_wait().ok().flatten().map(|_| *i))
+            .collect();
+        for i in finished {
+            let (mut child, c) = running.remove(&i).expect("present");
+            let ok = child.wait().map_err(|source| RunsError::Spawn { exe: exe.clone(), source })?.success();
+            done += 1;
+            if !ok {
+                failed += 1;
+                let dir = Sweep::cell_dir(&opts.out, c);
+                if read_status(&dir).is_none_or(|s| !s.is(CellState::Failed))
+                    && !cancel.load(Ordering::SeqCst)
+                {
+                    // The process died without recording why (killed, crashed): record it.
+                    write_cell(
+                        &dir,
+                        sweep,
+                        c,
+                        CellState::Failed,
+                        Some("the cell's process exited abnormally; see log.txt".into()),
+                    )?;
+                }
+                progress.note(&format!(
+                    "cell {} ({} seed {}) FAILED: see {}",
+                    c.index,
+                    c.variant,
+                    c.seed,
+                    dir.join("log.txt").display()
+                ));
+            }
+            progress.set_position(done as u64);
+            progress.set_message(&format!("{} running · {failed} failed", running.len()));
+        }
+    }
+    progress.finish(Finish::Clear);
+    progress.note(&format!("sweep {}: {done} cells run, {failed} failed", sweep.name));
+    Ok(failed)
+}
+
+fn submit_slurm(sweep: &Sweep, opts: &SweepOptions, todo: &[&Cell]) -> Result<SweepOutcome, RunsError> {
+    let out = std::path::absolute(&opts.out).map_err(io("resolving", &opts.out))?;
+    let slurm_dir = out.join("slurm");
+    std::fs::create_dir_all(&slurm_dir).map_err(io("creating", &slurm_dir))?;
+    let exe = executable(opts)?;
+    let sweep_file = std::path::absolute(&opts.sweep).map_err(io("resolving", &opts.sweep))?;
+    let script = slurm_dir.join("cell.sbatch");
+    let text = format!(
+        "#!/bin/bash\n# One pushbench sweep cell per array task (written by `pushbench sweep --slurm`).\n\
+         #SBATCH --job-name=pushbench-{name}\n#SBATCH --output={dir}/%A_%a.out\n#SBATCH --error={dir}/%A_%a.err\n\
+         # The cell's matrix products use the CPUs Slurm gave the task (one unless --cpus-per-task).\n\
+         export MATMUL_NUM_THREADS=\"${{SLURM_CPUS_PER_TASK:-1}}\"\n\
+         exec '{exe}' sweep-cell '{sweep}' --out '{out}' --index \"$SLURM_ARRAY_TASK_ID\"\n",
+        name = sweep.name,
+        dir = slurm_dir.display(),
+        exe = exe.display(),
+        sweep = sweep_file.display(),
+        out = out.display()
+    );
+    rundir::write_atomic(&script, text.as_bytes())?;
+    let indices: Vec<String> = todo.iter().map(|c| c.index.to_string()).collect();
+    let cwd = std::env::current_dir().map_err(io("reading", Path::new("the working directory")))?;
+    let o = Command::new("sbatch")
+        .arg("--parsable")
+        .arg(format!("--array={}", indices.join(",")))
+        .arg(format!("--chdir={}", cwd.display()))
+        .args(&opts.sbatch_args)
+        .arg(&script)
+        .output()
+        .map_err(|source| RunsError::SbatchMissing { source })?;
+    if !o.status.success() {
+        return Err(RunsError::SbatchFailed {
+            stderr: String::from_utf8_lossy(&o.stderr).trim().to_string(),
+        });
+    }
+    let job = String::from_utf8_lossy(&o.stdout).trim().to_string();
+    rundir::write_atomic(&slurm_dir.join("job.txt"), format!("{job}\n").as_bytes())?;
+    Ok(SweepOutcome::Submitted { job, cells: todo.len() })
+}
+
+fn merge(
+    sweep: &Sweep,
+    opts: &SweepOptions,
+    progress: &mut dyn Progress,
+) -> Result<(report::Report, PathBuf), RunsError> {
+    let baseline = opts
+        .baseline
+        .clone()
+        .or_else(|| sweep.baseline.clone())
+        .or_else(|| sweep.variants.first().map(|(n, _)| n.clone()));
+    let reference = scripted_reference(sweep, &opts.out, progress)?;
+    let dir = opts.out.join("report");
+    let report = build_report(&[opts.out.join("cells"), reference], &dir, baseline.as_deref())?;
+    Ok((report, dir))
+}
+
+/// Collects the runs under `dirs`, builds the benchmark table and writes it into `out`
+/// (table.md, table.csv, table.json, learning_curves.svg, td_quantiles.svg).
+pub fn build_report(
+    dirs: &[PathBuf],
+    out: &Path,
+    baseline: Option<&str>,
+) -> Result<report::Report, RunsError> {
+    let records = report::collect(dirs)?;
+    let table = report::build(&records, baseline)?;
+    table
+        .write(out)
+        .map_err(|source| RunsError::ReportWrite { out: out.to_path_buf(), source: Box::new(source) })?;
+    Ok(table)
+}
+
+/// The scripted reference policy evaluated on the sweep's panel, as a run directory the report
+/// reads like any other (variant `scripted`): the reference row of every table.
+fn scripted_reference(sweep: &Sweep, out: &Path, progress: &mut dyn Progress) -> Result<PathBuf, RunsError> {
+    let dir = out.join("reference").join("scripted");
+    if rundir::is_complete(&dir) {
+        return Ok(dir);
+    }
+    std::fs::create_dir_all(&dir).map_err(io("creating", &dir))?;
+    let never = AtomicBool::new(false);
+    let opts = crate::EvalOptions::new(&sweep.panel, &dir.join(rundir::EVAL_DIR));
+    crate::evaluate(&crate::PolicySpec::Scripted, &opts, None, progress, &never)?;
+    let run = rundir::RunMeta {
+        format: rundir::RUN_FORMAT.into(),
+        spec_version: task::SPEC_VERSION.into(),
+        mujoco_version: sim::MUJOCO_VERSION.into(),
+        commit: crate::git_commit(),
+        seed: 0,
+        action_set: "planar-9".into(),
+        config_source: "scripted".into(),
+    };
+    run.write(&dir)?;
+    rundir::write_atomic(&dir.join(rundir::METRICS_FILE), b"")?;
+    rundir::write_status(&dir, RunState::Complete, 0, 0)?;
+    Ok(dir)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn root() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").canonicalize().unwrap()
+    }
+
+    /// Writes a sweep with replay × double axes (base config and panel from the repo) and `extra`.
+    fn load_with(name: &str, extra: &str) -> Result<Sweep, RunsError> {
+        let r = root();
+        let dir = std::env::temp_dir().join(format!("pushbench-sweep-unit-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let text = format!(
+            "name = \"t\"\nbase_config = \"{}\"\npanel = \"{}\"\nseeds = [0]\n{extra}\n\
+             [[axis]]\nname = \"replay\"\nvalue = [{{ label = \"on\" }}, \
+             {{ label = \"off\", patch = {{ replay = {{ enabled = false, capacity = 10 }} }} }}]\n\
+             [[axis]]\nname = \"double\"\nvalue = [{{ label = \"off\" }}, \
+             {{ label = \"on\", patch = {{ double_q = true }} }}]\n",
+            r.join("configs/dqn.toml").display(),
+            r.join("panels/smoke.toml").display(),
+        );
+        let f = dir.join("sweep.toml");
+        std::fs::write(&f, text).unwrap();
+        Sweep::load(&f)
+    }
+
+    fn names(s: &Sweep) -> Vec<&str> {
+        s.variants.iter().map(|(n, _)| n.as_str()).collect()
+    }
+
+    #[test]
+    fn exclude_drops_exactly_the_matching_combinations() {
+        let full = load_with("full", "").unwrap();
+        assert_eq!(
+            names(&full),
+            ["replay-on_double-off", "replay-on_double-on", "replay-off_double-off", "replay-off_double-on"]
+        );
+        let pruned = load_with("pruned", "exclude = [{ replay = \"off\", double = \"on\" }]").unwrap();
+        assert_eq!(names(&pruned), ["replay-on_double-off", "replay-on_double-on", "replay-off_double-off"]);
+        let (_, off) = &pruned.variants[2];
+        assert!(!off.replay.enabled && !off.double_q, "the kept variant keeps its patch");
+        let one_axis = load_with("one-axis", "exclude = [{ replay = \"off\" }]").unwrap();
+        assert_eq!(names(&one_axis), ["replay-on_double-off", "replay-on_double-on"]);
+    }
+
+    /// Every shipped sweep loads; the published one is the 6-variant target × double factorial
+    /// with replay plus the one replay-off variant, 5 seeds each.
+    #[test]
+    fn shipped_sweeps_load() {
+        let r = root();
+        let tmp = std::env::temp_dir().join(format!("pushbench-sweep-unit-{}-shipped", std::process::id()));
+        std::fs::create_dir_all(&tmp).unwrap();
+        // Sweep files name their config and panel repo-relative; resolve them against the repo.
+        let repo = format!("\"{}/", r.display());
+        let loaded: Vec<(String, Result<Sweep, RunsError>)> = std::fs::read_dir(r.join("sweeps"))
+            .unwrap()
+            .filter_map(|e| {
+                let p = e.unwrap().path();
+                (p.extension()? == "toml").then_some(p)
+            })
+            .map(|p| {
+                let text = std::fs::read_to_string(&p).unwrap();
+                let text = text
+                    .replace("\"configs/", &format!("{repo}configs/"))
+                    .replace("\"panels/", &format!("{repo}panels/"))
+                    .replace("\"tests/", &format!("{repo}tests/"));
+                let copy = tmp.join(p.file_name().unwrap());
+                std::fs::write(&copy, text).unwrap();
+                (p.display().to_string(), Sweep::load(&copy))
+            })
+            .collect();
+        assert!(loaded.len() >= 3);
+        for (path, sweep) in &loaded {
+            let sweep = sweep.as_ref().unwrap_or_else(|e| panic!("{path}: {}", crate::error_chain(e)));
+            if path.ends_with("stabilizers.toml") {
+                assert_eq!(sweep.seeds, [0, 1, 2, 3, 4]);
+                let names = names(sweep);
+                assert_eq!(names.len(), 7, "{names:?}");
+                assert_eq!(names.iter().filter(|n| n.starts_with("replay-on")).count(), 6);
+                assert!(names.contains(&"replay-off_target-hard_double-off"));
+                assert_eq!(sweep.baseline.as_deref(), Some("replay-on_target-hard_double-off"));
+            }
+        }
+    }
+
+    #[test]
+    fn bad_exclusions_are_errors_naming_axis_and_label() {
+        for (extra, needle) in [
+            ("exclude = [{ replai = \"off\" }]", "axis 'replai'"),
+            ("exclude = [{ replay = \"of\" }]", "no value labelled 'of'"),
+            ("exclude = [{}]", "exclude[0] is empty"),
+            ("baseline = \"replay-of_double-off\"", "baseline `replay-of_double-off` is not a variant"),
+            ("exclude = [{ replay = \"off\" }, { replay = \"on\" }]", "drops every variant"),
+        ] {
+            let e = crate::error_chain(&load_with("bad", extra).unwrap_err());
+            assert!(e.contains(needle) && e.contains("sweep.toml"), "{extra}: {e}");
+        }
+    }
+}
