@@ -50,7 +50,9 @@ fn slurm_job_array_gives_the_same_table_as_a_local_run() {
         common::cannot_run(
             "slurm_sweep",
             "PUSHBENCH_SKIP_SLURM",
-            &format!("needs root and Slurm's packages (root: {is_root}); ./dev test as root installs them (scripts/slurm-cluster.sh install)"),
+            &format!(
+                "needs root and Slurm's packages (root: {is_root}); ./dev test as root installs them (scripts/slurm-cluster.sh install)"
+            ),
         );
         return;
     }

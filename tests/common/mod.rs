@@ -23,5 +23,7 @@ pub fn cannot_run(test: &str, opt_out: &str, why: &str) {
         }
         return;
     }
-    panic!("{test} cannot run: {why}. It fails rather than skip silently; set {opt_out}=1 to skip it on purpose");
+    panic!(
+        "{test} cannot run: {why}. It fails rather than skip silently; set {opt_out}=1 to skip it on purpose"
+    );
 }

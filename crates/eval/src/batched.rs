@@ -26,6 +26,10 @@ use task::PushEnv;
 use crate::evaluate::{Accumulator, EvalOptions, EvalTransition, attach_values, finish_report, poses};
 use crate::{Episode, EvalError, EvalReport, Panel};
 
+/// `bootstrap_source` of a batched evaluation with values: `B(s′)` is the max of the values the
+/// policy itself returned for `s′`.
+pub const BATCH_BOOTSTRAP_SOURCE: &str = "policy";
+
 /// What a batch policy returns for `n` observations.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BatchDecision {
@@ -204,8 +208,11 @@ pub fn evaluate_batched(
             on_progress(done, total);
         }
     }
-    let (gamma, source) =
-        if has_values == Some(true) { (Some(batch.gamma), Some("policy".to_string())) } else { (None, None) };
+    let (gamma, source) = if has_values == Some(true) {
+        (Some(batch.gamma), Some(BATCH_BOOTSTRAP_SOURCE.to_string()))
+    } else {
+        (None, None)
+    };
     finish_report(panel, accumulators, done, policy.name().to_string(), opts.actions, gamma, source)
 }
 

@@ -13,7 +13,7 @@ pub mod output;
 pub mod panel;
 pub mod stats;
 
-pub use batched::{BatchDecision, BatchOptions, BatchPolicy, evaluate_batched};
+pub use batched::{BATCH_BOOTSTRAP_SOURCE, BatchDecision, BatchOptions, BatchPolicy, evaluate_batched};
 pub use error::EvalError;
 pub use evaluate::{
     ConditionMetrics, Episode, EvalOptions, EvalReport, EvalTransition, PolicyFactory, Poses,

@@ -144,7 +144,6 @@ pub trait VideoRecorder {
 pub struct DqnValues {
     dqn: Dqn<MlpQNetwork>,
     buf: Vec<f32>,
-    buf2: Vec<f32>,
 }
 
 impl DqnValues {
@@ -153,12 +152,8 @@ impl DqnValues {
         let info = agent::checkpoint::checkpoint_info(bytes)?;
         let config = info.config()?;
         let dqn = agent::checkpoint::load_checkpoint(bytes, &config, info.obs_dim, info.n_actions)?;
-        Ok(Self { dqn, buf: Vec::new(), buf2: Vec::new() })
+        Ok(Self { dqn, buf: Vec::new() })
     }
-}
-
-fn argmax(row: &[f32]) -> usize {
-    (0..row.len()).fold(0, |b, i| if row[i] > row[b] { i } else { b })
 }
 
 impl ValueModel for DqnValues {
@@ -173,27 +168,10 @@ impl ValueModel for DqnValues {
         self.buf.iter().map(|&v| f64::from(v)).collect()
     }
 
+    /// The learner's own bootstrap (`Dqn::bootstrap_with_actions`): the checkpoint is scored
+    /// with exactly the `B` it was trained with.
     fn bootstrap(&mut self, next_obs: &[f32], n: usize) -> Vec<(f64, usize)> {
-        let a = self.dqn.online().n_actions();
-        let double = self.dqn.config().double_q;
-        self.buf.resize(n * a, 0.0);
-        self.buf2.resize(n * a, 0.0);
-        self.dqn.online_mut().forward(next_obs, n, &mut self.buf);
-        let online = &self.buf;
-        let target = match self.dqn.target_mut() {
-            Some(t) => {
-                t.forward(next_obs, n, &mut self.buf2);
-                &self.buf2
-            }
-            None => online,
-        };
-        (0..n)
-            .map(|i| {
-                let (o, t) = (&online[i * a..(i + 1) * a], &target[i * a..(i + 1) * a]);
-                let pick = if double { argmax(o) } else { argmax(t) };
-                (f64::from(t[pick]), pick)
-            })
-            .collect()
+        self.dqn.bootstrap_with_actions(next_obs, n).into_iter().map(|(b, a)| (f64::from(b), a)).collect()
     }
 
     fn bootstrap_source(&self) -> &'static str {
@@ -336,7 +314,14 @@ pub fn evaluate_with(
     let mut provenance = request.provenance.clone();
     provenance.entry("commit".to_string()).or_insert_with(crate::git_commit);
     provenance.entry("panel_path".to_string()).or_insert_with(|| opts.panel.display().to_string());
-    run(&panel, Player::PerEpisode(&EvalRequest { provenance: &provenance, ..*request }), opts, videos, progress, cancel)
+    run(
+        &panel,
+        Player::PerEpisode(&EvalRequest { provenance: &provenance, ..*request }),
+        opts,
+        videos,
+        progress,
+        cancel,
+    )
 }
 
 /// The panel, with the video conditions checked against it.
