@@ -200,6 +200,27 @@ pub struct RunMeta {
     /// The config file it was created from (a label for the report: its file stem).
     #[serde(default)]
     pub config_source: String,
+    /// The scene it trained on: [`SceneRecord`] (absent in runs made before scenes were
+    /// recorded).
+    #[serde(default)]
+    pub scene: Option<SceneRecord>,
+    /// What trained it: `pushbench dqn` here, or another program (`stable-baselines3 2.9.2
+    /// DQN`) for a run trained elsewhere and evaluated by pushbench. Empty in older runs.
+    #[serde(default)]
+    pub trainer: String,
+}
+
+/// Which scene produced a result: its path, the hash of its MJCF and every file it references
+/// (`sim::SceneIdentity`), and the task label that hash allows (`push-v1` only for the shipped
+/// scene).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Eq)]
+pub struct SceneRecord {
+    /// The MJCF file, as given.
+    pub path: String,
+    /// Hex SHA-256 of the scene and the files it references.
+    pub sha256: String,
+    /// `push-v1`, or `push-v1 on a modified scene (sha256 …)`.
+    pub task: String,
 }
 
 impl RunMeta {
@@ -363,6 +384,9 @@ pub struct CheckpointMeta {
     pub sha256: String,
     /// The whole agent config, as TOML.
     pub config_toml: String,
+    /// The scene it was trained on (absent in older sidecars).
+    #[serde(default)]
+    pub scene: Option<SceneRecord>,
 }
 
 /// `checkpoints/latest.json`.

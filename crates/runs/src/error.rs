@@ -38,6 +38,16 @@ pub enum RunsError {
         #[source]
         source: sim::SimError,
     },
+    /// `--resume` on another scene than the run started on.
+    #[error("{}: the run was trained on {recorded}, not on {given}; resume it with its own scene", dir.display())]
+    SceneChanged {
+        /// The run directory.
+        dir: PathBuf,
+        /// The scene in run.json.
+        recorded: String,
+        /// The scene given now.
+        given: String,
+    },
     /// An agent config file is invalid (the cause names the field).
     #[error("config {}", path.display())]
     Config {

@@ -416,6 +416,12 @@ fn run(
     if opts.videos > 0 && videos.is_none() {
         return Err(RunsError::NoVideoRecorder);
     }
+    // Which scene ran is part of every result's identity (the report refuses to mix scenes).
+    let scene_id = crate::scene_record(&opts.scene)?;
+    let mut provenance = provenance;
+    provenance.insert("scene".into(), scene_id.path);
+    provenance.insert("scene_sha256".into(), scene_id.sha256);
+    provenance.insert("task".into(), scene_id.task);
     std::fs::create_dir_all(out).map_err(io("creating", out))?;
     // Results of an earlier pass are kept, but moved aside: a metrics file in `out` is always
     // from the pass its status.json describes.

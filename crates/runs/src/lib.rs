@@ -17,6 +17,7 @@
 
 mod error;
 mod evaluation;
+mod external;
 pub mod gemm_threads;
 mod progress;
 mod sweep;
@@ -27,27 +28,17 @@ pub use evaluation::{
     BatchedRequest, DqnValues, EvalOptions, EvalRequest, PolicySpec, VideoJob, VideoRecorder, evaluate,
     evaluate_batched, evaluate_with,
 };
+pub use external::{ExternalRun, record_external_run};
 pub use progress::{Finish, Progress, Silent, Unit};
 pub use sweep::{Cell, CellOptions, Sweep, SweepOptions, SweepOutcome, build_report, run_cell, run_sweep};
-pub use train::{NewRun, TrainOptions, TrainTarget, greedy_eval, train};
+pub use train::{NewRun, TRAINER, TrainOptions, TrainTarget, greedy_eval, scene_record, train};
 
-/// The git commit of the working tree the process runs in, `+dirty` if it has changes
-/// (`unknown` outside a repository): the provenance every run directory records.
+/// The git commit this library was built from, `+dirty` if tracked files differed from it at
+/// build time (`unknown` outside a checkout): the provenance every run directory records. Set
+/// by build.rs, so it names the code that runs, whatever directory the binary is started in.
+pub const BUILD_COMMIT: &str = env!("PUSHBENCH_BUILD_COMMIT");
+
+/// [`BUILD_COMMIT`], as the drivers record it.
 pub fn git_commit() -> String {
-    let run = |args: &[&str]| {
-        std::process::Command::new("git")
-            .args(args)
-            .output()
-            .ok()
-            .filter(|o| o.status.success())
-            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-    };
-    match run(&["rev-parse", "HEAD"]) {
-        Some(c) if !c.is_empty() => {
-            let dirty =
-                run(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
-            if dirty { format!("{c}+dirty") } else { c }
-        }
-        _ => "unknown".into(),
-    }
+    BUILD_COMMIT.to_string()
 }

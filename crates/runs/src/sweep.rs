@@ -18,7 +18,7 @@ use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use agent::DqnConfig;
-use rundir::{CellState, CellStatus, RunState};
+use rundir::{CellState, CellStatus};
 use serde::Deserialize;
 
 use crate::error::io;
@@ -554,18 +554,18 @@ fn scripted_reference(sweep: &Sweep, out: &Path, progress: &mut dyn Progress) ->
     let never = AtomicBool::new(false);
     let opts = crate::EvalOptions::new(&sweep.panel, &dir.join(rundir::EVAL_DIR));
     crate::evaluate(&crate::PolicySpec::Scripted, &opts, None, progress, &never)?;
-    let run = rundir::RunMeta {
-        format: rundir::RUN_FORMAT.into(),
-        spec_version: task::SPEC_VERSION.into(),
-        mujoco_version: sim::MUJOCO_VERSION.into(),
-        commit: crate::git_commit(),
-        seed: 0,
-        action_set: "planar-9".into(),
-        config_source: "scripted".into(),
-    };
-    run.write(&dir)?;
-    rundir::write_atomic(&dir.join(rundir::METRICS_FILE), b"")?;
-    rundir::write_status(&dir, RunState::Complete, 0, 0)?;
+    crate::record_external_run(
+        &dir,
+        &crate::ExternalRun {
+            variant: "scripted".into(),
+            seed: 0,
+            trainer: "scripted reference".into(),
+            action_set: task::ActionSet::Planar9,
+            scene: opts.scene.clone(),
+            config_toml: None,
+            curve: Vec::new(),
+        },
+    )?;
     Ok(dir)
 }
 

@@ -139,11 +139,15 @@ impl Env for Tracked {
     }
 }
 
-/// Greedy success on nominal seeds `1000..1000+n`: (success rate, mean return, mean length).
+/// Greedy success on the tuning panel's nominal seeds `2000..2000+n`
+/// ([`eval::TUNING_SEED_START`], panels/tune.toml), which no published panel uses: what a run
+/// reports while it trains, and what tuning looks at, never touches the seeds it is published
+/// on. Returns (success rate, mean return, mean length).
 pub fn greedy_eval(policy: &mut dyn Policy, env: &mut PushEnv, n: u64) -> Result<(f64, f64, f64), TaskError> {
     let cond = Condition::nominal();
     let (mut wins, mut ret, mut len) = (0u64, 0.0, 0u64);
-    for seed in 1000..1000 + n {
+    let start = eval::TUNING_SEED_START;
+    for seed in start..start + n {
         let mut o = env.reset(seed, &cond)?;
         policy.reset(seed);
         loop {
@@ -248,8 +252,8 @@ pub fn train(
     cancel: &AtomicBool,
 ) -> Result<PathBuf, RunsError> {
     let (dir, mut trainer, run_meta) = match target {
-        TrainTarget::Resume(dir) => open_for_resume(dir, progress)?,
-        TrainTarget::New(new) => create_run(new)?,
+        TrainTarget::Resume(dir) => open_for_resume(dir, opts, progress)?,
+        TrainTarget::New(new) => create_run(new, opts)?,
     };
     let actions = ActionSet::from_name(&run_meta.action_set)?;
     let total = trainer.config().total_timesteps;
@@ -422,7 +426,21 @@ pub fn train(
     Ok(dir)
 }
 
-fn create_run(new: &NewRun) -> Result<(PathBuf, Trainer, RunMeta), RunsError> {
+/// The scene `opts` names, as run directories record it.
+pub fn scene_record(scene: &Path) -> Result<rundir::SceneRecord, RunsError> {
+    let id = sim::SceneIdentity::of(scene)
+        .map_err(|source| RunsError::Scene { path: scene.to_path_buf(), source })?;
+    Ok(rundir::SceneRecord {
+        path: scene.display().to_string(),
+        task: id.task_label(task::SPEC_VERSION),
+        sha256: id.sha256,
+    })
+}
+
+/// `run.json`'s `trainer` for runs this driver trains.
+pub const TRAINER: &str = "pushbench dqn";
+
+fn create_run(new: &NewRun, opts: &TrainOptions) -> Result<(PathBuf, Trainer, RunMeta), RunsError> {
     let dir = new.out.clone();
     let mut config = DqnConfig::from_toml_file(&new.config)
         .map_err(|source| RunsError::Config { path: new.config.clone(), source })?;
@@ -434,6 +452,12 @@ fn create_run(new: &NewRun) -> Result<(PathBuf, Trainer, RunMeta), RunsError> {
     if dir.join(rundir::RUN_FILE).exists() {
         return Err(RunsError::RunExists { dir });
     }
+    // Everything that can refuse the run is checked before the directory exists: a config
+    // whose replay cannot fit in memory, a scene that cannot be read, leave nothing behind.
+    config
+        .check_memory(task::obs::OBS_DIM, agent::config::available_memory())
+        .map_err(|source| RunsError::Config { path: new.config.clone(), source })?;
+    let scene = scene_record(&opts.scene)?;
     let checkpoints = dir.join(rundir::CHECKPOINTS_DIR);
     std::fs::create_dir_all(&checkpoints).map_err(io("creating", &dir))?;
     let meta = RunMeta {
@@ -444,6 +468,8 @@ fn create_run(new: &NewRun) -> Result<(PathBuf, Trainer, RunMeta), RunsError> {
         seed: new.seed,
         action_set: actions.name().into(),
         config_source: new.config.display().to_string(),
+        scene: Some(scene),
+        trainer: TRAINER.into(),
     };
     rundir::write_atomic(&dir.join(rundir::CONFIG_FILE), config.to_toml_string()?.as_bytes())?;
     meta.write(&dir)?;
@@ -456,9 +482,21 @@ fn create_run(new: &NewRun) -> Result<(PathBuf, Trainer, RunMeta), RunsError> {
 
 fn open_for_resume(
     dir: &Path,
+    opts: &TrainOptions,
     progress: &mut dyn Progress,
 ) -> Result<(PathBuf, Trainer, RunMeta), RunsError> {
     let meta = RunMeta::read(dir)?;
+    // A run continues on the scene it started on, or not at all.
+    if let Some(recorded) = &meta.scene {
+        let now = scene_record(&opts.scene)?;
+        if now.sha256 != recorded.sha256 {
+            return Err(RunsError::SceneChanged {
+                dir: dir.to_path_buf(),
+                recorded: format!("{} (sha256 {})", recorded.path, recorded.sha256),
+                given: format!("{} (sha256 {})", now.path, now.sha256),
+            });
+        }
+    }
     let state_path = dir.join(rundir::TRAINER_STATE_FILE);
     let (trainer, state) = if state_path.exists() {
         let state = rundir::read_trainer_state_meta(dir)?;
@@ -518,6 +556,7 @@ fn save(
         action_set: meta.action_set.clone(),
         sha256: rundir::sha256_hex(&bytes),
         config_toml: trainer.config().to_toml_string()?,
+        scene: meta.scene.clone(),
     };
     rundir::write_checkpoint(dir, &bytes, &side)?;
     let metrics_path = dir.join(rundir::METRICS_FILE);
