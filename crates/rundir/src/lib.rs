@@ -344,6 +344,13 @@ pub struct CellStatus {
     /// The error of a failed cell.
     #[serde(default)]
     pub error: Option<String>,
+    /// The variant's readable name for tables and plots (the sweep file's `labels`), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub label: Option<String>,
+    /// Other variants of the grid whose effective config (`agent::DqnConfig::effective`) is
+    /// this one's: they train the same weights, so they ran once, here.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub same_as: Vec<String>,
 }
 
 impl CellStatus {
@@ -510,6 +517,7 @@ mod tests {
             action_set: "planar-9".into(),
             sha256: sha256_hex(bytes),
             config_toml: "gamma = 0.95\n".into(),
+            scene: None,
         }
     }
 
@@ -563,6 +571,8 @@ mod tests {
             seed: 1,
             state: CellState::Failed.as_str().into(),
             error: Some("boom".into()),
+            label: Some("DQN".into()),
+            same_as: vec!["v2".into()],
         };
         write_cell(&d, &c).unwrap();
         let back = read_cell(&d).unwrap().unwrap();
@@ -580,6 +590,12 @@ mod tests {
             seed: 0,
             action_set: "planar-9".into(),
             config_source: "configs/dqn.toml".into(),
+            scene: Some(SceneRecord {
+                path: "models/push/scene.xml".into(),
+                sha256: "ab".into(),
+                task: "push-v1".into(),
+            }),
+            trainer: "pushbench dqn".into(),
         };
         m.write(&d).unwrap();
         let back = RunMeta::read(&d).unwrap();

@@ -43,6 +43,10 @@ struct SweepFile {
     exclude: Vec<BTreeMap<String, String>>,
     /// Variant the table's probability of improvement compares against (default: the first).
     baseline: Option<String>,
+    /// Readable names of variants for tables and plots (`"replay-on_target-hard_double-off" =
+    /// "DQN"`); every key must be a variant of the grid.
+    #[serde(default)]
+    labels: BTreeMap<String, String>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -73,6 +77,12 @@ pub struct Sweep {
     pub seeds: Vec<u64>,
     /// The sweep file's baseline variant, if it names one.
     pub baseline: Option<String>,
+    /// Readable names, by variant.
+    pub labels: BTreeMap<String, String>,
+    /// Variants of the grid left out because their effective config
+    /// (`agent::DqnConfig::effective`) equals an earlier variant's: kept variant → the ones it
+    /// stands for. They would train the same weights; the grid runs them once and says so.
+    pub same_as: BTreeMap<String, Vec<String>>,
     eval_every: u64,
     eval_seeds: u64,
     checkpoint_every: u64,
@@ -176,11 +186,32 @@ impl Sweep {
                 DqnConfig::from_toml_str(&text).map_err(|e| ctx_by(format!("variant {name}"), e.into()))?;
             variants.push((name, config));
         }
+        if let Some(bad) = file.labels.keys().find(|k| !variants.iter().any(|(n, _)| n == *k)) {
+            let names: Vec<&str> = variants.iter().map(|(n, _)| n.as_str()).collect();
+            return Err(ctx(format!("labels: `{bad}` is not a variant (variants: {})", names.join(", "))));
+        }
+        // Variants that would train the same weights run once: the first in grid order stays.
+        let mut kept: Vec<(String, DqnConfig)> = Vec::new();
+        let mut same_as: BTreeMap<String, Vec<String>> = BTreeMap::new();
+        for (name, config) in variants {
+            let effective = config.effective();
+            match kept.iter().find(|(_, c)| c.effective() == effective) {
+                Some((first, _)) => same_as.entry(first.clone()).or_default().push(name),
+                None => kept.push((name, config)),
+            }
+        }
+        let variants = kept;
         if let Some(b) = &file.baseline
             && !variants.iter().any(|(n, _)| n == b)
         {
             let names: Vec<&str> = variants.iter().map(|(n, _)| n.as_str()).collect();
-            return Err(ctx(format!("baseline `{b}` is not a variant (variants: {})", names.join(", "))));
+            let merged = same_as.iter().find(|(_, v)| v.contains(b)).map(|(k, _)| k.as_str());
+            return Err(ctx(match merged {
+                Some(k) => {
+                    format!("baseline `{b}` trains the same weights as `{k}` and is run as `{k}`: name `{k}`")
+                }
+                None => format!("baseline `{b}` is not a variant (variants: {})", names.join(", ")),
+            }));
         }
         Ok(Self {
             name: file.name,
@@ -188,6 +219,8 @@ impl Sweep {
             variants,
             seeds: file.seeds,
             baseline: file.baseline,
+            labels: file.labels,
+            same_as,
             eval_every: file.eval_every.unwrap_or(25_000),
             eval_seeds: file.eval_seeds.unwrap_or(50),
             checkpoint_every: file.checkpoint_every.unwrap_or(25_000),
@@ -228,6 +261,8 @@ fn write_cell(
         seed: c.seed,
         state: state.as_str().into(),
         error,
+        label: sweep.labels.get(&c.variant).cloned(),
+        same_as: sweep.same_as.get(&c.variant).cloned().unwrap_or_default(),
     };
     Ok(rundir::write_cell(dir, &s)?)
 }
@@ -377,6 +412,13 @@ pub fn run_sweep(
         cells.len() - todo.len(),
         todo.len()
     ));
+    for (kept, merged) in &sweep.same_as {
+        progress.note(&format!(
+            "sweep {}: {} trains the same weights as {kept} (same effective config): run once, as {kept}",
+            sweep.name,
+            merged.join(", ")
+        ));
+    }
     if opts.slurm && !todo.is_empty() {
         drop(lock);
         return submit_slurm(&sweep, opts, &todo);
@@ -647,12 +689,38 @@ mod tests {
             if path.ends_with("stabilizers.toml") {
                 assert_eq!(sweep.seeds, [0, 1, 2, 3, 4]);
                 let names = names(sweep);
-                assert_eq!(names.len(), 7, "{names:?}");
-                assert_eq!(names.iter().filter(|n| n.starts_with("replay-on")).count(), 6);
+                // 7 combinations; double-Q without a target is plain DQN, so 6 distinct runs.
+                assert_eq!(names.len(), 6, "{names:?}");
+                assert_eq!(names.iter().filter(|n| n.starts_with("replay-on")).count(), 5);
                 assert!(names.contains(&"replay-off_target-hard_double-off"));
+                assert_eq!(
+                    sweep.same_as.get("replay-on_target-none_double-off"),
+                    Some(&vec!["replay-on_target-none_double-on".to_string()])
+                );
                 assert_eq!(sweep.baseline.as_deref(), Some("replay-on_target-hard_double-off"));
+                for n in &names {
+                    assert!(sweep.labels.contains_key(*n), "{n} has no readable label");
+                }
             }
         }
+    }
+
+    /// Variants that train the same weights run once: the grid keeps the first, says which it
+    /// stands for, and a label or baseline naming a variant that is not in the grid is refused.
+    #[test]
+    fn variants_with_the_same_effective_config_run_once() {
+        let s = load_with(
+            "merge",
+            "[[axis]]\nname = \"target\"\nvalue = [{ label = \"none\", patch = { target = { kind = \"none\" } } }]",
+        )
+        .unwrap();
+        // replay on/off × double off/on, all without a target: double-Q is plain DQN there.
+        assert_eq!(names(&s), ["target-none_replay-on_double-off", "target-none_replay-off_double-off"]);
+        assert_eq!(s.same_as["target-none_replay-on_double-off"], ["target-none_replay-on_double-on"]);
+        assert_eq!(s.same_as["target-none_replay-off_double-off"], ["target-none_replay-off_double-on"]);
+        assert_eq!(s.cells().len(), 2);
+        let err = load_with("bad-label", "labels = { \"replay-on_double-of\" = \"DQN\" }").unwrap_err();
+        assert!(crate::error_chain(&err).contains("`replay-on_double-of` is not a variant"), "{err}");
     }
 
     #[test]
