@@ -12,12 +12,18 @@
 The task is not reimplemented here: observation, reward terms, events and endings all come from
 the same Rust code as the ``pushbench`` binary (crate ``task``), so a seed and an action
 sequence give the same bytes from Python as from ``pushbench rollout``.
+
+``pushbench.evaluate(policy, name=…, panel="default", out=DIR)`` scores a Python policy on a
+panel through the same Rust evaluator as ``pushbench eval`` (one batched call per round, with
+optional Q-values); ``pushbench.record_run(DIR, variant=…, seed=…, trainer=…)`` writes the run
+directory around it, so ``pushbench report`` gives it a row.
 """
 
 import gymnasium
 
 from . import _native
 from .env import PushEnv, observation_space
+from .evaluation import evaluate, record_run
 from .vector import PushVecEnv
 
 __version__ = _native.VERSION
@@ -25,7 +31,10 @@ SPEC_VERSION = _native.SPEC_VERSION
 MUJOCO_VERSION = _native.MUJOCO_VERSION
 ENV_ID = "pushbench/Push-v1"
 
-__all__ = ["ENV_ID", "MUJOCO_VERSION", "SPEC_VERSION", "PushEnv", "PushVecEnv", "observation_space"]
+__all__ = [
+    "ENV_ID", "MUJOCO_VERSION", "SPEC_VERSION", "PushEnv", "PushVecEnv", "evaluate", "observation_space",
+    "record_run",
+]
 
 
 def _register() -> None:

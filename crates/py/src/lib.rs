@@ -1,5 +1,6 @@
-//! `pushbench._native`: push-v1 for Python, thin over `task` (the env, the vector env) and `sim`
-//! (the overhead-camera renderer).
+//! `pushbench._native`: push-v1 for Python, thin over `task` (the env, the vector env), `sim`
+//! (the overhead-camera renderer) and `runs` (the panel evaluation and run directories of
+//! [`evaluation`]).
 //!
 //! Why native classes under a pure-Python package: SB3 checks `isinstance(env, gymnasium.Env)`
 //! and a PyO3 class cannot subclass a Python class, so `python/pushbench` holds the Gymnasium
@@ -15,6 +16,8 @@
 //!   `RuntimeError`, and an env whose step panicked refuses further use.
 //! - Physics runs with the GIL released (`Python::detach`); the vector env steps its N envs on
 //!   its own rayon pool, with one NumPy array in and one out per step.
+
+mod evaluation;
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::{Mutex, MutexGuard};
@@ -566,6 +569,10 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<NativeVecEnv>()?;
     m.add_class::<NativeRenderer>()?;
     m.add_function(wrap_pyfunction!(bench_rust_steps, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluation::evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluation::record_run, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluation::action_names, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluation::py_panel_path, m)?)?;
     m.add_function(wrap_pyfunction!(mujoco_version, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_test, m)?)?;
     m.add("SPEC_VERSION", task::SPEC_VERSION)?;

@@ -1,0 +1,286 @@
+//! `pushbench.evaluate` and `pushbench.record_run`: a Python policy on a panel through the
+//! same driver as `pushbench eval` (`runs::evaluate_batched`), and the run directory of an agent
+//! trained in Python (`runs::record_external_run`), so `pushbench report` reads both like its
+//! own runs.
+//!
+//! Why batched: a torch policy pays a fixed cost per call, so the evaluator calls it once per
+//! round with every live episode's observations (`eval::BatchPolicy`). Why the GIL is held only
+//! inside [`PyBatchPolicy::decide`]: the physics of every round runs in Rust threads, and the
+//! interpreter (Ctrl-C included) stays responsive between rounds.
+//!
+//! What a Python policy does wrong is a Python exception, never a lost one: the exception the
+//! policy raised (KeyboardInterrupt included) is kept and raised again once the driver has
+//! marked the output directory `interrupted`; a decision the evaluator refuses (an action out
+//! of range, a NaN Q-value) is a `ValueError` that names the episode.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use eval::{BatchDecision, BatchPolicy};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use task::ActionSet;
+use task::obs::OBS_DIM;
+
+use crate::{guarded, task_err};
+
+/// The repository the extension was built from: where the shipped scene (`sim`'s default) and
+/// the panels (`panels/NAME.toml`) are found.
+fn repo_root() -> PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    std::fs::canonicalize(&root).unwrap_or(root)
+}
+
+/// A panel given as a name (`default`, `smoke`: `panels/NAME.toml` of the repository) or a path
+/// (anything with a `/` or ending in `.toml`).
+fn panel_path(panel: &str) -> PyResult<PathBuf> {
+    if panel.contains(std::path::MAIN_SEPARATOR) || panel.ends_with(".toml") {
+        return Ok(PathBuf::from(panel));
+    }
+    let dir = repo_root().join("panels");
+    let path = dir.join(format!("{panel}.toml"));
+    if path.is_file() {
+        return Ok(path);
+    }
+    let mut known: Vec<String> = std::fs::read_dir(&dir)
+        .map(|entries| {
+            entries
+                .filter_map(|e| e.ok()?.file_name().to_str()?.strip_suffix(".toml").map(String::from))
+                .collect()
+        })
+        .unwrap_or_default();
+    known.sort();
+    Err(PyValueError::new_err(format!(
+        "panel '{panel}': no {} (known panels: {}; or give a path to a panel .toml)",
+        path.display(),
+        known.join(", ")
+    )))
+}
+
+/// The scene an evaluation or a run record names: the caller's, or the shipped one.
+fn scene_path(scene: Option<PathBuf>) -> PathBuf {
+    scene.unwrap_or_else(|| {
+        let path = sim::default_scene_path();
+        std::fs::canonicalize(&path).unwrap_or(path)
+    })
+}
+
+/// A Python callable as an [`eval::BatchPolicy`].
+///
+/// `decide` is `pushbench.evaluation`'s adapter around the user's policy: it is called as
+/// `decide(obs (n, 21) float32, episode_ids (n,) uint64)` and returns `(actions (n,) int64,
+/// q_values (n·A,) float64 or None)`, already checked for type and shape (in Python, where the
+/// user's return value is easiest to inspect). Ranges and finiteness are the evaluator's to
+/// check: it names the episode.
+struct PyBatchPolicy<'a> {
+    decide: Py<PyAny>,
+    name: String,
+    /// The exception the policy raised (or the KeyboardInterrupt seen between rounds).
+    raised: Option<PyErr>,
+    cancel: &'a AtomicBool,
+}
+
+impl BatchPolicy for PyBatchPolicy<'_> {
+    fn decide(&mut self, obs: &[f32], n: usize, episodes: &[u64]) -> Result<BatchDecision, String> {
+        Python::attach(|py| {
+            // Ctrl-C while the physics ran (GIL released) is seen here, between rounds.
+            if let Err(e) = py.check_signals() {
+                self.cancel.store(true, Ordering::SeqCst);
+                let text = e.to_string();
+                self.raised = Some(e);
+                return Err(text);
+            }
+            let answer = (|| -> PyResult<BatchDecision> {
+                let obs_array = PyArray1::from_slice(py, obs).reshape([n, OBS_DIM])?;
+                let ids = PyArray1::from_slice(py, episodes);
+                let out = self.decide.bind(py).call1((obs_array, ids))?;
+                let (actions, q): (PyReadonlyArray1<'_, i64>, Option<PyReadonlyArray1<'_, f64>>) =
+                    out.extract()?;
+                let actions = actions
+                    .as_slice()?
+                    .iter()
+                    .zip(episodes)
+                    .map(|(&a, id)| {
+                        usize::try_from(a).map_err(|_| {
+                            PyValueError::new_err(format!(
+                                "policy failed on episode {id}: action {a} is out of range (negative)"
+                            ))
+                        })
+                    })
+                    .collect::<PyResult<Vec<usize>>>()?;
+                let q_values = match q {
+                    Some(q) => {
+                        if q.ndim() != 1 {
+                            return Err(PyTypeError::new_err("internal: Q-values must come flattened"));
+                        }
+                        Some(q.as_slice()?.to_vec())
+                    }
+                    None => None,
+                };
+                Ok(BatchDecision { actions, q_values })
+            })();
+            answer.map_err(|e| {
+                if e.is_instance_of::<pyo3::exceptions::PyKeyboardInterrupt>(py) {
+                    self.cancel.store(true, Ordering::SeqCst);
+                }
+                let text = e.to_string();
+                self.raised = Some(e);
+                text
+            })
+        })
+    }
+
+    fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+/// `_native.evaluate(decide, name, panel, out, gamma, batch_size, threads, scene, action_set)`:
+/// the panel played by `decide` (see [`PyBatchPolicy`]) into `out`, as `pushbench eval` writes
+/// it. Returns nothing: the Python side reads `out/metrics.json`.
+#[pyfunction]
+#[pyo3(signature = (decide, name, panel, out, gamma, batch_size, threads, scene, action_set))]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn evaluate(
+    py: Python<'_>,
+    decide: Py<PyAny>,
+    name: String,
+    panel: &str,
+    out: PathBuf,
+    gamma: Option<f64>,
+    batch_size: usize,
+    threads: Option<usize>,
+    scene: Option<PathBuf>,
+    action_set: &str,
+) -> PyResult<()> {
+    guarded("evaluate", || {
+        let actions = ActionSet::from_name(action_set).map_err(task_err)?;
+        if batch_size == 0 {
+            return Err(PyValueError::new_err("batch_size must be at least 1, got 0"));
+        }
+        if threads == Some(0) {
+            return Err(PyValueError::new_err("threads must be at least 1, got 0"));
+        }
+        if let Some(g) = gamma
+            && !(0.0..=1.0).contains(&g)
+        {
+            return Err(PyValueError::new_err(format!("gamma must be in [0, 1], got {g}")));
+        }
+        let opts = runs::EvalOptions {
+            panel: panel_path(panel)?,
+            out,
+            threads: threads
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get)),
+            scene: scene_path(scene),
+            audit: true,
+            videos: 0,
+            ..runs::EvalOptions::default()
+        };
+        let mut provenance = BTreeMap::new();
+        provenance.insert("policy".to_string(), name.clone());
+        provenance.insert("pushbench_python".to_string(), env!("CARGO_PKG_VERSION").to_string());
+        let cancel = AtomicBool::new(false);
+        let mut policy = PyBatchPolicy { decide, name, raised: None, cancel: &cancel };
+        // γ only matters when the policy returns values, and the adapter refuses values
+        // without one; the evaluator's default stands in otherwise.
+        let batch = eval::BatchOptions {
+            max_live: batch_size,
+            gamma: gamma.unwrap_or(eval::BatchOptions::default().gamma),
+        };
+        let result = py.detach(|| {
+            let mut request = runs::BatchedRequest {
+                policy: &mut policy,
+                batch,
+                actions,
+                run_name: None,
+                provenance: &provenance,
+            };
+            runs::evaluate_batched(&mut request, &opts, &mut runs::Silent, &cancel)
+        });
+        match result {
+            Ok(_) => Ok(()),
+            Err(e) => Err(match policy.raised.take() {
+                Some(raised) => {
+                    let note = format!(
+                        "pushbench.evaluate: {}; {} is marked interrupted",
+                        runs::error_chain(&e),
+                        opts.out.display()
+                    );
+                    let _ = raised.value(py).call_method1("add_note", (note,));
+                    raised
+                }
+                None => runs_err(&e),
+            }),
+        }
+    })
+}
+
+/// A driver error as the Python exception a caller expects: what the caller gave is wrong
+/// (`ValueError`: a panel, a scene, a refused decision), or the machine failed (`OSError`
+/// for files, `RuntimeError` otherwise). The message is the whole cause chain.
+fn runs_err(e: &runs::RunsError) -> PyErr {
+    use runs::RunsError as R;
+    let text = runs::error_chain(e);
+    let eval_err = match e {
+        R::Eval(inner) | R::EvalIncomplete { source: inner, .. } => Some(inner),
+        _ => None,
+    };
+    match (e, eval_err) {
+        (
+            _,
+            Some(
+                eval::EvalError::Policy { .. }
+                | eval::EvalError::Panel { .. }
+                | eval::EvalError::PanelIo { .. },
+            ),
+        ) => PyValueError::new_err(text),
+        (R::Scene { .. } | R::Task(_) | R::UnknownVideoCondition { .. }, _) => PyValueError::new_err(text),
+        (R::Io { .. } | R::RunDir(_), _) => pyo3::exceptions::PyOSError::new_err(text),
+        _ => PyRuntimeError::new_err(text),
+    }
+}
+
+/// `_native.record_run(dir, variant, seed, trainer, config_toml, curve, action_set, scene)`:
+/// writes the run directory of a policy trained elsewhere (`runs::record_external_run`).
+#[pyfunction]
+#[pyo3(signature = (dir, variant, seed, trainer, config_toml, curve, action_set, scene))]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn record_run(
+    dir: PathBuf,
+    variant: String,
+    seed: u64,
+    trainer: String,
+    config_toml: Option<String>,
+    curve: Vec<(u64, f64)>,
+    action_set: &str,
+    scene: Option<PathBuf>,
+) -> PyResult<()> {
+    guarded("record_run", || {
+        let run = runs::ExternalRun {
+            variant,
+            seed,
+            trainer,
+            action_set: ActionSet::from_name(action_set).map_err(task_err)?,
+            scene: scene_path(scene),
+            config_toml,
+            curve,
+        };
+        runs::record_external_run(&dir, &run).map_err(|e| runs_err(&e))
+    })
+}
+
+/// Names of the actions of `action_set` (a `ValueError` for an unknown set).
+#[pyfunction]
+pub(crate) fn action_names(action_set: &str) -> PyResult<Vec<&'static str>> {
+    let set = ActionSet::from_name(action_set).map_err(task_err)?;
+    Ok(set.actions().iter().map(|a| a.name).collect())
+}
+
+/// The panel file `pushbench.evaluate(panel=…)` reads for a name or a path.
+#[pyfunction]
+#[pyo3(name = "panel_path")]
+pub(crate) fn py_panel_path(panel: &str) -> PyResult<PathBuf> {
+    panel_path(panel)
+}

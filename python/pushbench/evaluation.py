@@ -1,0 +1,242 @@
+"""``pushbench.evaluate`` and ``pushbench.record_run``: Python agents on pushbench's panels.
+
+``evaluate`` plays a panel with a Python policy through the same Rust driver as ``pushbench
+eval`` (``runs::evaluate_batched``) and writes the same ``metrics.{json,md,csv}``,
+``status.json`` and ``audit.mcap``. ``record_run`` writes the run directory around it
+(``run.json``, ``config.toml``, the learning curve) so ``pushbench report`` puts the agent in a
+row beside pushbench's own variants.
+
+The policy contract. ``policy(obs, episode_ids)`` is called once per round with every live
+episode: ``obs`` is a ``(n, 21)`` float32 array, ``episode_ids`` a ``(n,)`` uint64 array of
+panel episode ids (``condition index × seeds + seed index``; an id never comes back after its
+episode ended, so a stateful policy keys its state by it). It returns actions, an integer array
+``(n,)``, or ``(actions, q_values)`` with ``q_values`` a float ``(n, A)`` array of Q(s, ·) for
+all A actions. With values, TD errors and value bias are computed as for a checkpoint:
+``B(s′) = max_a Q(s′, a)`` of what the policy returned for s′ (``bootstrap_source`` "policy"),
+at the training ``gamma`` (required then). An ended episode's final observation is sent once
+more, for its values only; the action returned for it is ignored.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import math
+import os
+import pathlib
+import tomllib
+from typing import Any, Callable, Iterable
+
+import numpy as np
+
+from . import _native
+
+__all__ = ["evaluate", "record_run"]
+
+
+def _describe(ids: np.ndarray) -> str:
+    if len(ids) == 1:
+        return f"episode {int(ids[0])}"
+    return f"episodes {int(ids[0])}…{int(ids[-1])} (a batch of {len(ids)})"
+
+
+def _check_callable(policy: Any) -> None:
+    if not callable(policy):
+        raise TypeError(f"policy must be a callable policy(obs, episode_ids), got {type(policy).__name__} {policy!r}")
+    try:
+        signature = inspect.signature(policy)
+    except (TypeError, ValueError):
+        return  # a builtin without a signature: the first call will tell
+    try:
+        signature.bind(np.zeros((1, _native.OBS_DIM), np.float32), np.zeros(1, np.uint64))
+    except TypeError:
+        raise TypeError(
+            f"policy {policy!r} must accept two arguments, policy(obs, episode_ids) "
+            f"(its signature is {signature}); ignore episode_ids if it keeps no state"
+        ) from None
+
+
+def _adapter(policy: Callable, n_actions: int, gamma: float | None) -> Callable:
+    """Checks each answer of ``policy`` for type and shape and hands Rust exactly
+    ``(int64 (n,), float64 (n·A,) or None)``; ranges and NaN are the evaluator's to refuse."""
+
+    def decide(obs: np.ndarray, ids: np.ndarray):
+        n = len(ids)
+        answer = policy(obs, ids)
+        q = None
+        if isinstance(answer, tuple):
+            if len(answer) != 2:
+                raise TypeError(
+                    f"policy returned a tuple of {len(answer)} on {_describe(ids)}; "
+                    "return actions, or (actions, q_values)"
+                )
+            answer, q = answer
+        actions = np.asarray(answer)
+        if actions.dtype.kind not in "iu":
+            raise TypeError(
+                f"policy returned actions of dtype {actions.dtype} on {_describe(ids)}; "
+                "actions are integer action ids"
+            )
+        if actions.shape != (n,):
+            raise ValueError(
+                f"policy returned actions of shape {actions.shape} for a batch of {n} observations "
+                f"({_describe(ids)}); expected ({n},)"
+            )
+        if actions.dtype.kind == "u" and n and actions.max() > np.iinfo(np.int64).max:
+            bad = int(np.argmax(actions))
+            raise ValueError(f"policy failed on episode {int(ids[bad])}: action {int(actions[bad])} is out of range")
+        actions = np.ascontiguousarray(actions, dtype=np.int64)
+        if q is None:
+            return actions, None
+        if gamma is None:
+            raise ValueError(
+                "policy returned Q-values but gamma was not given: pass the discount it was trained with, "
+                "pushbench.evaluate(..., gamma=γ); TD targets and value bias are computed at that γ"
+            )
+        q = np.asarray(q)
+        if q.dtype.kind not in "fiu":
+            raise TypeError(f"policy returned Q-values of dtype {q.dtype} on {_describe(ids)}; expected floats")
+        if q.shape != (n, n_actions):
+            raise ValueError(
+                f"policy returned Q-values of shape {q.shape} for a batch of {n} observations × "
+                f"{n_actions} actions ({_describe(ids)}); expected ({n}, {n_actions})"
+            )
+        return actions, np.ascontiguousarray(q, dtype=np.float64).reshape(-1)
+
+    return decide
+
+
+def evaluate(
+    policy: Callable,
+    *,
+    name: str,
+    panel: str | os.PathLike = "default",
+    out: str | os.PathLike,
+    gamma: float | None = None,
+    batch_size: int = 1024,
+    threads: int | None = None,
+    scene: str | os.PathLike | None = None,
+    action_set: str = "planar-9",
+) -> dict:
+    """Plays ``panel`` with ``policy`` and writes the evaluation directory ``out``.
+
+    Args:
+        policy: ``policy(obs, episode_ids)`` (see the module doc): actions, or
+            ``(actions, q_values)``.
+        name: what the policy is ("sb3 DQN, seed 0"): the ``policy`` of metrics.json and of
+            its provenance, and the ``run`` of every audit record.
+        panel: a panel name (``"default"``, ``"smoke"``, ``"tune"``: ``panels/NAME.toml`` of
+            the repository the package was built from) or a path to a panel ``.toml``.
+        out: output directory (metrics.json, metrics.md, metrics.csv, status.json, audit.mcap;
+            results of an earlier pass are moved to ``out/previous/``).
+        gamma: the discount the policy was trained with; required when it returns Q-values.
+        batch_size: at most this many episodes live at once (the policy's largest batch).
+        threads: threads stepping the episodes (default: every core; results do not depend
+            on it).
+        scene: MJCF scene (default: the shipped ``models/push/scene.xml``).
+        action_set: ``"planar-9"`` or ``"planar-5"``.
+
+    Returns:
+        metrics.json as a dict.
+
+    Raises:
+        ValueError / TypeError naming the argument, or the episode whose decision was refused
+        (wrong shape, an action out of range, a non-finite Q-value, Q-values without gamma).
+        An exception the policy raises propagates (with a note naming the batch). On any of
+        these, or on KeyboardInterrupt, ``out/status.json`` says ``interrupted``.
+    """
+    _check_callable(policy)
+    if not isinstance(name, str) or not name.strip():
+        raise ValueError(f"name must be a non-empty string describing the policy, got {name!r}")
+    if gamma is not None:
+        if isinstance(gamma, bool) or not isinstance(gamma, (int, float, np.floating)):
+            raise TypeError(f"gamma must be a number in [0, 1], got {type(gamma).__name__} {gamma!r}")
+        gamma = float(gamma)
+        if not (math.isfinite(gamma) and 0.0 <= gamma <= 1.0):
+            raise ValueError(f"gamma must be in [0, 1], got {gamma}")
+    for field, value, least in (("batch_size", batch_size, 1), ("threads", threads, 1)):
+        if value is None and field == "threads":
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            raise TypeError(f"{field} must be an integer, got {type(value).__name__} {value!r}")
+        if value < least:
+            raise ValueError(f"{field} must be at least {least}, got {value}")
+    n_actions = len(_native.action_names(action_set))
+    out = pathlib.Path(out)
+    _native.evaluate(
+        _adapter(policy, n_actions, gamma),
+        name,
+        os.fspath(panel),
+        out,
+        gamma,
+        int(batch_size),
+        None if threads is None else int(threads),
+        None if scene is None else pathlib.Path(scene),
+        action_set,
+    )
+    return json.loads((out / "metrics.json").read_text())
+
+
+def record_run(
+    dir: str | os.PathLike,
+    *,
+    variant: str,
+    seed: int,
+    trainer: str,
+    config_toml: str | None = None,
+    curve: Iterable[tuple[int, float]] = (),
+    action_set: str = "planar-9",
+    scene: str | os.PathLike | None = None,
+) -> pathlib.Path:
+    """Writes the run directory of an agent trained outside pushbench (``run.json``,
+    ``config.toml``, ``metrics.jsonl`` with the curve, a complete ``status.json``), which
+    ``pushbench report`` reads like one of its own runs. Evaluate it into ``dir/"eval"``.
+
+    Args:
+        variant: the report's row label ("sb3-dqn").
+        seed: the trainer's seed.
+        trainer: what trained it ("stable-baselines3 2.9.2 DQN").
+        config_toml: its hyperparameters as TOML text (checked to parse), or None.
+        curve: ``(env steps, greedy success rate)`` pairs, steps increasing, rates in [0, 1]:
+            the learning curve (``eval/success_rate`` lines of metrics.jsonl).
+        action_set, scene: what it acts in and trained on.
+
+    Returns:
+        ``dir`` as a path.
+    """
+    for field, value in (("variant", variant), ("trainer", trainer)):
+        if not isinstance(value, str) or not value.strip():
+            raise ValueError(f"{field} must be a non-empty string, got {value!r}")
+    if "/" in variant or variant != variant.strip():
+        raise ValueError(f"variant {variant!r} must be a plain label (no '/', no surrounding spaces)")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"seed must be an integer, got {type(seed).__name__} {seed!r}")
+    if seed < 0:
+        raise ValueError(f"seed must be non-negative, got {seed}")
+    if config_toml is not None:
+        if not isinstance(config_toml, str):
+            raise TypeError(f"config_toml must be TOML text or None, got {type(config_toml).__name__}")
+        try:
+            tomllib.loads(config_toml)
+        except tomllib.TOMLDecodeError as e:
+            raise ValueError(f"config_toml is not valid TOML: {e}") from e
+    points = []
+    for i, point in enumerate(curve):
+        try:
+            step, success = point
+        except (TypeError, ValueError):
+            raise TypeError(f"curve[{i}] = {point!r}: expected a pair (env steps, success rate)") from None
+        if isinstance(step, bool) or not isinstance(step, (int, np.integer)) or step < 0:
+            raise ValueError(f"curve[{i}] = {point!r}: env steps must be a non-negative integer")
+        success = float(success)
+        if not (0.0 <= success <= 1.0):
+            raise ValueError(f"curve[{i}] = {point!r}: the success rate must be in [0, 1]")
+        if points and step <= points[-1][0]:
+            raise ValueError(f"curve[{i}] = {point!r}: steps must increase (previous: {points[-1][0]})")
+        points.append((int(step), success))
+    dir = pathlib.Path(dir)
+    _native.record_run(
+        dir, variant, int(seed), trainer, config_toml, points, action_set,
+        None if scene is None else pathlib.Path(scene),
+    )
+    return dir
