@@ -1,6 +1,16 @@
-"""SB3 DQN on pushbench/Push-v1 with the hyperparameters of configs/dqn.toml.
+"""SB3 DQN on pushbench/Push-v1 with the hyperparameters of configs/dqn.toml, scored on a panel.
 
-    .venv/bin/python examples/sb3_dqn.py --steps 300000 --seed 0 --out runs/sb3-dqn-seed0
+    .venv/bin/python examples/sb3_dqn.py --seed 0 --steps 300000 --out sweeps/out/sb3-dqn/seed-0
+
+OUT becomes a run directory that `pushbench report` reads like one of its own (run.json,
+config.toml with the SB3 arguments as mapped, metrics.jsonl with the learning curve, model.zip)
+and OUT/eval the panel evaluation (`pushbench.evaluate` with the model's Q-values: the same
+metrics.{json,md,csv}, status.json and audit.mcap as `pushbench eval`). scripts/sb3_rows.sh
+runs the published seeds 0–4.
+
+The learning curve is what `pushbench train` records: every `--eval-every` env steps (and at
+the end) greedy success on the tuning panel's nominal seeds (panels/tune.toml, 2000..2049),
+never on the published panel's seeds, played by the same evaluator.
 
 Every key of the config is mapped to its SB3 argument below (the config stays the one home of
 the numbers); a key SB3 cannot express (double-Q, no target network, no replay, an MSE loss) is
@@ -12,6 +22,8 @@ trainer's does over `total_timesteps`.
 
 import argparse
 import pathlib
+import tempfile
+import time
 import tomllib
 
 import gymnasium
@@ -82,43 +94,148 @@ def sb3_arguments(config: dict) -> dict:
     )
 
 
+def toml_text(values: dict) -> str:
+    """A flat TOML document (scalars, lists, one level of tables) for config.toml."""
+    def value(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, (int, float)):
+            return repr(v)
+        if isinstance(v, str):
+            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        raise TypeError(f"config.toml: cannot write {v!r}")
+
+    tables = {k: v for k, v in values.items() if isinstance(v, dict)}
+    lines = [f"{k} = {value(v)}" for k, v in values.items() if k not in tables]
+    for name, table in tables.items():
+        lines += ["", f"[{name}]"] + [f"{k} = {value(v)}" for k, v in table.items()]
+    return "\n".join(lines) + "\n"
+
+
+def recorded_config(config: dict, arguments: dict, steps: int, source: pathlib.Path, eval_every: int) -> str:
+    """config.toml of the run: the DQN(...) arguments exactly as passed (the lr schedule as its
+    two ends), the input scaling and where they came from."""
+    recorded = {k: v for k, v in arguments.items() if k not in ("learning_rate", "policy_kwargs")}
+    recorded["learning_rate"] = config["lr"]
+    if config.get("lr_end") is not None:
+        recorded["learning_rate_end"] = config["lr_end"]  # linear over the run
+    return toml_text({
+        "trainer": "stable-baselines3 DQN",
+        "policy": "MlpPolicy",
+        "config_source": str(source),
+        "total_timesteps": steps,
+        "eval_every": eval_every,
+        **recorded,
+        "net_arch": arguments["policy_kwargs"]["net_arch"],
+        "adam_eps": arguments["policy_kwargs"]["optimizer_kwargs"]["eps"],
+        "observation_wrapper": "ScaleObservation(obs_scale)" if config.get("obs_scale") else "none",
+        "obs_scale": config.get("obs_scale", []),
+    })
+
+
+def q_policy(model, scale):
+    """``policy(obs, episode_ids)`` for pushbench.evaluate: the model's greedy actions and
+    Q-values from one batched forward of ``model.q_net`` on the observations as the model sees
+    them (the wrapper's scaling, then SB3's own preprocessing)."""
+    import torch
+
+    def policy(obs, episode_ids):
+        seen = obs * scale if scale is not None else obs
+        with torch.no_grad():
+            tensor, _ = model.policy.obs_to_tensor(seen.astype(np.float32))
+            q = model.q_net(tensor).cpu().numpy().astype(np.float64)
+        return q.argmax(axis=1), q
+
+    return policy
+
+
+def tuning_success(model, scale, batch: int) -> float:
+    """Greedy success on the tuning panel (panels/tune.toml: nominal, seeds 2000..2049), played
+    by pushbench's evaluator into a scratch directory."""
+    with tempfile.TemporaryDirectory(prefix="sb3-curve-") as scratch:
+        greedy = q_policy(model, scale)
+        metrics = pushbench.evaluate(lambda o, i: greedy(o, i)[0], name="sb3 DQN (curve)", panel="tune",
+                                     out=scratch, batch_size=batch)
+    (nominal,) = metrics["conditions"]
+    return nominal["success_rate"]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", type=pathlib.Path, default=REPO / "configs" / "dqn.toml")
-    parser.add_argument("--steps", type=int, default=None, help="env steps (default: the config's total_timesteps)")
+    parser.add_argument("--steps", type=int, default=300_000, help="env steps (default: 300000)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=pathlib.Path, default=None, help="save the model here (model.zip)")
+    parser.add_argument("--out", type=pathlib.Path, required=True, help="run directory (evaluation in OUT/eval)")
+    parser.add_argument("--panel", default="default", help="panel name or .toml path (default: default)")
+    parser.add_argument("--eval-every", type=int, default=25_000,
+                        help="env steps between learning-curve points on the tuning seeds (0: only at the end)")
+    parser.add_argument("--torch-threads", type=int, default=1,
+                        help="torch intra-op threads (default 1: two seeds run side by side on 2 cores)")
     args = parser.parse_args()
+    if args.steps < 1 or args.eval_every < 0 or args.torch_threads < 1:
+        parser.error("--steps and --torch-threads must be at least 1, --eval-every at least 0")
 
+    import stable_baselines3
+    import torch
     from stable_baselines3 import DQN
+    from stable_baselines3.common.callbacks import BaseCallback
 
+    torch.set_num_threads(args.torch_threads)
     config = tomllib.loads(args.config.read_text())
-    steps = args.steps or config["total_timesteps"]
+    arguments = sb3_arguments(config)
     env = gymnasium.make("pushbench/Push-v1")
+    scale = None
     if config.get("obs_scale"):
         env = ScaleObservation(env, config["obs_scale"])
-    model = DQN("MlpPolicy", env, seed=args.seed, verbose=1, **sb3_arguments(config))
-    model.learn(total_timesteps=steps)
-    if args.out:
-        args.out.mkdir(parents=True, exist_ok=True)
-        model.save(args.out / "model.zip")
+        scale = env.scale
+    model = DQN("MlpPolicy", env, seed=args.seed, verbose=0, **arguments)
 
-    # --- evaluation: pushbench.evaluate goes here --------------------------------------------
-    # The panel evaluation (`pushbench.evaluate(policy, panel="default", out=DIR)`, the same Rust
-    # evaluator as `pushbench eval`, called with every live episode's observations as one batch
-    # and this model's Q-values) is not wired yet. Until it is, a greedy check on nominal seeds:
-    successes = 0
-    for seed in range(1000, 1010):
-        obs, _ = env.reset(seed=seed)
-        while True:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, _, terminated, truncated, info = env.step(int(action))
-            if terminated or truncated:
-                successes += info["is_success"]
-                break
-    print(f"greedy success on nominal seeds 1000..1009: {successes}/10 "
-          f"(SB3 DQN, configs/{args.config.name}, ScaleObservation(obs_scale), seed {args.seed}, {steps} steps)")
-    # --- end of evaluation --------------------------------------------------------------------
+    curve: list[tuple[int, float]] = []
+    curve_seconds = 0.0
+
+    class LearningCurve(BaseCallback):
+        """Every `--eval-every` env steps: greedy success on the tuning seeds."""
+
+        def _on_step(self) -> bool:
+            nonlocal curve_seconds
+            if args.eval_every and self.num_timesteps % args.eval_every == 0:
+                started = time.perf_counter()
+                curve.append((self.num_timesteps, tuning_success(self.model, scale, 1024)))
+                curve_seconds += time.perf_counter() - started
+                print(f"step {self.num_timesteps:>7}: greedy success {curve[-1][1]:.2f} on the tuning seeds", flush=True)
+            return True
+
+    started = time.perf_counter()
+    model.learn(total_timesteps=args.steps, callback=LearningCurve())
+    train_seconds = time.perf_counter() - started
+    if not curve or curve[-1][0] != model.num_timesteps:
+        curve.append((model.num_timesteps, tuning_success(model, scale, 1024)))
+    args.out.mkdir(parents=True, exist_ok=True)
+    model.save(args.out / "model.zip")
+    trainer = f"stable-baselines3 {stable_baselines3.__version__} DQN"
+    pushbench.record_run(
+        args.out, variant="sb3-dqn", seed=args.seed, trainer=trainer,
+        config_toml=recorded_config(config, arguments, args.steps, args.config.relative_to(REPO)
+                                    if args.config.is_relative_to(REPO) else args.config, args.eval_every),
+        curve=curve,
+    )
+    print(f"trained {model.num_timesteps} steps in {train_seconds:.1f} s "
+          f"({curve_seconds:.1f} s of it the learning curve's {len(curve)} evaluations); "
+          f"{model.num_timesteps / (train_seconds - curve_seconds):.0f} env steps/s without them", flush=True)
+
+    started = time.perf_counter()
+    metrics = pushbench.evaluate(
+        q_policy(model, scale), name=f"sb3 DQN, seed {args.seed}", panel=args.panel,
+        out=args.out / "eval", gamma=model.gamma,
+    )
+    eval_seconds = time.perf_counter() - started
+    for c in metrics["conditions"]:
+        print(f"{c['condition']:<24} success {c['success_rate']:.2f}  value bias {c['value_bias']:+.3f}  "
+              f"|δ| p50 {c['abs_td_error_quantiles']['p50']:.4f}")
+    print(f"evaluated on panel {metrics['panel']} ({sum(c['episodes'] for c in metrics['conditions'])} episodes) "
+          f"in {eval_seconds:.1f} s → {args.out / 'eval'}")
 
 
 if __name__ == "__main__":
