@@ -16,6 +16,15 @@ pub struct ReportArgs {
     /// Variant that probability of improvement is measured against.
     #[arg(long)]
     pub baseline: Option<String>,
+    /// Accept evaluations of a checkpoint other than each run's final one (by default such a
+    /// run is listed as incomplete, not tabulated). Rows state the checkpoint step either way.
+    #[arg(long)]
+    pub any_checkpoint: bool,
+    /// Also copy each run's evidence (run.json, cell.json, config, status, learning curve, final
+    /// checkpoint sidecar with its sha256, eval metrics) into OUT/runs/ and cite those copies:
+    /// for a report published in the repository (results/), whose readers have no sweeps/out/.
+    #[arg(long)]
+    pub publish: bool,
 }
 
 /// Prints a built table and where it was written.
@@ -25,7 +34,12 @@ pub fn print(table: &report::Report, out: &Path) {
 }
 
 pub fn run(args: &ReportArgs) -> Result<()> {
-    let table = runs::build_report(&args.dirs, &args.out, args.baseline.as_deref())?;
+    let opts = runs::ReportOptions {
+        baseline: args.baseline.clone(),
+        any_checkpoint: args.any_checkpoint,
+        publish: args.publish,
+    };
+    let table = runs::build_report_with(&args.dirs, &args.out, &opts)?;
     print(&table, &args.out);
     Ok(())
 }

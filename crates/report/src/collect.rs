@@ -102,6 +102,9 @@ pub struct EvalMetrics {
     /// MuJoCo version.
     #[serde(default)]
     pub mujoco_version: String,
+    /// Action set the policy acted in.
+    #[serde(default)]
+    pub action_set: String,
     /// Checkpoint, its hash, commit, …
     #[serde(default)]
     pub provenance: BTreeMap<String, serde_json::Value>,
@@ -138,6 +141,21 @@ pub struct RunRecord {
     pub eval: Option<EvalMetrics>,
     /// Learning curve from the `eval/…` lines of `metrics.jsonl`, by step.
     pub curve: Vec<CurvePoint>,
+    /// The variant's readable name (`cell.json` `label`), if it has one.
+    pub label: Option<String>,
+    /// Variants this run also stands for (`cell.json` `same_as`: same effective config).
+    pub same_as: Vec<String>,
+    /// The checkpoint step its evaluation used (`provenance.checkpoint_step`), when it was a
+    /// checkpoint.
+    pub checkpoint_step: Option<u64>,
+}
+
+/// How runs are read.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CollectOptions {
+    /// Accept an evaluation of a checkpoint other than the run's final one (by default such a
+    /// run is incomplete: a row must describe the trained agent, not an earlier snapshot).
+    pub any_checkpoint: bool,
 }
 
 /// Finds and reads every run under `dirs`. Records are sorted by (variant, seed, directory);
@@ -147,6 +165,11 @@ pub struct RunRecord {
 /// run, or two directories claiming the same variant and seed; everything wrong *inside* a
 /// run becomes its [`RunStatus`].
 pub fn collect(dirs: &[PathBuf]) -> Result<Vec<RunRecord>, ReportError> {
+    collect_with(dirs, CollectOptions::default())
+}
+
+/// [`collect`] with options.
+pub fn collect_with(dirs: &[PathBuf], opts: CollectOptions) -> Result<Vec<RunRecord>, ReportError> {
     let mut found = Vec::new();
     for d in dirs {
         if !d.is_dir() {
@@ -161,7 +184,7 @@ pub fn collect(dirs: &[PathBuf]) -> Result<Vec<RunRecord>, ReportError> {
     // One record per directory, however it was reached.
     let mut seen = std::collections::BTreeSet::new();
     found.retain(|d: &PathBuf| seen.insert(std::fs::canonicalize(d).unwrap_or_else(|_| d.clone())));
-    let mut records: Vec<RunRecord> = found.iter().map(|d| read_run(d)).collect();
+    let mut records: Vec<RunRecord> = found.iter().map(|d| read_run(d, opts)).collect();
     records.sort_by(|a, b| (&a.variant, a.seed, &a.dir).cmp(&(&b.variant, b.seed, &b.dir)));
     for w in records.windows(2) {
         if let (Some(s), true) = (w[0].seed, w[0].variant == w[1].variant && w[0].seed == w[1].seed) {
@@ -257,7 +280,7 @@ fn read_curve(path: &Path) -> Result<Vec<CurvePoint>, String> {
 }
 
 /// Reads one run directory; never fails, problems go into the status.
-fn read_run(dir: &Path) -> RunRecord {
+fn read_run(dir: &Path, opts: CollectOptions) -> RunRecord {
     let mut p = Problems::default();
     let cell: Option<CellInfo> = read_json(dir, rundir::CELL_FILE).unwrap_or_else(|e| {
         p.failed.push(e);
@@ -347,7 +370,35 @@ fn read_run(dir: &Path) -> RunRecord {
         .unwrap_or_else(|| {
             dir.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "unknown".into())
         });
+    // Which checkpoint the evaluation used, against the run's final one.
+    let checkpoint_step = eval.as_ref().and_then(|e| match e.provenance.get("checkpoint_step") {
+        Some(serde_json::Value::String(s)) => s.parse().ok(),
+        Some(v) => v.as_u64(),
+        None => None,
+    });
+    if let Some(step) = checkpoint_step
+        && !opts.any_checkpoint
+    {
+        match read_json::<rundir::LatestCheckpoint>(dir, &format!("{}/{}", rundir::CHECKPOINTS_DIR, rundir::LATEST_FILE)) {
+            Ok(Some(latest)) if latest.step == step => {}
+            Ok(Some(latest)) => p.incomplete.push(format!(
+                "its evaluation used the checkpoint at step {step}, not the run's final one (step {}): \
+                 re-evaluate the final checkpoint, or report with --any-checkpoint",
+                latest.step
+            )),
+            Ok(None) => p.incomplete.push(format!(
+                "evaluated a checkpoint (step {step}) but {}/{} is missing: cannot tell whether it is the final one",
+                rundir::CHECKPOINTS_DIR,
+                rundir::LATEST_FILE
+            )),
+            Err(e) => p.failed.push(e),
+        }
+    }
     let seed = cell.as_ref().map(|c| c.seed).or(run.as_ref().map(|r| r.seed));
+    let (label, same_as) = match &cell {
+        Some(c) => (c.label.clone(), c.same_as.clone()),
+        None => (None, Vec::new()),
+    };
     RunRecord {
         dir: dir.to_path_buf(),
         variant,
@@ -357,5 +408,8 @@ fn read_run(dir: &Path) -> RunRecord {
         run,
         eval,
         curve,
+        label,
+        same_as,
+        checkpoint_step,
     }
 }

@@ -24,6 +24,7 @@
 //!   for the same inputs and do not depend on the order directories were given in.
 
 mod collect;
+mod publish;
 mod render;
 pub mod stats;
 mod svg;
@@ -31,7 +32,11 @@ mod table;
 
 use std::path::PathBuf;
 
-pub use collect::{CellInfo, ConditionEval, CurvePoint, EvalMetrics, RunInfo, RunRecord, RunStatus, collect};
+pub use collect::{
+    CellInfo, CollectOptions, ConditionEval, CurvePoint, EvalMetrics, RunInfo, RunRecord, RunStatus, collect,
+    collect_with,
+};
+pub use publish::publish_evidence;
 pub use render::{csv_field, csv_record, markdown_cell};
 pub use stats::{BOOTSTRAP_RESAMPLES, CONFIDENCE};
 pub use table::{
@@ -86,6 +91,24 @@ pub enum ReportError {
         hash_b: String,
         /// Its runs.
         runs_b: Vec<PathBuf>,
+    },
+    /// The complete runs of one variant differ in what made them (scene, action set, task
+    /// version, MuJoCo version): they cannot be one row.
+    #[error(
+        "variant `{variant}` mixes runs with different {field}: {} ({}) and {} ({}); \
+         a row must come from one scene, action set, task version and MuJoCo version",
+        runs[0].0,
+        runs[0].1.display(),
+        runs[1].0,
+        runs[1].1.display()
+    )]
+    MixedIdentity {
+        /// Variant.
+        variant: String,
+        /// What differs.
+        field: &'static str,
+        /// The two values, each with a run that has it.
+        runs: Box<[(String, PathBuf); 2]>,
     },
     /// Two runs on the same panel hash list different conditions.
     #[error("panel {panel_hash}: {run} has conditions [{found}] but {first} has [{expected}]")]

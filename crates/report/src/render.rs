@@ -71,6 +71,15 @@ fn poi_cell(r: &Row, has_base: bool) -> String {
     }
 }
 
+/// `n = 5 of 5 seeds`, and the checkpoint step the evaluations used (`@ step 300000`).
+fn seeds_cell(r: &crate::Row) -> String {
+    let steps: Vec<String> = r.checkpoint_steps.iter().map(u64::to_string).collect();
+    match steps.len() {
+        0 => r.seeds.describe(),
+        _ => format!("{} @ step {}", r.seeds.describe(), steps.join("/")),
+    }
+}
+
 impl Report {
     /// The tables as Markdown (`table.md`).
     pub fn markdown(&self) -> String {
@@ -112,9 +121,9 @@ impl Report {
                 let _ = writeln!(
                     s,
                     "| {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {} | {} |",
-                    markdown_cell(&r.variant),
+                    markdown_cell(&self.row_name(r)),
                     bold(markdown_cell(&r.condition)),
-                    r.seeds.describe(),
+                    markdown_cell(&seeds_cell(r)),
                     bold(est(&r.success_iqm, 3)),
                     r.return_mean,
                     r.collisions_per_episode,
@@ -131,7 +140,19 @@ impl Report {
                 let r = p.rows.iter().find(|r| &r.variant == v).expect("every variant has rows");
                 let dirs: Vec<String> = r.run_dirs.iter().map(|d| format!("`{}`", d.display())).collect();
                 let seeds: Vec<String> = r.run_seeds.iter().map(u64::to_string).collect();
-                let _ = writeln!(s, "- `{v}` (seeds {}): {}", seeds.join(", "), dirs.join(", "));
+                let name = match self.labels.get(v) {
+                    Some(l) => format!("{} = `{v}`", markdown_cell(l)),
+                    None => format!("`{v}`"),
+                };
+                let _ = writeln!(s, "- {name} (seeds {}): {}", seeds.join(", "), dirs.join(", "));
+                if let Some(also) = self.same_as.get(v) {
+                    let also: Vec<String> = also.iter().map(|a| format!("`{a}`")).collect();
+                    let _ = writeln!(
+                        s,
+                        "  - also stands for {}: the same effective config (it trains the same weights), run once",
+                        also.join(", ")
+                    );
+                }
             }
             for n in &p.notes {
                 let _ = writeln!(s, "\nNote: {n}");
@@ -165,6 +186,16 @@ impl Report {
         s
     }
 
+    /// The name a row shows: the variant's label (or the variant), and the task when it is
+    /// not plain push-v1 (a modified scene is never passed off as push-v1).
+    fn row_name(&self, r: &crate::Row) -> String {
+        let name = self.display_name(&r.variant).to_string();
+        match &r.task {
+            Some(t) if t != "push-v1" => format!("{name} [{t}]"),
+            _ => name,
+        }
+    }
+
     /// One CSV row per panel × variant × condition (aggregate rows included, `aggregate`
     /// = true); absent values are empty cells; run directories joined by `;`.
     pub fn csv(&self) -> String {
@@ -194,6 +225,9 @@ impl Report {
             "poi_hi",
             "run_seeds",
             "run_dirs",
+            "label",
+            "task",
+            "checkpoint_steps",
         ];
         let mut s = csv_record(header);
         let o = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
@@ -226,6 +260,9 @@ impl Report {
                     o(r.poi.as_ref().map(|p| p.ci95[1])),
                     r.run_seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(";"),
                     r.run_dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(";"),
+                    self.display_name(&r.variant).to_string(),
+                    r.task.clone().unwrap_or_default(),
+                    r.checkpoint_steps.iter().map(u64::to_string).collect::<Vec<_>>().join(";"),
                 ];
                 s += &csv_record(&row);
             }

@@ -105,7 +105,8 @@ fn header(s: &mut String, w: f64, h: f64, title: &str) {
 pub(crate) fn learning_curves(r: &Report) -> String {
     const TITLE: &str = "Success rate vs environment steps (IQM over seeds, 95% bootstrap band)";
     let drawn: Vec<_> = r.curves.iter().filter(|c| !c.points.is_empty()).collect();
-    let labels: Vec<String> = drawn.iter().map(|c| format!("{} (n = {})", c.variant, c.runs)).collect();
+    let labels: Vec<String> =
+        drawn.iter().map(|c| format!("{} (n = {})", r.display_name(&c.variant), c.runs)).collect();
     // Legend: 16 px gap, an 18 px swatch and 6 px, the longest label, 16 px margin; at least
     // room for half the last x tick label.
     let longest = labels.iter().map(|x| text_width(x, FONT, false)).fold(0.0, f64::max);
@@ -259,8 +260,12 @@ pub(crate) fn td_quantiles(r: &Report) -> String {
     let facet_title = |p: &PanelTable, cond: &str| format!("{cond} · panel {}", p.panel);
     // The left margin holds the longest row label (right-aligned 10 px before the axis) and 10 px
     // of margin; the canvas is wide enough for the plot, the title and every facet title.
-    let longest_label =
-        r.panels.iter().flat_map(|p| &p.variants).map(|v| text_width(v, FONT, false)).fold(0.0, f64::max);
+    let longest_label = r
+        .panels
+        .iter()
+        .flat_map(|p| &p.variants)
+        .map(|v| text_width(r.display_name(v), FONT, false))
+        .fold(0.0, f64::max);
     let (pw, right) = (580.0, 40.0);
     let l = (10.0 + longest_label + 10.0).max(80.0).ceil();
     let longest_title =
@@ -342,7 +347,7 @@ pub(crate) fn td_quantiles(r: &Report) -> String {
                 "<text x=\"{:.2}\" y=\"{:.2}\" text-anchor=\"end\">{}</text>",
                 l - 10.0,
                 cy + 4.0,
-                esc(v)
+                esc(r.display_name(v))
             );
             let row = p.rows.iter().find(|row| &row.variant == v && row.condition == cond);
             match row.and_then(|row| row.abs_td) {

@@ -112,6 +112,12 @@ pub struct Row {
     pub run_seeds: Vec<u64>,
     /// Directories of the runs in the row.
     pub run_dirs: Vec<PathBuf>,
+    /// The checkpoint steps the row's evaluations used (one value when every run was
+    /// evaluated at the same step; empty for policies that are no checkpoint).
+    pub checkpoint_steps: Vec<u64>,
+    /// The task its runs ran (`push-v1`, or `push-v1 on a modified scene (sha256 …)`; one
+    /// value: a row never mixes scenes).
+    pub task: Option<String>,
 }
 
 /// One table: every variant evaluated on one panel hash.
@@ -256,6 +262,41 @@ pub struct Report {
     pub runs: Vec<RunSummary>,
     /// Learning curves, by variant.
     pub curves: Vec<VariantCurve>,
+    /// Readable names of variants (from their sweep cells' `label`), by variant.
+    pub labels: BTreeMap<String, String>,
+    /// Variants a variant's runs also stand for (same effective config, run once), by variant.
+    pub same_as: BTreeMap<String, Vec<String>>,
+}
+
+impl Report {
+    /// The name tables and plots show for `variant`: its label, else the variant itself.
+    pub fn display_name<'a>(&'a self, variant: &'a str) -> &'a str {
+        self.labels.get(variant).map_or(variant, String::as_str)
+    }
+}
+
+/// What a result's identity is made of, besides its panel: the scene it ran on, its action
+/// set, the task version and the MuJoCo version. Runs that differ in any of these are never
+/// one row.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct Identity {
+    scene_sha256: Option<String>,
+    task: Option<String>,
+    action_set: Option<String>,
+    spec_version: Option<String>,
+    mujoco_version: Option<String>,
+}
+
+fn identity(r: &RunRecord, e: &EvalMetrics) -> Identity {
+    let nonempty = |s: &str| (!s.is_empty()).then(|| s.to_string());
+    let scene = r.run.as_ref().and_then(|m| m.scene.as_ref());
+    Identity {
+        scene_sha256: prov(e, "scene_sha256").or_else(|| scene.map(|s| s.sha256.clone())),
+        task: prov(e, "task").or_else(|| scene.map(|s| s.task.clone())),
+        action_set: nonempty(&e.action_set).or_else(|| r.run.as_ref().and_then(|m| nonempty(&m.action_set))),
+        spec_version: nonempty(&e.spec_version),
+        mujoco_version: nonempty(&e.mujoco_version),
+    }
 }
 
 fn prov(e: &EvalMetrics, key: &str) -> Option<String> {
@@ -339,6 +380,28 @@ pub fn build(records: &[RunRecord], baseline: Option<&str>) -> Result<Report, Re
                 hash_b: b.into(),
                 runs_b: dirs(b),
             });
+        }
+    }
+
+    for (v, runs) in &by_variant {
+        let (first_run, first_eval) = runs[0];
+        let first = identity(first_run, first_eval);
+        for (r, e) in &runs[1..] {
+            let this = identity(r, e);
+            let fields = [
+                ("scene (sha256)", &first.scene_sha256, &this.scene_sha256),
+                ("action set", &first.action_set, &this.action_set),
+                ("task version", &first.spec_version, &this.spec_version),
+                ("MuJoCo version", &first.mujoco_version, &this.mujoco_version),
+            ];
+            if let Some((field, a, b)) = fields.into_iter().find(|(_, a, b)| a != b) {
+                let show = |x: &Option<String>| x.clone().unwrap_or_else(|| "unrecorded".into());
+                return Err(ReportError::MixedIdentity {
+                    variant: (*v).into(),
+                    field,
+                    runs: Box::new([(show(a), first_run.dir.clone()), (show(b), r.dir.clone())]),
+                });
+            }
         }
     }
 
@@ -430,6 +493,15 @@ pub fn build(records: &[RunRecord], baseline: Option<&str>) -> Result<Report, Re
         missing,
         runs: records.iter().map(|r| summary(r)).collect(),
         curves,
+        labels: records
+            .iter()
+            .filter_map(|r| r.label.as_ref().map(|l| (r.variant.clone(), l.clone())))
+            .collect(),
+        same_as: records
+            .iter()
+            .filter(|r| !r.same_as.is_empty())
+            .map(|r| (r.variant.clone(), r.same_as.clone()))
+            .collect(),
     })
 }
 
@@ -518,6 +590,14 @@ impl RowCtx<'_> {
             is_baseline,
             run_seeds: self.runs.iter().filter_map(|(r, _)| r.seed).collect(),
             run_dirs: self.runs.iter().map(|(r, _)| r.dir.clone()).collect(),
+            checkpoint_steps: self
+                .runs
+                .iter()
+                .filter_map(|(r, _)| r.checkpoint_step)
+                .collect::<BTreeSet<_>>()
+                .into_iter()
+                .collect(),
+            task: self.runs.first().and_then(|(r, e)| identity(r, e).task),
         }
     }
 }

@@ -587,7 +587,7 @@ fn outputs_are_deterministic_and_svgs_are_xml() {
     assert_eq!(run["panel_hash"], "sha256:aaaa");
     let csv = std::fs::read_to_string(a.join("table.csv")).unwrap();
     let line = csv.lines().find(|l| l.contains(",good,all conditions,")).unwrap();
-    assert!(line.contains("good/seed-0;") && line.ends_with("good/seed-3"), "{line}");
+    assert!(line.contains("good/seed-0;") && line.contains("good/seed-3,"), "{line}");
     // Markdown printed equals the file.
     let again = build(&collect(&[out, t.path().join("extra")]).unwrap(), Some("base")).unwrap();
     assert_eq!(std::fs::read_to_string(a.join("table.md")).unwrap(), again.markdown());
@@ -603,4 +603,123 @@ fn empty_report_is_still_valid() {
     assert!(rep.markdown().contains("Variants without a complete run"));
     assert_xml(&rep.learning_curves_svg());
     assert_xml(&rep.td_quantiles_svg());
+}
+
+/// Edits a JSON file written by `write_run` in place.
+fn edit_json(path: &Path, f: impl FnOnce(&mut serde_json::Value)) {
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    f(&mut v);
+    std::fs::write(path, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+}
+
+/// A row never mixes what made its runs: scene, action set, task version, MuJoCo version.
+#[test]
+fn runs_on_different_scenes_or_action_sets_are_refused_within_a_variant() {
+    for (field, key, a, b) in [
+        ("scene", "/provenance/scene_sha256", "aaaa1111", "bbbb2222"),
+        ("action set", "/action_set", "planar-9", "planar-5"),
+        ("MuJoCo version", "/mujoco_version", "3.17.0", "3.18.0"),
+    ] {
+        let t = Tmp::new("identity");
+        let p = t.path();
+        for (dir, value) in [("a", a), ("b", b)] {
+            write_run(&p.join(dir), &spec(u64::from(dir == "b"), &conds(0.5, 0.5)));
+            edit_json(&p.join(dir).join("eval/metrics.json"), |v| {
+                let (parent, leaf) = key.rsplit_once('/').unwrap();
+                let obj = if parent.is_empty() {
+                    v.as_object_mut()
+                } else {
+                    v.pointer_mut(parent).unwrap().as_object_mut()
+                };
+                obj.unwrap().insert(leaf.into(), json!(value));
+            });
+        }
+        let e = build(&collect(&[p.to_path_buf()]).unwrap(), None).unwrap_err();
+        assert!(matches!(e, ReportError::MixedIdentity { .. }), "{field}: {e}");
+        let msg = e.to_string();
+        assert!(msg.contains(field) && msg.contains(a) && msg.contains(b), "{msg}");
+    }
+}
+
+/// A row describes each run's final checkpoint: an evaluation of an earlier one is refused
+/// (listed as incomplete) unless asked for, and the row states the step either way.
+#[test]
+fn evaluations_of_a_non_final_checkpoint_are_refused_unless_asked() {
+    let t = Tmp::new("checkpoint");
+    let p = t.path();
+    for (i, evaluated) in [(0, 2000), (1, 1000)] {
+        let d = p.join(format!("r{i}"));
+        write_run(&d, &spec(i, &conds(0.5, 0.5)));
+        edit_json(&d.join("eval/metrics.json"), |v| {
+            v["provenance"]["checkpoint_step"] = json!(evaluated.to_string())
+        });
+        std::fs::create_dir_all(d.join("checkpoints")).unwrap();
+        std::fs::write(
+            d.join("checkpoints/latest.json"),
+            r#"{"file":"step-000002000.safetensors","step":2000}"#,
+        )
+        .unwrap();
+    }
+    let records = collect(&[p.to_path_buf()]).unwrap();
+    let stale = records.iter().find(|r| r.seed == Some(1)).unwrap();
+    let why = stale.status.reason().unwrap_or_default().to_string();
+    assert!(why.contains("step 1000") && why.contains("final one (step 2000)"), "{why}");
+    let rep = build(&records, None).unwrap();
+    assert_eq!(row(&rep, "dqn", "nominal").checkpoint_steps, [2000]);
+    assert!(rep.markdown().contains("n = 1 of 2 seeds (1 incomplete) @ step 2000"), "{}", rep.markdown());
+
+    let any =
+        report::collect_with(&[p.to_path_buf()], report::CollectOptions { any_checkpoint: true }).unwrap();
+    let rep = build(&any, None).unwrap();
+    assert_eq!(row(&rep, "dqn", "nominal").checkpoint_steps, [1000, 2000]);
+    assert!(rep.markdown().contains("@ step 1000/2000"));
+}
+
+/// Readable names in the table and the figures, the variant id and what it stands for a line
+/// below; the full config is in each run's directory.
+#[test]
+fn labels_name_variants_in_tables_and_plots_and_merged_variants_are_said() {
+    let t = Tmp::new("labels");
+    let out = t.path().join("sweep");
+    for i in 0..2 {
+        let d = out.join(format!("replay-on_target-none_double-off/seed-{i}"));
+        write_run(&d, &cell("replay-on_target-none_double-off", i, &conds(0.5, 0.4)));
+        edit_json(&d.join("cell.json"), |v| {
+            v["label"] = json!("no target network");
+            v["same_as"] = json!(["replay-on_target-none_double-on"]);
+        });
+    }
+    let rep = build(&collect(&[out]).unwrap(), None).unwrap();
+    let md = rep.markdown();
+    assert!(md.contains("| no target network | nominal |"), "{md}");
+    assert!(md.contains("no target network = `replay-on_target-none_double-off`"), "{md}");
+    assert!(md.contains("also stands for `replay-on_target-none_double-on`"), "{md}");
+    assert!(rep.learning_curves_svg().contains("no target network (n = 2)"));
+    assert!(rep.td_quantiles_svg().contains(">no target network</text>"));
+    let csv = rep.csv();
+    let line = csv.lines().find(|l| l.contains(",replay-on_target-none_double-off,nominal,")).unwrap();
+    assert!(line.contains(",no target network,"), "{line}");
+}
+
+/// `publish_evidence` copies what a reader needs next to the report, the report cites the
+/// copies, and the copies alone rebuild the same table.
+#[test]
+fn published_evidence_rebuilds_the_same_table() {
+    let t = Tmp::new("publish");
+    let src = sweep(t.path());
+    let out = t.path().join("published");
+    let records = collect(std::slice::from_ref(&src)).unwrap();
+    let published = report::publish_evidence(&records, &out).unwrap();
+    assert!(published.iter().all(|r| r.dir.starts_with("runs")), "cited paths are inside the report");
+    let from_src = build(&records, Some("base")).unwrap();
+    let from_copies = build(&collect(&[out.join("runs")]).unwrap(), Some("base")).unwrap();
+    let rows = |r: &Report| -> Vec<String> {
+        r.markdown().lines().filter(|l| l.starts_with("| ") && !l.contains("`")).map(String::from).collect()
+    };
+    assert_eq!(rows(&from_src), rows(&from_copies));
+    for f in ["run.json", "config.toml", "status.json", "eval/metrics.json", "metrics.jsonl", "cell.json"] {
+        assert!(out.join("runs/good/seed-0").join(f).is_file(), "{f} not published");
+    }
+    let curve = std::fs::read_to_string(out.join("runs/good/seed-0/metrics.jsonl")).unwrap();
+    assert!(curve.lines().all(|l| l.contains("eval/success_rate")), "only the learning curve: {curve}");
 }

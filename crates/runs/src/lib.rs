@@ -30,7 +30,10 @@ pub use evaluation::{
 };
 pub use external::{ExternalRun, record_external_run};
 pub use progress::{Finish, Progress, Silent, Unit};
-pub use sweep::{Cell, CellOptions, Sweep, SweepOptions, SweepOutcome, build_report, run_cell, run_sweep};
+pub use sweep::{
+    Cell, CellOptions, ReportOptions, Sweep, SweepOptions, SweepOutcome, build_report, build_report_with,
+    run_cell, run_sweep,
+};
 pub use train::{NewRun, TRAINER, TrainOptions, TrainTarget, greedy_eval, scene_record, train};
 
 /// The git commit this library was built from, `+dirty` if tracked files differed from it at

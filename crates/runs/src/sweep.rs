@@ -577,8 +577,39 @@ pub fn build_report(
     out: &Path,
     baseline: Option<&str>,
 ) -> Result<report::Report, RunsError> {
-    let records = report::collect(dirs)?;
-    let table = report::build(&records, baseline)?;
+    build_report_with(
+        dirs,
+        out,
+        &ReportOptions { baseline: baseline.map(String::from), ..Default::default() },
+    )
+}
+
+/// How `pushbench report` reads runs and what it writes besides the table.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ReportOptions {
+    /// Variant that probability of improvement is measured against.
+    pub baseline: Option<String>,
+    /// Accept evaluations of a checkpoint other than the run's final one.
+    pub any_checkpoint: bool,
+    /// Copy every run's evidence into `OUT/runs/` and cite those copies
+    /// (`report::publish_evidence`): what a published report in the repository needs.
+    pub publish: bool,
+}
+
+/// [`build_report`] with options.
+pub fn build_report_with(
+    dirs: &[PathBuf],
+    out: &Path,
+    opts: &ReportOptions,
+) -> Result<report::Report, RunsError> {
+    let records = report::collect_with(dirs, report::CollectOptions { any_checkpoint: opts.any_checkpoint })?;
+    let records = if opts.publish {
+        report::publish_evidence(&records, out)
+            .map_err(|source| RunsError::ReportWrite { out: out.to_path_buf(), source: Box::new(source) })?
+    } else {
+        records
+    };
+    let table = report::build(&records, opts.baseline.as_deref())?;
     table
         .write(out)
         .map_err(|source| RunsError::ReportWrite { out: out.to_path_buf(), source: Box::new(source) })?;
