@@ -108,7 +108,7 @@ def step_info(raw: tuple, episode_seed: int) -> dict[str, Any]:
 
 
 class PushEnv(gymnasium.Env):
-    """push-v1 (``../shared/spec/push-task.md``) as a Gymnasium 1.x environment.
+    """push-v1 (``docs/push-v1.md``) as a Gymnasium 1.x environment.
 
     Args:
         condition: a panel condition as a dict of its fields (``friction_scale``,

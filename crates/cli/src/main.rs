@@ -24,7 +24,7 @@ use clap::{Parser, Subcommand};
     version,
     about = "Value-based RL benchmark harness on MuJoCo push-v1",
     long_about = "Value-based RL benchmark harness on MuJoCo push-v1.\n\n\
-        The task is defined in the push-v1 spec; every result carries the spec version, \
+        The task is defined in docs/push-v1.md; every result carries the spec version, \
         the MuJoCo version and the seeds that produced it."
 )]
 struct Cli {

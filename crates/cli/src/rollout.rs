@@ -26,7 +26,7 @@ pub struct RolloutArgs {
     /// Episode seeds: `7`, `1000..1050` (end exclusive), `1000..=1049`, or `1,5,9`.
     #[arg(long, default_value = "0")]
     seeds: String,
-    /// Condition as a TOML file of the spec's perturbation fields (default: nominal).
+    /// Condition as a TOML file of push-v1's perturbation fields (docs/push-v1.md §Perturbations) (default: nominal).
     #[arg(long)]
     condition: Option<PathBuf>,
     /// Start from this initial state (JSON: {"gripper":[x,y,z],"object_pos":[x,y,z],"object_yaw":r,"goal":[x,y]})

@@ -15,7 +15,7 @@
 //! `max_a Q(s′, a)` of the values the policy itself returned for `s′` (bootstrap source
 //! `"policy"`: the evaluator sees no separate target network), and each episode's final
 //! observation is sent once more, in the next round, for its values only (its action is
-//! ignored), so a truncated episode bootstraps exactly as the spec says.
+//! ignored), so a truncated episode bootstraps exactly as docs/push-v1.md says.
 
 use std::collections::BTreeMap;
 use std::sync::atomic::Ordering;

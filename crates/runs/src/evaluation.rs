@@ -138,7 +138,7 @@ pub trait VideoRecorder {
     fn record(&self, job: &VideoJob<'_>) -> Result<(), Box<dyn std::error::Error + Send + Sync>>;
 }
 
-/// A DQN checkpoint's values, per the spec: Q from the online net, B from the target net
+/// A DQN checkpoint's values, per docs/push-v1.md §"What an evaluation reports": Q from the online net, B from the target net
 /// (double-Q: the target's value at the online argmax; plain: the target's max).
 #[derive(Debug)]
 pub struct DqnValues {

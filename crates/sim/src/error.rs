@@ -25,7 +25,9 @@ pub enum SimError {
         message: String,
     },
     /// A part that push-v1 requires by name is absent from the scene.
-    #[error("scene {path} has no {kind} named '{name}' (push-v1 requires it; see the spec's `names` row)")]
+    #[error(
+        "scene {path} has no {kind} named '{name}' (push-v1 requires it; see docs/push-v1.md §Scene, row `names`)"
+    )]
     MissingElement {
         /// Scene file.
         path: PathBuf,

@@ -406,7 +406,7 @@ fn observed_gripper_position_is_the_current_one() {
     }
 }
 
-/// The reward's weights are the spec's numbers: 10 on object progress, 2 on gripper approach,
+/// The reward's weights are docs/push-v1.md's numbers (§Reward): 10 on object progress, 2 on gripper approach,
 /// −0.05 on a force-spike onset (and −0.1 on a collision onset, 1.0 on success: tested
 /// above), each term recomputed here from the true state before and after the action.
 #[test]
