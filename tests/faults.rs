@@ -73,6 +73,12 @@ fn bad_agent_configs_name_file_and_field() {
         ("gamma.toml", set_key(&base, "gamma", "1.5"), vec!["gamma.toml", "gamma"]),
         ("nan.toml", set_key(&base, "lr", "nan"), vec!["nan.toml", "lr"]),
         ("scale.toml", base.replacen("0.04,", "-0.04,", 1), vec!["scale.toml", "obs_scale"]),
+        // A replay that cannot fit: refused before allocating, with both sizes, not an abort.
+        (
+            "huge.toml",
+            set_key(&base, "capacity", "100000000000"),
+            vec!["huge.toml", "replay.capacity", "31.8 TB", "available"],
+        ),
     ];
     for (name, text, needles) in cases {
         assert_ne!(text, base, "{name}: the edit must change the file");
@@ -110,6 +116,11 @@ fn bad_panels_and_sweeps_name_file_condition_and_field() {
         ),
         ("typo.toml", smoke.replace("friction_scale = 0.3", "friction_scle = 0.3"), vec!["friction_scle"]),
         ("nan.toml", smoke.replace("friction_scale = 0.3", "obs_noise_std = nan"), vec!["obs_noise_std"]),
+        (
+            "huge-panel.toml",
+            smoke.replace("seeds = [1000, 1001, 1002]", "seeds = { start = 0, count = 100000000 }"),
+            vec!["seeds", "100000000"],
+        ),
     ];
     for (name, text, needles) in cases {
         assert_ne!(text, smoke, "{name}: the edit must change the file");

@@ -30,6 +30,13 @@ use crate::EvalError;
 /// published panel's seeds are for the final evaluation only.
 pub const TUNING_SEED_START: u64 = 2000;
 
+/// Most seeds a panel may list (each runs under every condition).
+pub const MAX_SEEDS: u64 = 100_000;
+/// Most episodes (conditions × seeds) a panel may hold: ~10⁶ episodes is already hours of
+/// evaluation here; a typo such as `count = 100000000` is refused with its field named rather
+/// than started silently.
+pub const MAX_EPISODES: u64 = 1_000_000;
+
 /// A loaded, validated panel.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Panel {
@@ -102,6 +109,13 @@ impl Panel {
         })?;
         let seeds: Vec<u64> = match file.seeds {
             Seeds::List(v) => v,
+            Seeds::Range(r) if r.count > MAX_SEEDS => {
+                return Err(err(format!(
+                    "field `seeds`: count = {} is more than a panel may hold ({MAX_SEEDS}); at a few \
+                     milliseconds per episode that many seeds per condition would run for days",
+                    r.count
+                )));
+            }
             Seeds::Range(r) => {
                 let end = r
                     .start
@@ -122,6 +136,21 @@ impl Panel {
         }
         if file.condition.is_empty() {
             return Err(err("no [[condition]]: a panel needs at least one condition".into()));
+        }
+        if seeds.len() as u64 > MAX_SEEDS {
+            return Err(err(format!(
+                "field `seeds`: {} seeds is more than a panel may hold ({MAX_SEEDS})",
+                seeds.len()
+            )));
+        }
+        let episodes = seeds.len() as u64 * file.condition.len() as u64;
+        if episodes > MAX_EPISODES {
+            return Err(err(format!(
+                "{} conditions × {} seeds = {episodes} episodes, more than a panel may hold ({MAX_EPISODES}); \
+                 the published panel has 500",
+                file.condition.len(),
+                seeds.len()
+            )));
         }
         let mut names = BTreeSet::new();
         for c in &file.condition {
@@ -160,6 +189,18 @@ fn canonical_hash(name: &str, seeds: &[u64], conditions: &[Condition]) -> String
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn absurdly_large_panels_are_refused_naming_the_field() {
+        let text =
+            "name = \"big\"\nseeds = { start = 0, count = 100000000 }\n[[condition]]\nname = \"nominal\"\n";
+        let e = super::Panel::parse(text, std::path::Path::new("big.toml")).unwrap_err().to_string();
+        assert!(e.contains("big.toml") && e.contains("seeds") && e.contains("100000000"), "{e}");
+        let conds: String = (0..20).map(|i| format!("[[condition]]\nname = \"c{i}\"\n")).collect();
+        let text = format!("name = \"wide\"\nseeds = {{ start = 0, count = 60000 }}\n{conds}");
+        let e = super::Panel::parse(&text, std::path::Path::new("wide.toml")).unwrap_err().to_string();
+        assert!(e.contains("20 conditions × 60000 seeds = 1200000 episodes"), "{e}");
+    }
+
     use super::*;
 
     const SMOKE: &str = r#"
