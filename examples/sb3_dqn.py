@@ -209,21 +209,23 @@ def main() -> None:
 
     started = time.perf_counter()
     model.learn(total_timesteps=args.steps, callback=LearningCurve())
-    train_seconds = time.perf_counter() - started
+    train_seconds = time.perf_counter() - started - curve_seconds
     if not curve or curve[-1][0] != model.num_timesteps:
+        started = time.perf_counter()
         curve.append((model.num_timesteps, tuning_success(model, scale, 1024)))
+        curve_seconds += time.perf_counter() - started
     args.out.mkdir(parents=True, exist_ok=True)
     model.save(args.out / "model.zip")
     trainer = f"stable-baselines3 {stable_baselines3.__version__} DQN"
+    source = args.config.relative_to(REPO) if args.config.is_relative_to(REPO) else args.config
     pushbench.record_run(
         args.out, variant="sb3-dqn", seed=args.seed, trainer=trainer,
-        config_toml=recorded_config(config, arguments, args.steps, args.config.relative_to(REPO)
-                                    if args.config.is_relative_to(REPO) else args.config, args.eval_every),
+        config_toml=recorded_config(config, arguments, args.steps, source, args.eval_every),
         curve=curve,
     )
-    print(f"trained {model.num_timesteps} steps in {train_seconds:.1f} s "
-          f"({curve_seconds:.1f} s of it the learning curve's {len(curve)} evaluations); "
-          f"{model.num_timesteps / (train_seconds - curve_seconds):.0f} env steps/s without them", flush=True)
+    print(f"trained {model.num_timesteps} steps in {train_seconds:.1f} s ({model.num_timesteps / train_seconds:.0f} "
+          f"env steps/s); learning curve: {len(curve)} evaluations on the tuning seeds in {curve_seconds:.1f} s",
+          flush=True)
 
     started = time.perf_counter()
     metrics = pushbench.evaluate(
