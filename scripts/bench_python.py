@@ -13,16 +13,81 @@ Measures, in this process:
 2. the same step through `pushbench.PushEnv.step` from Python (same actions, same resets):
    the Python overhead per step is (2) − (1) (target: at most 15 µs);
 3. the native vector env (`PushVecEnv`) on 1 and on 2 threads: env steps per second and their
-   ratio (target: at least 1.6× on 2 threads; needs 2 free cores).
+   ratio (target: at least 1.6× on 2 threads; needs 2 free cores);
+4. SB3 DQN training on `pushbench/Push-v1` with configs/dqn.toml's hyperparameters (as
+   examples/sb3_dqn.py maps them, input scaling included), env steps per second over
+   `--sb3-steps` steps after learning_starts + 500, next to `pushbench bench agent`'s training
+   SPS (the Rust trainer, same config, same window) run by this script just before, both on
+   `--threads` threads for the matrix products (torch's intra-op threads, MATMUL_NUM_THREADS):
+   their ratio. Needs target/release/pushbench (`cargo build --release -p cli`);
+   `--sb3-steps 0` skips it.
 """
 
 import argparse
+import os
+import pathlib
+import re
+import subprocess
+import sys
 import time
 
 import numpy as np
 
 import pushbench
 from pushbench import _native
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+
+
+def rust_training_sps(config: pathlib.Path, total_steps: int, threads: int) -> float:
+    """`pushbench bench agent`'s end-to-end training SPS (steps after learning_starts + 500)."""
+    binary = REPO / "target" / "release" / "pushbench"
+    if not binary.is_file():
+        raise SystemExit(f"{binary} not found: build it with `cargo build --release -p cli` (or pass --sb3-steps 0)")
+    result = subprocess.run(
+        [binary, "bench", "agent", "--config", config, "--train-steps", str(total_steps), "--iters", "50"],
+        cwd=REPO, capture_output=True, text=True, env=os.environ | {"MATMUL_NUM_THREADS": str(threads)},
+    )
+    if result.returncode != 0:
+        raise SystemExit(f"pushbench bench agent failed:\n{result.stderr[-2000:]}")
+    found = re.search(r"^\| training SPS .*?\| ([0-9.]+) env steps/s \|", result.stdout, re.MULTILINE)
+    if not found:
+        raise SystemExit(f"no training SPS row in `pushbench bench agent`'s output:\n{result.stdout}")
+    return float(found.group(1))
+
+
+def sb3_training_sps(config_path: pathlib.Path, measured_steps: int, threads: int) -> tuple[float, int, str]:
+    """SB3 DQN's env steps per second on pushbench's Gymnasium env over `measured_steps` steps
+    after learning_starts + 500 (the window `pushbench bench agent` times); returns (SPS, the
+    run's total steps, the SB3 version)."""
+    import gymnasium
+    import stable_baselines3
+    import torch
+    import tomllib
+    from stable_baselines3 import DQN
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    sys.path.insert(0, str(REPO / "examples"))
+    from sb3_dqn import ScaleObservation, sb3_arguments
+
+    torch.set_num_threads(threads)
+    config = tomllib.loads(config_path.read_text())
+    warm = config["learning_starts"] + 500
+    total = warm + measured_steps
+    env = gymnasium.make("pushbench/Push-v1")
+    if config.get("obs_scale"):
+        env = ScaleObservation(env, config["obs_scale"])
+    model = DQN("MlpPolicy", env, seed=0, verbose=0, **sb3_arguments(config))
+    marks = {}
+
+    class Clock(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps in (warm, total):
+                marks[self.num_timesteps] = time.perf_counter()
+            return True
+
+    model.learn(total_timesteps=total, callback=Clock())
+    return measured_steps / (marks[total] - marks[warm]), total, stable_baselines3.__version__
 
 
 def python_steps(steps: int, seed: int = 0) -> float:
@@ -60,6 +125,10 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=20_000, help="single-env steps per measurement")
     p.add_argument("--num-envs", type=int, default=8)
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--sb3-steps", type=int, default=4000,
+                   help="SB3 DQN training steps timed after learning_starts + 500 (0: skip the SB3 row)")
+    p.add_argument("--config", type=pathlib.Path, default=REPO / "configs" / "dqn.toml")
+    p.add_argument("--threads", type=int, default=1, help="threads for both trainers' matrix products")
     args = p.parse_args()
 
     _native.bench_rust_steps(1000)  # warm-up (page faults, caches)
@@ -79,6 +148,14 @@ def main() -> None:
     print(f"| PushEnv.step from Python | {python:.1f} µs | {python / rust:.2f} × floor; overhead {python - rust:.1f} µs (target ≤ 15) |")
     print(f"| PushVecEnv, {args.num_envs} envs, 1 thread | {1e6 / sps1:.1f} µs/env step | {rust * sps1 / 1e6:.2f} × floor speed |")
     print(f"| PushVecEnv, {args.num_envs} envs, 2 threads | {1e6 / sps2:.1f} µs/env step | {sps2 / sps1:.2f} × 1 thread (target ≥ 1.6) |")
+
+    if args.sb3_steps > 0:
+        sb3, total, version = sb3_training_sps(args.config, args.sb3_steps, args.threads)
+        rust_sps = rust_training_sps(args.config, total, args.threads)
+        print(f"| pushbench train ({args.config.name}, `pushbench bench agent`, {args.threads} thread(s)) "
+              f"| {rust_sps:.0f} env steps/s | 1.00 × |")
+        print(f"| SB3 {version} DQN on pushbench/Push-v1 (same config and window, {args.threads} torch thread(s)) "
+              f"| {sb3:.0f} env steps/s | {sb3 / rust_sps:.2f} × pushbench train |")
 
 
 if __name__ == "__main__":
