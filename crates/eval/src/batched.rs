@@ -230,18 +230,7 @@ fn step_all(live: &mut [Live], actions: &[usize], threads: usize) -> Result<(), 
                             continue;
                         }
                         let s = l.env.step(a)?;
-                        l.transitions.push(EvalTransition {
-                            step: s.info.step,
-                            obs_hash: gym::hash_f32s(&l.obs),
-                            next_obs_hash: gym::hash_f32s(&s.obs),
-                            action: a,
-                            reward: s.reward,
-                            terms: s.info.terms,
-                            terminated: s.terminated,
-                            truncated: s.truncated,
-                            values: None,
-                            poses: poses(&l.env),
-                        });
+                        l.transitions.push(EvalTransition::of(&l.obs, a, &s, &l.env));
                         l.obs = s.obs;
                         l.end = s.info.end;
                     }

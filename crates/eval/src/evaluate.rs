@@ -102,6 +102,24 @@ pub struct EvalTransition {
     pub poses: Poses,
 }
 
+impl EvalTransition {
+    /// The transition `obs --action--> step` of `env` (values filled in later, if any).
+    pub(crate) fn of(obs: &[f32], action: usize, step: &gym::Step<task::StepInfo>, env: &PushEnv) -> Self {
+        Self {
+            step: step.info.step,
+            obs_hash: gym::hash_f32s(obs),
+            next_obs_hash: gym::hash_f32s(&step.obs),
+            action,
+            reward: step.reward,
+            terms: step.info.terms,
+            terminated: step.terminated,
+            truncated: step.truncated,
+            values: None,
+            poses: poses(env),
+        }
+    }
+}
+
 /// One finished episode.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Episode {
@@ -230,18 +248,7 @@ fn play(
     let end = loop {
         let a = policy.act(&obs);
         let s = env.step(a)?;
-        out.push(EvalTransition {
-            step: s.info.step,
-            obs_hash: gym::hash_f32s(&obs),
-            next_obs_hash: gym::hash_f32s(&s.obs),
-            action: a,
-            reward: s.reward,
-            terms: s.info.terms,
-            terminated: s.terminated,
-            truncated: s.truncated,
-            values: None,
-            poses: poses(env),
-        });
+        out.push(EvalTransition::of(&obs, a, &s, env));
         all_obs.extend_from_slice(&obs);
         all_next.extend_from_slice(&s.obs);
         if let Some(end) = s.info.end {
