@@ -197,7 +197,8 @@ pub(crate) fn evaluate(
                 run_name: None,
                 provenance: &provenance,
             };
-            runs::evaluate_batched(&mut request, &opts, &mut runs::Silent, &cancel)
+            // Boxed: the driver's error is large, and only its text and kind are needed here.
+            runs::evaluate_batched(&mut request, &opts, &mut runs::Silent, &cancel).map_err(Box::new)
         });
         match result {
             Ok(_) => Ok(()),
