@@ -232,3 +232,23 @@ def test_a_second_pass_moves_the_first_aside(tmp_path):
     first = (tmp_path / "metrics.json").read_text()
     pushbench.evaluate(ScriptedPolicy(), name="scripted", panel="smoke", out=tmp_path)
     assert (tmp_path / "previous" / "metrics.json").read_text() == first
+
+
+def test_a_real_sigint_during_the_evaluation_interrupts_it(tmp_path):
+    # Sent from inside a call, the signal surfaces either in the policy or in the check the
+    # evaluator makes between rounds (where the GIL is back); both end the same way.
+    import os
+    import signal
+
+    calls = []
+
+    def policy(obs, ids):
+        calls.append(1)
+        if len(calls) == 4:
+            os.kill(os.getpid(), signal.SIGINT)
+        return np.zeros(len(ids), np.int64)
+
+    with pytest.raises(KeyboardInterrupt):
+        pushbench.evaluate(policy, name="sigint", panel="smoke", out=tmp_path)
+    assert status(tmp_path) == "interrupted"
+    assert len(calls) in (4, 5)
