@@ -27,7 +27,8 @@ pub struct TrainArgs {
     /// Greedy evaluation on nominal seeds every this many env steps (0 = only at the end).
     #[arg(long, default_value_t = 25_000)]
     pub eval_every: u64,
-    /// Number of nominal seeds (1000, 1001, …) in each periodic greedy evaluation.
+    /// Number of nominal tuning seeds (2000, 2001, …; panels/tune.toml, never a published
+    /// panel's) in each periodic greedy evaluation.
     #[arg(long, default_value_t = 50)]
     pub eval_seeds: u64,
     /// Save a checkpoint and the resumable state every this many env steps.
