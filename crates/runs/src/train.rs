@@ -81,7 +81,8 @@ impl NewRun {
 pub struct TrainOptions {
     /// Greedy evaluation on nominal seeds every this many env steps (0 = only at the end).
     pub eval_every: u64,
-    /// Number of nominal seeds (1000, 1001, …) in each periodic greedy evaluation.
+    /// Number of nominal tuning seeds (2000, 2001, …: panels/tune.toml, never a published
+    /// panel's) in each periodic greedy evaluation.
     pub eval_seeds: u64,
     /// Save a checkpoint and the resumable state every this many env steps.
     pub checkpoint_every: u64,
@@ -403,7 +404,7 @@ pub fn train(
             )
             .map_err(io("writing", &metrics_path))?;
             progress.note(&format!(
-                "step {step:>7}: greedy success {rate:.2} on {} nominal seeds (return {ret:.3}, {len:.1} actions)",
+                "step {step:>7}: greedy success {rate:.2} on {} nominal tuning seeds (return {ret:.3}, {len:.1} actions)",
                 opts.eval_seeds
             ));
         }
