@@ -249,8 +249,6 @@ pub fn evaluate(
 ) -> Result<eval::EvalReport, RunsError> {
     let panel = load_panel(opts)?;
     let mut provenance = BTreeMap::new();
-    provenance.insert("commit".to_string(), crate::git_commit());
-    provenance.insert("panel_path".to_string(), opts.panel.display().to_string());
     let (actions, checkpoint) = match policy {
         PolicySpec::Checkpoint(path) => {
             let ck = rundir::load_checkpoint(path)?;
@@ -311,17 +309,7 @@ pub fn evaluate_with(
     cancel: &AtomicBool,
 ) -> Result<eval::EvalReport, RunsError> {
     let panel = load_panel(opts)?;
-    let mut provenance = request.provenance.clone();
-    provenance.entry("commit".to_string()).or_insert_with(crate::git_commit);
-    provenance.entry("panel_path".to_string()).or_insert_with(|| opts.panel.display().to_string());
-    run(
-        &panel,
-        Player::PerEpisode(&EvalRequest { provenance: &provenance, ..*request }),
-        opts,
-        videos,
-        progress,
-        cancel,
-    )
+    run(&panel, Player::PerEpisode(request), opts, videos, progress, cancel)
 }
 
 /// The panel, with the video conditions checked against it.
@@ -381,17 +369,7 @@ pub fn evaluate_batched(
         return Err(RunsError::NoVideoRecorder);
     }
     let panel = load_panel(opts)?;
-    let mut provenance = request.provenance.clone();
-    provenance.entry("commit".to_string()).or_insert_with(crate::git_commit);
-    provenance.entry("panel_path".to_string()).or_insert_with(|| opts.panel.display().to_string());
-    let mut with = BatchedRequest {
-        policy: &mut *request.policy,
-        batch: request.batch,
-        actions: request.actions,
-        run_name: request.run_name,
-        provenance: &provenance,
-    };
-    run(&panel, Player::Batched(&mut with), opts, None, progress, cancel)
+    run(&panel, Player::Batched(request), opts, None, progress, cancel)
 }
 
 fn run(
@@ -416,9 +394,13 @@ fn run(
     if opts.videos > 0 && videos.is_none() {
         return Err(RunsError::NoVideoRecorder);
     }
-    // Which scene ran is part of every result's identity (the report refuses to mix scenes).
+    // Every evaluation records the commit it was built from and the panel file, unless the
+    // caller gave them, and which scene ran: part of every result's identity (the report
+    // refuses to mix scenes). One place for all three entry points.
     let scene_id = crate::scene_record(&opts.scene)?;
     let mut provenance = provenance;
+    provenance.entry("commit".to_string()).or_insert_with(crate::git_commit);
+    provenance.entry("panel_path".to_string()).or_insert_with(|| opts.panel.display().to_string());
     provenance.insert("scene".into(), scene_id.path);
     provenance.insert("scene_sha256".into(), scene_id.sha256);
     provenance.insert("task".into(), scene_id.task);
