@@ -171,7 +171,7 @@ def evaluate(
         gamma,
         int(batch_size),
         None if threads is None else int(threads),
-        None if scene is None else pathlib.Path(scene),
+        None if scene is None else pathlib.Path(scene), training_conditions,
         action_set,
     )
     return json.loads((out / "metrics.json").read_text())
@@ -187,6 +187,7 @@ def record_run(
     curve: Iterable[tuple[int, float]] = (),
     action_set: str = "planar-9",
     scene: str | os.PathLike | None = None,
+    training_conditions: str = "nominal",
 ) -> pathlib.Path:
     """Writes the run directory of an agent trained outside pushbench (``run.json``,
     ``config.toml``, ``metrics.jsonl`` with the curve, a complete ``status.json``), which
@@ -200,11 +201,14 @@ def record_run(
         curve: ``(env steps, greedy success rate)`` pairs, steps increasing, rates in [0, 1]:
             the learning curve (``eval/success_rate`` lines of metrics.jsonl).
         action_set, scene: what it acts in and trained on.
+        training_conditions: the conditions its training episodes ran under, in words
+            ("nominal": every episode on the env's default condition); the report shows it
+            in the row and refuses to pool runs that differ in it.
 
     Returns:
         ``dir`` as a path.
     """
-    for field, value in (("variant", variant), ("trainer", trainer)):
+    for field, value in (("variant", variant), ("trainer", trainer), ("training_conditions", training_conditions)):
         if not isinstance(value, str) or not value.strip():
             raise ValueError(f"{field} must be a non-empty string, got {value!r}")
     if "/" in variant or variant != variant.strip():
@@ -237,6 +241,6 @@ def record_run(
     dir = pathlib.Path(dir)
     _native.record_run(
         dir, variant, int(seed), trainer, config_toml, points, action_set,
-        None if scene is None else pathlib.Path(scene),
+        None if scene is None else pathlib.Path(scene), training_conditions,
     )
     return dir

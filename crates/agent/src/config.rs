@@ -7,6 +7,7 @@
 //! Defaults are Stable-Baselines3-equivalent DQN settings for the push task (see each field).
 //! Units: every step count is in **environment steps** unless its doc says otherwise.
 
+use crate::conditions::TrainingCondition;
 use crate::error::AgentError;
 use crate::loss::Loss;
 use serde::{Deserialize, Serialize};
@@ -75,6 +76,11 @@ pub struct DqnConfig {
     /// ε-greedy exploration schedule.
     #[serde(default)]
     pub exploration: ExplorationConfig,
+    /// The distribution of training episodes' conditions (`[[training_conditions]]`, see
+    /// [`crate::conditions`]); absent = every training episode under the nominal condition.
+    /// Last: TOML writes arrays of tables after every other key.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub training_conditions: Option<Vec<TrainingCondition>>,
 }
 
 /// Replay buffer settings.
@@ -224,6 +230,7 @@ impl Default for DqnConfig {
             replay: ReplayConfig::default(),
             target: TargetConfig::default(),
             exploration: ExplorationConfig::default(),
+            training_conditions: None,
         }
     }
 }
@@ -299,6 +306,9 @@ impl DqnConfig {
         check(in_unit_interval(e.start), "exploration.start", "must be in [0, 1]")?;
         check(in_unit_interval(e.end), "exploration.end", "must be in [0, 1]")?;
         check(in_unit_interval(e.fraction), "exploration.fraction", "must be in [0, 1]")?;
+        if let Some(c) = &self.training_conditions {
+            crate::conditions::validate(c)?;
+        }
         Ok(())
     }
 
@@ -337,6 +347,7 @@ impl DqnConfig {
     ///   the next action, and `Q(s′, argmax Q(s′, ·)) = max Q(s′, ·)`.
     /// - Without replay the capacity is unused (the FIFO holds `batch_size`).
     /// - A learning-rate decay to `lr` itself is the constant rate.
+    /// - One training condition named `nominal` with no fields is the absent section.
     ///
     /// The weights trained by a config and by its effective config are identical (tested); the
     /// checkpoint files differ only in the config they record.
@@ -350,6 +361,12 @@ impl DqnConfig {
         }
         if c.lr_end == Some(c.lr) {
             c.lr_end = None;
+        }
+        if let Some([only]) = c.training_conditions.as_deref()
+            && only.name == crate::conditions::NOMINAL
+            && only.fields.is_empty()
+        {
+            c.training_conditions = None;
         }
         c
     }
@@ -410,9 +427,9 @@ mod tests {
         let mut c = DqnConfig::default();
         c.replay.capacity = 100_000_000_000;
         let err = c.check_memory(21, Some(24_000_000_000)).unwrap_err().to_string();
-        // 1e11 × (21·4 + 22) bytes × 3 = 31.8 TB.
+        // 1e11 × (21·4 + 26) bytes × 3 = 33.0 TB (26: action, reward, 2 flags, final slot, 3 tags).
         assert!(
-            err.contains("replay.capacity") && err.contains("31.8 TB") && err.contains("24.0 GB"),
+            err.contains("replay.capacity") && err.contains("33.0 TB") && err.contains("24.0 GB"),
             "{err}"
         );
         c.replay.capacity = usize::MAX;
@@ -420,7 +437,7 @@ mod tests {
         assert!(err.contains("more than 18 EB"), "{err}");
         c.replay.capacity = 100_000;
         c.check_memory(21, Some(24_000_000_000)).unwrap();
-        assert_eq!(c.peak_memory_bytes(21), Some(100_000 * 106 * 3));
+        assert_eq!(c.peak_memory_bytes(21), Some(100_000 * 110 * 3));
     }
 
     use super::*;

@@ -101,7 +101,8 @@ pub enum AgentError {
 }
 
 impl AgentError {
-    pub(crate) fn config(field: impl Into<String>, reason: impl Into<String>) -> Self {
+    /// An [`AgentError::InvalidConfig`] naming `field` (as spelled in TOML) and what it must satisfy.
+    pub fn config(field: impl Into<String>, reason: impl Into<String>) -> Self {
         Self::InvalidConfig { field: field.into(), reason: reason.into() }
     }
 

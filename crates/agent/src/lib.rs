@@ -12,6 +12,7 @@ pub mod adam;
 pub mod bellman;
 pub mod bench;
 pub mod checkpoint;
+pub mod conditions;
 pub mod config;
 pub mod dqn;
 pub mod error;
@@ -22,6 +23,7 @@ pub mod replay;
 pub mod seeding;
 pub mod trainer;
 
+pub use conditions::{Always, ConditionSchedule, DrawnCondition, TrainingCondition};
 pub use config::{DqnConfig, ExplorationConfig, ReplayConfig, TargetConfig};
 pub use dqn::{Dqn, GreedyPolicy, TransitionAudit, TransitionBatch, UpdateStats, UpdateView};
 pub use error::AgentError;

@@ -18,6 +18,14 @@ use rand::Rng;
 const NO_SLOT: u32 = u32::MAX;
 
 /// A fixed-capacity ring of transitions.
+/// Provenance of a stored transition: (training episode, step within it, training condition
+/// tag). The trainer fills it; the condition tag is what its
+/// [`crate::ConditionSchedule`] returned for the episode (the component index of a
+/// `[[training_conditions]]` list, 0 without one).
+pub type Tag = [u32; TAG_LEN];
+/// Values in a [`Tag`].
+pub const TAG_LEN: usize = 3;
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReplayBuffer {
     obs_dim: usize,
@@ -34,9 +42,9 @@ pub struct ReplayBuffer {
     free_slots: Vec<u32>,
     /// Next observation of the newest transition when it did not end its episode.
     tail_next_obs: Vec<f32>,
-    /// Caller-chosen provenance of each transition (the trainer stores the training episode
-    /// index and the step within it), for audit records of sampled batches.
-    tags: Vec<[u32; 2]>,
+    /// Caller-chosen provenance of each transition ([`Tag`]), for audit records of sampled
+    /// batches.
+    tags: Vec<Tag>,
     head: usize,
     len: usize,
 }
@@ -103,7 +111,8 @@ pub struct ReplaySnapshot {
     pub final_obs: Vec<f32>,
     /// Next observation of the newest transition (zeros if it ended its episode or none exist).
     pub tail_next_obs: Vec<f32>,
-    /// Tags ([`ReplayBuffer::tag`]), `len × 2` (episode, step) pairs.
+    /// Tags ([`ReplayBuffer::tag`]), `len × TAG_LEN` values (older state files hold `len × 2`,
+    /// without the condition; [`ReplayBuffer::from_snapshot`] reads both).
     pub tags: Vec<u32>,
 }
 
@@ -118,7 +127,7 @@ impl ReplayBuffer {
                 + size_of::<f32>()
                 + 2 * size_of::<bool>()
                 + size_of::<u32>()
-                + size_of::<[u32; 2]>()) as u64;
+                + size_of::<Tag>()) as u64;
         (capacity as u64).checked_mul(per_transition)
     }
 
@@ -136,14 +145,14 @@ impl ReplayBuffer {
             final_obs: Vec::new(),
             free_slots: Vec::new(),
             tail_next_obs: vec![0.0; obs_dim],
-            tags: vec![[0; 2]; capacity],
+            tags: vec![[0; TAG_LEN]; capacity],
             head: 0,
             len: 0,
         }
     }
 
     /// Tags the newest transition (see [`ReplayBuffer::tag`]). No-op on an empty buffer.
-    pub fn tag_newest(&mut self, tag: [u32; 2]) {
+    pub fn tag_newest(&mut self, tag: Tag) {
         if let Some(i) = self.newest() {
             self.tags[i] = tag;
         }
@@ -154,8 +163,8 @@ impl ReplayBuffer {
         (self.terminated[i], self.truncated[i])
     }
 
-    /// The tag of transition `i` (what [`ReplayBuffer::tag_newest`] set; `[0, 0]` if never set).
-    pub fn tag(&self, i: usize) -> [u32; 2] {
+    /// The tag of transition `i` (what [`ReplayBuffer::tag_newest`] set; zeros if never set).
+    pub fn tag(&self, i: usize) -> Tag {
         self.tags[i]
     }
 
@@ -329,7 +338,7 @@ impl ReplayBuffer {
             truncated: Vec::with_capacity(self.len),
             final_obs: Vec::new(),
             tail_next_obs: self.tail_next_obs.clone(),
-            tags: Vec::with_capacity(2 * self.len),
+            tags: Vec::with_capacity(TAG_LEN * self.len),
         };
         for i in self.chronological() {
             s.obs.extend_from_slice(self.row(i));
@@ -362,7 +371,8 @@ impl ReplayBuffer {
         check("replay/terminated", len, snap.terminated.len())?;
         check("replay/truncated", len, snap.truncated.len())?;
         check("replay/tail_next_obs", obs_dim, snap.tail_next_obs.len())?;
-        check("replay/tags", 2 * len, snap.tags.len())?;
+        let tag_len = if snap.tags.len() == 2 * len && len > 0 { 2 } else { TAG_LEN };
+        check("replay/tags", tag_len * len, snap.tags.len())?;
         if len > capacity || head >= capacity.max(1) || (len < capacity && head != len) {
             return Err(AgentError::Metadata(format!(
                 "replay: len {len}, head {head} inconsistent with capacity {capacity}"
@@ -383,7 +393,8 @@ impl ReplayBuffer {
             buf.rewards[i] = snap.rewards[k];
             buf.terminated[i] = snap.terminated[k] != 0;
             buf.truncated[i] = snap.truncated[k] != 0;
-            buf.tags[i] = [snap.tags[2 * k], snap.tags[2 * k + 1]];
+            let t = &snap.tags[tag_len * k..tag_len * (k + 1)];
+            buf.tags[i] = [t[0], t[1], t.get(2).copied().unwrap_or(0)];
             if buf.terminated[i] || buf.truncated[i] {
                 buf.final_slot[i] = next_final as u32;
                 next_final += 1;

@@ -24,6 +24,7 @@
 use crate::checkpoint::{
     TensorReader, TensorWriter, checkpoint_bytes, read_network_tensors, write_network_tensors,
 };
+use crate::conditions::ConditionSchedule;
 use crate::config::DqnConfig;
 use crate::dqn::{Dqn, GreedyPolicy, UpdateStats};
 use crate::error::AgentError;
@@ -56,6 +57,8 @@ pub struct EpisodeSummary {
     pub terminated: bool,
     /// Env-step counter at its end.
     pub env_steps: u64,
+    /// Its training condition's tag (what the [`ConditionSchedule`] returned for it).
+    pub condition: u32,
 }
 
 /// What [`Trainer::run_until`] reports to its callback as it goes.
@@ -94,6 +97,7 @@ pub struct Progress {
 #[derive(Debug, Clone, PartialEq)]
 struct EpisodeInProgress {
     seed: u64,
+    condition: u32,
     obs: Vec<f32>,
     actions: Vec<u32>,
     episode_return: f64,
@@ -187,13 +191,18 @@ impl Trainer<MlpQNetwork> {
             truncated: r.u8("replay/truncated", len)?,
             final_obs: r.f32_rows("replay/final_obs", d)?,
             tail_next_obs: r.f32("replay/tail_next_obs", &[d])?,
-            tags: r.u32("replay/tags", 2 * len)?,
+            // State files from before training conditions hold (episode, step) pairs.
+            tags: r
+                .u32("replay/tags", crate::replay::TAG_LEN * len)
+                .or_else(|_| r.u32("replay/tags", 2 * len))?,
         };
         let replay = ReplayBuffer::from_snapshot(config.buffer_capacity(), d, meta.replay_head, &snap)?;
         let episode = match meta.episode {
             None => None,
             Some(e) => Some(EpisodeInProgress {
                 seed: e.seed,
+                // Re-derived from the schedule when the episode is replayed on resume.
+                condition: 0,
                 obs: r.f32("episode/obs", &[d])?,
                 actions: e.actions,
                 episode_return: f64::from_bits(e.episode_return_bits),
@@ -316,12 +325,19 @@ impl<Q: QNetwork> Trainer<Q> {
         Ok(())
     }
 
-    /// Brings `env` to the saved in-progress episode's state by replaying its actions.
-    fn replay_episode<E: Env>(&mut self, env: &mut E, condition: &E::Condition) -> Result<(), AgentError> {
-        let Some(ep) = &self.episode else {
+    /// Brings `env` to the saved in-progress episode's state by replaying its actions under the
+    /// condition the schedule gives that episode.
+    fn replay_episode<E: Env>(
+        &mut self,
+        env: &mut E,
+        conditions: &dyn ConditionSchedule<E::Condition>,
+    ) -> Result<(), AgentError> {
+        let Some(ep) = &mut self.episode else {
             return Ok(());
         };
-        let mut obs = env.reset(ep.seed, condition).map_err(env_err)?;
+        let (condition, tag) = conditions.episode_condition(self.episodes)?;
+        ep.condition = tag;
+        let mut obs = env.reset(ep.seed, &condition).map_err(env_err)?;
         for (k, &a) in ep.actions.iter().enumerate() {
             let step = env.step(a as usize).map_err(env_err)?;
             if step.done() {
@@ -337,11 +353,32 @@ impl<Q: QNetwork> Trainer<Q> {
     }
 
     /// Runs environment steps until `min(step_limit, total_timesteps)` steps were taken in total,
-    /// reporting episodes and updates to `on_event`. Pass the same `condition` on every call.
+    /// every training episode under `condition`, reporting episodes and updates to `on_event`.
+    /// Pass the same `condition` on every call ([`Trainer::run_until_scheduled`] for a
+    /// distribution of conditions).
     pub fn run_until<E, F>(
         &mut self,
         env: &mut E,
         condition: &E::Condition,
+        step_limit: u64,
+        on_event: F,
+    ) -> Result<Progress, AgentError>
+    where
+        E: Env,
+        E::Condition: Clone,
+        F: FnMut(TrainEvent<'_>),
+    {
+        self.run_until_scheduled(env, &crate::conditions::Always(condition), step_limit, on_event)
+    }
+
+    /// [`Trainer::run_until`] with training episode `i` reset under
+    /// `conditions.episode_condition(i)`; pass the same schedule on every call (a resumed run
+    /// too: an episode's condition is a function of its index, so replaying the in-progress
+    /// episode gets the same one).
+    pub fn run_until_scheduled<E, F>(
+        &mut self,
+        env: &mut E,
+        conditions: &dyn ConditionSchedule<E::Condition>,
         step_limit: u64,
         mut on_event: F,
     ) -> Result<Progress, AgentError>
@@ -351,19 +388,25 @@ impl<Q: QNetwork> Trainer<Q> {
     {
         self.check_env(env)?;
         if self.needs_env_replay {
-            self.replay_episode(env, condition)?;
+            self.replay_episode(env, conditions)?;
         }
         let limit = step_limit.min(self.config.total_timesteps);
         let n_actions = self.q.len();
         while self.env_steps < limit {
             if self.episode.is_none() {
                 let seed = episode_seed(self.seed, self.episodes);
-                let obs = env.reset(seed, condition).map_err(env_err)?;
+                let (condition, tag) = conditions.episode_condition(self.episodes)?;
+                let obs = env.reset(seed, &condition).map_err(env_err)?;
                 if obs.len() != self.replay.obs_dim() {
                     return Err(AgentError::shape("reset observation", self.replay.obs_dim(), obs.len()));
                 }
-                self.episode =
-                    Some(EpisodeInProgress { seed, obs, actions: Vec::new(), episode_return: 0.0 });
+                self.episode = Some(EpisodeInProgress {
+                    seed,
+                    condition: tag,
+                    obs,
+                    actions: Vec::new(),
+                    episode_return: 0.0,
+                });
             }
             let mut ep = self.episode.take().expect("episode started above");
             let action = self.select_action(&ep.obs);
@@ -373,8 +416,9 @@ impl<Q: QNetwork> Trainer<Q> {
                 return Err(AgentError::shape("step observation", self.replay.obs_dim(), step.obs.len()));
             }
             self.replay.push(&ep.obs, action, step.reward, &step.obs, step.terminated, step.truncated)?;
-            // Provenance for audit records of sampled batches: (training episode, step in it).
-            self.replay.tag_newest([self.episodes as u32, ep.actions.len() as u32]);
+            // Provenance for audit records of sampled batches: (training episode, step in it,
+            // its training condition).
+            self.replay.tag_newest([self.episodes as u32, ep.actions.len() as u32, ep.condition]);
             self.env_steps += 1;
             self.dqn.after_env_step(self.env_steps);
             ep.episode_return += step.reward;
@@ -387,6 +431,7 @@ impl<Q: QNetwork> Trainer<Q> {
                     length: ep.actions.len() as u64,
                     terminated: step.terminated,
                     env_steps: self.env_steps,
+                    condition: ep.condition,
                 }));
                 self.episodes += 1;
             } else {
@@ -428,7 +473,7 @@ impl<Q: QNetwork> Trainer<Q> {
         w.u8("replay/truncated", vec![len], &snap.truncated);
         w.f32("replay/final_obs", vec![snap.final_obs.len() / d.max(1), d], &snap.final_obs);
         w.f32("replay/tail_next_obs", vec![d], &snap.tail_next_obs);
-        w.u32("replay/tags", vec![2 * len], &snap.tags);
+        w.u32("replay/tags", vec![snap.tags.len()], &snap.tags);
         if let Some(ep) = &self.episode {
             w.f32("episode/obs", vec![d], &ep.obs);
         }

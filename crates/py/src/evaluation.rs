@@ -243,10 +243,11 @@ fn runs_err(e: &runs::RunsError) -> PyErr {
     }
 }
 
-/// `_native.record_run(dir, variant, seed, trainer, config_toml, curve, action_set, scene)`:
-/// writes the run directory of a policy trained elsewhere (`runs::record_external_run`).
+/// `_native.record_run(dir, variant, seed, trainer, config_toml, curve, action_set, scene,
+/// training_conditions)`: writes the run directory of a policy trained elsewhere
+/// (`runs::record_external_run`).
 #[pyfunction]
-#[pyo3(signature = (dir, variant, seed, trainer, config_toml, curve, action_set, scene))]
+#[pyo3(signature = (dir, variant, seed, trainer, config_toml, curve, action_set, scene, training_conditions))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn record_run(
     dir: PathBuf,
@@ -257,6 +258,7 @@ pub(crate) fn record_run(
     curve: Vec<(u64, f64)>,
     action_set: &str,
     scene: Option<PathBuf>,
+    training_conditions: String,
 ) -> PyResult<()> {
     guarded("record_run", || {
         let run = runs::ExternalRun {
@@ -267,6 +269,7 @@ pub(crate) fn record_run(
             scene: scene_path(scene),
             config_toml,
             curve,
+            training_conditions,
         };
         runs::record_external_run(&dir, &run).map_err(|e| runs_err(&e))
     })

@@ -71,6 +71,12 @@ fn poi_cell(r: &Row, has_base: bool) -> String {
     }
 }
 
+/// The component names of a training-condition description (`nominal (p 0.25); randomized
+/// (p 0.75): friction_scale ∈ 0.3…2` → `nominal + randomized`).
+fn training_components(description: &str) -> String {
+    description.split("; ").map(|c| c.split([' ', ':']).next().unwrap_or(c)).collect::<Vec<_>>().join(" + ")
+}
+
 /// `n = 5 of 5 seeds`, and the checkpoint step the evaluations used (`@ step 300000`).
 fn seeds_cell(r: &crate::Row) -> String {
     let steps: Vec<String> = r.checkpoint_steps.iter().map(u64::to_string).collect();
@@ -145,6 +151,9 @@ impl Report {
                     None => format!("`{v}`"),
                 };
                 let _ = writeln!(s, "- {name} (seeds {}): {}", seeds.join(", "), dirs.join(", "));
+                if let Some(t) = &r.training_conditions {
+                    let _ = writeln!(s, "  - trained on: {}", markdown_cell(t));
+                }
                 if let Some(also) = self.same_as.get(v) {
                     let also: Vec<String> = also.iter().map(|a| format!("`{a}`")).collect();
                     let _ = writeln!(
@@ -186,14 +195,19 @@ impl Report {
         s
     }
 
-    /// The name a row shows: the variant's label (or the variant), and the task when it is
-    /// not plain push-v1 (a modified scene is never passed off as push-v1).
+    /// The name a row shows: the variant's label (or the variant), the task when it is not
+    /// plain push-v1 (a modified scene is never passed off as push-v1), and the training
+    /// conditions' component names when they are not nominal only (the ranges are listed
+    /// under the table).
     fn row_name(&self, r: &crate::Row) -> String {
-        let name = self.display_name(&r.variant).to_string();
-        match &r.task {
-            Some(t) if t != "push-v1" => format!("{name} [{t}]"),
-            _ => name,
+        let mut name = self.display_name(&r.variant).to_string();
+        if let Some(t) = r.task.as_deref().filter(|t| *t != "push-v1") {
+            name = format!("{name} [{t}]");
         }
+        if let Some(t) = r.training_conditions.as_deref().filter(|t| *t != "nominal") {
+            name = format!("{name} (trained on {})", training_components(t));
+        }
+        name
     }
 
     /// One CSV row per panel × variant × condition (aggregate rows included, `aggregate`
@@ -228,6 +242,7 @@ impl Report {
             "label",
             "task",
             "checkpoint_steps",
+            "training_conditions",
         ];
         let mut s = csv_record(header);
         let o = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
@@ -263,6 +278,7 @@ impl Report {
                     self.display_name(&r.variant).to_string(),
                     r.task.clone().unwrap_or_default(),
                     r.checkpoint_steps.iter().map(u64::to_string).collect::<Vec<_>>().join(";"),
+                    r.training_conditions.clone().unwrap_or_default(),
                 ];
                 s += &csv_record(&row);
             }

@@ -118,6 +118,9 @@ pub struct Row {
     /// The task its runs ran (`push-v1`, or `push-v1 on a modified scene (sha256 …)`; one
     /// value: a row never mixes scenes).
     pub task: Option<String>,
+    /// The training-condition distribution its runs trained under (`nominal`, or each
+    /// component with its probability and ranges; one value: a row never mixes them).
+    pub training_conditions: Option<String>,
 }
 
 /// One table: every variant evaluated on one panel hash.
@@ -276,7 +279,7 @@ impl Report {
 }
 
 /// What a result's identity is made of, besides its panel: the scene it ran on, its action
-/// set, the task version and the MuJoCo version. Runs that differ in any of these are never
+/// set, the task version, the MuJoCo version and the training conditions. Runs that differ in any of these are never
 /// one row.
 #[derive(Debug, Clone, PartialEq, Eq)]
 struct Identity {
@@ -285,6 +288,7 @@ struct Identity {
     action_set: Option<String>,
     spec_version: Option<String>,
     mujoco_version: Option<String>,
+    training_conditions: Option<String>,
 }
 
 fn identity(r: &RunRecord, e: &EvalMetrics) -> Identity {
@@ -296,6 +300,10 @@ fn identity(r: &RunRecord, e: &EvalMetrics) -> Identity {
         action_set: nonempty(&e.action_set).or_else(|| r.run.as_ref().and_then(|m| nonempty(&m.action_set))),
         spec_version: nonempty(&e.spec_version),
         mujoco_version: nonempty(&e.mujoco_version),
+        // Runs from before training conditions were recorded all trained on nominal.
+        training_conditions: prov(e, "training_conditions")
+            .or_else(|| r.run.as_ref().and_then(|m| nonempty(&m.training_conditions)))
+            .or_else(|| Some("nominal".into())),
     }
 }
 
@@ -393,6 +401,7 @@ pub fn build(records: &[RunRecord], baseline: Option<&str>) -> Result<Report, Re
                 ("action set", &first.action_set, &this.action_set),
                 ("task version", &first.spec_version, &this.spec_version),
                 ("MuJoCo version", &first.mujoco_version, &this.mujoco_version),
+                ("training conditions", &first.training_conditions, &this.training_conditions),
             ];
             if let Some((field, a, b)) = fields.into_iter().find(|(_, a, b)| a != b) {
                 let show = |x: &Option<String>| x.clone().unwrap_or_else(|| "unrecorded".into());
@@ -598,6 +607,7 @@ impl RowCtx<'_> {
                 .into_iter()
                 .collect(),
             task: self.runs.first().and_then(|(r, e)| identity(r, e).task),
+            training_conditions: self.runs.first().and_then(|(r, e)| identity(r, e).training_conditions),
         }
     }
 }

@@ -208,6 +208,11 @@ pub struct RunMeta {
     /// DQN`) for a run trained elsewhere and evaluated by pushbench. Empty in older runs.
     #[serde(default)]
     pub trainer: String,
+    /// The training-condition distribution, in one line (`agent::conditions::describe`):
+    /// `nominal`, or each component with its probability and ranges. Empty in runs made before
+    /// training conditions existed (they trained on nominal only).
+    #[serde(default)]
+    pub training_conditions: String,
 }
 
 /// Which scene produced a result: its path, the hash of its MJCF and every file it references
@@ -394,6 +399,9 @@ pub struct CheckpointMeta {
     /// The scene it was trained on (absent in older sidecars).
     #[serde(default)]
     pub scene: Option<SceneRecord>,
+    /// The training-condition distribution of the run it came from (as [`RunMeta`]'s).
+    #[serde(default)]
+    pub training_conditions: String,
 }
 
 /// `checkpoints/latest.json`.
@@ -518,6 +526,7 @@ mod tests {
             sha256: sha256_hex(bytes),
             config_toml: "gamma = 0.95\n".into(),
             scene: None,
+            training_conditions: "nominal".into(),
         }
     }
 
@@ -596,6 +605,7 @@ mod tests {
                 task: "push-v1".into(),
             }),
             trainer: "pushbench dqn".into(),
+            training_conditions: "nominal".into(),
         };
         m.write(&d).unwrap();
         let back = RunMeta::read(&d).unwrap();

@@ -257,6 +257,12 @@ pub fn evaluate(
             provenance.insert("checkpoint_step".into(), ck.meta.step.to_string());
             provenance.insert("checkpoint_commit".into(), ck.meta.commit.clone());
             provenance.insert("train_seed".into(), ck.meta.seed.to_string());
+            // Checkpoints from before training conditions were recorded trained on nominal.
+            let training = &ck.meta.training_conditions;
+            provenance.insert(
+                "training_conditions".into(),
+                if training.is_empty() { "nominal".into() } else { training.clone() },
+            );
             (ActionSet::from_name(&ck.meta.action_set)?, Some(ck.bytes))
         }
         PolicySpec::Scripted | PolicySpec::Random => (ActionSet::Planar9, None),

@@ -28,6 +28,8 @@ pub struct ExternalRun {
     /// Its learning curve, `(env steps, greedy success on the tuning seeds)`, written to
     /// `metrics.jsonl` as `eval/success_rate` lines (may be empty).
     pub curve: Vec<(u64, f64)>,
+    /// The conditions it trained under, in words (`nominal` for the Gymnasium env's default).
+    pub training_conditions: String,
 }
 
 /// Writes `dir/run.json`, `config.toml` (if any), `metrics.jsonl` and a complete
@@ -45,6 +47,7 @@ pub fn record_external_run(dir: &Path, run: &ExternalRun) -> Result<(), RunsErro
         config_source: run.variant.clone(),
         scene: Some(crate::train::scene_record(&run.scene)?),
         trainer: run.trainer.clone(),
+        training_conditions: run.training_conditions.clone(),
     };
     if let Some(toml) = &run.config_toml {
         rundir::write_atomic(&dir.join(rundir::CONFIG_FILE), toml.as_bytes())?;

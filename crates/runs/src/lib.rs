@@ -15,6 +15,7 @@
 //! Progress goes to a [`Progress`] (the binary draws bars; [`Silent`] draws nothing);
 //! cancellation is an `&AtomicBool` that the drivers poll (set it from a signal handler).
 
+pub mod conditions;
 mod error;
 mod evaluation;
 mod external;

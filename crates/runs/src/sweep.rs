@@ -184,6 +184,7 @@ impl Sweep {
             let text = toml::to_string(&table).map_err(|e| ctx_by(format!("variant {name}"), e.into()))?;
             let config =
                 DqnConfig::from_toml_str(&text).map_err(|e| ctx_by(format!("variant {name}"), e.into()))?;
+            crate::conditions::check(&config).map_err(|e| ctx_by(format!("variant {name}"), e.into()))?;
             variants.push((name, config));
         }
         if let Some(bad) = file.labels.keys().find(|k| !variants.iter().any(|(n, _)| n == *k)) {
@@ -637,6 +638,7 @@ fn scripted_reference(sweep: &Sweep, out: &Path, progress: &mut dyn Progress) ->
             scene: opts.scene.clone(),
             config_toml: None,
             curve: Vec::new(),
+            training_conditions: "not trained (scripted)".into(),
         },
     )?;
     Ok(dir)

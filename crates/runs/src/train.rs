@@ -172,6 +172,7 @@ pub fn greedy_eval(policy: &mut dyn Policy, env: &mut PushEnv, n: u64) -> Result
 fn replay_records(
     run: &str,
     run_seed: u64,
+    schedule: &crate::conditions::TrainingSchedule,
     view: &agent::UpdateView<'_>,
     replay: &agent::replay::ReplayBuffer,
     rows: usize,
@@ -183,7 +184,15 @@ fn replay_records(
     (0..rows.min(view.batch.actions.len()))
         .map(|i| {
             let idx = view.batch.indices[i];
-            let [episode, step] = replay.tag(idx);
+            let [episode, step, component] = replay.tag(idx);
+            // The label names the drawn values; the component is the one replay kept at
+            // collection time, and they agree unless the episode ↔ condition link broke.
+            let drawn = schedule.drawn(u64::from(episode));
+            let label = if drawn.component == component {
+                drawn.label
+            } else {
+                format!("{} (tag {component} ≠ drawn component {})", drawn.label, drawn.component)
+            };
             let (_, truncated) = replay.flags(idx);
             let action = view.batch.actions[i];
             let terminated = view.batch.terminated[i] != 0.0;
@@ -200,8 +209,8 @@ fn replay_records(
                 episode: u64::from(episode),
                 step,
                 seed: agent::seeding::episode_seed(run_seed, u64::from(episode)),
-                condition: "nominal".into(),
-                source: "replay: nominal".into(),
+                source: format!("replay: {label}"),
+                condition: label,
                 obs_hash: audit::obs_hash(&view.batch.obs[i * d..(i + 1) * d]),
                 next_obs_hash: audit::obs_hash(&view.batch.next_obs[i * d..(i + 1) * d]),
                 action_id: action as u32,
@@ -238,6 +247,8 @@ struct Window {
     returns: Vec<f64>,
     lengths: Vec<f64>,
     successes: u64,
+    /// Per training-condition component: (returns, successes).
+    by_condition: std::collections::BTreeMap<u32, (Vec<f64>, u64)>,
 }
 
 fn mean(v: &[f64]) -> Option<f64> {
@@ -258,7 +269,8 @@ pub fn train(
     };
     let actions = ActionSet::from_name(&run_meta.action_set)?;
     let total = trainer.config().total_timesteps;
-    let cond = Condition::nominal();
+    let schedule = crate::conditions::TrainingSchedule::new(trainer.config(), run_meta.seed);
+    let component_names = schedule.component_names();
     let last_end = std::rc::Rc::new(std::cell::Cell::new(None));
     let load = || {
         sim::Sim::load(&opts.scene).map_err(|source| RunsError::Scene { path: opts.scene.clone(), source })
@@ -299,7 +311,7 @@ pub fn train(
             .min(next_multiple(opts.eval_every))
             .min(next_multiple(opts.checkpoint_every))
             .min(total);
-        trainer.run_until(&mut env, &cond, boundary, |ev| match ev {
+        trainer.run_until_scheduled(&mut env, &schedule, boundary, |ev| match ev {
             TrainEvent::Update { stats, td_errors, view, replay, env_steps } => {
                 if opts.audit_every > 0
                     && stats.gradient_step.is_multiple_of(opts.audit_every)
@@ -308,6 +320,7 @@ pub fn train(
                     let records = replay_records(
                         &run_name,
                         run_meta.seed,
+                        &schedule,
                         &view,
                         replay,
                         opts.audit_rows,
@@ -343,6 +356,9 @@ pub fn train(
                 window.lengths.push(ep.length as f64);
                 let ok = last_end.get() == Some(EndReason::Success);
                 window.successes += u64::from(ok);
+                let group = window.by_condition.entry(ep.condition).or_default();
+                group.0.push(ep.episode_return);
+                group.1 += u64::from(ok);
                 recent.push_back(ok);
                 if recent.len() > 100 {
                     recent.pop_front();
@@ -377,6 +393,17 @@ pub fn train(
                 m.insert("charts/episodic_length".into(), json!(mean(&w.lengths)));
                 m.insert("charts/success_rate".into(), json!(w.successes as f64 / w.returns.len() as f64));
                 m.insert("charts/episodes".into(), json!(w.returns.len()));
+                // The same per training condition (its component name; `nominal` without
+                // [[training_conditions]]).
+                for (component, (returns, wins)) in &w.by_condition {
+                    let name = component_names.get(*component as usize).map_or("?", String::as_str);
+                    m.insert(format!("train/{name}/episodic_return"), json!(mean(returns)));
+                    m.insert(
+                        format!("train/{name}/success_rate"),
+                        json!(*wins as f64 / returns.len() as f64),
+                    );
+                    m.insert(format!("train/{name}/episodes"), json!(returns.len()));
+                }
             }
             writeln!(metrics, "{line}").map_err(io("writing", &metrics_path))?;
             let secs = window_start.0.elapsed().as_secs_f64();
@@ -458,6 +485,8 @@ fn create_run(new: &NewRun, opts: &TrainOptions) -> Result<(PathBuf, Trainer, Ru
     config
         .check_memory(task::obs::OBS_DIM, agent::config::available_memory())
         .map_err(|source| RunsError::Config { path: new.config.clone(), source })?;
+    crate::conditions::check(&config)
+        .map_err(|source| RunsError::Config { path: new.config.clone(), source })?;
     let scene = scene_record(&opts.scene)?;
     let checkpoints = dir.join(rundir::CHECKPOINTS_DIR);
     std::fs::create_dir_all(&checkpoints).map_err(io("creating", &dir))?;
@@ -471,6 +500,7 @@ fn create_run(new: &NewRun, opts: &TrainOptions) -> Result<(PathBuf, Trainer, Ru
         config_source: new.config.display().to_string(),
         scene: Some(scene),
         trainer: TRAINER.into(),
+        training_conditions: agent::conditions::describe(config.training_conditions.as_deref()),
     };
     rundir::write_atomic(&dir.join(rundir::CONFIG_FILE), config.to_toml_string()?.as_bytes())?;
     meta.write(&dir)?;
@@ -558,6 +588,7 @@ fn save(
         sha256: rundir::sha256_hex(&bytes),
         config_toml: trainer.config().to_toml_string()?,
         scene: meta.scene.clone(),
+        training_conditions: agent::conditions::describe(trainer.config().training_conditions.as_deref()),
     };
     rundir::write_checkpoint(dir, &bytes, &side)?;
     let metrics_path = dir.join(rundir::METRICS_FILE);
