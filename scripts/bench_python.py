@@ -19,11 +19,17 @@ Measures, in this process:
    `--sb3-steps` steps after learning_starts + 500, next to `pushbench bench agent`'s training
    SPS (the Rust trainer, same config, same window) run by this script just before, both on
    `--threads` threads for the matrix products (torch's intra-op threads, MATMUL_NUM_THREADS):
-   their ratio. Needs target/release/pushbench (`cargo build --release -p cli`);
-   `--sb3-steps 0` skips it.
+   their ratio; and SB3 DQN the same way on scripts/push_v1_mujoco.py, push-v1 written in pure
+   Python on the `mujoco` bindings (what a user without pushbench would write). Needs
+   target/release/pushbench (`cargo build --release -p cli`); `--sb3-steps 0` skips it.
+
+`--json` measures only the two SB3 rates (pushbench/Push-v1 first, then the pure-Python env,
+back to back) and prints them as one JSON object: `pushbench bench train` runs this script so,
+as a subprocess in the same command as its own training measurement.
 """
 
 import argparse
+import json
 import os
 import pathlib
 import re
@@ -56,11 +62,26 @@ def rust_training_sps(config: pathlib.Path, total_steps: int, threads: int) -> f
     return float(found.group(1))
 
 
-def sb3_training_sps(config_path: pathlib.Path, measured_steps: int, threads: int) -> tuple[float, int, str]:
-    """SB3 DQN's env steps per second on pushbench's Gymnasium env over `measured_steps` steps
-    after learning_starts + 500 (the window `pushbench bench agent` times); returns (SPS, the
-    run's total steps, the SB3 version)."""
+def pushbench_env():
+    """pushbench/Push-v1 as a user makes it (the scene named, so a wheel built in another
+    checkout still reads this one's models/push/scene.xml)."""
     import gymnasium
+
+    return gymnasium.make("pushbench/Push-v1", scene=str(REPO / "models" / "push" / "scene.xml"))
+
+
+def pure_python_env():
+    """push-v1 in pure Python on the `mujoco` bindings (scripts/push_v1_mujoco.py)."""
+    sys.path.insert(0, str(REPO / "scripts"))
+    from push_v1_mujoco import PushV1Mujoco
+
+    return PushV1Mujoco()
+
+
+def sb3_training_sps(config_path: pathlib.Path, measured_steps: int, threads: int, make_env=pushbench_env) -> tuple[float, int, str]:
+    """SB3 DQN's env steps per second on `make_env()` over `measured_steps` steps after
+    learning_starts + 500 (the window `pushbench bench agent` and `bench train` time); returns
+    (SPS, the run's total steps, the SB3 version)."""
     import stable_baselines3
     import torch
     import tomllib
@@ -74,7 +95,7 @@ def sb3_training_sps(config_path: pathlib.Path, measured_steps: int, threads: in
     config = tomllib.loads(config_path.read_text())
     warm = config["learning_starts"] + 500
     total = warm + measured_steps
-    env = gymnasium.make("pushbench/Push-v1")
+    env = make_env()
     if config.get("obs_scale"):
         env = ScaleObservation(env, config["obs_scale"])
     model = DQN("MlpPolicy", env, seed=0, verbose=0, **sb3_arguments(config))
@@ -129,7 +150,17 @@ def main() -> None:
                    help="SB3 DQN training steps timed after learning_starts + 500 (0: skip the SB3 row)")
     p.add_argument("--config", type=pathlib.Path, default=REPO / "configs" / "dqn.toml")
     p.add_argument("--threads", type=int, default=1, help="threads for both trainers' matrix products")
+    p.add_argument("--json", action="store_true",
+                   help="measure only SB3 DQN on both envs (back to back) and print one JSON object")
     args = p.parse_args()
+
+    if args.json:
+        rates = {}
+        for name, make_env in (("pushbench/Push-v1", pushbench_env), ("push_v1_mujoco", pure_python_env)):
+            rates[name], total, version = sb3_training_sps(args.config, args.sb3_steps, args.threads, make_env)
+        print(json.dumps({"sb3_version": version, "torch_threads": args.threads, "measured_steps": args.sb3_steps,
+                          "total_steps": total, "sps": rates}))
+        return
 
     _native.bench_rust_steps(1000)  # warm-up (page faults, caches)
     rust = python = one = two = float("inf")
@@ -156,6 +187,9 @@ def main() -> None:
               f"| {rust_sps:.0f} env steps/s | 1.00 × |")
         print(f"| SB3 {version} DQN on pushbench/Push-v1 (same config and window, {args.threads} torch thread(s)) "
               f"| {sb3:.0f} env steps/s | {sb3 / rust_sps:.2f} × pushbench train |")
+        reference, _, _ = sb3_training_sps(args.config, args.sb3_steps, args.threads, pure_python_env)
+        print(f"| SB3 {version} DQN on push-v1 in pure Python (scripts/push_v1_mujoco.py, same config and window) "
+              f"| {reference:.0f} env steps/s | {reference / rust_sps:.2f} × pushbench train |")
 
 
 if __name__ == "__main__":

@@ -47,7 +47,21 @@ pub fn time_updates(
     iters: usize,
 ) -> Result<UpdateTiming, AgentError> {
     let config = DqnConfig { hidden: hidden.to_vec(), batch_size: batch, ..DqnConfig::default() };
-    let mut dqn = Dqn::new(&config, obs_dim, n_actions, 0)?;
+    time_updates_for(&config, obs_dim, n_actions, iters)
+}
+
+/// Times `iters` updates of the learner `config` describes (its network, batch, loss, input
+/// scaling, double-Q, target kind) on a replay buffer of 10 000 random transitions, after 5
+/// warm-up updates, with as many threads as matrixmultiply was given; and single-observation
+/// greedy actions. `pushbench bench train` runs it in a child process with one product thread
+/// for the sequential floor.
+pub fn time_updates_for(
+    config: &DqnConfig,
+    obs_dim: usize,
+    n_actions: usize,
+    iters: usize,
+) -> Result<UpdateTiming, AgentError> {
+    let mut dqn = Dqn::new(config, obs_dim, n_actions, 0)?;
     let mut rng = stream_rng(0, 99);
     let capacity = 10_000;
     let mut replay = ReplayBuffer::new(capacity, obs_dim);
@@ -76,12 +90,14 @@ pub fn time_updates(
     }
     let us_per_action = start.elapsed().as_secs_f64() * 1e6 / n_actions_timed as f64;
     std::hint::black_box(sink);
-    Ok(UpdateTiming {
-        us_per_update,
-        us_per_action,
-        flops_per_update: update_flops(hidden, batch, obs_dim, n_actions),
-        iters,
-    })
+    let flops = update_flops(&config.hidden, config.batch_size, obs_dim, n_actions);
+    // Double-Q adds an online forward of s'.
+    let flops_per_update = if config.double_q {
+        flops + Mlp::new(obs_dim, &config.hidden, n_actions, 0).forward_flops(config.batch_size)
+    } else {
+        flops
+    };
+    Ok(UpdateTiming { us_per_update, us_per_action, flops_per_update, iters })
 }
 
 /// Single-threaded sgemm rate in GFLOP/s on an `n × n × n` product (best of `reps`).

@@ -4,10 +4,21 @@
 //! exactly the targets and resets the environment run used; the env's step adds observation,
 //! reward, events and contact reading on top. VecEnv throughput is compared between 1 and 2
 //! threads. Each measurement is repeated and the median reported.
+//!
+//! `bench train`: the training loop's env steps/s against two floors of the same work — per env
+//! step, the physics (20 raw `mj_step` replaying random-policy episodes) plus one update ÷
+//! `train_freq` × `gradient_steps` (the config's own learner, one product thread). The
+//! *sequential floor* is that work on one core; the *two-core work floor* is it spread over two
+//! cores (÷ 2), what a loop keeping both cores busy could reach. Both floors are measured in a
+//! child process (`bench floor`, with `MATMUL_NUM_THREADS=1`, since matrixmultiply reads its
+//! thread count once per process) just before and just after the training window; the faster
+//! of each part is used. Then SB3 DQN with the same hyperparameters, on pushbench's Gymnasium
+//! env and on push-v1 written in pure Python (scripts/push_v1_mujoco.py), run as a subprocess
+//! (scripts/bench_python.py --json) right after: every ratio compares figures of this one run.
 
 use std::time::Instant;
 
-use anyhow::Result;
+use anyhow::{Context, Result, bail};
 use clap::{Subcommand, ValueEnum};
 use gym::{Env, Policy};
 use task::{ActionSet, Condition, PushEnv, RandomPolicy, Start, VecEnv};
@@ -39,6 +50,44 @@ pub enum BenchCommand {
         /// Agent config for the end-to-end measurement.
         #[arg(long, default_value = "configs/dqn.toml")]
         config: std::path::PathBuf,
+    },
+    /// Training env steps/s vs its sequential floor and two-core work floor, then SB3 DQN
+    /// (same hyperparameters) on pushbench/Push-v1 and on a pure-Python MuJoCo push-v1, all in
+    /// this one command: every ratio is between figures measured here.
+    Train {
+        /// Agent config.
+        #[arg(long, default_value = "configs/dqn.toml")]
+        config: std::path::PathBuf,
+        /// Environment steps timed, after learning_starts + 500 warm-up steps.
+        #[arg(long, default_value_t = 20_000)]
+        steps: u64,
+        /// Updates timed for the floor (each floor measurement).
+        #[arg(long, default_value_t = 200)]
+        iters: usize,
+        /// Random-policy actions whose raw physics is timed for the floor.
+        #[arg(long, default_value_t = 2000)]
+        physics_actions: usize,
+        /// SB3 env steps timed per env, after learning_starts + 500 (SB3 is slower: a shorter
+        /// window than --steps keeps the command short).
+        #[arg(long, default_value_t = 10_000)]
+        sb3_steps: u64,
+        /// Skip the SB3 measurement.
+        #[arg(long)]
+        no_python: bool,
+        /// Python interpreter with pushbench, stable_baselines3 and mujoco (the project venv).
+        #[arg(long, default_value = ".venv/bin/python")]
+        python: std::path::PathBuf,
+    },
+    /// (Internal, for `bench train`.) Times raw physics per action and the config's update in
+    /// this process, as JSON; `bench train` runs it with one product thread.
+    #[command(hide = true)]
+    Floor {
+        #[arg(long)]
+        config: std::path::PathBuf,
+        #[arg(long)]
+        iters: usize,
+        #[arg(long)]
+        physics_actions: usize,
     },
 }
 
@@ -96,25 +145,40 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
         BenchCommand::Agent { iters, train_steps, config } => {
             bench_agent(iters.max(10), train_steps, &config)
         }
+        BenchCommand::Train { config, steps, iters, physics_actions, sb3_steps, no_python, python } => {
+            let python = (!no_python).then_some(python.as_path());
+            bench_train(&config, steps, iters.max(10), physics_actions.max(100), sb3_steps.max(100), python)
+        }
+        BenchCommand::Floor { config, iters, physics_actions } => {
+            let floor = measure_floor(&config, iters.max(1), physics_actions.max(1))?;
+            println!("{}", serde_json::to_string(&floor)?);
+            Ok(())
+        }
     }
+}
+
+/// Mean seconds of 20 raw `mj_step` per action, replaying `episodes` (their starts and
+/// position targets) on a bare model: the physics floor.
+fn raw_physics_seconds(episodes: &[Episode], total: usize) -> Result<f64> {
+    let mut sim = sim::Sim::load_default()?;
+    let t = Instant::now();
+    for ep in episodes {
+        sim.set_initial_state(&ep.start);
+        for target in &ep.targets {
+            sim.set_gripper_target(*target);
+            sim.step_raw(sim::PHYSICS_STEPS_PER_ACTION);
+        }
+    }
+    Ok(t.elapsed().as_secs_f64() / total as f64)
 }
 
 fn bench_env(total: usize, repeats: usize, n_envs: usize) -> Result<()> {
     let episodes = record(total)?;
     let cond = Condition::nominal();
-    let mut sim = sim::Sim::load_default()?;
     let mut env = PushEnv::new()?;
     let (mut raw, mut wrapped) = (Vec::new(), Vec::new());
     for _ in 0..repeats {
-        let t = Instant::now();
-        for ep in &episodes {
-            sim.set_initial_state(&ep.start);
-            for target in &ep.targets {
-                sim.set_gripper_target(*target);
-                sim.step_raw(sim::PHYSICS_STEPS_PER_ACTION);
-            }
-        }
-        raw.push(t.elapsed().as_secs_f64() / total as f64);
+        raw.push(raw_physics_seconds(&episodes, total)?);
         let t = Instant::now();
         for (seed, ep) in episodes.iter().enumerate() {
             env.reset_to(&ep.start, &cond, seed as u64)?;
@@ -236,24 +300,10 @@ fn bench_agent(iters: usize, train_steps: u64, config: &std::path::Path) -> Resu
     }
 
     // End to end: the real trainer on push-v1.
-    let mut cfg = agent::DqnConfig::from_toml_file(config)?;
-    cfg.total_timesteps = train_steps.max(cfg.learning_starts + 1000);
-    let mut env = PushEnv::new()?;
-    let mut trainer = agent::Trainer::new(&cfg, task::obs::OBS_DIM, n_actions, 0)?;
-    let warm = cfg.learning_starts + 500;
-    trainer.run_until(&mut env, &cond_nominal(), warm, |_| {})?;
-    let t = Instant::now();
-    trainer.run_until(&mut env, &cond_nominal(), cfg.total_timesteps, |_| {})?;
-    let steps = (cfg.total_timesteps - warm) as f64;
-    let sps = steps / t.elapsed().as_secs_f64();
+    let (cfg, sps) = training_sps(config, |c| train_steps.max(c.learning_starts + 1000))?;
     // Floors: physics alone (20 raw mj_step per env step), and updates alone.
-    let mut sim = sim::Sim::load_default()?;
-    sim.set_initial_state(&PushEnv::draw_start(0, &Condition::nominal()));
-    let t = Instant::now();
-    for _ in 0..2000 {
-        sim.step_raw(sim::PHYSICS_STEPS_PER_ACTION);
-    }
-    let physics_us = t.elapsed().as_secs_f64() * 1e6 / 2000.0;
+    let episodes = record(2000)?;
+    let physics_us = raw_physics_seconds(&episodes, 2000)? * 1e6;
     // The update floor is measured for the configuration being trained (its network and
     // batch), not the [256, 256] row above, unless that is the same.
     let update_us = if cfg.hidden == [256, 256] && cfg.batch_size == 256 {
@@ -264,14 +314,210 @@ fn bench_agent(iters: usize, train_steps: u64, config: &std::path::Path) -> Resu
     let update_us_per_step = update_us * cfg.gradient_steps as f64 / cfg.train_freq as f64;
     let floor_sps = 1e6 / (physics_us + update_us_per_step);
     // No peer figure here: a ratio to another program appears only where that program ran in
-    // the same command.
+    // the same command (`bench train`).
     println!(
-        "| training SPS ({:?}, batch {}, train_freq {}) | {sps:.0} env steps/s | {floor_sps:.0} (physics {physics_us:.0} µs + updates {update_us_per_step:.0} µs per step) | {:.2} × floor |",
+        "| training SPS ({:?}, batch {}, train_freq {}) | {sps:.0} env steps/s | {floor_sps:.0} (physics {physics_us:.0} µs + updates {update_us_per_step:.0} µs per step, {threads} product thread(s)) | {:.2} × floor |",
         cfg.hidden,
         cfg.batch_size,
         cfg.train_freq,
         sps / floor_sps,
     );
+    println!(
+        "(`pushbench bench train`: the same training figure against its one-core and two-core floors, and SB3)"
+    );
+    Ok(())
+}
+
+/// The trainer's env steps/s on push-v1 (nominal, seed 0) for `config` run for
+/// `total_steps(config)` env steps (also the ε schedule's horizon), timed after
+/// `learning_starts + 500` warm-up steps (updates running by then), with the product threads
+/// this process was given. Returns the config as run and the rate.
+fn training_sps(
+    config: &std::path::Path,
+    total_steps: impl Fn(&agent::DqnConfig) -> u64,
+) -> Result<(agent::DqnConfig, f64)> {
+    let mut cfg = agent::DqnConfig::from_toml_file(config)?;
+    let warm = cfg.learning_starts + 500;
+    cfg.total_timesteps = total_steps(&cfg).max(warm + 1000);
+    let mut env = PushEnv::new()?;
+    let mut trainer = agent::Trainer::new(&cfg, task::obs::OBS_DIM, ActionSet::Planar9.len(), 0)?;
+    trainer.run_until(&mut env, &cond_nominal(), warm, |_| {})?;
+    let t = Instant::now();
+    trainer.run_until(&mut env, &cond_nominal(), cfg.total_timesteps, |_| {})?;
+    let sps = (cfg.total_timesteps - warm) as f64 / t.elapsed().as_secs_f64();
+    Ok((cfg, sps))
+}
+
+/// What one `bench floor` process measured.
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
+struct Floor {
+    /// Product threads of the process (1 when `bench train` runs it).
+    gemm_threads: usize,
+    /// µs of 20 raw `mj_step` per action.
+    physics_us: f64,
+    /// µs of one update of the config's learner.
+    update_us: f64,
+}
+
+fn measure_floor(config: &std::path::Path, iters: usize, physics_actions: usize) -> Result<Floor> {
+    let cfg = agent::DqnConfig::from_toml_file(config)?;
+    let episodes = record(physics_actions)?;
+    let physics_us = raw_physics_seconds(&episodes, physics_actions)? * 1e6;
+    let timing = agent::bench::time_updates_for(&cfg, task::obs::OBS_DIM, ActionSet::Planar9.len(), iters)?;
+    Ok(Floor { gemm_threads: crate::gemm_threads::in_effect(), physics_us, update_us: timing.us_per_update })
+}
+
+/// Runs `bench floor` in a child process with one product thread.
+fn floor_in_child(config: &std::path::Path, iters: usize, physics_actions: usize) -> Result<Floor> {
+    let exe = std::env::current_exe().context("locating the pushbench executable")?;
+    let out = std::process::Command::new(&exe)
+        .args(["bench", "floor", "--config"])
+        .arg(config)
+        .args(["--iters", &iters.to_string(), "--physics-actions", &physics_actions.to_string()])
+        .env(crate::gemm_threads::VAR, "1")
+        .output()
+        .with_context(|| format!("running {} bench floor", exe.display()))?;
+    if !out.status.success() {
+        bail!("`pushbench bench floor` failed ({}): {}", out.status, String::from_utf8_lossy(&out.stderr));
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(text.trim()).with_context(|| format!("parsing `bench floor` output {text:?}"))
+}
+
+/// SB3 DQN's training env steps/s on both Python envs, from `scripts/bench_python.py --json`.
+#[derive(Debug, serde::Deserialize)]
+struct Sb3Rates {
+    sb3_version: String,
+    torch_threads: usize,
+    measured_steps: u64,
+    sps: std::collections::BTreeMap<String, f64>,
+}
+
+/// Why the Python part cannot run here, if it cannot (the interpreter, the script or SB3 missing).
+fn python_missing(python: &std::path::Path, script: &std::path::Path) -> Option<String> {
+    if !python.exists() {
+        return Some(format!("{} not found (create the project venv: ./dev venv)", python.display()));
+    }
+    if !script.is_file() {
+        return Some(format!("{} not found (run from the repository root)", script.display()));
+    }
+    let probe = std::process::Command::new(python)
+        .args(["-c", "import stable_baselines3, mujoco, pushbench"])
+        .output();
+    match probe {
+        Ok(o) if o.status.success() => None,
+        Ok(o) => Some(format!(
+            "{} cannot import stable_baselines3, mujoco and pushbench: {}",
+            python.display(),
+            String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("")
+        )),
+        Err(e) => Some(format!("{} cannot run: {e}", python.display())),
+    }
+}
+
+fn sb3_rates(
+    python: &std::path::Path,
+    script: &std::path::Path,
+    config: &std::path::Path,
+    steps: u64,
+    threads: usize,
+) -> Result<Sb3Rates> {
+    let out = std::process::Command::new(python)
+        .arg(script)
+        .args(["--json", "--sb3-steps", &steps.to_string(), "--threads", &threads.to_string(), "--config"])
+        .arg(config)
+        .output()
+        .with_context(|| format!("running {} {}", python.display(), script.display()))?;
+    if !out.status.success() {
+        bail!(
+            "{} --json failed ({}): {}",
+            script.display(),
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    let last = text.lines().last().unwrap_or("");
+    serde_json::from_str(last).with_context(|| format!("parsing {} --json output {last:?}", script.display()))
+}
+
+fn bench_train(
+    config: &std::path::Path,
+    steps: u64,
+    iters: usize,
+    physics_actions: usize,
+    sb3_steps: u64,
+    python: Option<&std::path::Path>,
+) -> Result<()> {
+    let threads = crate::gemm_threads::in_effect();
+    let before = floor_in_child(config, iters, physics_actions)?;
+    let (cfg, sps) = training_sps(config, |c| c.learning_starts + 500 + steps)?;
+    let after = floor_in_child(config, iters, physics_actions)?;
+    let physics_us = before.physics_us.min(after.physics_us);
+    let update_us = before.update_us.min(after.update_us);
+    let update_per_step = update_us * f64::from(cfg.gradient_steps) / cfg.train_freq as f64;
+    let sequential_us = physics_us + update_per_step;
+    let two_core_us = sequential_us / 2.0;
+    let measured_us = 1e6 / sps;
+    let name = config.display();
+    println!(
+        "pushbench bench train — {name}: {:?}, batch {}, train_freq {}, gradient_steps {}; {steps} env steps timed after {} warm-up; training on {threads} product thread(s), floors on {} ({} cores here)",
+        cfg.hidden,
+        cfg.batch_size,
+        cfg.train_freq,
+        cfg.gradient_steps,
+        cfg.learning_starts + 500,
+        before.gemm_threads,
+        crate::gemm_threads::cores(),
+    );
+    println!("| measurement | env steps/s | µs per env step | ratio |");
+    println!("| --- | --- | --- | --- |");
+    println!(
+        "| pushbench training (`Trainer::run_until`, nominal push-v1, seed 0) | {sps:.0} | {measured_us:.0} | 1.00 |"
+    );
+    println!(
+        "| sequential floor: physics {physics_us:.0} µs + update {update_us:.0} µs × {} / {} | {:.0} | {sequential_us:.0} | measured = {:.2} × this |",
+        cfg.gradient_steps,
+        cfg.train_freq,
+        1e6 / sequential_us,
+        sequential_us / measured_us,
+    );
+    println!(
+        "| two-core work floor: the same work ÷ 2 cores | {:.0} | {two_core_us:.0} | measured = {:.2} × this |",
+        1e6 / two_core_us,
+        two_core_us / measured_us,
+    );
+    println!(
+        "(floor parts before / after the training window: physics {:.0} / {:.0} µs, update {:.0} / {:.0} µs; the faster of each is used. This VM is shared: compare ratios, rerun for spread.)",
+        before.physics_us, after.physics_us, before.update_us, after.update_us
+    );
+    let Some(python) = python else {
+        println!("SB3 comparison skipped (--no-python).");
+        return Ok(());
+    };
+    let script = std::path::Path::new("scripts/bench_python.py");
+    if let Some(why) = python_missing(python, script) {
+        println!(
+            "!! SB3 comparison SKIPPED: {why}. No peer figure is printed: none was measured in this run."
+        );
+        return Ok(());
+    }
+    let rates = sb3_rates(python, script, config, sb3_steps, threads)?;
+    println!();
+    println!(
+        "SB3 {} DQN, same hyperparameters (examples/sb3_dqn.py's mapping), {} env steps timed after the same warm-up, {} torch thread(s), run right after:",
+        rates.sb3_version, rates.measured_steps, rates.torch_threads
+    );
+    println!("| SB3 DQN on | env steps/s | pushbench ÷ SB3 |");
+    println!("| --- | --- | --- |");
+    for (key, label) in [
+        ("pushbench/Push-v1", "pushbench/Push-v1 (the Rust env through Gymnasium)"),
+        ("push_v1_mujoco", "push-v1 in pure Python on the mujoco bindings (scripts/push_v1_mujoco.py)"),
+    ] {
+        let rate =
+            rates.sps.get(key).copied().with_context(|| format!("no `{key}` rate in the SB3 measurement"))?;
+        println!("| {label} | {rate:.0} | {:.2} × |", sps / rate);
+    }
     Ok(())
 }
 
