@@ -64,8 +64,11 @@ pub fn run(args: &SweepArgs, interrupted: &AtomicBool) -> Result<()> {
         runs::SweepOutcome::Submitted { job, cells } => println!(
             "submitted job array {job} ({cells} cells); when it has finished, run the same command again to merge"
         ),
-        runs::SweepOutcome::Merged { report, dir, failed } => {
+        runs::SweepOutcome::Merged { report, dir, failed, timing } => {
             crate::reportcmd::print(&report, &dir);
+            if let Some(t) = timing {
+                println!("timing: {} ({})", t.summary(), t.written_to(&args.out).display());
+            }
             if failed > 0 {
                 bail!(
                     "{failed} cell(s) failed; see their cell.json and log.txt; re-run the same command to retry them"

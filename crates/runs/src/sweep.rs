@@ -320,7 +320,138 @@ pub enum SweepOutcome {
         dir: PathBuf,
         /// Cells that failed in this run (recorded in their cell.json; a re-run retries them).
         failed: usize,
+        /// This run's wall time against its floor (`None` when every cell had already run);
+        /// also written to `OUT/timing.json`.
+        timing: Option<SweepTiming>,
     },
+}
+
+/// File name of a sweep's timing report, in its output directory.
+pub const TIMING_FILE: &str = "timing.json";
+
+/// Where a cell's work figure came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WorkSource {
+    /// User + system CPU seconds of the cell's process and the children it reaped, read from
+    /// `/proc/PID/stat` as it exited.
+    CpuTime,
+    /// `/proc` was unreadable: the cell's wall time × the product threads it was given (an
+    /// upper bound: the physics and the rest of a step run on one thread).
+    WallTimesThreads,
+}
+
+/// One cell of a [`SweepTiming`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CellTiming {
+    /// Cell index in grid order.
+    pub index: usize,
+    /// Its variant.
+    pub variant: String,
+    /// Its seed.
+    pub seed: u64,
+    /// Seconds from its process's start to its exit.
+    pub wall_s: f64,
+    /// Its work in core-seconds (see `source`).
+    pub work_s: f64,
+    /// How `work_s` was measured.
+    pub source: WorkSource,
+}
+
+/// A local sweep run's wall time against the least time its cells' work needs on this machine.
+///
+/// - `wall_s`: seconds from the first cell's start to the last cell's exit, in this invocation
+///   (cells finished by an earlier invocation are not counted; merging the table is not counted).
+/// - `work_s`: the sum over the cells run of each cell's work: its process's CPU time (user +
+///   system, of all its threads and of the children it reaped), the seconds of a core it kept busy;
+///   where `/proc` could not be read, its wall × its product threads instead (see [`WorkSource`]).
+/// - `floor_s = work_s ÷ cores`: the wall time if the cores were busy with cells' work all the
+///   time and nothing else ran; `wall_over_floor = wall_s ÷ floor_s` (1.0 is the floor; a
+///   machine shared with other jobs, idle cores at the tail, or cells waiting for the pool raise it).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SweepTiming {
+    /// What the fields mean (the definition above, in one line, for a reader of the file).
+    pub definition: &'static str,
+    /// Cells run in this invocation.
+    pub cells_run: usize,
+    /// Cells run at once.
+    pub jobs: usize,
+    /// Cores of this machine (available to this process).
+    pub cores: usize,
+    /// Wall seconds of the cells' run.
+    pub wall_s: f64,
+    /// Sum of the cells' work, core-seconds.
+    pub work_s: f64,
+    /// `work_s ÷ cores`.
+    pub floor_s: f64,
+    /// `wall_s ÷ floor_s` (`None` when no work was measured).
+    pub wall_over_floor: Option<f64>,
+    /// Per cell, in the order they finished.
+    pub cells: Vec<CellTiming>,
+}
+
+const TIMING_DEFINITION: &str = "wall_s: first cell start to last cell exit in this invocation; \
+work_s: sum over the cells run of each cell process's CPU time (user + system, all threads and reaped \
+children; wall x product threads where /proc was unreadable); floor_s = work_s / cores; \
+wall_over_floor = wall_s / floor_s";
+
+impl SweepTiming {
+    /// The totals of `cells` run in `wall_s` on `cores` cores, `jobs` at a time.
+    pub fn new(wall_s: f64, jobs: usize, cores: usize, cells: Vec<CellTiming>) -> Self {
+        let work_s: f64 = cells.iter().map(|c| c.work_s).sum();
+        let floor_s = work_s / cores.max(1) as f64;
+        Self {
+            definition: TIMING_DEFINITION,
+            cells_run: cells.len(),
+            jobs,
+            cores,
+            wall_s,
+            work_s,
+            floor_s,
+            wall_over_floor: (floor_s > 0.0).then(|| wall_s / floor_s),
+            cells,
+        }
+    }
+
+    /// Where a sweep with output directory `out` writes its timing: `OUT/timing.json`.
+    pub fn file_in(out: &Path) -> PathBuf {
+        out.join(TIMING_FILE)
+    }
+
+    /// [`SweepTiming::file_in`], for a front end holding the value.
+    pub fn written_to(&self, out: &Path) -> PathBuf {
+        Self::file_in(out)
+    }
+
+    /// One line for the terminal.
+    pub fn summary(&self) -> String {
+        let ratio = self.wall_over_floor.map_or("n/a".to_string(), |r| format!("{r:.2}"));
+        let estimated = self.cells.iter().filter(|c| c.source == WorkSource::WallTimesThreads).count();
+        let note =
+            if estimated > 0 { format!(" ({estimated} cell(s) as wall × threads)") } else { String::new() };
+        format!(
+            "{} cells in {:.1} s wall, {} at a time; work {:.1} core-s (Σ cells' CPU time{note}) ÷ {} cores = floor {:.1} s; wall = {ratio} × floor",
+            self.cells_run, self.wall_s, self.jobs, self.work_s, self.cores, self.floor_s
+        )
+    }
+}
+
+/// `(state, CPU seconds)` of process `pid` from `/proc/PID/stat`: user + system time of its
+/// threads and of the children it reaped (fields 14–17, in clock ticks of 1/100 s: Linux's
+/// USER_HZ, fixed at 100 for user space). `None` where unreadable (not Linux, already reaped).
+fn proc_cpu_seconds(pid: u32) -> Option<(char, f64)> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    parse_proc_stat(&text)
+}
+
+fn parse_proc_stat(text: &str) -> Option<(char, f64)> {
+    // `pid (comm) state ppid …`: comm may hold spaces or parentheses, so split after the last ')'.
+    let rest = &text[text.rfind(')')? + 1..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let state = fields.first()?.chars().next()?;
+    // Field n of the man page is fields[n − 3] here (state is field 3).
+    let ticks: Option<Vec<u64>> = (14..=17).map(|n| fields.get(n - 3)?.parse().ok()).collect();
+    Some((state, ticks?.iter().sum::<u64>() as f64 / 100.0))
 }
 
 /// Runs one cell in this process: train (or resume), evaluate, mark complete or failed.
@@ -424,10 +555,19 @@ pub fn run_sweep(
         drop(lock);
         return submit_slurm(&sweep, opts, &todo);
     }
-    let failed = if todo.is_empty() { 0 } else { run_local(&sweep, opts, &todo, progress, cancel)? };
+    let (failed, timing) = if todo.is_empty() {
+        (0, None)
+    } else {
+        let (failed, timing) = run_local(&sweep, opts, &todo, progress, cancel)?;
+        let path = SweepTiming::file_in(&opts.out);
+        let json = serde_json::to_string_pretty(&timing).expect("timing serialises");
+        rundir::write_atomic(&path, format!("{json}\n").as_bytes())?;
+        progress.note(&format!("sweep {}: {} ({})", sweep.name, timing.summary(), path.display()));
+        (failed, Some(timing))
+    };
     drop(lock);
     let (report, dir) = merge(&sweep, opts, progress)?;
-    Ok(SweepOutcome::Merged { report: Box::new(report), dir, failed })
+    Ok(SweepOutcome::Merged { report: Box::new(report), dir, failed, timing })
 }
 
 fn executable(opts: &SweepOptions) -> Result<PathBuf, RunsError> {
@@ -443,13 +583,17 @@ fn run_local(
     todo: &[&Cell],
     progress: &mut dyn Progress,
     cancel: &AtomicBool,
-) -> Result<usize, RunsError> {
+) -> Result<(usize, SweepTiming), RunsError> {
     let jobs = opts.jobs.unwrap_or_else(crate::gemm_threads::cores).max(1);
     let exe = executable(opts)?;
     progress.begin(Unit::Cells, todo.len() as u64, 0);
     let mut queue: std::collections::VecDeque<&Cell> = todo.iter().copied().collect();
-    let mut running: BTreeMap<usize, (std::process::Child, &Cell)> = BTreeMap::new();
+    let mut running: BTreeMap<usize, (std::process::Child, &Cell, std::time::Instant)> = BTreeMap::new();
     let (mut done, mut failed) = (0usize, 0usize);
+    let sweep_started = std::time::Instant::now();
+    let mut timings = Vec::with_capacity(todo.len());
+    // The cells inherit this process's product-thread setting (the binary set it per cell).
+    let threads_per_cell = crate::gemm_threads::in_effect();
     while !queue.is_empty() || !running.is_empty() {
         while running.len() < jobs && !cancel.load(Ordering::SeqCst) {
             let Some(c) = queue.pop_front() else { break };
@@ -469,19 +613,37 @@ fn run_local(
                 .stderr(Stdio::from(log))
                 .spawn()
                 .map_err(|source| RunsError::Spawn { exe: exe.clone(), source })?;
-            running.insert(c.index, (child, c));
+            running.insert(c.index, (child, c, std::time::Instant::now()));
         }
         if cancel.load(Ordering::SeqCst) && running.is_empty() {
             return Err(RunsError::SweepInterrupted);
         }
         std::thread::sleep(std::time::Duration::from_millis(50));
-        let finished: Vec<usize> = running
+        // CPU time is read just before each reaping try: an exited child is a zombie whose
+        // /proc entry still holds its final figures until try_wait reaps it.
+        let finished: Vec<(usize, Option<f64>)> = running
             .iter_mut()
-            .filter_map(|(i, (child, _))| child.try_wait().ok().flatten().map(|_| *i))
+            .filter_map(|(i, (child, _, _))| {
+                let cpu = proc_cpu_seconds(child.id()).map(|(_, secs)| secs);
+                child.try_wait().ok().flatten().map(|_| (*i, cpu))
+            })
             .collect();
-        for i in finished {
-            let (mut child, c) = running.remove(&i).expect("present");
+        for (i, cpu) in finished {
+            let (mut child, c, started) = running.remove(&i).expect("present");
             let ok = child.wait().map_err(|source| RunsError::Spawn { exe: exe.clone(), source })?.success();
+            let wall_s = started.elapsed().as_secs_f64();
+            let (work_s, source) = match cpu {
+                Some(secs) => (secs, WorkSource::CpuTime),
+                None => (wall_s * threads_per_cell as f64, WorkSource::WallTimesThreads),
+            };
+            timings.push(CellTiming {
+                index: c.index,
+                variant: c.variant.clone(),
+                seed: c.seed,
+                wall_s,
+                work_s,
+                source,
+            });
             done += 1;
             if !ok {
                 failed += 1;
@@ -512,7 +674,8 @@ fn run_local(
     }
     progress.finish(Finish::Clear);
     progress.note(&format!("sweep {}: {done} cells run, {failed} failed", sweep.name));
-    Ok(failed)
+    let wall_s = sweep_started.elapsed().as_secs_f64();
+    Ok((failed, SweepTiming::new(wall_s, jobs, crate::gemm_threads::cores(), timings)))
 }
 
 fn submit_slurm(sweep: &Sweep, opts: &SweepOptions, todo: &[&Cell]) -> Result<SweepOutcome, RunsError> {
@@ -673,6 +836,58 @@ mod tests {
 
     fn names(s: &Sweep) -> Vec<&str> {
         s.variants.iter().map(|(n, _)| n.as_str()).collect()
+    }
+
+    #[test]
+    fn proc_stat_fields_14_to_17_are_the_cpu_ticks() {
+        // A comm with a space and a parenthesis, as the kernel writes it.
+        let line = "4242 (sweep (cell) 1) Z 1 2 3 4 5 6 7 8 9 10 150 50 20 30 0 0 1 0 100";
+        assert_eq!(parse_proc_stat(line), Some(('Z', 2.5)));
+        assert_eq!(parse_proc_stat("4242 (x) R 1 2"), None, "too few fields");
+    }
+
+    #[test]
+    fn a_busy_child_s_cpu_time_is_read_before_it_is_reaped() {
+        let mut child = Command::new("sh")
+            .args(["-c", "i=0; while [ $i -lt 300000 ]; do i=$((i+1)); done"])
+            .spawn()
+            .expect("sh");
+        let started = std::time::Instant::now();
+        let (cpu, wall) = loop {
+            let cpu = proc_cpu_seconds(child.id());
+            if child.try_wait().expect("try_wait").is_some() {
+                break (cpu, started.elapsed().as_secs_f64());
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        };
+        let (state, secs) = cpu.expect("/proc readable on Linux");
+        assert_eq!(state, 'Z', "read as a zombie, with its final figures");
+        assert!(secs >= 0.05 && secs <= wall + 0.02, "cpu {secs} s, wall {wall} s");
+        assert!(proc_cpu_seconds(child.id()).is_none(), "reaped: gone from /proc");
+    }
+
+    #[test]
+    fn the_floor_is_the_cells_work_over_the_cores() {
+        let cell = |index, work_s, source| CellTiming {
+            index,
+            variant: "v".into(),
+            seed: index as u64,
+            wall_s: 10.0,
+            work_s,
+            source,
+        };
+        let t = SweepTiming::new(
+            12.0,
+            2,
+            2,
+            vec![cell(0, 9.0, WorkSource::CpuTime), cell(1, 11.0, WorkSource::WallTimesThreads)],
+        );
+        assert_eq!((t.work_s, t.floor_s, t.wall_over_floor), (20.0, 10.0, Some(1.2)));
+        assert!(
+            t.summary().contains("wall = 1.20 × floor")
+                && t.summary().contains("1 cell(s) as wall × threads")
+        );
+        assert_eq!(SweepTiming::new(1.0, 1, 2, vec![]).wall_over_floor, None);
     }
 
     #[test]
