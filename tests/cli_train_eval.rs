@@ -205,7 +205,9 @@ fn scripted_evaluation_marks_value_columns_absent() {
 }
 
 /// The trained bytes do not depend on how many threads the matrix products use: the published
-/// network size (where matrixmultiply does split the products) trained with 1, 2 and 3 threads.
+/// network size (where matrixmultiply does split the products) trained with 1, 2 and 3 threads,
+/// under a distribution of training conditions (so which episode got which condition, kept in
+/// the replay tags of the state file, does not depend on them either).
 #[test]
 fn product_threads_do_not_change_the_trained_bytes() {
     let dir = tmp("gemm-threads");
@@ -215,6 +217,9 @@ fn product_threads_do_not_change_the_trained_bytes() {
         .replace("batch_size = 32", "batch_size = 256")
         .replace("hidden = [32, 32]", "hidden = [256, 256]");
     assert_ne!(wide, fixture, "tests/fixtures/tiny-dqn.toml changed shape");
+    let wide = wide
+        + "\n[[training_conditions]]\nname = \"nominal\"\n[[training_conditions]]\nname = \"randomized\"\n\
+           friction_scale = { min = 0.3, max = 2.0 }\ncamera_translation = { min = [-0.02, -0.02, 0], max = [0.02, 0.02, 0] }\n";
     let config = dir.join("wide.toml");
     std::fs::write(&config, wide).unwrap();
     let run = |threads: &str| {

@@ -84,6 +84,11 @@ impl TrainingSchedule {
         Self { conditions: config.training_conditions.clone(), seed }
     }
 
+    /// The run seed the draws are made for.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
     /// What training episode `episode` drew (`nominal`, component 0, without the section).
     pub fn drawn(&self, episode: u64) -> DrawnCondition {
         match &self.conditions {

@@ -171,7 +171,6 @@ pub fn greedy_eval(policy: &mut dyn Policy, env: &mut PushEnv, n: u64) -> Result
 /// passes `pushbench audit --verify` on its own fields.
 fn replay_records(
     run: &str,
-    run_seed: u64,
     schedule: &crate::conditions::TrainingSchedule,
     view: &agent::UpdateView<'_>,
     replay: &agent::replay::ReplayBuffer,
@@ -208,7 +207,7 @@ fn replay_records(
                 run: run.to_string(),
                 episode: u64::from(episode),
                 step,
-                seed: agent::seeding::episode_seed(run_seed, u64::from(episode)),
+                seed: agent::seeding::episode_seed(schedule.seed(), u64::from(episode)),
                 source: format!("replay: {label}"),
                 condition: label,
                 obs_hash: audit::obs_hash(&view.batch.obs[i * d..(i + 1) * d]),
@@ -319,7 +318,6 @@ pub fn train(
                 {
                     let records = replay_records(
                         &run_name,
-                        run_meta.seed,
                         &schedule,
                         &view,
                         replay,
