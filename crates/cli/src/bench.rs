@@ -14,7 +14,8 @@
 //! thread count once per process) just before and just after the training window; the faster
 //! of each part is used. Then SB3 DQN with the same hyperparameters, on pushbench's Gymnasium
 //! env and on push-v1 written in pure Python (scripts/push_v1_mujoco.py), run as a subprocess
-//! (scripts/bench_python.py --json) right after: every ratio compares figures of this one run.
+//! (scripts/bench_python.py --json) right after, then the training once more: the SB3 figures
+//! are bracketed by two of pushbench's, and every ratio compares figures of this one run.
 
 use std::time::Instant;
 
@@ -503,7 +504,14 @@ fn bench_train(
         return Ok(());
     }
     let rates = sb3_rates(python, script, config, sb3_steps, threads)?;
+    // The training again, after SB3: the peer figures are bracketed by two of ours, so a change
+    // of load on a shared machine shows as a spread instead of biasing the ratio unseen.
+    let (_, sps_after) = training_sps(config, |c| c.learning_starts + 500 + steps)?;
+    let bracket = (sps + sps_after) / 2.0;
     println!();
+    println!(
+        "pushbench training again after SB3: {sps_after:.0} env steps/s (before: {sps:.0}); the ratios below use their mean, {bracket:.0}."
+    );
     println!(
         "SB3 {} DQN, same hyperparameters (examples/sb3_dqn.py's mapping), {} env steps timed after the same warm-up, {} torch thread(s), run right after:",
         rates.sb3_version, rates.measured_steps, rates.torch_threads
@@ -516,7 +524,7 @@ fn bench_train(
     ] {
         let rate =
             rates.sps.get(key).copied().with_context(|| format!("no `{key}` rate in the SB3 measurement"))?;
-        println!("| {label} | {rate:.0} | {:.2} × |", sps / rate);
+        println!("| {label} | {rate:.0} | {:.2} × |", bracket / rate);
     }
     Ok(())
 }
