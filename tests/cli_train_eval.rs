@@ -220,10 +220,15 @@ fn product_threads_do_not_change_the_trained_bytes() {
     let wide = wide
         + "\n[[training_conditions]]\nname = \"nominal\"\n[[training_conditions]]\nname = \"randomized\"\n\
            friction_scale = { min = 0.3, max = 2.0 }\ncamera_translation = { min = [-0.02, -0.02, 0], max = [0.02, 0.02, 0] }\n";
-    let config = dir.join("wide.toml");
-    std::fs::write(&config, wide).unwrap();
-    let run = |threads: &str| {
-        let out = dir.join(format!("threads-{threads}"));
+    let sequential = dir.join("wide.toml");
+    std::fs::write(&sequential, &wide).unwrap();
+    // The pipelined collector adds a thread of its own; its bytes must not depend on the
+    // product threads either (nor on which of its two threads finishes a round first).
+    let pipelined = dir.join("wide-pipelined.toml");
+    std::fs::write(&pipelined, format!("collector = \"pipelined\"\n{wide}")).unwrap();
+    let run = |config: &Path, threads: &str| {
+        let name = config.file_stem().unwrap().to_string_lossy();
+        let out = dir.join(format!("{name}-threads-{threads}"));
         let o = pushbench()
             .env("MATMUL_NUM_THREADS", threads)
             .args([
@@ -237,7 +242,7 @@ fn product_threads_do_not_change_the_trained_bytes() {
                 "--eval-seeds=1",
             ])
             .arg("--config")
-            .arg(&config)
+            .arg(config)
             .arg("--out")
             .arg(&out)
             .output()
@@ -245,7 +250,12 @@ fn product_threads_do_not_change_the_trained_bytes() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         std::fs::read(out.join("trainer_state.safetensors")).unwrap()
     };
-    let one = run("1");
-    assert!(one == run("2"), "2 product threads changed the trained bytes");
-    assert!(one == run("3"), "3 product threads changed the trained bytes");
+    let mut first = Vec::new();
+    for config in [&sequential, &pipelined] {
+        let one = run(config, "1");
+        assert!(one == run(config, "2"), "{}: 2 product threads changed the trained bytes", config.display());
+        assert!(one == run(config, "3"), "{}: 3 product threads changed the trained bytes", config.display());
+        first.push(one);
+    }
+    assert!(first[0] != first[1], "the collector setting reaches the trainer");
 }

@@ -76,11 +76,41 @@ pub struct DqnConfig {
     /// ε-greedy exploration schedule.
     #[serde(default)]
     pub exploration: ExplorationConfig,
+    /// How environment steps and gradient steps share the cores: `sequential` (act, step, …,
+    /// update, in SB3's order) or `pipelined` (the updates of one training round run while
+    /// the next round's `train_freq` steps are collected on another core, acting with the
+    /// parameters from before those updates: a fixed one-round policy lag, so a run stays
+    /// deterministic). Absent = sequential; see [`Collector`].
+    #[serde(default, skip_serializing_if = "Collector::is_sequential")]
+    pub collector: Collector,
     /// The distribution of training episodes' conditions (`[[training_conditions]]`, see
     /// [`crate::conditions`]); absent = every training episode under the nominal condition.
     /// Last: TOML writes arrays of tables after every other key.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub training_conditions: Option<Vec<TrainingCondition>>,
+}
+
+/// How the training loop schedules collection against learning (the `collector` key).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Collector {
+    /// One thread: each round's `train_freq` environment steps, then its gradient steps, each
+    /// round acting with the parameters of every update before it.
+    #[default]
+    Sequential,
+    /// Two threads: round r's gradient steps run while round r + 1's environment steps are
+    /// collected, acting with the parameters from before round r's updates (one round of policy
+    /// lag); the new transitions enter replay after both finish, so round r's updates sample
+    /// exactly what the sequential loop's would. Same config and seed → same bytes, whatever
+    /// the thread timing.
+    Pipelined,
+}
+
+impl Collector {
+    /// `true` for the default.
+    pub fn is_sequential(&self) -> bool {
+        *self == Collector::Sequential
+    }
 }
 
 /// Replay buffer settings.
@@ -230,6 +260,7 @@ impl Default for DqnConfig {
             replay: ReplayConfig::default(),
             target: TargetConfig::default(),
             exploration: ExplorationConfig::default(),
+            collector: Collector::Sequential,
             training_conditions: None,
         }
     }

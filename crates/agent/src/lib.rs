@@ -24,7 +24,7 @@ pub mod seeding;
 pub mod trainer;
 
 pub use conditions::{Always, ConditionSchedule, DrawnCondition, TrainingCondition};
-pub use config::{DqnConfig, ExplorationConfig, ReplayConfig, TargetConfig};
+pub use config::{Collector, DqnConfig, ExplorationConfig, ReplayConfig, TargetConfig};
 pub use dqn::{Dqn, GreedyPolicy, TransitionAudit, TransitionBatch, UpdateStats, UpdateView};
 pub use error::AgentError;
 pub use loss::Loss;

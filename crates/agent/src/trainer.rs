@@ -25,7 +25,7 @@ use crate::checkpoint::{
     TensorReader, TensorWriter, checkpoint_bytes, read_network_tensors, write_network_tensors,
 };
 use crate::conditions::ConditionSchedule;
-use crate::config::DqnConfig;
+use crate::config::{Collector, DqnConfig};
 use crate::dqn::{Dqn, GreedyPolicy, UpdateStats};
 use crate::error::AgentError;
 use crate::mlp::MlpQNetwork;
@@ -117,6 +117,11 @@ pub struct Trainer<Q: QNetwork = MlpQNetwork> {
     episode: Option<EpisodeInProgress>,
     needs_env_replay: bool,
     q: Vec<f32>,
+    /// Pipelined collector: the round that ended at `env_steps` still owes its gradient steps
+    /// (they run beside the next round's collection).
+    pending_update: bool,
+    /// Pipelined collector: the network the collector acts with (a copy of the online one).
+    acting: Option<Q>,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -142,6 +147,9 @@ struct TrainerMeta {
     replay_head: usize,
     replay_len: usize,
     episode: Option<EpisodeMeta>,
+    /// Pipelined collector only: the last round's gradient steps are still to run.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pending_update: bool,
 }
 
 fn env_err<E: std::error::Error + Send + Sync + 'static>(e: E) -> AgentError {
@@ -218,6 +226,8 @@ impl Trainer<MlpQNetwork> {
             episode,
             replay,
             q: vec![0.0; n_actions],
+            pending_update: meta.pending_update,
+            acting: None,
             config,
             dqn,
         })
@@ -244,6 +254,8 @@ impl<Q: QNetwork> Trainer<Q> {
             episode: None,
             needs_env_replay: false,
             q: vec![0.0; n_actions],
+            pending_update: false,
+            acting: None,
             config,
             seed,
             dqn,
@@ -301,17 +313,14 @@ impl<Q: QNetwork> Trainer<Q> {
     }
 
     fn select_action(&mut self, obs: &[f32]) -> usize {
-        let n = self.q.len();
-        if self.env_steps < self.config.learning_starts {
-            return self.explore_rng.random_range(0..n);
-        }
-        let epsilon = self.config.epsilon_at(self.env_steps);
-        if self.explore_rng.random::<f64>() < epsilon {
-            self.explore_rng.random_range(0..n)
-        } else {
-            self.dqn.online_mut().forward(obs, 1, &mut self.q);
-            argmax(&self.q)
-        }
+        select_action(
+            &self.config,
+            self.env_steps,
+            &mut self.explore_rng,
+            self.dqn.online_mut(),
+            &mut self.q,
+            obs,
+        )
     }
 
     fn check_env<E: Env>(&self, env: &E) -> Result<(), AgentError> {
@@ -364,8 +373,9 @@ impl<Q: QNetwork> Trainer<Q> {
         on_event: F,
     ) -> Result<Progress, AgentError>
     where
-        E: Env,
-        E::Condition: Clone,
+        E: Env + Send,
+        E::Condition: Clone + Sync,
+        Q: Clone + Send,
         F: FnMut(TrainEvent<'_>),
     {
         self.run_until_scheduled(env, &crate::conditions::Always(condition), step_limit, on_event)
@@ -378,6 +388,30 @@ impl<Q: QNetwork> Trainer<Q> {
     pub fn run_until_scheduled<E, F>(
         &mut self,
         env: &mut E,
+        conditions: &(dyn ConditionSchedule<E::Condition> + Sync),
+        step_limit: u64,
+        on_event: F,
+    ) -> Result<Progress, AgentError>
+    where
+        E: Env + Send,
+        Q: Clone + Send,
+        F: FnMut(TrainEvent<'_>),
+    {
+        self.check_env(env)?;
+        if self.needs_env_replay {
+            self.replay_episode(env, conditions)?;
+        }
+        match self.config.collector {
+            Collector::Sequential => self.run_sequential(env, conditions, step_limit, on_event),
+            Collector::Pipelined => self.run_pipelined(env, conditions, step_limit, on_event),
+        }
+    }
+
+    /// The sequential loop: per step act, step, store, count, sync the target on its period,
+    /// and train on multiples of `train_freq`.
+    fn run_sequential<E, F>(
+        &mut self,
+        env: &mut E,
         conditions: &dyn ConditionSchedule<E::Condition>,
         step_limit: u64,
         mut on_event: F,
@@ -386,10 +420,6 @@ impl<Q: QNetwork> Trainer<Q> {
         E: Env,
         F: FnMut(TrainEvent<'_>),
     {
-        self.check_env(env)?;
-        if self.needs_env_replay {
-            self.replay_episode(env, conditions)?;
-        }
         let limit = step_limit.min(self.config.total_timesteps);
         let n_actions = self.q.len();
         while self.env_steps < limit {
@@ -457,6 +487,117 @@ impl<Q: QNetwork> Trainer<Q> {
         Ok(self.progress())
     }
 
+    /// `true` when the round that ended at the current step trains (`learning_starts` passed,
+    /// a multiple of `train_freq`, enough transitions).
+    fn round_trains(&self) -> bool {
+        self.env_steps > self.config.learning_starts
+            && self.env_steps.is_multiple_of(self.config.train_freq)
+            && self.dqn.can_update(&self.replay)
+    }
+
+    /// The round's `gradient_steps` updates, each reported to `on_event`.
+    fn train_round<F: FnMut(TrainEvent<'_>)>(
+        dqn: &mut Dqn<Q>,
+        replay: &ReplayBuffer,
+        replay_rng: &mut ChaCha8Rng,
+        gradient_steps: u32,
+        env_steps: u64,
+        on_event: &mut F,
+    ) {
+        for _ in 0..gradient_steps {
+            let stats = dqn.update(replay, replay_rng);
+            on_event(TrainEvent::Update {
+                stats,
+                td_errors: dqn.last_td_errors(),
+                env_steps,
+                view: dqn.last_update(),
+                replay,
+            });
+        }
+    }
+
+    /// The pipelined loop ([`Collector::Pipelined`]): round by round (up to the next multiple of
+    /// `train_freq`), a scoped thread collects the round's steps with a copy of the online
+    /// network taken at the round's start, while this thread runs the previous round's updates
+    /// (reporting them); then the collected transitions enter replay in order, the target
+    /// follows its env-step period, and the episode ends are reported. Every value depends only
+    /// on the config, the seed and the environment, never on which thread finished first.
+    fn run_pipelined<E, F>(
+        &mut self,
+        env: &mut E,
+        conditions: &(dyn ConditionSchedule<E::Condition> + Sync),
+        step_limit: u64,
+        mut on_event: F,
+    ) -> Result<Progress, AgentError>
+    where
+        E: Env + Send,
+        Q: Clone + Send,
+        F: FnMut(TrainEvent<'_>),
+    {
+        let limit = step_limit.min(self.config.total_timesteps);
+        let train_freq = self.config.train_freq;
+        let gradient_steps = self.config.gradient_steps;
+        let obs_dim = self.replay.obs_dim();
+        while self.env_steps < limit {
+            let round_end = ((self.env_steps / train_freq + 1) * train_freq).min(limit);
+            match &mut self.acting {
+                Some(a) => a.copy_from(self.dqn.online()),
+                None => self.acting = Some(self.dqn.online().clone()),
+            }
+            let due = std::mem::take(&mut self.pending_update);
+            let mut collector = Collection {
+                config: &self.config,
+                seed: self.seed,
+                explore_rng: &mut self.explore_rng,
+                acting: self.acting.as_mut().expect("set above"),
+                q: &mut self.q,
+                episode: &mut self.episode,
+                episodes: self.episodes,
+                env_steps: self.env_steps,
+                obs_dim,
+                steps: Vec::with_capacity((round_end - self.env_steps) as usize),
+            };
+            let (dqn, replay, replay_rng, env_steps) =
+                (&mut self.dqn, &self.replay, &mut self.replay_rng, self.env_steps);
+            let collected = std::thread::scope(|scope| {
+                let worker =
+                    scope.spawn(|| collector.run(env, conditions, round_end).map(|()| collector.steps));
+                if due {
+                    Self::train_round(dqn, replay, replay_rng, gradient_steps, env_steps, &mut on_event);
+                }
+                worker.join()
+            });
+            let steps = match collected {
+                Ok(result) => result?,
+                Err(panic) => std::panic::resume_unwind(panic),
+            };
+            for c in steps {
+                self.replay.push(&c.obs, c.action, c.reward, &c.next_obs, c.terminated, c.truncated)?;
+                self.replay.tag_newest(c.tag);
+                self.env_steps += 1;
+                self.dqn.after_env_step(self.env_steps);
+                if let Some(end) = c.ended {
+                    on_event(TrainEvent::EpisodeEnd(end));
+                    self.episodes += 1;
+                }
+            }
+            self.pending_update = self.round_trains();
+        }
+        if self.pending_update && self.env_steps >= self.config.total_timesteps {
+            // The last round has no next round to overlap with.
+            self.pending_update = false;
+            Self::train_round(
+                &mut self.dqn,
+                &self.replay,
+                &mut self.replay_rng,
+                gradient_steps,
+                self.env_steps,
+                &mut on_event,
+            );
+        }
+        Ok(self.progress())
+    }
+
     /// Everything needed to continue this run exactly (see the module docs for the layout).
     pub fn state_bytes(&self) -> Result<Vec<u8>, AgentError> {
         let d = self.replay.obs_dim();
@@ -496,6 +637,7 @@ impl<Q: QNetwork> Trainer<Q> {
                 episode_return_bits: e.episode_return.to_bits(),
                 actions: e.actions.clone(),
             }),
+            pending_update: self.pending_update,
         };
         w.finish(serde_json::to_string(&meta).map_err(|e| AgentError::Metadata(e.to_string()))?)
     }
@@ -503,6 +645,125 @@ impl<Q: QNetwork> Trainer<Q> {
     /// [`Trainer::state_bytes`] into a file.
     pub fn save_state(&self, path: impl AsRef<std::path::Path>) -> Result<(), AgentError> {
         crate::checkpoint::write_file(path, &self.state_bytes()?)
+    }
+}
+
+/// The action for `obs` after `env_steps` steps: uniform before `learning_starts`, then
+/// ε-greedy on `net` (one home for both loops).
+fn select_action<Q: QNetwork>(
+    config: &DqnConfig,
+    env_steps: u64,
+    rng: &mut ChaCha8Rng,
+    net: &mut Q,
+    q: &mut [f32],
+    obs: &[f32],
+) -> usize {
+    let n = q.len();
+    if env_steps < config.learning_starts {
+        return rng.random_range(0..n);
+    }
+    let epsilon = config.epsilon_at(env_steps);
+    if rng.random::<f64>() < epsilon {
+        rng.random_range(0..n)
+    } else {
+        net.forward(obs, 1, q);
+        argmax(q)
+    }
+}
+
+/// One collected transition of the pipelined loop, waiting for the round's updates to finish.
+struct Collected {
+    obs: Vec<f32>,
+    action: usize,
+    reward: f64,
+    next_obs: Vec<f32>,
+    terminated: bool,
+    truncated: bool,
+    tag: crate::replay::Tag,
+    ended: Option<EpisodeSummary>,
+}
+
+/// What the pipelined loop's collector thread owns for one round.
+struct Collection<'a, Q> {
+    config: &'a DqnConfig,
+    seed: u64,
+    explore_rng: &'a mut ChaCha8Rng,
+    acting: &'a mut Q,
+    q: &'a mut Vec<f32>,
+    episode: &'a mut Option<EpisodeInProgress>,
+    /// Episodes finished before this round.
+    episodes: u64,
+    /// Env steps taken before this round.
+    env_steps: u64,
+    obs_dim: usize,
+    steps: Vec<Collected>,
+}
+
+impl<Q: QNetwork> Collection<'_, Q> {
+    /// Steps `env` until `round_end` steps were taken in total, as the sequential loop would,
+    /// acting with `acting`.
+    fn run<E: Env>(
+        &mut self,
+        env: &mut E,
+        conditions: &dyn ConditionSchedule<E::Condition>,
+        round_end: u64,
+    ) -> Result<(), AgentError> {
+        let mut steps = self.env_steps;
+        let mut episodes = self.episodes;
+        while steps < round_end {
+            if self.episode.is_none() {
+                let seed = episode_seed(self.seed, episodes);
+                let (condition, tag) = conditions.episode_condition(episodes)?;
+                let obs = env.reset(seed, &condition).map_err(env_err)?;
+                if obs.len() != self.obs_dim {
+                    return Err(AgentError::shape("reset observation", self.obs_dim, obs.len()));
+                }
+                *self.episode = Some(EpisodeInProgress {
+                    seed,
+                    condition: tag,
+                    obs,
+                    actions: Vec::new(),
+                    episode_return: 0.0,
+                });
+            }
+            let mut ep = self.episode.take().expect("episode started above");
+            let action = select_action(self.config, steps, self.explore_rng, self.acting, self.q, &ep.obs);
+            let step = env.step(action).map_err(env_err)?;
+            if step.obs.len() != self.obs_dim {
+                return Err(AgentError::shape("step observation", self.obs_dim, step.obs.len()));
+            }
+            steps += 1;
+            let tag = [episodes as u32, ep.actions.len() as u32, ep.condition];
+            ep.episode_return += step.reward;
+            ep.actions.push(action as u32);
+            let ended = step.done().then_some(EpisodeSummary {
+                index: episodes,
+                seed: ep.seed,
+                episode_return: ep.episode_return,
+                length: ep.actions.len() as u64,
+                terminated: step.terminated,
+                env_steps: steps,
+                condition: ep.condition,
+            });
+            let obs = std::mem::take(&mut ep.obs);
+            if ended.is_some() {
+                episodes += 1;
+            } else {
+                ep.obs = step.obs.clone();
+                *self.episode = Some(ep);
+            }
+            self.steps.push(Collected {
+                obs,
+                action,
+                reward: step.reward,
+                next_obs: step.obs,
+                terminated: step.terminated,
+                truncated: step.truncated,
+                tag,
+                ended,
+            });
+        }
+        Ok(())
     }
 }
 

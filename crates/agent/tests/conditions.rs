@@ -3,8 +3,7 @@
 //! replay keeps each transition's condition.
 mod common;
 
-use std::cell::RefCell;
-use std::rc::Rc;
+use std::sync::{Arc, Mutex};
 
 use agent::conditions::{TrainingCondition, draw};
 use agent::{AgentError, ConditionSchedule, DqnConfig, ExplorationConfig, Trainer};
@@ -19,7 +18,7 @@ const TOTAL: u64 = 2500;
 struct Shifted {
     chain: Chain,
     condition: u32,
-    resets: Rc<RefCell<Vec<u32>>>,
+    resets: Arc<Mutex<Vec<u32>>>,
 }
 
 impl Env for Shifted {
@@ -33,7 +32,7 @@ impl Env for Shifted {
         2
     }
     fn reset(&mut self, seed: u64, c: &u32) -> Result<Vec<f32>, TestEnvError> {
-        self.resets.borrow_mut().push(*c);
+        self.resets.lock().unwrap().push(*c);
         self.condition = *c;
         let mut obs = self.chain.reset(seed, &())?;
         obs.push(*c as f32);
@@ -76,8 +75,8 @@ fn config() -> DqnConfig {
     }
 }
 
-fn env(time_limit: usize) -> (Shifted, Rc<RefCell<Vec<u32>>>) {
-    let resets = Rc::new(RefCell::new(Vec::new()));
+fn env(time_limit: usize) -> (Shifted, Arc<Mutex<Vec<u32>>>) {
+    let resets = Arc::new(Mutex::new(Vec::new()));
     (Shifted { chain: Chain::new(5, time_limit), condition: 0, resets: resets.clone() }, resets)
 }
 
@@ -104,7 +103,7 @@ fn episode_conditions_do_not_depend_on_episode_lengths() {
         let (mut e, resets) = env(time_limit);
         let mut t = Trainer::for_env(&c, &e, 9).unwrap();
         t.run_until_scheduled(&mut e, &s, TOTAL, |_| {}).unwrap();
-        let resets = resets.borrow().clone();
+        let resets = resets.lock().unwrap().clone();
         for (i, got) in resets.iter().enumerate() {
             assert_eq!(*got, draw(&s.list, 9, i as u64).component, "episode {i}, time limit {time_limit}");
         }
@@ -142,11 +141,11 @@ fn resume_keeps_each_episodes_condition_and_the_bytes() {
     assert_replay_tags_match(&resumed, &s);
 
     // The resumed run first replays the in-progress episode under its own condition.
-    let mut joined = first_resets.borrow().clone();
-    let after = resumed_resets.borrow();
+    let mut joined = first_resets.lock().unwrap().clone();
+    let after = resumed_resets.lock().unwrap();
     assert_eq!(after[0], draw(&s.list, 4, in_progress).component);
     joined.extend_from_slice(&after[1..]);
-    assert_eq!(joined, *straight_resets.borrow());
+    assert_eq!(joined, *straight_resets.lock().unwrap());
 
     // Non-vacuous: the tags are in the saved state (another schedule, other bytes).
     struct AllC;

@@ -9,7 +9,10 @@ use crate::Command;
 /// The product threads `command` should use.
 pub fn wanted(command: &Command) -> usize {
     match command {
-        Command::Train(args) => args.threads.unwrap_or_else(cores),
+        // One: a second product thread does not speed the [256, 256] update up on 2 cores
+        // (measured: it waits about as long as it saves), and the pipelined collector runs
+        // the environment on the other core.
+        Command::Train(args) => args.threads.unwrap_or(1),
         Command::Demo(_) | Command::Bench(_) => cores(),
         // Inherited by the cell processes: an equal share of the cores each.
         Command::Sweep(args) => runs::gemm_threads::per_sweep_cell(args.jobs),

@@ -50,8 +50,11 @@ pub struct TrainArgs {
     /// Rows of each audited minibatch written to the log.
     #[arg(long, default_value_t = 16)]
     pub audit_rows: usize,
-    /// Threads for the Q-network's matrix products (default: every core; MATMUL_NUM_THREADS, if
-    /// set, wins). The trained bytes are the same for any count.
+    /// Threads for the Q-network's matrix products (default 1; MATMUL_NUM_THREADS, if set,
+    /// wins). The trained bytes are the same for any count. One, because a second product
+    /// thread made the [256, 256] update no faster on 2 cores (it waits as long as it saves),
+    /// and the pipelined collector (`collector = "pipelined"`) wants the second core for the
+    /// environment.
     #[arg(long)]
     pub threads: Option<usize>,
 }

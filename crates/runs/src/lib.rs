@@ -32,8 +32,8 @@ pub use evaluation::{
 pub use external::{ExternalRun, record_external_run};
 pub use progress::{Finish, Progress, Silent, Unit};
 pub use sweep::{
-    Cell, CellOptions, ReportOptions, Sweep, SweepOptions, SweepOutcome, build_report, build_report_with,
-    run_cell, run_sweep,
+    Cell, CellOptions, CellTiming, ReportOptions, Sweep, SweepOptions, SweepOutcome, SweepTiming,
+    TIMING_FILE, WorkSource, build_report, build_report_with, run_cell, run_sweep,
 };
 pub use train::{NewRun, TRAINER, TrainOptions, TrainTarget, greedy_eval, scene_record, train};
 

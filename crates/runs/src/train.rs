@@ -111,11 +111,13 @@ impl Default for TrainOptions {
     }
 }
 
-/// PushEnv that remembers how its last episode ended (the trainer only sees terminated/truncated).
+/// PushEnv that remembers how its episodes ended (the trainer only sees terminated/truncated).
 #[derive(Debug)]
 struct Tracked {
     env: PushEnv,
-    last_end: std::rc::Rc<std::cell::Cell<Option<EndReason>>>,
+    /// How each episode ended, oldest first; the trainer's episode-end event takes the front
+    /// (with the pipelined collector several episodes may end before their events arrive).
+    ends: std::sync::Arc<std::sync::Mutex<std::collections::VecDeque<EndReason>>>,
 }
 
 impl Env for Tracked {
@@ -133,8 +135,8 @@ impl Env for Tracked {
     }
     fn step(&mut self, a: usize) -> Result<Step<StepInfo>, TaskError> {
         let s = self.env.step(a)?;
-        if s.info.end.is_some() {
-            self.last_end.set(s.info.end);
+        if let Some(end) = s.info.end {
+            self.ends.lock().unwrap_or_else(std::sync::PoisonError::into_inner).push_back(end);
         }
         Ok(s)
     }
@@ -270,11 +272,11 @@ pub fn train(
     let total = trainer.config().total_timesteps;
     let schedule = crate::conditions::TrainingSchedule::new(trainer.config(), run_meta.seed);
     let component_names = schedule.component_names();
-    let last_end = std::rc::Rc::new(std::cell::Cell::new(None));
+    let ends = std::sync::Arc::new(std::sync::Mutex::new(std::collections::VecDeque::new()));
     let load = || {
         sim::Sim::load(&opts.scene).map_err(|source| RunsError::Scene { path: opts.scene.clone(), source })
     };
-    let mut env = Tracked { env: PushEnv::with_scene(load()?, actions)?, last_end: last_end.clone() };
+    let mut env = Tracked { env: PushEnv::with_scene(load()?, actions)?, ends: ends.clone() };
     let mut eval_env = PushEnv::with_scene(load()?, actions)?;
 
     let metrics_path = dir.join(rundir::METRICS_FILE);
@@ -352,7 +354,8 @@ pub fn train(
             TrainEvent::EpisodeEnd(ep) => {
                 window.returns.push(ep.episode_return);
                 window.lengths.push(ep.length as f64);
-                let ok = last_end.get() == Some(EndReason::Success);
+                let end = ends.lock().unwrap_or_else(std::sync::PoisonError::into_inner).pop_front();
+                let ok = end == Some(EndReason::Success);
                 window.successes += u64::from(ok);
                 let group = window.by_condition.entry(ep.condition).or_default();
                 group.0.push(ep.episode_return);
