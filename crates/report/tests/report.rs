@@ -612,13 +612,20 @@ fn edit_json(path: &Path, f: impl FnOnce(&mut serde_json::Value)) {
     std::fs::write(path, serde_json::to_string_pretty(&v).unwrap()).unwrap();
 }
 
-/// A row never mixes what made its runs: scene, action set, task version, MuJoCo version.
+/// A row never mixes what made its runs: scene, action set, task version, MuJoCo version,
+/// training conditions.
 #[test]
 fn runs_on_different_scenes_or_action_sets_are_refused_within_a_variant() {
     for (field, key, a, b) in [
         ("scene", "/provenance/scene_sha256", "aaaa1111", "bbbb2222"),
         ("action set", "/action_set", "planar-9", "planar-5"),
         ("MuJoCo version", "/mujoco_version", "3.17.0", "3.18.0"),
+        (
+            "training conditions",
+            "/provenance/training_conditions",
+            "nominal",
+            "randomized: friction_scale ∈ 0.3…2",
+        ),
     ] {
         let t = Tmp::new("identity");
         let p = t.path();
@@ -639,6 +646,36 @@ fn runs_on_different_scenes_or_action_sets_are_refused_within_a_variant() {
         let msg = e.to_string();
         assert!(msg.contains(field) && msg.contains(a) && msg.contains(b), "{msg}");
     }
+}
+
+/// A row trained on a distribution of conditions says so in its name, lists the distribution
+/// under the table, and carries it in the CSV; nominal-only rows keep their plain name.
+#[test]
+fn training_conditions_are_shown_in_the_row() {
+    let t = Tmp::new("training");
+    let p = t.path();
+    let described = "nominal (p 0.25); randomized (p 0.75): friction_scale ∈ 0.3…2";
+    for seed in 0..2 {
+        let d = p.join(format!("r{seed}"));
+        write_run(&d, &spec(seed, &conds(0.5, 0.5)));
+        edit_json(&d.join("eval/metrics.json"), |v| {
+            v["provenance"]["training_conditions"] = json!(described)
+        });
+    }
+    let rep = build(&collect(&[p.to_path_buf()]).unwrap(), None).unwrap();
+    assert_eq!(row(&rep, "dqn", "nominal").training_conditions.as_deref(), Some(described));
+    let md = rep.markdown();
+    assert!(md.contains("| dqn (trained on nominal + randomized) | nominal |"), "{md}");
+    assert!(md.contains(&format!("  - trained on: {described}")), "{md}");
+    let csv = rep.csv();
+    assert!(csv.lines().next().unwrap().ends_with(",training_conditions"), "{csv}");
+    assert!(csv.lines().nth(1).unwrap().ends_with(described), "{csv}");
+    // Runs that recorded nothing (before training conditions existed) trained on nominal.
+    let t = Tmp::new("training-old");
+    write_run(&t.path().join("r"), &spec(0, &conds(0.5, 0.5)));
+    let rep = build(&collect(&[t.path().to_path_buf()]).unwrap(), None).unwrap();
+    assert_eq!(row(&rep, "dqn", "nominal").training_conditions.as_deref(), Some("nominal"));
+    assert!(rep.markdown().contains("| dqn | nominal |"));
 }
 
 /// A row describes each run's final checkpoint: an evaluation of an earlier one is refused
