@@ -204,7 +204,10 @@ impl Report {
         if let Some(t) = r.task.as_deref().filter(|t| *t != "push-v1") {
             name = format!("{name} [{t}]");
         }
-        if let Some(t) = r.training_conditions.as_deref().filter(|t| *t != "nominal") {
+        // Untrained policies (the scripted reference) say so in the list under the table.
+        if let Some(t) =
+            r.training_conditions.as_deref().filter(|t| *t != "nominal" && !t.starts_with("not trained"))
+        {
             name = format!("{name} (trained on {})", training_components(t));
         }
         name
