@@ -84,6 +84,16 @@ pub enum AgentError {
         /// The number of actions.
         n_actions: usize,
     },
+    /// A continuous action holds a value that is not a finite number (NaN or ±inf).
+    #[error("{what}: action component {index} is {value}, not a finite number")]
+    NonFiniteAction {
+        /// Where the action was given (`env step`, `replay push`, `critic values`).
+        what: String,
+        /// The offending component.
+        index: usize,
+        /// Its value.
+        value: f32,
+    },
     /// A transition's observation is not the previous transition's next observation, although
     /// the previous one did not end the episode: the replay buffer would store a wrong next state.
     #[error("replay: transition does not continue the previous one (obs differs from its next_obs)")]

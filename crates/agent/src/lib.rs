@@ -14,6 +14,7 @@ pub mod bench;
 pub mod checkpoint;
 pub mod conditions;
 pub mod config;
+pub mod continuous;
 pub mod dqn;
 pub mod error;
 pub mod loss;
@@ -25,6 +26,7 @@ pub mod trainer;
 
 pub use conditions::{Always, ConditionSchedule, DrawnCondition, TrainingCondition};
 pub use config::{Collector, DqnConfig, ExplorationConfig, ReplayConfig, TargetConfig};
+pub use continuous::{ActorCritic, ContinuousConfig, ContinuousEnv, ContinuousTrainer};
 pub use dqn::{Dqn, GreedyPolicy, TransitionAudit, TransitionBatch, UpdateStats, UpdateView};
 pub use error::AgentError;
 pub use loss::Loss;

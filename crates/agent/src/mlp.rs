@@ -280,6 +280,54 @@ impl Mlp {
             std::mem::swap(delta, delta_prev);
         }
     }
+
+    /// FLOPs of [`Mlp::input_gradient`]: one `δW` per layer (the first included).
+    pub fn input_gradient_flops(&self, batch: usize) -> u64 {
+        self.forward_flops(batch)
+    }
+
+    /// d loss / d input after [`Mlp::forward_cached`] on the same batch, with `acts`' output
+    /// gradient ([`Activations::output_grad_mut`]) holding d loss / d output: writes
+    /// `batch × sizes[0]` values into `input_grad`. No parameter gradient is formed (an actor
+    /// update needs ∂Q/∂a of the critic, not the critic's weight gradient), so it costs one
+    /// `δW` product per layer. Consumes the output gradient (the scratch buffers are reused).
+    pub fn input_gradient(&self, batch: usize, acts: &mut Activations, input_grad: &mut [f32]) {
+        assert_eq!(input_grad.len(), batch * self.sizes[0], "input_gradient: output length");
+        let Activations { outputs, delta, delta_prev, .. } = acts;
+        for (i, l) in self.layers.iter().enumerate().rev() {
+            let d = &delta[..batch * l.fan_out];
+            let weight = &self.params[l.weight_offset..l.bias_offset];
+            let dp: &mut [f32] = if i == 0 { input_grad } else { &mut delta_prev[..batch * l.fan_in] };
+            // δ_prev[b, i] = Σ_o δ[b, o] · W[o, i].
+            gemm(
+                (batch, l.fan_out, l.fan_in),
+                d,
+                (l.fan_out, 1),
+                weight,
+                (l.fan_in, 1),
+                0.0,
+                dp,
+                (l.fan_in, 1),
+            );
+            if i == 0 {
+                break;
+            }
+            let input = &outputs[i - 1][..batch * l.fan_in];
+            for (g, &h) in dp.iter_mut().zip(input) {
+                *g = if h <= 0.0 { 0.0 } else { *g };
+            }
+            std::mem::swap(delta, delta_prev);
+        }
+    }
+}
+
+/// Polyak averaging of a target's parameters toward the online ones:
+/// `θ⁻ ← τθ + (1 − τ)θ⁻` elementwise (DQN's `target.kind = "polyak"`, the actor-critics' τ).
+pub fn polyak_update(target: &mut [f32], online: &[f32], tau: f32) {
+    assert_eq!(target.len(), online.len(), "polyak: parameter count differs");
+    for (t, &o) in target.iter_mut().zip(online) {
+        *t = tau * o + (1.0 - tau) * *t;
+    }
 }
 
 /// Per-layer outputs and backward scratch for batches up to a capacity.
@@ -522,9 +570,7 @@ impl QNetwork for MlpQNetwork {
     }
 
     fn polyak_from(&mut self, other: &Self, tau: f32) {
-        for (t, &o) in self.mlp.params.iter_mut().zip(&other.mlp.params) {
-            *t = tau * o + (1.0 - tau) * *t;
-        }
+        polyak_update(&mut self.mlp.params, &other.mlp.params, tau);
     }
 
     fn parameters(&self) -> Vec<NamedTensor> {

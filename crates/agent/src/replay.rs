@@ -408,6 +408,13 @@ impl ReplayBuffer {
     pub fn head(&self) -> usize {
         self.head
     }
+
+    /// Buffer indices of the stored transitions, oldest first: the order of
+    /// [`ReplayBuffer::snapshot`], for stores that keep per-transition data beside this buffer
+    /// (the continuous replay's action vectors).
+    pub fn indices_oldest_first(&self) -> Vec<usize> {
+        self.chronological().collect()
+    }
 }
 
 #[cfg(test)]

@@ -1,0 +1,112 @@
+//! Off-policy continuous control beside DQN: DDPG, TD3 and SAC as one actor-critic with switches.
+//!
+//! Why one learner with switches: DDPG, TD3 and SAC are DQN's replay and target networks
+//! carried into an actor-critic, and they differ by a handful of mechanisms — twin critics with
+//! the clipped minimum, target policy smoothing, a delayed actor, and a stochastic
+//! maximum-entropy actor with a temperature. Each is a config switch here
+//! ([`ContinuousConfig::mechanisms`]), so DDPG is TD3 with its switches off and the sweep
+//! machinery can ablate any one of them on the same code path.
+//!
+//! What is shared with DQN, not copied: the [`crate::mlp::Mlp`] backend (plus its input
+//! gradient, which the actor update needs for ∂Q/∂a), [`crate::adam::Adam`] and gradient
+//! clipping, Polyak averaging ([`crate::mlp::polyak_update`]), the replay buffer's storage,
+//! n-step walk and sampling ([`ContinuousReplay`] keeps only the action vectors beside it),
+//! the seeding streams and RNG state capture, the safetensors reader/writer, the MSE loss.
+//!
+//! The seam for environments is [`ContinuousEnv`]: [`gym::Env`] steps with an action index, so
+//! it cannot carry a vector; push-v1's `planar-box` action set implements this trait.
+
+pub mod bench;
+pub mod config;
+pub mod learner;
+pub mod nets;
+pub mod replay;
+pub mod trainer;
+
+pub use config::{Algorithm, ContinuousConfig, DdpgConfig, Mechanisms, PolicyKind, SacConfig, Td3Config};
+pub use learner::{ActorCritic, ContinuousAudit, ContinuousUpdateStats};
+pub use nets::{Actor, ActorKind, Critic};
+pub use replay::ContinuousReplay;
+pub use trainer::{
+    CONTINUOUS_CHECKPOINT_FORMAT, CONTINUOUS_STATE_FORMAT, ContinuousEvent, ContinuousPolicy,
+    ContinuousTrainer, load_continuous_policy,
+};
+
+use crate::error::AgentError;
+use gym::Step;
+use rand::Rng;
+
+/// A continuous-action environment with Gymnasium semantics, the counterpart of [`gym::Env`]:
+/// `terminated` and `truncated` kept apart, no auto-reset, `Step::obs` the true next
+/// observation. Actions are `action_dim` values in `[−1, 1]` (Gymnasium's
+/// `Box(-1, 1, (action_dim,), float32)`); an environment clips values outside the box, and must
+/// refuse an action of the wrong length or with a non-finite value with an error
+/// ([`check_action`] is the check), never panic.
+pub trait ContinuousEnv {
+    /// What [`ContinuousEnv::reset`] takes besides the seed (push-v1: a panel condition).
+    type Condition;
+    /// Per-step detail carried in [`Step::info`].
+    type Info: Clone + std::fmt::Debug;
+    /// Error type for invalid input.
+    type Error: std::error::Error + Send + Sync + 'static;
+
+    /// Length of every observation vector.
+    fn obs_dim(&self) -> usize;
+    /// Length of every action vector.
+    fn action_dim(&self) -> usize;
+    /// Starts an episode drawn from `seed` alone under `condition`; returns the first observation.
+    fn reset(&mut self, seed: u64, condition: &Self::Condition) -> Result<Vec<f32>, Self::Error>;
+    /// Applies one action. Calling it after the episode ended is an error, not a silent reset.
+    fn step(&mut self, action: &[f32]) -> Result<Step<Self::Info>, Self::Error>;
+}
+
+/// `Ok` when `action` has `action_dim` finite values; else [`AgentError::Shape`] or
+/// [`AgentError::NonFiniteAction`] naming `what` (where the action was given).
+pub fn check_action(what: &str, action: &[f32], action_dim: usize) -> Result<(), AgentError> {
+    if action.len() != action_dim {
+        return Err(AgentError::shape(format!("{what} action"), action_dim, action.len()));
+    }
+    if let Some((index, &value)) = action.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(AgentError::NonFiniteAction { what: what.to_string(), index, value });
+    }
+    Ok(())
+}
+
+/// One standard normal draw by Box–Muller (two uniforms per draw, the sine half discarded, so a
+/// draw's RNG consumption is fixed and the stream position is a function of the draw count).
+pub fn standard_normal<R: Rng>(rng: &mut R) -> f32 {
+    // 1 − u ∈ (0, 1]: the logarithm is finite.
+    let u1: f64 = 1.0 - rng.random::<f64>();
+    let u2: f64 = rng.random::<f64>();
+    ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::seeding::stream_rng;
+
+    #[test]
+    fn check_action_names_length_and_non_finite_values() {
+        assert!(check_action("env step", &[0.5, -1.0], 2).is_ok());
+        let err = check_action("env step", &[0.5], 2).unwrap_err();
+        assert!(matches!(err, AgentError::Shape { expected: 2, got: 1, .. }), "{err}");
+        let err = check_action("env step", &[0.5, f32::NAN], 2).unwrap_err();
+        assert!(matches!(err, AgentError::NonFiniteAction { index: 1, .. }), "{err}");
+        assert!(err.to_string().contains("env step"), "{err}");
+        assert!(check_action("x", &[f32::INFINITY, 0.0], 2).is_err());
+    }
+
+    #[test]
+    fn standard_normal_has_unit_moments() {
+        let mut rng = stream_rng(3, 77);
+        let n = 200_000;
+        let xs: Vec<f64> = (0..n).map(|_| f64::from(standard_normal(&mut rng))).collect();
+        let mean = xs.iter().sum::<f64>() / n as f64;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
+        let within_one = xs.iter().filter(|x| x.abs() < 1.0).count() as f64 / n as f64;
+        // Standard errors: mean 0.0022, variance 0.0032; P(|z| < 1) = 0.6827 ± 0.001.
+        assert!(mean.abs() < 0.01 && (var - 1.0).abs() < 0.015, "mean {mean} var {var}");
+        assert!((within_one - 0.6827).abs() < 0.005, "{within_one}");
+    }
+}
