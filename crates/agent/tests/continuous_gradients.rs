@@ -183,7 +183,7 @@ fn sac_actor_objective_gradient_matches_finite_differences() {
             *x += y;
         }
     }
-    actor.backward_gaussian(B, &eps, &dl_da, &vec![alpha / B as f32; B]);
+    actor.backward_gaussian(B, &eps, &dl_da, &[alpha / B as f32; B]);
     let grads = actor.net().grads().to_vec();
 
     let mlp = actor.net().mlp.clone();
