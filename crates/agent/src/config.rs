@@ -585,8 +585,16 @@ mod tests {
         assert_eq!(plain.obs_scale.len(), 21, "one multiplier per push-v1 observation value");
         assert_eq!((plain.lr, plain.gamma), (0.00025, 0.95));
         let defaults = DqnConfig::default();
+        // ... and pipelines (an absent key stays sequential, so older configs keep their meaning).
+        assert_eq!(plain.collector, Collector::Pipelined);
         assert_eq!(
-            DqnConfig { obs_scale: vec![], lr: defaults.lr, gamma: defaults.gamma, ..plain.clone() },
+            DqnConfig {
+                obs_scale: vec![],
+                lr: defaults.lr,
+                gamma: defaults.gamma,
+                collector: Collector::Sequential,
+                ..plain.clone()
+            },
             DqnConfig::default(),
             "configs/dqn.toml spells out the defaults"
         );

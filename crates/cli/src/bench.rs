@@ -503,7 +503,9 @@ fn bench_train(
         );
         return Ok(());
     }
-    let rates = sb3_rates(python, script, config, sb3_steps, threads)?;
+    // Each trainer at its own default: pushbench trains on one product thread (a second does
+    // not speed its update up here), torch uses every core.
+    let rates = sb3_rates(python, script, config, sb3_steps, crate::gemm_threads::cores())?;
     // The training again, after SB3: the peer figures are bracketed by two of ours, so a change
     // of load on a shared machine shows as a spread instead of biasing the ratio unseen.
     let (_, sps_after) = training_sps(config, |c| c.learning_starts + 500 + steps)?;

@@ -13,7 +13,9 @@ pub fn wanted(command: &Command) -> usize {
         // (measured: it waits about as long as it saves), and the pipelined collector runs
         // the environment on the other core.
         Command::Train(args) => args.threads.unwrap_or(1),
-        Command::Demo(_) | Command::Bench(_) => cores(),
+        // The demo trains as `pushbench train` does; `bench train` measures training that way.
+        Command::Demo(_) | Command::Bench(crate::bench::BenchCommand::Train { .. }) => 1,
+        Command::Bench(_) => cores(),
         // Inherited by the cell processes: an equal share of the cores each.
         Command::Sweep(args) => runs::gemm_threads::per_sweep_cell(args.jobs),
         _ => 1,

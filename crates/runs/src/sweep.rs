@@ -35,6 +35,10 @@ struct SweepFile {
     eval_every: Option<u64>,
     eval_seeds: Option<u64>,
     checkpoint_every: Option<u64>,
+    /// A patch every variant gets, applied to the base config before the axes' patches (a
+    /// published sweep pins settings whose default moved, e.g. `{ collector = "sequential" }`).
+    #[serde(default)]
+    patch: toml::Table,
     #[serde(default)]
     axis: Vec<Axis>,
     /// Combinations left out of the product: a variant is dropped when it matches every
@@ -170,6 +174,9 @@ impl Sweep {
         let mut variants = Vec::new();
         for combo in combos {
             let mut table = base.clone();
+            for (k, v) in &file.patch {
+                table.insert(k.clone(), v.clone());
+            }
             let mut name_parts = Vec::new();
             for (axis, value) in file.axis.iter().zip(&combo) {
                 name_parts.push(format!("{}-{}", axis.name, value.label));
@@ -949,6 +956,17 @@ mod tests {
                 for n in &names {
                     assert!(sweep.labels.contains_key(*n), "{n} has no readable label");
                 }
+            }
+            // The published sweeps ran the sequential loop; their sweep-wide patch keeps them
+            // reproducible now that configs/dqn.toml pipelines.
+            if path.ends_with("stabilizers.toml") || path.ends_with("training-conditions.toml") {
+                for (n, c) in &sweep.variants {
+                    assert_eq!(c.collector, agent::Collector::Sequential, "{path}: {n}");
+                }
+            }
+            if path.ends_with("collector.toml") {
+                let kinds: Vec<_> = sweep.variants.iter().map(|(_, c)| c.collector).collect();
+                assert_eq!(kinds, [agent::Collector::Sequential, agent::Collector::Pipelined]);
             }
         }
     }
