@@ -299,6 +299,19 @@ fn bench_agent(iters: usize, train_steps: u64, config: &std::path::Path) -> Resu
             update_256 = t.us_per_update;
         }
     }
+    // The continuous learners' updates (agent::continuous, not yet wired to push-v1's
+    // planar-box): one gradient step, averaged over whole policy-delay cycles.
+    for algorithm in [agent::continuous::Algorithm::Td3, agent::continuous::Algorithm::Sac] {
+        let t =
+            agent::continuous::bench::time_continuous_updates(algorithm, &[256, 256], 256, obs, 2, iters)?;
+        let floor = update_floor_us(t.flops_per_update, gflops);
+        println!(
+            "| {algorithm:?} update, batch 256, actor and critics {obs}(+2)→[256, 256] | {:.0} µs | {floor:.0} µs ({:.1} MFLOP) | {:.2} × FLOP floor |",
+            t.us_per_update,
+            t.flops_per_update as f64 / 1e6,
+            t.us_per_update / floor
+        );
+    }
 
     // End to end: the real trainer on push-v1.
     let (cfg, sps) = training_sps(config, |c| train_steps.max(c.learning_starts + 1000))?;
