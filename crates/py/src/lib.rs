@@ -71,6 +71,9 @@ fn task_err(e: TaskError) -> PyErr {
     let message = e.to_string();
     match e {
         TaskError::ActionOutOfRange { .. }
+        | TaskError::ActionKind { .. }
+        | TaskError::ActionLength { .. }
+        | TaskError::NonFiniteAction { .. }
         | TaskError::InvalidCondition { .. }
         | TaskError::UnknownActionSet(_) => PyValueError::new_err(message),
         TaskError::NotReset | TaskError::EpisodeOver(_) => PyRuntimeError::new_err(message),

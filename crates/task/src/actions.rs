@@ -1,30 +1,71 @@
-//! Named discrete action sets. The action set is part of a result's identity, so it travels by
-//! name (`planar-9`, `planar-5`) and every action has a name the logs print.
+//! Named action sets. The action set is part of a result's identity, so it travels by name
+//! (`planar-9`, `planar-5`, `planar-box`) and every discrete action has a name the logs print.
+//!
+//! Why one conversion for both kinds: push-v1 defines the discrete actions as points of the
+//! continuous box (`hold` is a = (0, 0), `push_pos_x` is a = (1, 0), a nudge is a component of
+//! ±0.25), so a discrete and a continuous agent must move the gripper target through the same
+//! arithmetic. [`box_delta`] is that arithmetic: every discrete action's `delta` is computed by
+//! it at compile time from the action's `box_action`, and the env applies a continuous action
+//! through it too. Because 0.25 is a power of two, `0.02 · 0.25` is exactly the f64 nearest to
+//! 0.005: the deltas are the same bits as the decimal constants of the definition.
 
 use crate::TaskError;
+
+/// Target move per axis for a box component of 1, m (docs/push-v1.md §Actions: a coarse push).
+pub const BOX_STEP_M: f64 = 0.02;
+/// Length of a `planar-box` action: (x, y).
+pub const BOX_DIM: usize = 2;
+/// Box component of a nudge (0.005 m = 0.25 · 0.02 m).
+const NUDGE: f32 = 0.25;
+
+/// The gripper-target delta (x, y) of a box action `a`, m: `0.02 · a` per axis. The one place
+/// that turns an action into a target move, for the discrete and the continuous sets alike.
+pub const fn box_delta(a: [f32; 2]) -> [f64; 2] {
+    [BOX_STEP_M * a[0] as f64, BOX_STEP_M * a[1] as f64]
+}
+
+/// A `planar-box` action checked and clipped to [−1, 1]²: the values applied and whether any
+/// was outside the box. A wrong length or a NaN/infinite value is an error naming it.
+pub fn clip_to_box(action: &[f32]) -> Result<([f32; 2], bool), TaskError> {
+    let [x, y]: [f32; BOX_DIM] = action.try_into().map_err(|_| TaskError::ActionLength {
+        set: ActionSet::PlanarBox.name(),
+        expected: BOX_DIM,
+        got: action.len(),
+    })?;
+    if let Some((index, &value)) = action.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(TaskError::NonFiniteAction { set: ActionSet::PlanarBox.name(), index, value });
+    }
+    let clipped = [x.clamp(-1.0, 1.0), y.clamp(-1.0, 1.0)];
+    Ok((clipped, clipped != [x, y]))
+}
 
 /// One discrete action: a named change of the gripper's (x, y) position target.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Action {
     /// Stable name (`push_pos_x`, ...).
     pub name: &'static str,
-    /// Target delta in x and y, m.
+    /// The action as a point of the `planar-box` set (`push_pos_x` is (1, 0)).
+    pub box_action: [f32; 2],
+    /// Target delta in x and y, m: `box_delta(box_action)`.
     pub delta: [f64; 2],
 }
 
-const COARSE: f64 = 0.02;
-const FINE: f64 = 0.005;
+impl Action {
+    const fn at(name: &'static str, box_action: [f32; 2]) -> Self {
+        Self { name, box_action, delta: box_delta(box_action) }
+    }
+}
 
 const PLANAR_9: [Action; 9] = [
-    Action { name: "hold", delta: [0.0, 0.0] },
-    Action { name: "push_pos_x", delta: [COARSE, 0.0] },
-    Action { name: "push_neg_x", delta: [-COARSE, 0.0] },
-    Action { name: "push_pos_y", delta: [0.0, COARSE] },
-    Action { name: "push_neg_y", delta: [0.0, -COARSE] },
-    Action { name: "nudge_pos_x", delta: [FINE, 0.0] },
-    Action { name: "nudge_neg_x", delta: [-FINE, 0.0] },
-    Action { name: "nudge_pos_y", delta: [0.0, FINE] },
-    Action { name: "nudge_neg_y", delta: [0.0, -FINE] },
+    Action::at("hold", [0.0, 0.0]),
+    Action::at("push_pos_x", [1.0, 0.0]),
+    Action::at("push_neg_x", [-1.0, 0.0]),
+    Action::at("push_pos_y", [0.0, 1.0]),
+    Action::at("push_neg_y", [0.0, -1.0]),
+    Action::at("nudge_pos_x", [NUDGE, 0.0]),
+    Action::at("nudge_neg_x", [-NUDGE, 0.0]),
+    Action::at("nudge_pos_y", [0.0, NUDGE]),
+    Action::at("nudge_neg_y", [0.0, -NUDGE]),
 ];
 
 /// The action sets push-v1 defines.
@@ -35,6 +76,9 @@ pub enum ActionSet {
     Planar9,
     /// hold and the four coarse pushes only (ids 0–4 of `planar-9`).
     Planar5,
+    /// Continuous: a ∈ [−1, 1]² (float32) moves the target by 0.02·a m; it has no discrete
+    /// actions (`actions()` is empty) and is stepped with `PushEnv::step_continuous`.
+    PlanarBox,
 }
 
 impl ActionSet {
@@ -43,6 +87,7 @@ impl ActionSet {
         match name {
             "planar-9" => Ok(Self::Planar9),
             "planar-5" => Ok(Self::Planar5),
+            "planar-box" => Ok(Self::PlanarBox),
             other => Err(TaskError::UnknownActionSet(other.to_string())),
         }
     }
@@ -52,29 +97,49 @@ impl ActionSet {
         match self {
             Self::Planar9 => "planar-9",
             Self::Planar5 => "planar-5",
+            Self::PlanarBox => "planar-box",
         }
     }
 
-    /// The actions, indexed by id.
+    /// True for the continuous set (`planar-box`), stepped with a vector, not an id.
+    pub fn is_continuous(self) -> bool {
+        self == Self::PlanarBox
+    }
+
+    /// Length of a continuous action (`Some(2)` for `planar-box`); `None` for a discrete set.
+    pub fn action_dim(self) -> Option<usize> {
+        self.is_continuous().then_some(BOX_DIM)
+    }
+
+    /// The discrete actions, indexed by id (none for the continuous set).
     pub fn actions(self) -> &'static [Action] {
         match self {
             Self::Planar9 => &PLANAR_9,
             Self::Planar5 => &PLANAR_9[..5],
+            Self::PlanarBox => &[],
         }
     }
 
-    /// Number of actions.
+    /// Number of discrete actions (0 for the continuous set).
     pub fn len(self) -> usize {
         self.actions().len()
     }
 
-    /// Always false: every set has at least `hold`.
+    /// True only for the continuous set: every discrete set has at least `hold`.
     pub fn is_empty(self) -> bool {
-        false
+        self.actions().is_empty()
     }
 
-    /// The action with id `id`, or an error naming the set and the valid range.
+    /// The action with id `id`, or an error naming the set and the valid range (or, for the
+    /// continuous set, saying it takes no ids).
     pub fn get(self, id: usize) -> Result<Action, TaskError> {
+        if self.is_continuous() {
+            return Err(TaskError::ActionKind {
+                set: self.name(),
+                expected: "a continuous action (x, y) in [-1, 1]^2",
+                got: format!("the discrete action id {id}"),
+            });
+        }
         self.actions().get(id).copied().ok_or(TaskError::ActionOutOfRange {
             id,
             set: self.name(),
@@ -85,5 +150,58 @@ impl ActionSet {
     /// The id of the action named `name`, if the set has it.
     pub fn id_of(self, name: &str) -> Option<usize> {
         self.actions().iter().position(|a| a.name == name)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn discrete_deltas_are_the_definitions_decimal_constants_bit_for_bit() {
+        let expect: [(&str, [f64; 2]); 9] = [
+            ("hold", [0.0, 0.0]),
+            ("push_pos_x", [0.02, 0.0]),
+            ("push_neg_x", [-0.02, 0.0]),
+            ("push_pos_y", [0.0, 0.02]),
+            ("push_neg_y", [0.0, -0.02]),
+            ("nudge_pos_x", [0.005, 0.0]),
+            ("nudge_neg_x", [-0.005, 0.0]),
+            ("nudge_pos_y", [0.0, 0.005]),
+            ("nudge_neg_y", [0.0, -0.005]),
+        ];
+        for (a, (name, delta)) in ActionSet::Planar9.actions().iter().zip(expect) {
+            assert_eq!(a.name, name);
+            assert_eq!(a.delta.map(f64::to_bits), delta.map(f64::to_bits), "{name}");
+        }
+    }
+
+    #[test]
+    fn planar_box_is_named_continuous_and_has_no_ids() {
+        let set = ActionSet::from_name("planar-box").unwrap();
+        assert_eq!(set.name(), "planar-box");
+        assert!(set.is_continuous() && set.is_empty());
+        assert_eq!(set.len(), 0);
+        assert_eq!(set.action_dim(), Some(2));
+        assert_eq!(ActionSet::Planar9.action_dim(), None);
+        let err = set.get(0).unwrap_err();
+        assert!(matches!(err, TaskError::ActionKind { set: "planar-box", .. }), "{err}");
+        assert!(err.to_string().contains("discrete action id 0"), "{err}");
+    }
+
+    #[test]
+    fn clip_to_box_clips_reports_and_refuses_bad_input() {
+        assert_eq!(clip_to_box(&[0.5, -1.0]).unwrap(), ([0.5, -1.0], false));
+        assert_eq!(clip_to_box(&[3.0, -2.0]).unwrap(), ([1.0, -1.0], true));
+        assert_eq!(clip_to_box(&[0.0, 1.0001]).unwrap(), ([0.0, 1.0], true));
+        let err = clip_to_box(&[0.5]).unwrap_err();
+        assert!(matches!(err, TaskError::ActionLength { expected: 2, got: 1, .. }), "{err}");
+        let err = clip_to_box(&[0.0, 0.0, 0.0]).unwrap_err();
+        assert!(matches!(err, TaskError::ActionLength { got: 3, .. }), "{err}");
+        let err = clip_to_box(&[0.0, f32::NAN]).unwrap_err();
+        assert!(matches!(err, TaskError::NonFiniteAction { index: 1, .. }), "{err}");
+        assert!(err.to_string().contains("NaN"), "{err}");
+        let err = clip_to_box(&[f32::NEG_INFINITY, 0.0]).unwrap_err();
+        assert!(matches!(err, TaskError::NonFiniteAction { index: 0, .. }), "{err}");
     }
 }

@@ -1,6 +1,13 @@
 //! push-v1 as a [`gym::Env`]: reset draws, control loop, observation, reward terms, events,
 //! termination vs truncation (docs/push-v1.md §Control loop, §Events).
 //!
+//! Discrete actions arrive through [`Env::step`] (an id), `planar-box` actions through
+//! [`PushEnv::step_continuous`] (a vector): `gym::Env` has no room for a vector, and the
+//! `task` crate must not depend on the learners' `ContinuousEnv` trait (an adapter in the
+//! training layer implements it over `step_continuous`). Both paths end in one target update
+//! (`move_target`) and one control period (`advance`), so the kinds differ only in how an
+//! action becomes a delta ([`crate::box_delta`] for both).
+//!
 //! Choices the definition leaves open, fixed here (all listed in docs/push-v1.md, "Choices this
 //! implementation fixes"):
 //! - The goal's minimum distance (0.10 m) is checked against the *drawn* object position, before
@@ -12,6 +19,9 @@
 //!   (finite) observation, so no NaN ever reaches a learner.
 //! - [`PushEnv::reset_to`] from an explicit initial state applies the condition's physics,
 //!   camera and noise but not its object offsets: an explicit state is the whole truth.
+//! - A `planar-box` action outside [−1, 1]² is clipped to the box before it moves the target
+//!   (`StepInfo::action_clipped`); it is not a collision (only the *workspace* clip is), and a
+//!   NaN/infinite value is refused, not clipped.
 //! - Every value read after an action (observation, distances, events) describes the state
 //!   after its last physics step: poses come from qpos, or from the kinematics that
 //!   [`Sim::step`] recomputes after its loop (the arrays `mj_step` fills lag one physics step).
@@ -97,6 +107,12 @@ pub struct StepInfo {
     pub end: Option<EndReason>,
     /// The action's target was clipped at the workspace boundary.
     pub clipped: bool,
+    /// The action applied as a point of the `planar-box` set: the clipped vector for
+    /// `planar-box`, the action's `box_action` for a discrete set (`push_pos_x` is (1, 0)).
+    pub action: [f32; 2],
+    /// `planar-box` only: the action given had a value outside [−1, 1] and was clipped to the
+    /// box (always false for a discrete set, whose actions lie in it).
+    pub action_clipped: bool,
     /// Peak gripper–table normal force during the action, N.
     pub peak_table_force: f64,
     /// Peak gripper–object normal force during the action, N.
@@ -289,21 +305,61 @@ impl Env for PushEnv {
     }
 
     fn step(&mut self, action: usize) -> Result<Step<StepInfo>, TaskError> {
+        self.check_steppable()?;
+        let a = self.actions.get(action)?;
+        self.advance(a.delta, a.box_action, false)
+    }
+}
+
+impl PushEnv {
+    /// One `planar-box` action a ∈ [−1, 1]² (docs/push-v1.md §Continuous set `planar-box`):
+    /// values outside the box are clipped to it (`StepInfo::action_clipped` says so), then the
+    /// target moves by 0.02·a m exactly as a discrete action's delta does. A wrong length, a
+    /// NaN/infinite value, or a discrete env is an error, never a panic.
+    pub fn step_continuous(&mut self, action: &[f32]) -> Result<Step<StepInfo>, TaskError> {
+        if !self.actions.is_continuous() {
+            return Err(TaskError::ActionKind {
+                set: self.actions.name(),
+                expected: "a discrete action id",
+                got: format!("the continuous action {action:?}"),
+            });
+        }
+        self.check_steppable()?;
+        let (a, action_clipped) = crate::actions::clip_to_box(action)?;
+        self.advance(crate::actions::box_delta(a), a, action_clipped)
+    }
+
+    /// `Ok` when an episode is running.
+    fn check_steppable(&self) -> Result<(), TaskError> {
         if !self.started {
             return Err(TaskError::NotReset);
         }
         if let Some(end) = self.finished {
             return Err(TaskError::EpisodeOver(end.name()));
         }
-        let a = self.actions.get(action)?;
-        let (d0, e0) = self.distances();
+        Ok(())
+    }
 
-        // Move the target by the action's delta, clipped to the workspace.
+    /// Moves the position target by `delta` (x, y), clipped to the workspace, z at its fixed
+    /// height; true when the workspace clipped it. The one target update of every action set.
+    fn move_target(&mut self, delta: [f64; 2]) -> bool {
         let target = self.sim.gripper_target();
-        let wanted = [target[0] + a.delta[0], target[1] + a.delta[1]];
+        let wanted = [target[0] + delta[0], target[1] + delta[1]];
         let clipped_xy = wanted.map(|v| v.clamp(-WORKSPACE_XY, WORKSPACE_XY));
-        let clipped = clipped_xy != wanted;
         self.sim.set_gripper_target([clipped_xy[0], clipped_xy[1], HOME[2]]);
+        clipped_xy != wanted
+    }
+
+    /// Applies a target move of `delta` and plays the control period: events, reward terms,
+    /// endings. `action` (the box point applied) and `action_clipped` go to the info as given.
+    fn advance(
+        &mut self,
+        delta: [f64; 2],
+        action: [f32; 2],
+        action_clipped: bool,
+    ) -> Result<Step<StepInfo>, TaskError> {
+        let (d0, e0) = self.distances();
+        let clipped = self.move_target(delta);
         let readings = self.sim.step(sim::PHYSICS_STEPS_PER_ACTION);
         self.step_index += 1;
 
@@ -315,6 +371,8 @@ impl Env for PushEnv {
                 events: Events { unstable: true, ..Events::default() },
                 end: self.finished,
                 clipped,
+                action,
+                action_clipped,
                 peak_table_force: readings.peak_gripper_table_force,
                 peak_object_force: readings.peak_gripper_object_force,
                 goal_distance: f64::NAN,
@@ -371,6 +429,8 @@ impl Env for PushEnv {
             events,
             end,
             clipped,
+            action,
+            action_clipped,
             peak_table_force: readings.peak_gripper_table_force,
             peak_object_force: readings.peak_gripper_object_force,
             goal_distance: d1,

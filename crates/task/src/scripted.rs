@@ -110,10 +110,11 @@ pub struct RandomPolicy {
 }
 
 impl RandomPolicy {
-    /// A random policy over `actions`.
+    /// A random policy over `actions`. On the continuous set (no ids) it always answers 0,
+    /// which the env refuses with a named error; [`BoxRandomPolicy`] is that set's random policy.
     pub fn new(actions: ActionSet) -> Self {
         use rand::SeedableRng;
-        Self { n_actions: actions.len(), rng: rand_chacha::ChaCha8Rng::seed_from_u64(0) }
+        Self { n_actions: actions.len().max(1), rng: rand_chacha::ChaCha8Rng::seed_from_u64(0) }
     }
 }
 
@@ -131,5 +132,89 @@ impl Policy for RandomPolicy {
 
     fn name(&self) -> &str {
         "random"
+    }
+}
+
+/// A policy for the continuous set `planar-box`: the counterpart of [`gym::Policy`], whose
+/// `act` returns an id and so cannot carry a vector.
+pub trait BoxPolicy {
+    /// The action a ∈ [−1, 1]² for observation `obs`.
+    fn act(&mut self, obs: &[f32]) -> [f32; 2];
+    /// Called at the start of each episode.
+    fn reset(&mut self, _episode_seed: u64) {}
+    /// Stable name for logs and reports.
+    fn name(&self) -> &str;
+}
+
+/// Uniform actions in [−1, 1]² from the episode seed (ChaCha8 stream 2, as [`RandomPolicy`]),
+/// so a random `planar-box` row is as reproducible as any other.
+#[derive(Debug, Clone)]
+pub struct BoxRandomPolicy {
+    rng: rand_chacha::ChaCha8Rng,
+}
+
+impl Default for BoxRandomPolicy {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl BoxRandomPolicy {
+    /// A uniform random `planar-box` policy (reseeded by every `reset`).
+    pub fn new() -> Self {
+        use rand::SeedableRng;
+        Self { rng: rand_chacha::ChaCha8Rng::seed_from_u64(0) }
+    }
+}
+
+impl BoxPolicy for BoxRandomPolicy {
+    fn act(&mut self, _obs: &[f32]) -> [f32; 2] {
+        use rand::Rng;
+        [self.rng.random_range(-1.0f32..=1.0), self.rng.random_range(-1.0f32..=1.0)]
+    }
+
+    fn reset(&mut self, episode_seed: u64) {
+        use rand::SeedableRng;
+        self.rng = rand_chacha::ChaCha8Rng::seed_from_u64(episode_seed);
+        self.rng.set_stream(2);
+    }
+
+    fn name(&self) -> &str {
+        "random"
+    }
+}
+
+/// The scripted reference policy on `planar-box`: [`ScriptedPolicy`] over `planar-9`, each
+/// choice played as its point of the box, so it plays the same episodes as on `planar-9`.
+#[derive(Debug, Clone)]
+pub struct BoxScriptedPolicy {
+    inner: ScriptedPolicy,
+}
+
+impl Default for BoxScriptedPolicy {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl BoxScriptedPolicy {
+    /// The scripted policy with `planar-9`'s choices.
+    pub fn new() -> Self {
+        Self { inner: ScriptedPolicy::new(ActionSet::Planar9) }
+    }
+}
+
+impl BoxPolicy for BoxScriptedPolicy {
+    fn act(&mut self, obs: &[f32]) -> [f32; 2] {
+        let id = self.inner.act(obs);
+        ActionSet::Planar9.actions()[id].box_action
+    }
+
+    fn reset(&mut self, episode_seed: u64) {
+        self.inner.reset(episode_seed);
+    }
+
+    fn name(&self) -> &str {
+        "scripted"
     }
 }
