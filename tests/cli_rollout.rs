@@ -61,3 +61,116 @@ fn rollout_bad_input_is_a_clear_error() {
         assert!(!err.contains("panicked"), "{err}");
     }
 }
+
+fn json_lines(out: &std::process::Output) -> Vec<serde_json::Value> {
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout.clone()).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+}
+
+#[test]
+fn rollout_planar_box_pairs_replay_the_discrete_actions_and_report_clipping() {
+    // push_pos_x, nudge_pos_x, push_neg_y, hold as box points; then the same ids on planar-9.
+    let boxed = pushbench(&[
+        "rollout",
+        "--seeds",
+        "3",
+        "--action-set",
+        "planar-box",
+        "--actions",
+        "1,0; 0.25,0;0,-1;0,0",
+    ]);
+    let discrete = pushbench(&["rollout", "--seeds", "3", "--actions", "1,5,4,0"]);
+    let (b, d) = (json_lines(&boxed), json_lines(&discrete));
+    assert_eq!(b.len(), 5);
+    assert_eq!(b.len(), d.len());
+    for (k, (b, d)) in b.iter().zip(&d).enumerate() {
+        for field in ["obs", "reward", "terms", "events", "clipped", "state_hash"] {
+            assert_eq!(b[field], d[field], "line {k}: {field}");
+        }
+    }
+    assert_eq!(b[2]["action"], serde_json::json!([0.25, 0.0]));
+    assert_eq!(b[2]["action_clipped"], false);
+    assert!(b[2]["action_id"].is_null(), "a box line names no discrete id");
+
+    let clipped = json_lines(&pushbench(&[
+        "rollout",
+        "--seeds",
+        "3",
+        "--action-set",
+        "planar-box",
+        "--actions",
+        "3,-2;1,-1",
+    ]));
+    assert_eq!(clipped[1]["action"], serde_json::json!([3.0, -2.0]));
+    assert_eq!(clipped[1]["action_applied"], serde_json::json!([1.0, -1.0]));
+    assert_eq!(clipped[1]["action_clipped"], true);
+    assert_eq!(clipped[2]["action_clipped"], false);
+    let edge = json_lines(&pushbench(&[
+        "rollout",
+        "--seeds",
+        "3",
+        "--action-set",
+        "planar-box",
+        "--actions",
+        "1,-1",
+    ]));
+    assert_eq!(clipped[1]["obs"], edge[1]["obs"], "(3, -2) plays as (1, -1)");
+    assert_eq!(clipped[1]["state_hash"], edge[1]["state_hash"]);
+}
+
+#[test]
+fn rollout_planar_box_policies_are_seeded_and_stay_in_the_box() {
+    let args =
+        |seed: &'static str| ["rollout", "--seeds", seed, "--action-set", "planar-box", "--policy", "random"];
+    let a = pushbench(&args("8"));
+    assert_eq!(a.stdout, pushbench(&args("8")).stdout, "same seed → same bytes");
+    let lines = json_lines(&a);
+    assert_eq!(lines.len(), 101, "a random policy runs to the time limit");
+    let mut values = Vec::new();
+    for l in &lines[1..] {
+        for v in l["action"].as_array().unwrap() {
+            values.push(v.as_f64().unwrap());
+        }
+        assert_eq!(l["action_clipped"], false);
+    }
+    assert!(values.iter().all(|v| (-1.0..=1.0).contains(v)));
+    assert!(values.iter().any(|v| *v < -0.5) && values.iter().any(|v| *v > 0.5), "spread over the box");
+    assert_ne!(lines[1]["action"], json_lines(&pushbench(&args("9")))[1]["action"]);
+
+    // The scripted policy on planar-box plays planar-9's episodes.
+    let summary = |set: &str| {
+        let out = pushbench(&[
+            "rollout",
+            "--policy",
+            "scripted",
+            "--seeds",
+            "1000..1003",
+            "--action-set",
+            set,
+            "--summary",
+        ]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8(out.stdout).unwrap().replace(set, "SET")
+    };
+    assert_eq!(summary("planar-box"), summary("planar-9"));
+}
+
+#[test]
+fn rollout_planar_box_bad_pairs_are_named() {
+    for (actions, needle) in [
+        ("1,0;0.5", "pair 2 '0.5' is not two numbers"),
+        ("1,0;x,1", "pair 2 'x,1' has 'x', not a number"),
+        ("nan,0", "pair 1 'nan,0' has a value that is not finite"),
+        ("1,2,3", "pair 1 '1,2,3' is not two numbers"),
+    ] {
+        let out = pushbench(&["rollout", "--action-set", "planar-box", "--actions", actions]);
+        assert!(!out.status.success(), "{actions} should fail");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{actions}: expected '{needle}' in: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    // A pair on a discrete set is not an id.
+    let out = pushbench(&["rollout", "--actions", "1,0;0,1"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("is not an action id"));
+}

@@ -1,6 +1,11 @@
 //! `pushbench rollout`: play episodes from a seed (or an explicit initial state) with a list of
 //! action ids or a policy, printing every step as one JSON line. It is how a user reproduces a
 //! failure, and how another implementation of push-v1 can be checked against this one.
+//!
+//! On the continuous set `planar-box` the actions are `x,y` pairs separated by `;` (a pair is
+//! one action, so the separators cannot be confused with the discrete list's commas), and a
+//! step line carries the action given, the action applied (clipped to the box) and whether it
+//! was clipped, in place of the discrete id and name.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -10,7 +15,10 @@ use clap::{Args, ValueEnum};
 use gym::{Env, Policy};
 use serde::Deserialize;
 use serde_json::{Map, Value, json};
-use task::{ActionSet, Condition, PushEnv, RandomPolicy, ScriptedPolicy, Start, StepInfo, obs};
+use task::{
+    ActionSet, BoxPolicy, BoxRandomPolicy, BoxScriptedPolicy, Condition, PushEnv, RandomPolicy,
+    ScriptedPolicy, Start, StepInfo, obs,
+};
 
 /// Which policy picks the actions when `--actions` is not given.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -33,13 +41,16 @@ pub struct RolloutArgs {
     /// instead of the seed's draw; the seed still seeds observation noise.
     #[arg(long)]
     init: Option<String>,
-    /// Comma-separated action ids to play (stops early if the episode ends).
+    /// Actions to play (stops early if the episode ends): comma-separated ids (`3,3,1,0`), or
+    /// for `--action-set planar-box` `x,y` pairs separated by `;` (`"1,0;0.25,-1;0,0"`; values
+    /// outside [-1, 1] are clipped by the env and reported as `action_clipped`).
     #[arg(long, conflicts_with = "policy")]
     actions: Option<String>,
-    /// Policy to play when no --actions are given.
+    /// Policy to play when no --actions are given (on planar-box: random is uniform in the box
+    /// from the episode seed; scripted plays planar-9's scripted choices as box points).
     #[arg(long, value_enum, default_value = "scripted")]
     policy: PolicyKind,
-    /// Action set.
+    /// Action set: planar-9, planar-5, or the continuous planar-box.
     #[arg(long, default_value = "planar-9")]
     action_set: String,
     /// MJCF scene.
@@ -97,21 +108,118 @@ fn obs_json(o: &[f32]) -> Value {
     Value::Object(m)
 }
 
+/// What was played, as a step line names it.
+#[derive(Debug, Clone, Copy)]
+enum Played {
+    /// A discrete action id.
+    Id(usize),
+    /// A `planar-box` action as given (before the env clips it).
+    Box([f32; 2]),
+}
+
+/// Parses `--actions` for `actions`: ids for a discrete set, `x,y;x,y;…` for `planar-box`.
+/// Errors name the bad id or pair and its position.
+fn parse_actions(text: &str, actions: ActionSet) -> Result<Vec<Played>> {
+    if !actions.is_continuous() {
+        return text
+            .split(',')
+            .filter(|s| !s.trim().is_empty())
+            .map(|s| {
+                let id: usize =
+                    s.trim().parse().with_context(|| format!("--actions: '{s}' is not an action id"))?;
+                actions.get(id).with_context(|| format!("--actions: {id}"))?;
+                Ok(Played::Id(id))
+            })
+            .collect();
+    }
+    text.split(';')
+        .filter(|s| !s.trim().is_empty())
+        .enumerate()
+        .map(|(k, pair)| {
+            let bad = |why: &str| {
+                anyhow::anyhow!(
+                    "--actions: pair {} '{}' {why} (planar-box actions are x,y pairs separated by ';', e.g. \"1,0;0.25,-1\")",
+                    k + 1,
+                    pair.trim()
+                )
+            };
+            let values: Vec<&str> = pair.split(',').collect();
+            let [x, y] = values[..] else { return Err(bad("is not two numbers x,y")) };
+            let num = |v: &str| v.trim().parse::<f32>().map_err(|_| bad(&format!("has '{}', not a number", v.trim())));
+            let a = [num(x)?, num(y)?];
+            if a.iter().any(|v| !v.is_finite()) {
+                return Err(bad("has a value that is not finite"));
+            }
+            Ok(Played::Box(a))
+        })
+        .collect()
+}
+
+/// Picks the next action when no `--actions` are given.
+enum Chooser {
+    Discrete(Box<dyn Policy>),
+    Box(Box<dyn BoxPolicy>),
+}
+
+impl Chooser {
+    fn new(kind: PolicyKind, actions: ActionSet) -> Self {
+        match (actions.is_continuous(), kind) {
+            (false, PolicyKind::Scripted) => Self::Discrete(Box::new(ScriptedPolicy::new(actions))),
+            (false, PolicyKind::Random) => Self::Discrete(Box::new(RandomPolicy::new(actions))),
+            (true, PolicyKind::Scripted) => Self::Box(Box::new(BoxScriptedPolicy::new())),
+            (true, PolicyKind::Random) => Self::Box(Box::new(BoxRandomPolicy::new())),
+        }
+    }
+
+    fn act(&mut self, obs: &[f32]) -> Played {
+        match self {
+            Self::Discrete(p) => Played::Id(p.act(obs)),
+            Self::Box(p) => Played::Box(p.act(obs)),
+        }
+    }
+
+    fn reset(&mut self, seed: u64) {
+        match self {
+            Self::Discrete(p) => p.reset(seed),
+            Self::Box(p) => p.reset(seed),
+        }
+    }
+
+    fn name(&self) -> &str {
+        match self {
+            Self::Discrete(p) => p.name(),
+            Self::Box(p) => p.name(),
+        }
+    }
+}
+
 fn step_json(
     seed: u64,
     cond: &str,
     actions: ActionSet,
-    a: usize,
+    a: Played,
     s: &gym::Step<StepInfo>,
     env: &PushEnv,
 ) -> Value {
     let i = &s.info;
-    json!({
+    let mut line = json!({
         "seed": seed,
         "condition": cond,
         "step": i.step,
-        "action_id": a,
-        "action_name": actions.get(a).map(|x| x.name).unwrap_or("?"),
+    });
+    let fields = line.as_object_mut().expect("a JSON object literal");
+    match a {
+        Played::Id(id) => {
+            fields.insert("action_id".into(), json!(id));
+            fields.insert("action_name".into(), json!(actions.get(id).map(|x| x.name).unwrap_or("?")));
+        }
+        Played::Box(given) => {
+            fields.insert("action".into(), json!(given));
+            fields.insert("action_applied".into(), json!(i.action));
+            fields.insert("action_clipped".into(), json!(i.action_clipped));
+        }
+    }
+    let rest = json!({
         "obs": obs_json(&s.obs),
         "reward": s.reward,
         "terms": i.terms,
@@ -124,7 +232,9 @@ fn step_json(
         "peak_object_force": i.peak_object_force,
         "goal_distance": i.goal_distance,
         "state_hash": format!("{:016x}", env.sim().state_hash()),
-    })
+    });
+    fields.extend(rest.as_object().expect("a JSON object literal").clone());
+    line
 }
 
 pub fn run(args: RolloutArgs) -> Result<()> {
@@ -136,20 +246,8 @@ pub fn run(args: RolloutArgs) -> Result<()> {
         Some(p) => load_condition(p)?,
         None => Condition::nominal(),
     };
-    let scripted_actions: Option<Vec<usize>> = match &args.actions {
-        Some(list) => Some(
-            list.split(',')
-                .filter(|s| !s.trim().is_empty())
-                .map(|s| {
-                    let id: usize =
-                        s.trim().parse().with_context(|| format!("--actions: '{s}' is not an action id"))?;
-                    actions.get(id).with_context(|| format!("--actions: {id}"))?;
-                    Ok(id)
-                })
-                .collect::<Result<_>>()?,
-        ),
-        None => None,
-    };
+    let scripted_actions: Option<Vec<Played>> =
+        args.actions.as_deref().map(|list| parse_actions(list, actions)).transpose()?;
     let init: Option<Start> = match &args.init {
         Some(text) => {
             let j: InitJson =
@@ -165,10 +263,7 @@ pub fn run(args: RolloutArgs) -> Result<()> {
     };
     let sim = sim::Sim::load(&args.scene).with_context(|| format!("loading {}", args.scene.display()))?;
     let mut env = PushEnv::with_scene(sim, actions)?;
-    let mut policy: Box<dyn Policy> = match args.policy {
-        PolicyKind::Scripted => Box::new(ScriptedPolicy::new(actions)),
-        PolicyKind::Random => Box::new(RandomPolicy::new(actions)),
-    };
+    let mut policy = Chooser::new(args.policy, actions);
     let who = if scripted_actions.is_some() { "actions".to_string() } else { policy.name().to_string() };
 
     let (mut successes, mut total_steps, mut collisions, mut spikes, mut ret_sum) =
@@ -200,7 +295,10 @@ pub fn run(args: RolloutArgs) -> Result<()> {
                 },
                 None => policy.act(&o),
             };
-            let s = env.step(a)?;
+            let s = match a {
+                Played::Id(id) => env.step(id)?,
+                Played::Box(point) => env.step_continuous(&point)?,
+            };
             n += 1;
             ret += s.reward;
             collisions += usize::from(s.info.events.collision_onset);
