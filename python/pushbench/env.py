@@ -4,6 +4,13 @@ Why a pure-Python class: SB3 and Gymnasium's checkers require ``isinstance(env,
 gymnasium.Env)``, which a Rust (PyO3) class cannot satisfy. This class only validates input,
 names the fields of what Rust returns, and keeps Gymnasium's seeding contract.
 
+Action sets. ``action_set="planar-9"`` (default) and ``"planar-5"`` are ``Discrete``;
+``action_set="planar-box"`` is push-v1's continuous set, ``Box(-1, 1, (2,), float32)``: the
+gripper target moves by 0.02·a m, values outside the box are clipped (``info["action_clipped"]``)
+and a NaN, an infinity or a wrong length is a ``ValueError``. There is no separate registered id:
+``gymnasium.make("pushbench/Push-v1", action_set="planar-box")`` makes it (the action set is a
+constructor argument of the one env, as it is one argument of ``pushbench rollout``).
+
 Seeding. ``reset(seed=s)`` plays episode seed ``s`` exactly as ``pushbench rollout --seeds s``
 does (same observations, rewards and MuJoCo state, bit for bit) and seeds ``np_random`` with
 ``s``; ``reset()`` without a seed draws the next episode seed (a u64) from ``np_random``, so a
@@ -90,6 +97,33 @@ def action_int(action: Any) -> int:
     raise TypeError(f"action must be an integer action id, got {type(action).__name__} {action!r}")
 
 
+BOX_DIM = 2
+"""Length of a ``planar-box`` action (x, y)."""
+
+
+def action_box(action: Any) -> list[float]:
+    """A ``planar-box`` action as two Python floats. Not numbers: ``TypeError``; not exactly two
+    values, or a NaN/infinite one: ``ValueError`` naming the action. Values outside [-1, 1] pass:
+    the env clips them and reports it."""
+    not_numbers = TypeError(f"a planar-box action is 2 numbers (x, y), got {type(action).__name__} {action!r}")
+    if isinstance(action, (bool, str, bytes, dict)):
+        raise not_numbers
+    try:
+        raw = np.asarray(action)
+    except ValueError as e:  # a ragged nesting
+        raise ValueError(f"a planar-box action is 2 numbers (x, y), got {action!r}: {e}") from None
+    if raw.dtype.kind not in "iuf":
+        raise not_numbers
+    values = raw.astype(np.float64)
+    if values.shape != (BOX_DIM,):
+        raise ValueError(
+            f"a planar-box action is 2 numbers (x, y), got shape {values.shape}: {action!r}"
+        )
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"a planar-box action must be finite, got {action!r}")
+    return [float(v) for v in values]
+
+
 def step_info(raw: tuple, episode_seed: int) -> dict[str, Any]:
     """Names the fields of the info tuple the Rust env returns."""
     step, terms, events, end, clipped, peak_table, peak_object, goal_distance = raw
@@ -115,7 +149,7 @@ class PushEnv(gymnasium.Env):
             ``object_offset``, ``obs_noise_std``, …; see ``panels/default.toml``) applied at every
             reset; ``None`` is nominal. ``reset(options={"condition": …})`` overrides it for one
             episode.
-        action_set: ``"planar-9"`` (default) or ``"planar-5"``.
+        action_set: ``"planar-9"`` (default), ``"planar-5"`` or the continuous ``"planar-box"``.
         scene: an MJCF path (default: the shipped ``models/push/scene.xml``).
         render_mode: ``None`` or ``"rgb_array"`` (the overhead camera, 320 × 240, headless EGL).
 
@@ -127,7 +161,9 @@ class PushEnv(gymnasium.Env):
     ``step(a)`` returns Gymnasium's 5-tuple; ``info`` has ``reward_terms`` (each term; their sum
     is the reward), ``events``, ``is_success``, ``end_reason`` (``success``, ``object_lost``,
     ``unstable``, ``time_limit`` or ``None``), ``clipped``, the peak forces, ``goal_distance``,
-    ``step`` and ``episode_seed``. The episode ends itself at 100 actions (``truncated``).
+    ``step`` and ``episode_seed``. The episode ends itself at 100 actions (``truncated``). On
+    ``planar-box`` it also has ``action`` (the float32 values applied, clipped to the box) and
+    ``action_clipped``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
@@ -145,7 +181,11 @@ class PushEnv(gymnasium.Env):
         self._native = _native.NativeEnv(action_set, None if scene is None else str(scene))
         self.render_mode = render_mode
         self.observation_space = observation_space()
-        self.action_space = spaces.Discrete(self._native.n_actions)
+        self._continuous = self._native.action_dim is not None
+        if self._continuous:
+            self.action_space = spaces.Box(-1.0, 1.0, (self._native.action_dim,), dtype=np.float32)
+        else:
+            self.action_space = spaces.Discrete(self._native.n_actions)
         self.action_names = self._native.action_names
         self._renderer = None
         self._episode_seed: int | None = None
@@ -165,6 +205,14 @@ class PushEnv(gymnasium.Env):
         return obs, {"episode_seed": self._episode_seed}
 
     def step(self, action):
+        if self._continuous:
+            obs, reward, terminated, truncated, (raw, applied, clipped) = self._native.step_continuous(
+                action_box(action)
+            )
+            info = step_info(raw, self._episode_seed)
+            info["action"] = np.asarray(applied, dtype=np.float32)
+            info["action_clipped"] = clipped
+            return obs, reward, terminated, truncated, info
         obs, reward, terminated, truncated, raw = self._native.step(action_int(action))
         return obs, reward, terminated, truncated, step_info(raw, self._episode_seed)
 

@@ -195,6 +195,15 @@ fn action_id(action: i64, set: ActionSet) -> PyResult<usize> {
     })
 }
 
+/// A continuous action from Python floats as the f32 values the env takes. A finite f64 beyond
+/// f32's range saturates to ±f32::MAX (it would become ±inf, which the env refuses), so it is
+/// clipped to the box and reported like any other out-of-box value; NaN and ±inf go through to
+/// the env's own check and its error.
+fn box_action_f32(action: &[f64]) -> Vec<f32> {
+    let most = f64::from(f32::MAX);
+    action.iter().map(|&v| if v.is_finite() { v.clamp(-most, most) as f32 } else { v as f32 }).collect()
+}
+
 fn events_tuple(e: &task::Events) -> (bool, bool, bool, bool, bool) {
     (e.success, e.collision_onset, e.force_spike_onset, e.object_lost, e.unstable)
 }
@@ -203,6 +212,9 @@ type InfoTuple = (usize, [f64; 5], (bool, bool, bool, bool, bool), Option<&'stat
 
 /// What [`NativeEnv::step`] returns: `(obs, reward, terminated, truncated, info)`.
 type StepOut<'py> = (Bound<'py, PyArray1<f32>>, f64, bool, bool, InfoTuple);
+/// What [`NativeEnv::step_continuous`] returns: as [`StepOut`], `info` as `(info, action
+/// applied, action_clipped)`.
+type BoxStepOut<'py> = (Bound<'py, PyArray1<f32>>, f64, bool, bool, (InfoTuple, [f32; 2], bool));
 
 fn info_tuple(i: &StepInfo) -> InfoTuple {
     (
@@ -244,10 +256,16 @@ impl NativeEnv {
         })
     }
 
-    /// Number of actions of the action set.
+    /// Number of discrete actions of the action set (0 for the continuous `planar-box`).
     #[getter]
     fn n_actions(&self) -> usize {
         self.actions.len()
+    }
+
+    /// Length of a continuous action (2 for `planar-box`), `None` for a discrete set.
+    #[getter]
+    fn action_dim(&self) -> Option<usize> {
+        self.actions.action_dim()
     }
 
     /// Name of the action set.
@@ -297,6 +315,21 @@ impl NativeEnv {
             let env: &mut PushEnv = &mut guard;
             let s: Step<StepInfo> = py.detach(|| env.step(a)).map_err(task_err)?;
             Ok((PyArray1::from_slice(py, &s.obs), s.reward, s.terminated, s.truncated, info_tuple(&s.info)))
+        })
+    }
+
+    /// One `planar-box` action (x, y): the same return as [`NativeEnv::step`], `info` with two
+    /// more fields, `action` (the values applied, clipped to [-1, 1]) and `action_clipped`.
+    /// A wrong length, a NaN/infinite value or a discrete env is a `ValueError` naming it.
+    fn step_continuous<'py>(&self, py: Python<'py>, action: Vec<f64>) -> PyResult<BoxStepOut<'py>> {
+        guarded("step_continuous", || {
+            let a = box_action_f32(&action);
+            let mut guard = lock(&self.env, "step_continuous")?;
+            let env: &mut PushEnv = &mut guard;
+            let s: Step<StepInfo> = py.detach(|| env.step_continuous(&a)).map_err(task_err)?;
+            let i = &s.info;
+            let info = (info_tuple(i), i.action, i.action_clipped);
+            Ok((PyArray1::from_slice(py, &s.obs), s.reward, s.terminated, s.truncated, info))
         })
     }
 
@@ -383,6 +416,12 @@ impl NativeVecEnv {
                 return Err(PyValueError::new_err("num_threads must be at least 1, got 0"));
             }
             let actions = ActionSet::from_name(action_set).map_err(task_err)?;
+            if actions.is_continuous() {
+                return Err(PyValueError::new_err(format!(
+                    "the native vector env steps discrete action sets only, not {action_set}; for a \
+                     vector of planar-box envs use gymnasium.vector.SyncVectorEnv over pushbench.PushEnv"
+                )));
+            }
             let envs = py.detach(|| task::VecEnv::new(num_envs, num_threads, actions)).map_err(task_err)?;
             Ok(Self {
                 envs: Mutex::new(envs),
