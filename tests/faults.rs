@@ -77,7 +77,7 @@ fn bad_agent_configs_name_file_and_field() {
         (
             "huge.toml",
             set_key(&base, "capacity", "100000000000"),
-            vec!["huge.toml", "replay.capacity", "31.8 TB", "available"],
+            vec!["huge.toml", "replay.capacity", "33.0 TB", "available"],
         ),
     ];
     for (name, text, needles) in cases {
@@ -92,6 +92,13 @@ fn bad_agent_configs_name_file_and_field() {
         &["train", "--config", "/nonexistent/dqn.toml", "--out", p(&dir.join("x"))],
         &["/nonexistent/dqn.toml"],
     );
+    // DQN on the continuous action set: refused by name, before a run directory exists.
+    let out = dir.join("run-box");
+    fails_with(
+        &["train", "--config", "configs/dqn.toml", "--action-set", "planar-box", "--out", p(&out)],
+        &["planar-box", "continuous", "planar-9"],
+    );
+    assert!(!out.exists(), "a refused action set must not leave a run behind");
 }
 
 #[test]

@@ -171,7 +171,7 @@ def evaluate(
         gamma,
         int(batch_size),
         None if threads is None else int(threads),
-        None if scene is None else pathlib.Path(scene), training_conditions,
+        None if scene is None else pathlib.Path(scene),
         action_set,
     )
     return json.loads((out / "metrics.json").read_text())

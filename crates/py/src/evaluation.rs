@@ -156,7 +156,8 @@ pub(crate) fn evaluate(
     action_set: &str,
 ) -> PyResult<()> {
     guarded("evaluate", || {
-        let actions = ActionSet::from_name(action_set).map_err(task_err)?;
+        let actions =
+            runs::discrete_action_set(action_set, "pushbench.evaluate").map_err(|e| runs_err(&e))?;
         if batch_size == 0 {
             return Err(PyValueError::new_err("batch_size must be at least 1, got 0"));
         }
@@ -237,7 +238,10 @@ fn runs_err(e: &runs::RunsError) -> PyErr {
                 | eval::EvalError::PanelIo { .. },
             ),
         ) => PyValueError::new_err(text),
-        (R::Scene { .. } | R::Task(_) | R::UnknownVideoCondition { .. }, _) => PyValueError::new_err(text),
+        (
+            R::Scene { .. } | R::Task(_) | R::ContinuousActionSet { .. } | R::UnknownVideoCondition { .. },
+            _,
+        ) => PyValueError::new_err(text),
         (R::Io { .. } | R::RunDir(_), _) => pyo3::exceptions::PyOSError::new_err(text),
         _ => PyRuntimeError::new_err(text),
     }
@@ -265,7 +269,8 @@ pub(crate) fn record_run(
             variant,
             seed,
             trainer,
-            action_set: ActionSet::from_name(action_set).map_err(task_err)?,
+            action_set: runs::discrete_action_set(action_set, "pushbench.record_run")
+                .map_err(|e| runs_err(&e))?,
             scene: scene_path(scene),
             config_toml,
             curve,

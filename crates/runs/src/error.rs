@@ -26,6 +26,17 @@ pub enum RunsError {
     /// The task (action set, condition, episode) refused.
     #[error(transparent)]
     Task(#[from] task::TaskError),
+    /// A continuous action set where DQN training, a DQN checkpoint or a per-id policy needs a
+    /// discrete one.
+    #[error(
+        "{what}: action set `{name}` is continuous; DQN and id-returning policies need a discrete set          (planar-9, planar-5); the continuous learners (agent::continuous) are not wired to {what} yet"
+    )]
+    ContinuousActionSet {
+        /// The set named.
+        name: String,
+        /// What needed a discrete set (`train`, `eval`, …).
+        what: &'static str,
+    },
     /// MuJoCo refused (version check).
     #[error(transparent)]
     Sim(#[from] sim::SimError),

@@ -263,7 +263,7 @@ pub fn evaluate(
                 "training_conditions".into(),
                 if training.is_empty() { "nominal".into() } else { training.clone() },
             );
-            (ActionSet::from_name(&ck.meta.action_set)?, Some(ck.bytes))
+            (crate::discrete_action_set(&ck.meta.action_set, "eval")?, Some(ck.bytes))
         }
         PolicySpec::Scripted | PolicySpec::Random => (ActionSet::Planar9, None),
     };

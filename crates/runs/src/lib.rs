@@ -35,6 +35,17 @@ pub use sweep::{
     Cell, CellOptions, CellTiming, ReportOptions, Sweep, SweepOptions, SweepOutcome, SweepTiming,
     TIMING_FILE, WorkSource, build_report, build_report_with, run_cell, run_sweep,
 };
+/// The discrete action set named `name`, for `what` (`train`, `eval`, …): an unknown name is
+/// the task's error, a continuous set ([`task::ActionSet::PlanarBox`]) a
+/// [`RunsError::ContinuousActionSet`].
+pub fn discrete_action_set(name: &str, what: &'static str) -> Result<task::ActionSet, RunsError> {
+    let set = task::ActionSet::from_name(name)?;
+    if set.is_continuous() {
+        return Err(RunsError::ContinuousActionSet { name: name.to_string(), what });
+    }
+    Ok(set)
+}
+
 pub use train::{NewRun, TRAINER, TrainOptions, TrainTarget, greedy_eval, scene_record, train};
 
 /// The git commit this library was built from, `+dirty` if tracked files differed from it at

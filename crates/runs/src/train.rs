@@ -268,7 +268,7 @@ pub fn train(
         TrainTarget::Resume(dir) => open_for_resume(dir, opts, progress)?,
         TrainTarget::New(new) => create_run(new, opts)?,
     };
-    let actions = ActionSet::from_name(&run_meta.action_set)?;
+    let actions = crate::discrete_action_set(&run_meta.action_set, "train")?;
     let total = trainer.config().total_timesteps;
     let schedule = crate::conditions::TrainingSchedule::new(trainer.config(), run_meta.seed);
     let component_names = schedule.component_names();
@@ -477,7 +477,7 @@ fn create_run(new: &NewRun, opts: &TrainOptions) -> Result<(PathBuf, Trainer, Ru
         config.total_timesteps = t;
         config.validate().map_err(|source| RunsError::TotalTimesteps { source })?;
     }
-    let actions = ActionSet::from_name(&new.action_set)?;
+    let actions = crate::discrete_action_set(&new.action_set, "train")?;
     if dir.join(rundir::RUN_FILE).exists() {
         return Err(RunsError::RunExists { dir });
     }
@@ -548,7 +548,7 @@ fn open_for_resume(
         let text = std::fs::read_to_string(&config_path).map_err(io("reading", &config_path))?;
         let config = DqnConfig::from_toml_str(&text)
             .map_err(|source| RunsError::Config { path: config_path, source })?;
-        let n = ActionSet::from_name(&meta.action_set)?.len();
+        let n = crate::discrete_action_set(&meta.action_set, "train")?.len();
         (
             Trainer::new(&config, task::obs::OBS_DIM, n, meta.seed)?,
             TrainerStateMeta { env_steps: 0, metrics_len: 0, timing_len: 0 },
