@@ -16,6 +16,7 @@
 //! cancellation is an `&AtomicBool` that the drivers poll (set it from a signal handler).
 
 pub mod conditions;
+pub mod continuous;
 mod error;
 mod evaluation;
 mod external;
