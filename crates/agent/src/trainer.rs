@@ -423,28 +423,14 @@ impl<Q: QNetwork> Trainer<Q> {
         let limit = step_limit.min(self.config.total_timesteps);
         let n_actions = self.q.len();
         while self.env_steps < limit {
-            if self.episode.is_none() {
-                let seed = episode_seed(self.seed, self.episodes);
-                let (condition, tag) = conditions.episode_condition(self.episodes)?;
-                let obs = env.reset(seed, &condition).map_err(env_err)?;
-                if obs.len() != self.replay.obs_dim() {
-                    return Err(AgentError::shape("reset observation", self.replay.obs_dim(), obs.len()));
-                }
-                self.episode = Some(EpisodeInProgress {
-                    seed,
-                    condition: tag,
-                    obs,
-                    actions: Vec::new(),
-                    episode_return: 0.0,
-                });
-            }
-            let mut ep = self.episode.take().expect("episode started above");
+            let obs_dim = self.replay.obs_dim();
+            let mut ep = match self.episode.take() {
+                Some(ep) => ep,
+                None => EpisodeInProgress::start(env, conditions, self.seed, self.episodes, obs_dim)?,
+            };
             let action = self.select_action(&ep.obs);
             debug_assert!(action < n_actions);
-            let step = env.step(action).map_err(env_err)?;
-            if step.obs.len() != self.replay.obs_dim() {
-                return Err(AgentError::shape("step observation", self.replay.obs_dim(), step.obs.len()));
-            }
+            let step = step_checked(env, action, obs_dim)?;
             self.replay.push(&ep.obs, action, step.reward, &step.obs, step.terminated, step.truncated)?;
             // Provenance for audit records of sampled batches: (training episode, step in it,
             // its training condition).
@@ -648,6 +634,39 @@ impl<Q: QNetwork> Trainer<Q> {
     }
 }
 
+impl EpisodeInProgress {
+    /// Resets `env` for training episode `index` of run `run_seed`, under the condition the
+    /// schedule gives it (one home for both loops).
+    fn start<E: Env>(
+        env: &mut E,
+        conditions: &dyn ConditionSchedule<E::Condition>,
+        run_seed: u64,
+        index: u64,
+        obs_dim: usize,
+    ) -> Result<Self, AgentError> {
+        let seed = episode_seed(run_seed, index);
+        let (condition, tag) = conditions.episode_condition(index)?;
+        let obs = env.reset(seed, &condition).map_err(env_err)?;
+        if obs.len() != obs_dim {
+            return Err(AgentError::shape("reset observation", obs_dim, obs.len()));
+        }
+        Ok(Self { seed, condition: tag, obs, actions: Vec::new(), episode_return: 0.0 })
+    }
+}
+
+/// `env.step(action)`, its observation's length checked.
+fn step_checked<E: Env>(
+    env: &mut E,
+    action: usize,
+    obs_dim: usize,
+) -> Result<gym::Step<E::Info>, AgentError> {
+    let step = env.step(action).map_err(env_err)?;
+    if step.obs.len() != obs_dim {
+        return Err(AgentError::shape("step observation", obs_dim, step.obs.len()));
+    }
+    Ok(step)
+}
+
 /// The action for `obs` after `env_steps` steps: uniform before `learning_starts`, then
 /// ε-greedy on `net` (one home for both loops).
 fn select_action<Q: QNetwork>(
@@ -711,27 +730,12 @@ impl<Q: QNetwork> Collection<'_, Q> {
         let mut steps = self.env_steps;
         let mut episodes = self.episodes;
         while steps < round_end {
-            if self.episode.is_none() {
-                let seed = episode_seed(self.seed, episodes);
-                let (condition, tag) = conditions.episode_condition(episodes)?;
-                let obs = env.reset(seed, &condition).map_err(env_err)?;
-                if obs.len() != self.obs_dim {
-                    return Err(AgentError::shape("reset observation", self.obs_dim, obs.len()));
-                }
-                *self.episode = Some(EpisodeInProgress {
-                    seed,
-                    condition: tag,
-                    obs,
-                    actions: Vec::new(),
-                    episode_return: 0.0,
-                });
-            }
-            let mut ep = self.episode.take().expect("episode started above");
+            let mut ep = match self.episode.take() {
+                Some(ep) => ep,
+                None => EpisodeInProgress::start(env, conditions, self.seed, episodes, self.obs_dim)?,
+            };
             let action = select_action(self.config, steps, self.explore_rng, self.acting, self.q, &ep.obs);
-            let step = env.step(action).map_err(env_err)?;
-            if step.obs.len() != self.obs_dim {
-                return Err(AgentError::shape("step observation", self.obs_dim, step.obs.len()));
-            }
+            let step = step_checked(env, action, self.obs_dim)?;
             steps += 1;
             let tag = [episodes as u32, ep.actions.len() as u32, ep.condition];
             ep.episode_return += step.reward;
