@@ -272,6 +272,9 @@ pub fn train(
     let total = trainer.config().total_timesteps;
     let schedule = crate::conditions::TrainingSchedule::new(trainer.config(), run_meta.seed);
     let component_names = schedule.component_names();
+    if trainer.config().training_conditions.is_some() {
+        progress.note(&format!("training conditions: {}", run_meta.training_conditions));
+    }
     let ends = std::sync::Arc::new(std::sync::Mutex::new(std::collections::VecDeque::new()));
     let load = || {
         sim::Sim::load(&opts.scene).map_err(|source| RunsError::Scene { path: opts.scene.clone(), source })
