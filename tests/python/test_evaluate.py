@@ -248,7 +248,13 @@ def test_a_real_sigint_during_the_evaluation_interrupts_it(tmp_path):
             os.kill(os.getpid(), signal.SIGINT)
         return np.zeros(len(ids), np.int64)
 
-    with pytest.raises(KeyboardInterrupt):
-        pushbench.evaluate(policy, name="sigint", panel="smoke", out=tmp_path)
+    # A process started in the background by a non-interactive shell inherits SIGINT ignored,
+    # and Python then installs no handler: give it the one an interactive Python has.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            pushbench.evaluate(policy, name="sigint", panel="smoke", out=tmp_path)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert status(tmp_path) == "interrupted"
     assert len(calls) in (4, 5)
