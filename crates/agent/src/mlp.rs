@@ -259,25 +259,30 @@ impl Mlp {
             if i == 0 {
                 break;
             }
-            // δ_prev[b, i] = Σ_o δ[b, o] · W[o, i], then through the ReLU of layer i − 1.
-            let weight = &self.params[l.weight_offset..l.bias_offset];
-            let dp = &mut delta_prev[..batch * l.fan_in];
-            gemm(
-                (batch, l.fan_out, l.fan_in),
-                d,
-                (l.fan_out, 1),
-                weight,
-                (l.fan_in, 1),
-                0.0,
-                dp,
-                (l.fan_in, 1),
-            );
+            self.delta_through(l, batch, d, &mut delta_prev[..batch * l.fan_in], Some(input));
+            std::mem::swap(delta, delta_prev);
+        }
+    }
+
+    /// `δ_prev[b, i] = Σ_o δ[b, o] · W[o, i]` for layer `l`, then, when `relu_input` (the
+    /// layer's input, the previous layer's ReLU output) is given, through that ReLU: the one
+    /// home of this step for [`Mlp::backward`] and [`Mlp::input_gradient`].
+    fn delta_through(
+        &self,
+        l: &LayerLayout,
+        batch: usize,
+        d: &[f32],
+        dp: &mut [f32],
+        relu_input: Option<&[f32]>,
+    ) {
+        let weight = &self.params[l.weight_offset..l.bias_offset];
+        gemm((batch, l.fan_out, l.fan_in), d, (l.fan_out, 1), weight, (l.fan_in, 1), 0.0, dp, (l.fan_in, 1));
+        if let Some(input) = relu_input {
             // Unconditional store (a select, not a branch) so the mask vectorises; the same
             // values as `if h <= 0 { g = 0 }`, 20% of an update when it was a branch.
             for (g, &h) in dp.iter_mut().zip(input) {
                 *g = if h <= 0.0 { 0.0 } else { *g };
             }
-            std::mem::swap(delta, delta_prev);
         }
     }
 
@@ -296,26 +301,13 @@ impl Mlp {
         let Activations { outputs, delta, delta_prev, .. } = acts;
         for (i, l) in self.layers.iter().enumerate().rev() {
             let d = &delta[..batch * l.fan_out];
-            let weight = &self.params[l.weight_offset..l.bias_offset];
-            let dp: &mut [f32] = if i == 0 { input_grad } else { &mut delta_prev[..batch * l.fan_in] };
-            // δ_prev[b, i] = Σ_o δ[b, o] · W[o, i].
-            gemm(
-                (batch, l.fan_out, l.fan_in),
-                d,
-                (l.fan_out, 1),
-                weight,
-                (l.fan_in, 1),
-                0.0,
-                dp,
-                (l.fan_in, 1),
-            );
             if i == 0 {
+                // The network's input has no ReLU in front of it.
+                self.delta_through(l, batch, d, input_grad, None);
                 break;
             }
             let input = &outputs[i - 1][..batch * l.fan_in];
-            for (g, &h) in dp.iter_mut().zip(input) {
-                *g = if h <= 0.0 { 0.0 } else { *g };
-            }
+            self.delta_through(l, batch, d, &mut delta_prev[..batch * l.fan_in], Some(input));
             std::mem::swap(delta, delta_prev);
         }
     }
