@@ -205,8 +205,10 @@ impl Report {
             name = format!("{name} [{t}]");
         }
         // Untrained policies (the scripted reference) say so in the list under the table.
-        if let Some(t) =
-            r.training_conditions.as_deref().filter(|t| *t != "nominal" && !t.starts_with("not trained"))
+        if let Some(t) = r
+            .training_conditions
+            .as_deref()
+            .filter(|t| *t != "nominal" && !t.starts_with(rundir::NOT_TRAINED))
         {
             name = format!("{name} (trained on {})", training_components(t));
         }

@@ -676,6 +676,15 @@ fn training_conditions_are_shown_in_the_row() {
     let rep = build(&collect(&[t.path().to_path_buf()]).unwrap(), None).unwrap();
     assert_eq!(row(&rep, "dqn", "nominal").training_conditions.as_deref(), Some("nominal"));
     assert!(rep.markdown().contains("| dqn | nominal |"));
+    // A policy that was never trained claims no training conditions in its name.
+    let t = Tmp::new("training-none");
+    write_run(&t.path().join("r"), &spec(0, &conds(0.5, 0.5)));
+    let untrained = format!("{} (scripted)", rundir::NOT_TRAINED);
+    edit_json(&t.path().join("r/eval/metrics.json"), |v| {
+        v["provenance"]["training_conditions"] = json!(untrained)
+    });
+    let md = build(&collect(&[t.path().to_path_buf()]).unwrap(), None).unwrap().markdown();
+    assert!(md.contains("| dqn | nominal |") && md.contains(&format!("  - trained on: {untrained}")), "{md}");
 }
 
 /// A row describes each run's final checkpoint: an evaluation of an earlier one is refused

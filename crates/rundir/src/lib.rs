@@ -178,6 +178,11 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
     format!("sha256:{}", d.iter().map(|b| format!("{b:02x}")).collect::<String>())
 }
 
+/// How [`RunMeta::training_conditions`] of a policy that was never trained begins (the
+/// scripted reference records `not trained (scripted)`); the report names no training
+/// conditions for such a row.
+pub const NOT_TRAINED: &str = "not trained";
+
 /// `run.json`: what produced the run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunMeta {
@@ -209,7 +214,8 @@ pub struct RunMeta {
     #[serde(default)]
     pub trainer: String,
     /// The training-condition distribution, in one line (`agent::conditions::describe`):
-    /// `nominal`, or each component with its probability and ranges. Empty in runs made before
+    /// `nominal`, or each component with its probability and ranges; [`NOT_TRAINED`]… for a
+    /// policy that was never trained (the scripted reference). Empty in runs made before
     /// training conditions existed (they trained on nominal only).
     #[serde(default)]
     pub training_conditions: String,

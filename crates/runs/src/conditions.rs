@@ -113,6 +113,10 @@ impl TrainingSchedule {
     /// The push-v1 condition of training episode `episode`, named by its label.
     pub fn condition(&self, episode: u64) -> Result<(Condition, DrawnCondition), AgentError> {
         let d = self.drawn(episode);
+        if self.conditions.is_none() {
+            // Without the section every episode is nominal: no values to build it from.
+            return Ok((Condition::nominal(), d));
+        }
         let c = task_condition(&d.label, &d.values)
             .map_err(|e| AgentError::config(format!("training_conditions[{}]", d.component), e))?;
         Ok((c, d))

@@ -808,7 +808,7 @@ fn scripted_reference(sweep: &Sweep, out: &Path, progress: &mut dyn Progress) ->
             scene: opts.scene.clone(),
             config_toml: None,
             curve: Vec::new(),
-            training_conditions: "not trained (scripted)".into(),
+            training_conditions: format!("{} (scripted)", rundir::NOT_TRAINED),
         },
     )?;
     Ok(dir)
