@@ -1,16 +1,12 @@
-//! DQN learns the closed-form Q* of a small deterministic chain.
+//! DQN learns the closed-form Q* of a small deterministic chain, with either training loop.
 mod common;
 
-use agent::{DqnConfig, ExplorationConfig, Loss, QNetwork, TargetConfig, Trainer};
+use agent::{Collector, DqnConfig, ExplorationConfig, Loss, QNetwork, TargetConfig, Trainer};
 use common::Chain;
 
-/// 5-state chain (4 non-goal states, reward 1 on reaching the goal, γ = 0.9, truncation after
-/// 12 steps), one-hot observations, a [32]-unit MLP. After 8000 env steps every one of the 8
-/// learned `Q(s, a)` must be within **0.05** of `Q*(s, a) = γ^k` (values 0.6561 … 1.0).
-/// Measured worst error with this seed when written: 1.4e-7 (the deterministic chain is fit
-/// essentially exactly; the tolerance leaves room for other float paths).
-#[test]
-fn dqn_converges_to_closed_form_q_star_on_a_chain() {
+/// Trains the chain below with `collector`; returns the worst |Q − Q*|, the table of values
+/// and the number of episodes.
+fn fit_chain(collector: Collector) -> (f64, Vec<String>, u64) {
     let gamma = 0.9;
     let config = DqnConfig {
         total_timesteps: 8000,
@@ -23,6 +19,7 @@ fn dqn_converges_to_closed_form_q_star_on_a_chain() {
         train_freq: 1,
         target: TargetConfig::Hard { period: 200 },
         exploration: ExplorationConfig { start: 1.0, end: 0.2, fraction: 0.3 },
+        collector,
         ..DqnConfig::default()
     };
     let mut env = Chain::new(5, 12);
@@ -36,7 +33,6 @@ fn dqn_converges_to_closed_form_q_star_on_a_chain() {
         })
         .unwrap();
     assert!(progress.finished && progress.env_steps == 8000);
-    assert!(episodes > 500, "{episodes} episodes");
     let mut worst = 0.0f64;
     let mut table = Vec::new();
     for s in 0..4 {
@@ -48,6 +44,26 @@ fn dqn_converges_to_closed_form_q_star_on_a_chain() {
             table.push(format!("Q({s},{a}) = {q_sa:.4} vs {star:.4}"));
         }
     }
+    (worst, table, episodes)
+}
+
+/// 5-state chain (4 non-goal states, reward 1 on reaching the goal, γ = 0.9, truncation after
+/// 12 steps), one-hot observations, a [32]-unit MLP. After 8000 env steps every one of the 8
+/// learned `Q(s, a)` must be within **0.05** of `Q*(s, a) = γ^k` (values 0.6561 … 1.0).
+/// Measured worst error with this seed when written: 1.4e-7 (the deterministic chain is fit
+/// essentially exactly; the tolerance leaves room for other float paths).
+#[test]
+fn dqn_converges_to_closed_form_q_star_on_a_chain() {
+    let (worst, table, episodes) = fit_chain(Collector::Sequential);
+    assert!(episodes > 500, "{episodes} episodes");
     assert!(worst < 0.05, "worst |Q − Q*| = {worst:.4}: {table:?}");
     eprintln!("chain: worst |Q − Q*| = {worst:.2e}");
+}
+
+/// The same with the pipelined collector: the one-round policy lag still learns Q*.
+#[test]
+fn pipelined_dqn_converges_to_q_star_on_a_chain() {
+    let (worst, table, episodes) = fit_chain(Collector::Pipelined);
+    assert!(episodes > 500, "{episodes} episodes");
+    assert!(worst < 0.05, "worst |Q − Q*| = {worst:.4}: {table:?}");
 }

@@ -3,14 +3,14 @@
 //! The reference below is a plain single-threaded program written from the definition in
 //! `Collector`'s docs, round by round: act with a copy of the online network taken before the
 //! previous round's updates (lag 1) or after them (lag 0), then store the round's transitions.
-//! The trainer's sequential loop must equal lag 0 and its pipelined loop lag 1, bit for bit;
-//! and both still learn the chain's Q*.
+//! The trainer's sequential loop must equal lag 0 and its pipelined loop lag 1, bit for bit
+//! (that both learn the chain's Q* is in `convergence.rs`).
 mod common;
 
 use agent::qnet::argmax;
 use agent::replay::ReplayBuffer;
 use agent::seeding::{STREAM_EXPLORE, STREAM_INIT, STREAM_REPLAY, derive_seed, episode_seed, stream_rng};
-use agent::{Collector, Dqn, DqnConfig, ExplorationConfig, Loss, QNetwork, TargetConfig, Trainer};
+use agent::{Collector, Dqn, DqnConfig, ExplorationConfig, QNetwork, TargetConfig, Trainer};
 use common::Chain;
 use gym::Env;
 use rand::Rng;
@@ -122,36 +122,4 @@ fn sequential_is_lag_zero_and_pipelined_is_lag_one_bit_for_bit() {
     // Interrupted and resumed at boundaries that are and are not multiples of train_freq,
     // mid-episode, with an update pending: the same bytes.
     assert_eq!(trained(&pipe, &[100, 301, 302, 900, 1200]), lag1, "pipelined, resumed");
-}
-
-/// Same chain and tolerance as `convergence.rs`: the lagged policy still learns Q*.
-#[test]
-fn pipelined_dqn_converges_to_q_star_on_a_chain() {
-    let gamma = 0.9;
-    let config = DqnConfig {
-        total_timesteps: 8000,
-        gamma,
-        lr: 2e-3,
-        batch_size: 32,
-        hidden: vec![32],
-        loss: Loss::Mse,
-        learning_starts: 200,
-        train_freq: 1,
-        target: TargetConfig::Hard { period: 200 },
-        exploration: ExplorationConfig { start: 1.0, end: 0.2, fraction: 0.3 },
-        collector: Collector::Pipelined,
-        ..DqnConfig::default()
-    };
-    let mut env = Chain::new(5, 12);
-    let mut trainer = Trainer::for_env(&config, &env, 7).unwrap();
-    assert!(trainer.run_until(&mut env, &(), u64::MAX, |_| {}).unwrap().finished);
-    let mut worst = 0.0f64;
-    for s in 0..4 {
-        let mut q = [0.0f32; 2];
-        trainer.dqn_mut().online_mut().forward(&env.obs_of(s), 1, &mut q);
-        for (a, &q_sa) in q.iter().enumerate() {
-            worst = worst.max((f64::from(q_sa) - env.q_star(s, a, gamma)).abs());
-        }
-    }
-    assert!(worst < 0.05, "worst |Q − Q*| = {worst:.4}");
 }
