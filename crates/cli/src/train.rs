@@ -37,9 +37,10 @@ pub struct TrainArgs {
     /// Write a metrics line every this many env steps.
     #[arg(long, default_value_t = 1_000)]
     pub log_every: u64,
-    /// Action set.
-    #[arg(long, default_value = "planar-9")]
-    pub action_set: String,
+    /// Action set (default: the config's own — planar-9 for DQN, planar-box for DDPG, TD3
+    /// and SAC; a learner on a set of the other kind is refused).
+    #[arg(long)]
+    pub action_set: Option<String>,
     /// MJCF scene.
     #[arg(long, default_value = sim::DEFAULT_SCENE)]
     pub scene: PathBuf,

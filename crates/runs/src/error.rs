@@ -37,6 +37,17 @@ pub enum RunsError {
         /// What needed a discrete set (`train`, `eval`, …).
         what: &'static str,
     },
+    /// A learner paired with an action set of the other kind (DQN on `planar-box`, TD3 on
+    /// `planar-9`).
+    #[error("{what}: {algorithm} cannot act in the action set `{action_set}` ({})", if *algorithm == "dqn" { "DQN needs a discrete set: planar-9, planar-5" } else { "the actor-critics act in the continuous set planar-box" })]
+    LearnerActionSet {
+        /// The learner (`dqn`, `td3`, …).
+        algorithm: &'static str,
+        /// The set named.
+        action_set: String,
+        /// What was asked (`train`, `eval`, …).
+        what: &'static str,
+    },
     /// MuJoCo refused (version check).
     #[error(transparent)]
     Sim(#[from] sim::SimError),

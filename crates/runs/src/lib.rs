@@ -15,6 +15,7 @@
 //! Progress goes to a [`Progress`] (the binary draws bars; [`Silent`] draws nothing);
 //! cancellation is an `&AtomicBool` that the drivers poll (set it from a signal handler).
 
+pub mod agent_config;
 pub mod conditions;
 pub mod continuous;
 mod error;
@@ -25,6 +26,7 @@ mod progress;
 mod sweep;
 mod train;
 
+pub use agent_config::AgentConfig;
 pub use error::{RunsError, error_chain};
 pub use evaluation::{
     BatchedRequest, DqnValues, EvalOptions, EvalRequest, PolicySpec, VideoJob, VideoRecorder, evaluate,

@@ -57,20 +57,21 @@ pub struct NewRun {
     pub out: PathBuf,
     /// Run seed (network init, exploration, replay sampling, training episode seeds).
     pub seed: u64,
-    /// Action set name.
-    pub action_set: String,
+    /// Action set name; `None`: the config's natural set (`planar-9` for DQN, `planar-box` for
+    /// the actor-critics: [`crate::AgentConfig::natural_action_set`]).
+    pub action_set: Option<String>,
     /// Overrides the config's `total_timesteps`.
     pub total_timesteps: Option<u64>,
 }
 
 impl NewRun {
-    /// `config` into `out` with seed 0, `planar-9`, the config's own step count.
+    /// `config` into `out` with seed 0, the config's natural action set, its own step count.
     pub fn new(config: &Path, out: &Path) -> Self {
         Self {
             config: config.to_path_buf(),
             out: out.to_path_buf(),
             seed: 0,
-            action_set: ActionSet::Planar9.name().to_string(),
+            action_set: None,
             total_timesteps: None,
         }
     }
@@ -480,7 +481,10 @@ fn create_run(new: &NewRun, opts: &TrainOptions) -> Result<(PathBuf, Trainer, Ru
         config.total_timesteps = t;
         config.validate().map_err(|source| RunsError::TotalTimesteps { source })?;
     }
-    let actions = crate::discrete_action_set(&new.action_set, "train")?;
+    let actions = match &new.action_set {
+        Some(name) => crate::discrete_action_set(name, "train")?,
+        None => ActionSet::Planar9,
+    };
     if dir.join(rundir::RUN_FILE).exists() {
         return Err(RunsError::RunExists { dir });
     }
