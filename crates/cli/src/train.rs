@@ -1,5 +1,6 @@
-//! `pushbench train`: DQN on push-v1 into a self-describing run directory, resumable. The
-//! driver is `runs::train`; this module is its command line.
+//! `pushbench train`: any of the four learners — DQN, DDPG, TD3, SAC (the config's `algorithm`
+//! says which) — on push-v1 into a self-describing run directory, resumable. The driver is
+//! `runs::train`; this module is its command line.
 
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
@@ -9,7 +10,8 @@ use clap::Args;
 
 #[derive(Args, Debug, Clone)]
 pub struct TrainArgs {
-    /// Agent config (TOML). Required for a new run; a resumed run uses its own config.toml.
+    /// Agent config (TOML): DQN (configs/dqn.toml) or DDPG/TD3/SAC (configs/td3.toml, …; its
+    /// `algorithm` key). Required for a new run; a resumed run uses its own config.toml.
     #[arg(long, required_unless_present = "resume")]
     pub config: Option<PathBuf>,
     /// Run seed (network init, exploration, replay sampling, training episode seeds).
@@ -45,13 +47,14 @@ pub struct TrainArgs {
     #[arg(long, default_value = sim::DEFAULT_SCENE)]
     pub scene: PathBuf,
     /// Every this many gradient steps, write rows of the sampled minibatch to the training
-    /// audit log `train-audit-from-STEP.mcap` (0 = off).
+    /// audit log `train-audit-from-STEP.mcap` (0 = off). DQN runs only: an actor-critic run
+    /// writes none (and says so).
     #[arg(long, default_value_t = 1000)]
     pub audit_every: u64,
     /// Rows of each audited minibatch written to the log.
     #[arg(long, default_value_t = 16)]
     pub audit_rows: usize,
-    /// Threads for the Q-network's matrix products (default 1; MATMUL_NUM_THREADS, if set,
+    /// Threads for the networks' matrix products (default 1; MATMUL_NUM_THREADS, if set,
     /// wins). The trained bytes are the same for any count. One, because a second product
     /// thread made the [256, 256] update no faster on 2 cores (it waits as long as it saves),
     /// and the pipelined collector (`collector = "pipelined"`) wants the second core for the

@@ -5,8 +5,8 @@
 //! writes again) must not depend on who started it. The binary converts its arguments into
 //! the option structs here and calls one function; every other caller does the same.
 //!
-//! - [`train()`]: DQN on push-v1 into a run directory, resumable ([`TrainTarget`],
-//!   [`TrainOptions`]).
+//! - [`train()`]: DQN, DDPG, TD3 or SAC on push-v1 into a run directory, resumable
+//!   ([`TrainTarget`], [`TrainOptions`]).
 //! - [`evaluate()`] / [`evaluate_with()`]: one greedy pass over a panel, metrics and the audit
 //!   log from the same pass ([`PolicySpec`], [`EvalOptions`], [`EvalRequest`]).
 //! - [`run_sweep()`] / [`run_cell()`]: ablation grids, locally as child processes of the
@@ -25,6 +25,7 @@ pub mod gemm_threads;
 mod progress;
 mod sweep;
 mod train;
+mod train_continuous;
 
 pub use agent_config::AgentConfig;
 pub use error::{RunsError, error_chain};
@@ -50,6 +51,7 @@ pub fn discrete_action_set(name: &str, what: &'static str) -> Result<task::Actio
 }
 
 pub use train::{NewRun, TRAINER, TrainOptions, TrainTarget, greedy_eval, scene_record, train};
+pub use train_continuous::trainer_name as continuous_trainer_name;
 
 /// The git commit this library was built from, `+dirty` if tracked files differed from it at
 /// build time (`unknown` outside a checkout): the provenance every run directory records. Set

@@ -1,0 +1,254 @@
+//! Training DDPG, TD3 and SAC (`agent::continuous`) on push-v1's `planar-box` into the run
+//! directory a DQN run gets.
+//!
+//! Why a file of its own and so little in it: the run directory, its resumability and its
+//! logs are the same for every learner, so the loop, the saves, the resume checks and the
+//! greedy evaluation are [`crate::train`]'s ([`drive`], [`open_for_resume`],
+//! [`create_run_dir`], [`tuning_eval`]). What is here is only what differs: the trainer
+//! ([`ContinuousTrainer`], one nominal condition per run), its update statistics
+//! (`losses/qf_loss`, `losses/actor_loss`, `losses/q_values`; SAC adds `losses/alpha` and
+//! `losses/entropy`), and the greedy actor the evaluations roll out (the deterministic
+//! actor; SAC's mean action).
+//!
+//! The training audit log (`--audit-every`) is DQN's: its records are DQN's transitions
+//! (action ids, per-action Q values). A continuous run writes none and says so once.
+
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+
+use agent::continuous::{ActorCritic, ContinuousConfig, ContinuousEnv, ContinuousEvent, ContinuousTrainer};
+use gym::Step;
+use task::{Condition, StepInfo, TaskError};
+
+use crate::continuous::PushBoxEnv;
+use crate::train::{
+    Ends, Episodes, EvalSummary, GreedyRollout, JsonMap, NewRun, RunRecord, Tracked, TrainOptions,
+    TrainTarget, TrainingRun, claim_success, create_run_dir, drive, insert_td_error_quantiles, load_scene,
+    mean, open_for_resume, refuse_existing_run, tuning_eval,
+};
+use crate::{AgentConfig, Progress, RunsError};
+use serde_json::json;
+
+/// `run.json`'s `trainer` for a run of `config` (`pushbench td3`, …).
+pub fn trainer_name(config: &ContinuousConfig) -> String {
+    format!("pushbench {}", config.algorithm.name())
+}
+
+impl ContinuousEnv for Tracked<PushBoxEnv> {
+    type Condition = Condition;
+    type Info = StepInfo;
+    type Error = TaskError;
+    fn obs_dim(&self) -> usize {
+        self.env.obs_dim()
+    }
+    fn action_dim(&self) -> usize {
+        self.env.action_dim()
+    }
+    fn reset(&mut self, seed: u64, condition: &Condition) -> Result<Vec<f32>, TaskError> {
+        self.env.reset(seed, condition)
+    }
+    fn step(&mut self, action: &[f32]) -> Result<Step<StepInfo>, TaskError> {
+        let s = self.env.step(action)?;
+        Ok(self.record(s))
+    }
+}
+
+/// The deterministic actor (SAC: its mean action) on its evaluation env.
+struct ActorRollout<'a> {
+    learner: &'a mut ActorCritic,
+    env: &'a mut PushBoxEnv,
+}
+
+impl GreedyRollout for ActorRollout<'_> {
+    type Error = RunsError;
+    fn reset(&mut self, seed: u64, condition: &Condition) -> Result<Vec<f32>, RunsError> {
+        Ok(self.env.reset(seed, condition)?)
+    }
+    fn act_and_step(&mut self, obs: &[f32]) -> Result<Step<StepInfo>, RunsError> {
+        let action = self.learner.greedy_action(obs)?;
+        Ok(self.env.step(&action)?)
+    }
+}
+
+/// The actor-critic run [`drive`] trains.
+struct ContinuousRun {
+    trainer: ContinuousTrainer,
+    env: Tracked<PushBoxEnv>,
+    ends: Ends,
+    eval_env: PushBoxEnv,
+    /// Every training episode's (one per run: the trainer takes no schedule).
+    condition: Condition,
+    critic_losses: Vec<f64>,
+    qs: Vec<f64>,
+    actor_losses: Vec<f64>,
+    alphas: Vec<f64>,
+    entropies: Vec<f64>,
+    abs_td: Vec<f32>,
+}
+
+impl TrainingRun for ContinuousRun {
+    fn env_steps(&self) -> u64 {
+        self.trainer.progress().env_steps
+    }
+    fn finished(&self) -> bool {
+        self.trainer.progress().finished
+    }
+    fn total_timesteps(&self) -> u64 {
+        self.trainer.config().total_timesteps
+    }
+    fn advance(&mut self, boundary: u64, episodes: &mut Episodes) -> Result<(), RunsError> {
+        let Self {
+            trainer,
+            env,
+            ends,
+            condition,
+            critic_losses,
+            qs,
+            actor_losses,
+            alphas,
+            entropies,
+            abs_td,
+            ..
+        } = self;
+        trainer.run_until(env, condition, boundary, |ev| match ev {
+            ContinuousEvent::Update { stats, td_errors, .. } => {
+                critic_losses.push(f64::from(stats.critic_loss));
+                qs.push(f64::from(stats.mean_q));
+                actor_losses.extend(stats.actor_loss.map(f64::from));
+                alphas.push(f64::from(stats.alpha));
+                entropies.extend(stats.entropy.map(f64::from));
+                abs_td.extend(td_errors.iter().map(|d| d.abs()));
+            }
+            ContinuousEvent::EpisodeEnd(ep) => episodes.push(&ep, claim_success(ends)),
+        })?;
+        Ok(())
+    }
+    fn take_update_stats(&mut self, line: &mut JsonMap) -> String {
+        let critic_losses = std::mem::take(&mut self.critic_losses);
+        let qs = std::mem::take(&mut self.qs);
+        let actor_losses = std::mem::take(&mut self.actor_losses);
+        let alphas = std::mem::take(&mut self.alphas);
+        let entropies = std::mem::take(&mut self.entropies);
+        let abs_td = std::mem::take(&mut self.abs_td);
+        let stochastic = self.trainer.config().algorithm == agent::continuous::Algorithm::Sac;
+        if let Some(v) = mean(&critic_losses) {
+            line.insert("losses/qf_loss".into(), json!(v));
+            line.insert("losses/q_values".into(), json!(mean(&qs)));
+            if let Some(a) = mean(&actor_losses) {
+                line.insert("losses/actor_loss".into(), json!(a));
+            }
+            if stochastic {
+                line.insert("losses/alpha".into(), json!(mean(&alphas)));
+                if let Some(h) = mean(&entropies) {
+                    line.insert("losses/entropy".into(), json!(h));
+                }
+            }
+            insert_td_error_quantiles(line, &abs_td);
+        }
+        let fmt = |v: Option<f64>| v.map(|l| format!("{l:.4}")).unwrap_or_else(|| "-".into());
+        let alpha = if stochastic { format!(" · α {}", fmt(mean(&alphas))) } else { String::new() };
+        format!("qf loss {} · actor loss {}{alpha}", fmt(mean(&critic_losses)), fmt(mean(&actor_losses)))
+    }
+    fn greedy_eval(&mut self, seeds: u64) -> Result<EvalSummary, RunsError> {
+        // A copy: acting uses the learner's scratch buffers, and the trainer's bytes must not
+        // depend on when the run was evaluated.
+        let mut learner = self.trainer.learner().clone();
+        tuning_eval(&mut ActorRollout { learner: &mut learner, env: &mut self.eval_env }, seeds)
+    }
+    fn checkpoint_bytes(&self) -> Result<Vec<u8>, RunsError> {
+        Ok(self.trainer.checkpoint_bytes()?)
+    }
+    fn state_bytes(&self) -> Result<Vec<u8>, RunsError> {
+        Ok(self.trainer.state_bytes()?)
+    }
+    fn config_toml(&self) -> Result<String, RunsError> {
+        Ok(self.trainer.config().to_toml_string()?)
+    }
+    fn training_conditions(&self) -> String {
+        agent::conditions::describe(None)
+    }
+}
+
+fn new_trainer(config: &ContinuousConfig, seed: u64) -> Result<ContinuousTrainer, RunsError> {
+    Ok(ContinuousTrainer::new(config, task::obs::OBS_DIM, task::BOX_DIM, seed)?)
+}
+
+fn create_run(
+    new: &NewRun,
+    mut config: ContinuousConfig,
+    opts: &TrainOptions,
+) -> Result<(ContinuousTrainer, rundir::RunMeta), RunsError> {
+    if let Some(t) = new.total_timesteps {
+        config.total_timesteps = t;
+        config.validate().map_err(|source| RunsError::TotalTimesteps { source })?;
+    }
+    let actions = AgentConfig::Continuous(config.clone()).action_set(new.action_set.as_deref(), "train")?;
+    refuse_existing_run(&new.out)?;
+    // Before the directory exists: the trainer refuses a replay that cannot fit in memory.
+    let trainer = new_trainer(&config, new.seed).map_err(|e| match e {
+        RunsError::Agent(source) => RunsError::Config { path: new.config.clone(), source },
+        e => e,
+    })?;
+    let meta = create_run_dir(
+        new,
+        opts,
+        RunRecord {
+            actions,
+            trainer: trainer_name(&config),
+            training_conditions: agent::conditions::describe(None),
+            config_toml: &config.to_toml_string()?,
+        },
+    )?;
+    Ok((trainer, meta))
+}
+
+/// [`crate::train()`] of an actor-critic config (a new run's, or the resumed run's own).
+pub(crate) fn train_continuous(
+    target: &TrainTarget,
+    config: ContinuousConfig,
+    opts: &TrainOptions,
+    progress: &mut dyn Progress,
+    cancel: &AtomicBool,
+) -> Result<PathBuf, RunsError> {
+    let (dir, trainer, run_meta) = match target {
+        TrainTarget::Resume(dir) => {
+            let (trainer, meta) = open_for_resume(
+                dir,
+                opts,
+                progress,
+                |path| ContinuousTrainer::load_state(path),
+                |t: &ContinuousTrainer| t.progress().env_steps,
+                |meta| new_trainer(&config, meta.seed),
+            )?;
+            (dir.clone(), trainer, meta)
+        }
+        TrainTarget::New(new) => {
+            let (trainer, meta) = create_run(new, config, opts)?;
+            (new.out.clone(), trainer, meta)
+        }
+    };
+    // The run's own set, checked again: a run.json edited to a discrete set is refused.
+    AgentConfig::Continuous(trainer.config().clone()).action_set(Some(&run_meta.action_set), "train")?;
+    if opts.audit_every > 0 {
+        progress.note(&format!(
+            "the training audit log (--audit-every) is written for DQN runs only; this {} run writes none",
+            trainer.config().algorithm.name()
+        ));
+    }
+    let env = Tracked::new(PushBoxEnv::with_scene(load_scene(opts)?)?);
+    let eval_env = PushBoxEnv::with_scene(load_scene(opts)?)?;
+    let mut run = ContinuousRun {
+        trainer,
+        ends: env.ends.clone(),
+        env,
+        eval_env,
+        condition: Condition::nominal(),
+        critic_losses: Vec::new(),
+        qs: Vec::new(),
+        actor_losses: Vec::new(),
+        alphas: Vec::new(),
+        entropies: Vec::new(),
+        abs_td: Vec::new(),
+    };
+    drive(dir, &mut run, &run_meta, &["nominal".to_string()], opts, progress, cancel)
+}
