@@ -10,6 +10,21 @@
 //!
 //! Concurrency: the sweep holds `OUT/.sweep.lock` while it runs cells and each cell holds its
 //! own `.lock`, so two sweeps on one directory never run (or write) the same cell twice.
+//!
+//! Learners: a variant is any learner [`AgentConfig`] parses — DQN, or DDPG/TD3/SAC — on its own
+//! action set, so one grid can compare learners (sweeps/learners.toml) as well as ablate one
+//! (sweeps/stabilizers.toml, sweeps/continuous.toml). An axis value may name its own
+//! `base_config` (replacing the sweep's for that variant, before any patch) and `action_set`; a
+//! variant acts in its axis value's set, else the sweep's `action_set`, else its config's
+//! natural set, and a learner on a set of the other kind is refused when the sweep loads.
+//!
+//! Patches: a variant's config is its base config, then the sweep's `patch`, then each axis
+//! value's `patch` in axis order. A patch key replaces the base's value, except that a table
+//! merges into the base's table of that name key by key (recursively), so
+//! `{ td3 = { twin_critics = false } }` keeps the base's other `[td3]` keys. A patch table with
+//! a `kind` key is a tagged choice (the DQN's `target = { kind = "hard", period = 1000 }`) and
+//! replaces the base's table whole: the keys of one kind mean nothing to another. Arrays
+//! (`training_conditions`, `hidden`) replace whole.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -17,12 +32,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use agent::DqnConfig;
 use rundir::{CellState, CellStatus};
 use serde::Deserialize;
+use task::ActionSet;
 
 use crate::error::io;
-use crate::{Finish, Progress, RunsError, Unit};
+use crate::{AgentConfig, Finish, Progress, RunsError, Unit};
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -35,6 +50,9 @@ struct SweepFile {
     eval_every: Option<u64>,
     eval_seeds: Option<u64>,
     checkpoint_every: Option<u64>,
+    /// Action set of every variant whose axis values name none (default: each config's natural
+    /// set, `AgentConfig::natural_action_set`).
+    action_set: Option<String>,
     /// A patch every variant gets, applied to the base config before the axes' patches (a
     /// published sweep pins settings whose default moved, e.g. `{ collector = "sequential" }`).
     #[serde(default)]
@@ -64,8 +82,38 @@ struct Axis {
 #[serde(deny_unknown_fields)]
 struct AxisValue {
     label: String,
+    /// This variant's base config instead of the sweep's (another learner), before the patches.
+    base_config: Option<PathBuf>,
+    /// This variant's action set instead of the sweep's.
+    action_set: Option<String>,
     #[serde(default)]
     patch: toml::Table,
+}
+
+/// One variant of a grid: its whole config and the action set its runs act in.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Variant {
+    /// Variant name (`AXIS-LABEL_AXIS-LABEL…`, or `base` without axes).
+    pub name: String,
+    /// The learner's whole config (base config + patches + the sweep's step count).
+    pub config: AgentConfig,
+    /// The action set its cells train and are evaluated in (checked against the learner).
+    pub action_set: ActionSet,
+}
+
+/// Writes `patch` into `base`: see the module docs (tables merge key by key, a table with a
+/// `kind` key or any other value replaces).
+fn apply_patch(base: &mut toml::Table, patch: &toml::Table) {
+    for (key, value) in patch {
+        match (base.get_mut(key), value) {
+            (Some(toml::Value::Table(into)), toml::Value::Table(from)) if !from.contains_key("kind") => {
+                apply_patch(into, from)
+            }
+            _ => {
+                base.insert(key.clone(), value.clone());
+            }
+        }
+    }
 }
 
 /// A loaded, validated sweep: every cell's config has been built and checked.
@@ -75,8 +123,8 @@ pub struct Sweep {
     pub name: String,
     /// Panel to evaluate every cell on.
     pub panel: PathBuf,
-    /// (variant name, full config) in grid order.
-    pub variants: Vec<(String, DqnConfig)>,
+    /// The variants in grid order.
+    pub variants: Vec<Variant>,
     /// Seeds, each run for every variant.
     pub seeds: Vec<u64>,
     /// The sweep file's baseline variant, if it names one.
@@ -84,8 +132,8 @@ pub struct Sweep {
     /// Readable names, by variant.
     pub labels: BTreeMap<String, String>,
     /// Variants of the grid left out because their effective config
-    /// (`agent::DqnConfig::effective`) equals an earlier variant's: kept variant → the ones it
-    /// stands for. They would train the same weights; the grid runs them once and says so.
+    /// ([`AgentConfig::effective`]) and action set equal an earlier variant's: kept variant → the
+    /// ones it stands for. They would train the same weights; the grid runs them once and says so.
     pub same_as: BTreeMap<String, Vec<String>>,
     eval_every: u64,
     eval_seeds: u64,
@@ -118,10 +166,19 @@ impl Sweep {
         if file.seeds.is_empty() {
             return Err(ctx("field `seeds` is empty".into()));
         }
-        let base_text = std::fs::read_to_string(&file.base_config)
-            .map_err(|e| ctx_by(format!("reading base_config {}", file.base_config.display()), e.into()))?;
-        let base: toml::Table = toml::from_str(&base_text)
-            .map_err(|e| ctx_by(format!("parsing {}", file.base_config.display()), e.into()))?;
+        // Base configs by path: the sweep's, and each axis value's own.
+        let mut bases: BTreeMap<&Path, toml::Table> = BTreeMap::new();
+        let axis_bases = file.axis.iter().flat_map(|a| &a.value).filter_map(|v| v.base_config.as_deref());
+        for path in std::iter::once(file.base_config.as_path()).chain(axis_bases) {
+            if bases.contains_key(path) {
+                continue;
+            }
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| ctx_by(format!("reading base_config {}", path.display()), e.into()))?;
+            let table: toml::Table =
+                toml::from_str(&text).map_err(|e| ctx_by(format!("parsing {}", path.display()), e.into()))?;
+            bases.insert(path, table);
+        }
         if !file.panel.is_file() {
             return Err(ctx(format!("panel {} does not exist", file.panel.display())));
         }
@@ -171,48 +228,71 @@ impl Sweep {
         if combos.is_empty() {
             return Err(ctx("`exclude` drops every variant".into()));
         }
-        let mut variants = Vec::new();
+        let mut variants: Vec<Variant> = Vec::new();
         for combo in combos {
-            let mut table = base.clone();
-            for (k, v) in &file.patch {
-                table.insert(k.clone(), v.clone());
-            }
-            let mut name_parts = Vec::new();
-            for (axis, value) in file.axis.iter().zip(&combo) {
-                name_parts.push(format!("{}-{}", axis.name, value.label));
-                for (k, v) in &value.patch {
-                    table.insert(k.clone(), v.clone());
+            let name_parts: Vec<String> = file
+                .axis
+                .iter()
+                .zip(&combo)
+                .map(|(axis, value)| format!("{}-{}", axis.name, value.label))
+                .collect();
+            let name = if name_parts.is_empty() { "base".to_string() } else { name_parts.join("_") };
+            // An axis value's base config or action set applies to its variant; two axes naming
+            // one for the same variant would make the grid's meaning depend on axis order.
+            let only_one = |what: &str, picked: Vec<(&str, &str)>| match picked.as_slice() {
+                [] => Ok(None),
+                [(_, v)] => Ok(Some(v.to_string())),
+                [(a, _), (b, _), ..] => {
+                    Err(ctx(format!("variant {name}: axes '{a}' and '{b}' both set {what}")))
                 }
+            };
+            let pick = |get: fn(&AxisValue) -> Option<&str>| -> Vec<(&str, &str)> {
+                file.axis.iter().zip(&combo).filter_map(|(a, v)| Some((a.name.as_str(), get(v)?))).collect()
+            };
+            let base_path = only_one("base_config", pick(|v| v.base_config.as_deref()?.to_str()))?
+                .map_or_else(|| file.base_config.clone(), PathBuf::from);
+            let set_name =
+                only_one("action_set", pick(|v| v.action_set.as_deref()))?.or(file.action_set.clone());
+            let mut table = bases[base_path.as_path()].clone();
+            apply_patch(&mut table, &file.patch);
+            for value in &combo {
+                apply_patch(&mut table, &value.patch);
             }
             if let Some(t) = file.total_timesteps {
                 table.insert("total_timesteps".into(), toml::Value::Integer(t as i64));
             }
-            let name = if name_parts.is_empty() { "base".to_string() } else { name_parts.join("_") };
-            let text = toml::to_string(&table).map_err(|e| ctx_by(format!("variant {name}"), e.into()))?;
-            let config =
-                DqnConfig::from_toml_str(&text).map_err(|e| ctx_by(format!("variant {name}"), e.into()))?;
-            crate::conditions::check(&config).map_err(|e| ctx_by(format!("variant {name}"), e.into()))?;
-            variants.push((name, config));
+            let at = format!("variant {name} (base config {})", base_path.display());
+            let text = toml::to_string(&table).map_err(|e| ctx_by(at.clone(), e.into()))?;
+            let config = AgentConfig::from_toml_str(&text).map_err(|e| ctx_by(at.clone(), e.into()))?;
+            if let AgentConfig::Dqn(dqn) = &config {
+                crate::conditions::check(dqn).map_err(|e| ctx_by(at.clone(), e.into()))?;
+            }
+            let action_set =
+                config.action_set(set_name.as_deref(), "sweep").map_err(|e| ctx_by(at.clone(), e.into()))?;
+            variants.push(Variant { name, config, action_set });
         }
-        if let Some(bad) = file.labels.keys().find(|k| !variants.iter().any(|(n, _)| n == *k)) {
-            let names: Vec<&str> = variants.iter().map(|(n, _)| n.as_str()).collect();
+        if let Some(bad) = file.labels.keys().find(|k| !variants.iter().any(|v| &v.name == *k)) {
+            let names: Vec<&str> = variants.iter().map(|v| v.name.as_str()).collect();
             return Err(ctx(format!("labels: `{bad}` is not a variant (variants: {})", names.join(", "))));
         }
         // Variants that would train the same weights run once: the first in grid order stays.
-        let mut kept: Vec<(String, DqnConfig)> = Vec::new();
+        let mut kept: Vec<Variant> = Vec::new();
         let mut same_as: BTreeMap<String, Vec<String>> = BTreeMap::new();
-        for (name, config) in variants {
-            let effective = config.effective();
-            match kept.iter().find(|(_, c)| c.effective() == effective) {
-                Some((first, _)) => same_as.entry(first.clone()).or_default().push(name),
-                None => kept.push((name, config)),
+        for variant in variants {
+            let effective = variant.config.effective();
+            match kept
+                .iter()
+                .find(|k| k.action_set == variant.action_set && k.config.effective() == effective)
+            {
+                Some(first) => same_as.entry(first.name.clone()).or_default().push(variant.name),
+                None => kept.push(variant),
             }
         }
         let variants = kept;
         if let Some(b) = &file.baseline
-            && !variants.iter().any(|(n, _)| n == b)
+            && !variants.iter().any(|v| &v.name == b)
         {
-            let names: Vec<&str> = variants.iter().map(|(n, _)| n.as_str()).collect();
+            let names: Vec<&str> = variants.iter().map(|v| v.name.as_str()).collect();
             let merged = same_as.iter().find(|(_, v)| v.contains(b)).map(|(k, _)| k.as_str());
             return Err(ctx(match merged {
                 Some(k) => {
@@ -238,9 +318,9 @@ impl Sweep {
     /// Every cell, variant-major.
     pub fn cells(&self) -> Vec<Cell> {
         let mut out = Vec::new();
-        for (variant, _) in &self.variants {
+        for variant in &self.variants {
             for &seed in &self.seeds {
-                out.push(Cell { index: out.len(), variant: variant.clone(), seed });
+                out.push(Cell { index: out.len(), variant: variant.name.clone(), seed });
             }
         }
         out
@@ -490,9 +570,9 @@ pub fn run_cell(
     }
     write_cell(&dir, &sweep, cell, CellState::Running, None)?;
     let mut run = || -> Result<(), RunsError> {
-        let config = &sweep.variants.iter().find(|(n, _)| *n == cell.variant).expect("variant of a cell").1;
+        let variant = sweep.variants.iter().find(|v| v.name == cell.variant).expect("variant of a cell");
         let config_path = dir.join("cell-config.toml");
-        rundir::write_atomic(&config_path, config.to_toml_string()?.as_bytes())?;
+        rundir::write_atomic(&config_path, variant.config.to_toml_string()?.as_bytes())?;
         if !rundir::is_complete(&dir) {
             let opts = crate::TrainOptions {
                 eval_every: sweep.eval_every,
@@ -500,7 +580,15 @@ pub fn run_cell(
                 checkpoint_every: sweep.checkpoint_every,
                 ..crate::TrainOptions::default()
             };
-            let target = crate::TrainTarget::new_or_resume(&dir, &config_path, cell.seed);
+            let target = if dir.join(rundir::RUN_FILE).exists() {
+                crate::TrainTarget::Resume(dir.clone())
+            } else {
+                crate::TrainTarget::New(crate::NewRun {
+                    seed: cell.seed,
+                    action_set: Some(variant.action_set.name().to_string()),
+                    ..crate::NewRun::new(&config_path, &dir)
+                })
+            };
             crate::train(&target, &opts, progress, cancel)?;
         }
         let opts = crate::EvalOptions {
@@ -734,7 +822,7 @@ fn merge(
         .baseline
         .clone()
         .or_else(|| sweep.baseline.clone())
-        .or_else(|| sweep.variants.first().map(|(n, _)| n.clone()));
+        .or_else(|| sweep.variants.first().map(|v| v.name.clone()));
     let reference = scripted_reference(sweep, &opts.out, progress)?;
     let dir = opts.out.join("report");
     let report = build_report(&[opts.out.join("cells"), reference], &dir, baseline.as_deref())?;
@@ -842,7 +930,7 @@ mod tests {
     }
 
     fn names(s: &Sweep) -> Vec<&str> {
-        s.variants.iter().map(|(n, _)| n.as_str()).collect()
+        s.variants.iter().map(|v| v.name.as_str()).collect()
     }
 
     #[test]
@@ -906,7 +994,7 @@ mod tests {
         );
         let pruned = load_with("pruned", "exclude = [{ replay = \"off\", double = \"on\" }]").unwrap();
         assert_eq!(names(&pruned), ["replay-on_double-off", "replay-on_double-on", "replay-off_double-off"]);
-        let (_, off) = &pruned.variants[2];
+        let AgentConfig::Dqn(off) = &pruned.variants[2].config else { panic!("a DQN variant") };
         assert!(!off.replay.enabled && !off.double_q, "the kept variant keeps its patch");
         let one_axis = load_with("one-axis", "exclude = [{ replay = \"off\" }]").unwrap();
         assert_eq!(names(&one_axis), ["replay-on_double-off", "replay-on_double-on"]);
@@ -960,15 +1048,209 @@ mod tests {
             // The published sweeps ran the sequential loop; their sweep-wide patch keeps them
             // reproducible now that configs/dqn.toml pipelines.
             if path.ends_with("stabilizers.toml") || path.ends_with("training-conditions.toml") {
-                for (n, c) in &sweep.variants {
-                    assert_eq!(c.collector, agent::Collector::Sequential, "{path}: {n}");
+                for v in &sweep.variants {
+                    assert_eq!(dqn(v).collector, agent::Collector::Sequential, "{path}: {}", v.name);
                 }
             }
             if path.ends_with("collector.toml") {
-                let kinds: Vec<_> = sweep.variants.iter().map(|(_, c)| c.collector).collect();
+                let kinds: Vec<_> = sweep.variants.iter().map(|v| dqn(v).collector).collect();
                 assert_eq!(kinds, [agent::Collector::Sequential, agent::Collector::Pipelined]);
             }
+            if path.ends_with("continuous.toml") {
+                assert_eq!(sweep.seeds, [0, 1, 2, 3, 4]);
+                // 2 × 2 × 2 switches of configs/td3.toml, none the same run as another.
+                assert_eq!(sweep.variants.len(), 8, "{:?}", names(sweep));
+                let base = AgentConfig::from_toml_file(&r.join("configs/td3.toml")).unwrap();
+                let AgentConfig::Continuous(base) = base else { panic!("configs/td3.toml is TD3") };
+                let mut corners = std::collections::BTreeSet::new();
+                for v in &sweep.variants {
+                    assert_eq!(v.action_set, ActionSet::PlanarBox, "{}", v.name);
+                    let AgentConfig::Continuous(c) = &v.config else { panic!("{} is not TD3", v.name) };
+                    let td3 = c.td3.as_ref().expect("[td3]");
+                    let base_td3 = base.td3.as_ref().expect("[td3]");
+                    corners.insert((td3.twin_critics, td3.target_smoothing, td3.policy_delay));
+                    // Only the three switches move; the rest of [td3] is the base's.
+                    assert_eq!(
+                        (td3.exploration_noise, td3.target_noise, td3.target_noise_clip),
+                        (base_td3.exploration_noise, base_td3.target_noise, base_td3.target_noise_clip),
+                        "{}",
+                        v.name
+                    );
+                    assert_eq!((c.train_freq, c.total_timesteps), (4, 300_000), "{}", v.name);
+                    assert!(sweep.labels.contains_key(&v.name), "{} has no readable label", v.name);
+                }
+                assert_eq!(corners.len(), 8, "every corner of the cube");
+                let ddpg_like = sweep.variants.iter().find(|v| v.name == "twin-off_smoothing-off_delay-1");
+                let AgentConfig::Continuous(c) = &ddpg_like.expect("the all-off corner").config else {
+                    panic!()
+                };
+                let td3 = c.td3.as_ref().unwrap();
+                assert!(!td3.twin_critics && !td3.target_smoothing && td3.policy_delay == 1);
+                assert_eq!(sweep.baseline.as_deref(), Some("twin-on_smoothing-on_delay-2"));
+            }
         }
+        let by_name = |n: &str| {
+            let (_, s) = loaded.iter().find(|(p, _)| p.ends_with(n)).unwrap_or_else(|| panic!("{n} shipped"));
+            s.as_ref().unwrap()
+        };
+        let (learners, stabilizers) = (by_name("learners.toml"), by_name("stabilizers.toml"));
+        // The learners table's DQN row is the published stabilizer table's plain DQN.
+        let published = stabilizers.variants.iter().find(|v| Some(&v.name) == stabilizers.baseline.as_ref());
+        let dqn9 = learners.variants.iter().find(|v| v.name == "learner-dqn-planar-9").unwrap();
+        let published = published.unwrap();
+        assert_eq!((&dqn9.config, dqn9.action_set), (&published.config, published.action_set));
+        assert_eq!(learners.seeds, stabilizers.seeds);
+    }
+
+    fn dqn(v: &Variant) -> &agent::DqnConfig {
+        match &v.config {
+            AgentConfig::Dqn(c) => c,
+            AgentConfig::Continuous(_) => panic!("{} is not a DQN variant", v.name),
+        }
+    }
+
+    /// Writes sweep `body` (`ROOT/` stands for the repository) and loads it.
+    fn load_text(name: &str, body: &str) -> Result<Sweep, RunsError> {
+        let dir = std::env::temp_dir().join(format!("pushbench-sweep-unit-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("sweep.toml");
+        std::fs::write(&f, body.replace("ROOT/", &format!("{}/", root().display()))).unwrap();
+        Sweep::load(&f)
+    }
+
+    /// A one-axis sweep on configs/td3.toml with the axis values `values`.
+    fn td3_sweep(name: &str, values: &str) -> Result<Sweep, RunsError> {
+        load_text(
+            name,
+            &format!(
+                "name = \"t\"\nbase_config = \"ROOT/configs/td3.toml\"\npanel = \"ROOT/panels/smoke.toml\"\n\
+                 seeds = [0]\n[[axis]]\nname = \"a\"\nvalue = [{values}]\n"
+            ),
+        )
+    }
+
+    /// The issue-13 table: five learners, each on its own action set, 5 seeds each; the two DQN
+    /// variants have equal configs and differ only in their set, so both run.
+    #[test]
+    fn the_learners_sweep_is_five_learners_on_their_own_sets() {
+        let r = root();
+        let text = std::fs::read_to_string(r.join("sweeps/learners.toml"))
+            .unwrap()
+            .replace("\"configs/", "\"ROOT/configs/")
+            .replace("\"panels/", "\"ROOT/panels/");
+        let s = load_text("learners", &text).unwrap();
+        let got: Vec<(&str, &str, ActionSet)> =
+            s.variants.iter().map(|v| (v.name.as_str(), v.config.algorithm(), v.action_set)).collect();
+        assert_eq!(
+            got,
+            [
+                ("learner-dqn-planar-9", "dqn", ActionSet::Planar9),
+                ("learner-dqn-planar-5", "dqn", ActionSet::Planar5),
+                ("learner-ddpg", "ddpg", ActionSet::PlanarBox),
+                ("learner-td3", "td3", ActionSet::PlanarBox),
+                ("learner-sac", "sac", ActionSet::PlanarBox),
+            ]
+        );
+        assert_eq!(s.seeds, [0, 1, 2, 3, 4]);
+        assert_eq!(s.cells().len(), 25);
+        assert!(s.same_as.is_empty(), "{:?}", s.same_as);
+        assert_eq!(s.variants[0].config, s.variants[1].config, "one DQN config, on two sets");
+        assert_eq!(s.baseline.as_deref(), Some("learner-dqn-planar-9"));
+        for v in &s.variants {
+            assert_eq!(v.config.total_timesteps(), 300_000, "{}", v.name);
+            assert!(s.labels.contains_key(&v.name), "{} has no readable label", v.name);
+            match &v.config {
+                AgentConfig::Dqn(c) => assert_eq!(c.collector, agent::Collector::Sequential, "{}", v.name),
+                AgentConfig::Continuous(c) => assert_eq!(c.train_freq, 4, "{}", v.name),
+            }
+        }
+        let labels: Vec<&str> = s.variants.iter().map(|v| s.labels[&v.name].as_str()).collect();
+        assert_eq!(labels, ["DQN planar-9", "DQN planar-5", "DDPG", "TD3", "SAC"]);
+    }
+
+    /// A patch table merges into the base's table: the base's other keys stay.
+    #[test]
+    fn a_nested_patch_keeps_the_base_tables_other_keys() {
+        let s =
+            td3_sweep("nested", "{ label = \"one\", patch = { td3 = { twin_critics = false } } }").unwrap();
+        let AgentConfig::Continuous(mut expected) =
+            AgentConfig::from_toml_file(&root().join("configs/td3.toml")).unwrap()
+        else {
+            panic!("configs/td3.toml is TD3")
+        };
+        let td3 = expected.td3.as_mut().unwrap();
+        assert!(td3.twin_critics, "the base has twin critics on, so the patch changes something");
+        td3.twin_critics = false;
+        assert_eq!(s.variants[0].config, AgentConfig::Continuous(expected));
+    }
+
+    /// A patch table with a `kind` key is a tagged choice: it replaces the base's table whole.
+    #[test]
+    fn a_patch_table_with_a_kind_replaces_the_base_table() {
+        let mut base: toml::Table =
+            toml::from_str("[target]\nkind = \"hard\"\nperiod = 1000\n[td3]\na = 1\nb = 2\n").unwrap();
+        let patch: toml::Table =
+            toml::from_str("target = { kind = \"polyak\", tau = 0.005 }\ntd3 = { b = 3 }").unwrap();
+        apply_patch(&mut base, &patch);
+        let want: toml::Table =
+            toml::from_str("[target]\nkind = \"polyak\"\ntau = 0.005\n[td3]\na = 1\nb = 3\n").unwrap();
+        assert_eq!(base, want);
+        // Through a sweep: the polyak target of a DQN variant carries no hard-target period.
+        let s = load_with(
+            "kind",
+            "[[axis]]\nname = \"target\"\nvalue = [{ label = \"polyak\", patch = { target = { kind = \"polyak\", tau = 0.01 } } }]",
+        )
+        .unwrap();
+        let text = s.variants[0].config.to_toml_string().unwrap();
+        let written: toml::Table = toml::from_str(&text).unwrap();
+        assert_eq!(written["target"].as_table().unwrap().get("period"), None, "{text}");
+    }
+
+    #[test]
+    fn a_dqn_key_on_a_td3_variant_is_an_error_naming_variant_and_key() {
+        let e = td3_sweep("dqn-key", "{ label = \"td3\", patch = { double_q = true } }").unwrap_err();
+        let e = crate::error_chain(&e);
+        assert!(e.contains("variant a-td3") && e.contains("double_q"), "{e}");
+        let e = td3_sweep("dqn-table", "{ label = \"td3\", patch = { target = { kind = \"hard\" } } }")
+            .unwrap_err();
+        let e = crate::error_chain(&e);
+        assert!(e.contains("variant a-td3") && e.contains("target"), "{e}");
+    }
+
+    #[test]
+    fn a_learner_on_the_wrong_kind_of_set_is_refused_naming_variant_learner_and_set() {
+        let e = td3_sweep("td3-planar-9", "{ label = \"td3\", action_set = \"planar-9\" }").unwrap_err();
+        let e = crate::error_chain(&e);
+        assert!(e.contains("variant a-td3") && e.contains("td3") && e.contains("planar-9"), "{e}");
+        // The sweep-wide set applies where the axis value names none; the axis value's wins.
+        let e = load_with("dqn-box", "action_set = \"planar-box\"").unwrap_err();
+        let e = crate::error_chain(&e);
+        assert!(
+            e.contains("variant replay-on_double-off") && e.contains("dqn") && e.contains("planar-box"),
+            "{e}"
+        );
+        let s = load_with("dqn-5", "action_set = \"planar-5\"").unwrap();
+        assert!(s.variants.iter().all(|v| v.action_set == ActionSet::Planar5));
+    }
+
+    /// An axis value's base config replaces the sweep's for its variant, and the sweep-wide
+    /// patch still applies; two axes both naming one are refused.
+    #[test]
+    fn an_axis_value_s_base_config_is_its_variant_s() {
+        let body = "name = \"t\"\nbase_config = \"ROOT/configs/dqn.toml\"\npanel = \"ROOT/panels/smoke.toml\"\n\
+                    seeds = [0]\npatch = { gamma = 0.9 }\n[[axis]]\nname = \"l\"\nvalue = [{ label = \"dqn\" }, \
+                    { label = \"sac\", base_config = \"ROOT/configs/sac.toml\" }]\n";
+        let s = load_text("axis-base", body).unwrap();
+        let got: Vec<(&str, ActionSet)> =
+            s.variants.iter().map(|v| (v.config.algorithm(), v.action_set)).collect();
+        assert_eq!(got, [("dqn", ActionSet::Planar9), ("sac", ActionSet::PlanarBox)]);
+        let AgentConfig::Continuous(sac) = &s.variants[1].config else { panic!() };
+        assert_eq!(sac.gamma, 0.9);
+        let two = format!(
+            "{body}[[axis]]\nname = \"m\"\nvalue = [{{ label = \"td3\", base_config = \"ROOT/configs/td3.toml\" }}]\n"
+        );
+        let e = crate::error_chain(&load_text("two-bases", &two).unwrap_err());
+        assert!(e.contains("axes 'l' and 'm' both set base_config"), "{e}");
     }
 
     /// Variants that train the same weights run once: the grid keeps the first, says which it
