@@ -18,6 +18,11 @@ pub const STREAM_EXPLORE: u64 = 2;
 pub const STREAM_REPLAY: u64 = 3;
 /// Stream tag of training-episode seeds.
 pub const STREAM_EPISODES: u64 = 4;
+/// Stream tag of the randomness in a continuous learner's bootstrap during evaluation (TD3's
+/// smoothing noise, SAC's next-action sample), seeded by the episode seed: an evaluation's
+/// `B` is reproducible and independent of the thread count. (5 is
+/// [`crate::conditions::STREAM_CONDITIONS`].)
+pub const STREAM_EVAL_BOOTSTRAP: u64 = 6;
 
 /// SplitMix64 (Steele et al.): a bijective 64-bit mixer.
 pub fn splitmix64(x: u64) -> u64 {

@@ -224,7 +224,8 @@ pub fn traps(records: &[TransitionRecord], min_steps: usize) -> Vec<Trap> {
         if !last.truncated || last.terminated {
             continue;
         }
-        let names: Vec<&str> = steps.iter().map(|r| r.action_name.as_str()).collect();
+        let labels: Vec<String> = steps.iter().map(|r| r.action_label()).collect();
+        let names: Vec<&str> = labels.iter().map(String::as_str).collect();
         // Length of the longest suffix in which every action equals the one `period` before it.
         let tail = |period: usize| {
             let mut len = period.min(names.len());
@@ -240,11 +241,12 @@ pub fn traps(records: &[TransitionRecord], min_steps: usize) -> Vec<Trap> {
         };
         let from = names.len() - len;
         let action_gap = last.q_all.as_ref().and_then(|q| {
-            let chosen = *q.get(last.action_id as usize)?;
+            let id = last.action_id? as usize;
+            let chosen = *q.get(id)?;
             let other = q
                 .iter()
                 .enumerate()
-                .filter(|&(a, _)| a != last.action_id as usize)
+                .filter(|&(a, _)| a != id)
                 .map(|(_, &v)| v)
                 .fold(f64::NEG_INFINITY, f64::max);
             other.is_finite().then_some(chosen - other)
@@ -367,7 +369,7 @@ pub enum Check {
     TargetY,
     /// `td_error == target_y − online_q`.
     TdError,
-    /// `online_q == q_all[action_id]`.
+    /// `online_q == q_all[action_id]` (discrete), `online_q == critic_q[0]` (continuous).
     OnlineQ,
     /// `greedy_action` is an argmax of `q_all` (ties accepted).
     GreedyAction,
@@ -519,6 +521,7 @@ pub fn verify_with_tolerance(records: &[TransitionRecord], tol: f64) -> VerifyRe
         ];
         let has_values = core.iter().any(|(_, v)| v.is_some())
             || r.q_all.is_some()
+            || r.critic_q.is_some()
             || r.greedy_action.is_some()
             || r.bootstrap_action.is_some()
             || r.bootstrap_source.is_some();
@@ -577,23 +580,35 @@ pub fn verify_with_tolerance(records: &[TransitionRecord], tol: f64) -> VerifyRe
                     );
                 }
             }
+            if let (Some(critics), Some(online_q)) = (&r.critic_q, r.online_q) {
+                checks += 1;
+                match critics.first() {
+                    Some(&q1) if agrees(online_q, q1, tol) => {}
+                    first => fail(
+                        Check::OnlineQ,
+                        Some(online_q),
+                        first.copied(),
+                        format!("online_q {online_q} ≠ critic_q[0] = {first:?}"),
+                    ),
+                }
+            }
             if let Some(q_all) = &r.q_all {
                 if let Some(online_q) = r.online_q {
                     checks += 1;
-                    match q_all.get(r.action_id as usize) {
+                    match r.action_id.and_then(|a| q_all.get(a as usize)) {
                         Some(&qa) if agrees(online_q, qa, tol) => {}
                         Some(&qa) => fail(
                             Check::OnlineQ,
                             Some(online_q),
                             Some(qa),
-                            format!("online_q {online_q} ≠ q_all[{}] = {qa}", r.action_id),
+                            format!("online_q {online_q} ≠ q_all[{}] = {qa}", r.action_label()),
                         ),
                         None => fail(
                             Check::OnlineQ,
                             Some(online_q),
                             None,
                             format!(
-                                "action_id {} out of range for q_all of length {}",
+                                "action_id {:?} missing or out of range for q_all of length {}",
                                 r.action_id,
                                 q_all.len()
                             ),

@@ -54,8 +54,15 @@ pub struct TransitionRecord {
     pub obs_hash: String,
     /// [`obs_hash`] of `s'`.
     pub next_obs_hash: String,
-    pub action_id: u32,
-    pub action_name: String,
+    /// Action index, for a discrete action set; `None` for a continuous one (see `action`).
+    pub action_id: Option<u32>,
+    /// Action name, for a discrete action set; `None` for a continuous one.
+    pub action_name: Option<String>,
+    /// The action vector, for a continuous action set (`planar-box`: the two components in
+    /// `[−1, 1]` the policy chose, before the env clips them to the box); `None` for a
+    /// discrete one.
+    #[serde(with = "json_f64_vec_opt")]
+    pub action: Option<Vec<f64>>,
     #[serde(with = "json_f64")]
     pub reward: f64,
     /// `reward == terms.sum()`. `None` for a sampled replay transition: the buffer keeps the
@@ -71,11 +78,19 @@ pub struct TransitionRecord {
     /// `Q_online(s, ·)`, indexed by action id.
     #[serde(with = "json_f64_vec_opt")]
     pub q_all: Option<Vec<f64>>,
+    /// Each online critic's `Q_i(s, a)` for a continuous learner (twins: two, `online_q` the
+    /// first); `None` otherwise.
+    #[serde(with = "json_f64_vec_opt")]
+    pub critic_q: Option<Vec<f64>>,
     /// `B(s')`: double-Q `Q_target(s', argmax Q_online(s', ·))` or plain `max Q_target(s', ·)`.
     #[serde(with = "json_f64_opt")]
     pub next_value: Option<f64>,
     /// The action the max / argmax chose for `B`.
     pub bootstrap_action: Option<u32>,
+    /// The next action a continuous learner's `B` was computed at (TD3: the smoothed target
+    /// action; SAC: a sample of the policy at `s'`; DDPG: the target actor's); `None` otherwise.
+    #[serde(with = "json_f64_vec_opt")]
+    pub bootstrap_next_action: Option<Vec<f64>>,
     /// Which network supplied `B`: `"target"` or `"online"` (no target network).
     pub bootstrap_source: Option<String>,
     /// `γ·(1 − terminated)·B`.
@@ -94,6 +109,18 @@ pub struct TransitionRecord {
 }
 
 impl TransitionRecord {
+    /// The action as a label: its name (discrete), or its vector `(0.25, -1)` (continuous).
+    pub fn action_label(&self) -> String {
+        match (&self.action_name, &self.action) {
+            (Some(name), _) => name.clone(),
+            (None, Some(v)) => {
+                let parts: Vec<String> = v.iter().map(|x| format!("{x}")).collect();
+                format!("({})", parts.join(", "))
+            }
+            (None, None) => "?".to_string(),
+        }
+    }
+
     /// The source kind: the part of `source` before the first `:`, trimmed
     /// (`"replay: low-friction"` → `"replay"`); the whole `source` if it has no `:`.
     pub fn source_kind(&self) -> &str {
@@ -101,7 +128,7 @@ impl TransitionRecord {
     }
 
     /// The field names in declaration (and JSON) order.
-    pub const FIELD_NAMES: [&'static str; 25] = [
+    pub const FIELD_NAMES: [&'static str; 28] = [
         "run",
         "episode",
         "step",
@@ -112,6 +139,7 @@ impl TransitionRecord {
         "next_obs_hash",
         "action_id",
         "action_name",
+        "action",
         "reward",
         "terms",
         "terminated",
@@ -119,8 +147,10 @@ impl TransitionRecord {
         "gamma",
         "online_q",
         "q_all",
+        "critic_q",
         "next_value",
         "bootstrap_action",
+        "bootstrap_next_action",
         "bootstrap_source",
         "bootstrap",
         "target_y",

@@ -73,8 +73,13 @@ pub fn transition_json_schema() -> Value {
         "source": {"type": "string", "description": "\"rollout: <condition>\" (evaluation) or \"replay: <condition>\" (sampled replay transition and the condition it was collected under)."},
         "obs_hash": {"type": "string", "pattern": "^[0-9a-f]{16}$", "description": "First 8 bytes of SHA-256 of the little-endian f32 bytes of s, hex."},
         "next_obs_hash": {"type": "string", "pattern": "^[0-9a-f]{16}$", "description": "Same for s'."},
-        "action_id": {"type": "integer", "minimum": 0, "description": "Action index."},
-        "action_name": {"type": "string", "description": "Action name."},
+        "action_id": {"type": ["integer", "null"], "minimum": 0, "description": "Action index; null for a continuous action set (see action)."},
+        "action_name": {"type": ["string", "null"], "description": "Action name; null for a continuous action set."},
+        "action": {
+            "type": ["array", "null"],
+            "items": {"type": "number"},
+            "description": format!("The action vector of a continuous action set (planar-box: 2 values in [-1, 1], before the env clips them to the box); null for a discrete set.{NON_FINITE_NOTE}")
+        },
         "reward": number("Reward; the sum of terms."),
         "terms": terms,
         "terminated": {"type": "boolean", "description": "Episode ended in a terminal state (no bootstrap)."},
@@ -86,12 +91,21 @@ pub fn transition_json_schema() -> Value {
             "items": {"type": "number"},
             "description": format!("Q_online(s, ·) by action id; null (absent) for policies without values.{NON_FINITE_NOTE}")
         },
+        "critic_q": {
+            "type": ["array", "null"],
+            "items": {"type": "number"},
+            "description": format!("Each online critic's Q_i(s, a) of a continuous learner (twin critics: two; online_q is the first); null otherwise.{NON_FINITE_NOTE}")
+        },
         "next_value": nullable_number("B(s'): Q_target(s', argmax Q_online(s', ·)) (double Q) or max Q_target(s', ·)."),
         "bootstrap_action": nullable_integer("The action the max / argmax chose for B."),
+        "bootstrap_next_action": {
+            "type": ["array", "null"],
+            "items": {"type": "number"},
+            "description": format!("The next action a continuous learner's B was computed at (TD3: the smoothed target action; SAC: a sample of the policy at s'; DDPG: the target actor's); null otherwise.{NON_FINITE_NOTE}")
+        },
         "bootstrap_source": {
             "type": ["string", "null"],
-            "enum": ["target", "online", null],
-            "description": "Which network supplied B; null (absent) for policies without values."
+            "description": "Which network supplied B: \"target\" or \"online\" for DQN; for a continuous learner what B is, e.g. \"min of 2 target critics at the smoothed target actor's action\" (TD3) or \"min of 2 target critics at a policy sample, minus alpha·log pi\" (SAC); null (absent) for policies without values."
         },
         "bootstrap": nullable_number("gamma·(1 − terminated)·B."),
         "target_y": nullable_number("reward + bootstrap."),

@@ -241,8 +241,8 @@ fn episode_of(id: u64, actions: &[u32], terminated: bool) -> Vec<TransitionRecor
             r.step = k as u32;
             r.seed = 1000 + id;
             r.condition = "nominal".into();
-            r.action_id = a;
-            r.action_name = names[a as usize].into();
+            r.action_id = Some(a);
+            r.action_name = Some(names[a as usize].into());
             let last = k + 1 == actions.len();
             r.terminated = last && terminated;
             r.truncated = last && !terminated;

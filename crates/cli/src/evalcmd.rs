@@ -1,5 +1,6 @@
-//! `pushbench eval`: one greedy pass of a checkpoint (or the scripted / random policy) over a
-//! panel; writes metrics.json/.md/.csv and the audit log `audit.mcap` (one record per
+//! `pushbench eval`: one greedy pass of a checkpoint — DQN, or the deterministic actor of a
+//! DDPG/TD3/SAC one (SAC: its mean action), with its critics' values — or of the scripted /
+//! random policy over a panel; writes metrics.json/.md/.csv and the audit log `audit.mcap` (one record per
 //! transition, plus the scene channel) from the same pass, and prints the table. The driver is
 //! `runs::evaluate`; this module is its command line and films the videos (the renderer is
 //! linked here only).
@@ -43,6 +44,11 @@ pub struct EvalArgs {
     /// Conditions to film (comma-separated names; default: all).
     #[arg(long, value_delimiter = ',')]
     pub video_conditions: Vec<String>,
+    /// Action set (default: the checkpoint's own, planar-9 for a built-in policy). A checkpoint
+    /// is evaluated only in the set it was trained in: a DQN one on planar-box or a TD3 one on
+    /// planar-9 is refused, naming both.
+    #[arg(long)]
+    pub action_set: Option<String>,
 }
 
 impl EvalArgs {
@@ -65,6 +71,7 @@ impl EvalArgs {
             audit: !self.no_audit,
             videos: self.videos,
             video_conditions: self.video_conditions.clone(),
+            action_set: self.action_set.clone(),
         }
     }
 }

@@ -23,7 +23,9 @@ use std::sync::atomic::Ordering;
 use gym::Env;
 use task::PushEnv;
 
-use crate::evaluate::{Accumulator, EvalOptions, EvalTransition, attach_values, finish_report, poses};
+use crate::evaluate::{
+    Accumulator, EvalOptions, EvalTransition, TakenAction, attach_values, finish_report, poses,
+};
 use crate::{Episode, EvalError, EvalReport, Panel};
 
 /// `bootstrap_source` of a batched evaluation with values: `B(s′)` is the max of the values the
@@ -230,7 +232,7 @@ fn step_all(live: &mut [Live], actions: &[usize], threads: usize) -> Result<(), 
                             continue;
                         }
                         let s = l.env.step(a)?;
-                        l.transitions.push(EvalTransition::of(&l.obs, a, &s, &l.env));
+                        l.transitions.push(EvalTransition::of(&l.obs, TakenAction::Index(a), &s, &l.env));
                         l.obs = s.obs;
                         l.end = s.info.end;
                     }

@@ -41,25 +41,130 @@ pub type PolicyFactory<'a> = &'a (dyn Fn() -> Box<dyn Policy + Send> + Sync);
 /// Builds one value model per worker thread.
 pub type ValueFactory<'a> = &'a (dyn Fn() -> Box<dyn ValueModel + Send> + Sync);
 
+/// A policy acting in a continuous action set (`planar-box`): the deterministic actor of
+/// DDPG/TD3, SAC's mean action.
+pub trait ContinuousPolicy {
+    /// Short name (`td3`, `sac`, …).
+    fn name(&self) -> &str;
+    /// Called at each episode start with its seed.
+    fn reset(&mut self, seed: u64);
+    /// The action for `obs` (each value in `[−1, 1]`); an error (a non-finite output, say)
+    /// fails the evaluation, naming the episode.
+    fn act(&mut self, obs: &[f32]) -> Result<Vec<f32>, String>;
+}
+
+/// What a continuous learner's critics say of one transition (docs/push-v1.md §"The audit
+/// record", continuous record).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CriticValues {
+    /// Each online critic's `Q_i(s, a)` of the taken action; the first is `online_q`.
+    pub critic_q: Vec<f64>,
+    /// `B(s')`, what the learner bootstraps with.
+    pub next_value: f64,
+    /// The next action `B` was computed at.
+    pub next_action: Vec<f32>,
+}
+
+/// The critics of a continuous learner, for its evaluation transitions.
+pub trait CriticModel {
+    /// Discount γ the critics were trained with.
+    fn gamma(&self) -> f64;
+    /// [`CriticValues`] for `n` transitions of one episode (`obs`, `next_obs` `n × obs_dim`,
+    /// `actions` `n × action_dim`, `rewards` and `terminated` per row). `episode_seed` seeds
+    /// any randomness of `B` (TD3's smoothing noise, SAC's next-action sample), so a pass is
+    /// reproducible.
+    #[allow(clippy::too_many_arguments)]
+    fn values(
+        &mut self,
+        obs: &[f32],
+        actions: &[f32],
+        rewards: &[f64],
+        next_obs: &[f32],
+        terminated: &[bool],
+        n: usize,
+        episode_seed: u64,
+    ) -> Result<Vec<CriticValues>, String>;
+    /// What `B` is, in words (`min of 2 target critics at the smoothed target actor's action`).
+    fn bootstrap_source(&self) -> String;
+}
+
+/// Builds one continuous policy per worker thread.
+pub type ContinuousPolicyFactory<'a> = &'a (dyn Fn() -> Box<dyn ContinuousPolicy + Send> + Sync);
+/// Builds one critic model per worker thread.
+pub type CriticFactory<'a> = &'a (dyn Fn() -> Box<dyn CriticModel + Send> + Sync);
+
+/// The policy an evaluation plays: a discrete one with optional Q-values, or a continuous one
+/// with optional critics.
+#[derive(Clone, Copy)]
+#[allow(missing_debug_implementations)] // factories are closures
+pub enum Actor<'a> {
+    /// Acts with an action index.
+    Discrete {
+        /// Builds the policy.
+        policy: PolicyFactory<'a>,
+        /// Builds its value model, if it has values.
+        values: Option<ValueFactory<'a>>,
+    },
+    /// Acts with an action vector.
+    Continuous {
+        /// Builds the policy.
+        policy: ContinuousPolicyFactory<'a>,
+        /// Builds its critics, if it has them.
+        critics: Option<CriticFactory<'a>>,
+    },
+}
+
+/// The action one transition took.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum TakenAction {
+    /// An index into a discrete action set.
+    Index(usize),
+    /// A vector of a continuous action set, as the policy chose it (before the env's clip).
+    Vector(Vec<f32>),
+}
+
+impl TakenAction {
+    /// The index, for a discrete action.
+    pub fn index(&self) -> Option<usize> {
+        match self {
+            Self::Index(a) => Some(*a),
+            Self::Vector(_) => None,
+        }
+    }
+
+    /// The vector, for a continuous action.
+    pub fn vector(&self) -> Option<&[f32]> {
+        match self {
+            Self::Index(_) => None,
+            Self::Vector(v) => Some(v),
+        }
+    }
+}
+
 /// Value detail of one transition.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TransitionValues {
-    /// `Q_online(s, ·)`.
-    pub q_all: Vec<f64>,
-    /// `Q_online(s, a)`.
+    /// `Q_online(s, ·)` (discrete action sets).
+    pub q_all: Option<Vec<f64>>,
+    /// Each online critic's `Q_i(s, a)` (continuous learners; twins: two).
+    pub critic_q: Option<Vec<f64>>,
+    /// `Q_online(s, a)`; a continuous learner's first critic.
     pub online_q: f64,
     /// `B(s')`.
     pub next_value: f64,
-    /// The action `B` chose.
-    pub bootstrap_action: usize,
+    /// The action `B` chose (discrete).
+    pub bootstrap_action: Option<usize>,
+    /// The next action `B` was computed at (continuous).
+    pub bootstrap_next_action: Option<Vec<f32>>,
     /// `γ·(1 − terminated)·B(s')`.
     pub bootstrap: f64,
     /// `r + bootstrap`.
     pub target_y: f64,
     /// `target_y − online_q`.
     pub td_error: f64,
-    /// `argmax Q_online(s, ·)`.
-    pub greedy_action: usize,
+    /// `argmax Q_online(s, ·)` (discrete; a continuous evaluation's action is its actor's).
+    pub greedy_action: Option<usize>,
     /// `G_t`, the discounted return actually obtained from this step (bootstrapped at a truncation).
     pub realised_return: f64,
 }
@@ -86,8 +191,8 @@ pub struct EvalTransition {
     pub obs_hash: u64,
     /// Stable hash of `s'`.
     pub next_obs_hash: u64,
-    /// Action id.
-    pub action: usize,
+    /// The action taken.
+    pub action: TakenAction,
     /// Reward (= the sum of `terms`).
     pub reward: f64,
     /// Reward terms.
@@ -104,7 +209,12 @@ pub struct EvalTransition {
 
 impl EvalTransition {
     /// The transition `obs --action--> step` of `env` (values filled in later, if any).
-    pub(crate) fn of(obs: &[f32], action: usize, step: &gym::Step<task::StepInfo>, env: &PushEnv) -> Self {
+    pub(crate) fn of(
+        obs: &[f32],
+        action: TakenAction,
+        step: &gym::Step<task::StepInfo>,
+        env: &PushEnv,
+    ) -> Self {
         Self {
             step: step.info.step,
             obs_hash: gym::hash_f32s(obs),
@@ -170,9 +280,10 @@ pub struct ConditionMetrics {
     pub abs_td_error_quantiles: Option<BTreeMap<String, f64>>,
     /// Mean of Q_online(s_t, a_t) − G_t; absent without values.
     pub value_bias: Option<f64>,
-    /// Mean of max_a Q_online(s_t, a); absent without values.
+    /// Mean of max_a Q_online(s_t, a); for a continuous learner `Q_1(s_t, π(s_t))`, its
+    /// actor's maximiser; absent without values.
     pub mean_max_q: Option<f64>,
-    /// Actions taken, by action name.
+    /// Actions taken, by action name (empty for a continuous action set).
     pub action_histogram: BTreeMap<String, u64>,
     /// Episode end reasons, by name.
     pub end_reasons: BTreeMap<String, u64>,
@@ -232,22 +343,32 @@ pub(crate) fn poses(env: &PushEnv) -> Poses {
     }
 }
 
-fn play(
+/// One played episode: poses at reset, its transitions, how it ended, and every observation
+/// and next observation row-major (for the values).
+struct Played {
+    start: Poses,
+    transitions: Vec<EvalTransition>,
+    end: task::EndReason,
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+}
+
+/// Plays one episode, `choose` picking each action and `step` applying it.
+fn play_with(
     env: &mut PushEnv,
-    policy: &mut dyn Policy,
-    values: Option<&mut Box<dyn ValueModel + Send>>,
     cond: &Condition,
     seed: u64,
-) -> Result<(Poses, Vec<EvalTransition>, task::EndReason), EvalError> {
+    mut choose: impl FnMut(&[f32]) -> Result<TakenAction, EvalError>,
+) -> Result<Played, EvalError> {
     let mut obs = env.reset(seed, cond)?;
-    policy.reset(seed);
     let start = poses(env);
-    let mut all_obs = Vec::new();
-    let mut all_next = Vec::new();
-    let mut out = Vec::new();
+    let (mut all_obs, mut all_next, mut out) = (Vec::new(), Vec::new(), Vec::new());
     let end = loop {
-        let a = policy.act(&obs);
-        let s = env.step(a)?;
+        let a = choose(&obs)?;
+        let s = match &a {
+            TakenAction::Index(i) => env.step(*i)?,
+            TakenAction::Vector(v) => env.step_continuous(v)?,
+        };
         out.push(EvalTransition::of(&obs, a, &s, env));
         all_obs.extend_from_slice(&obs);
         all_next.extend_from_slice(&s.obs);
@@ -256,13 +377,71 @@ fn play(
         }
         obs = s.obs;
     };
-    if let Some(v) = values {
-        let n = out.len();
-        let q = v.q_values(&all_obs, n);
-        let b = v.bootstrap(&all_next, n);
-        attach_values(&mut out, &q, &b, v.gamma());
+    Ok(Played { start, transitions: out, end, obs: all_obs, next_obs: all_next })
+}
+
+/// One worker's policy (and values), as [`Actor`] builds it.
+enum Worker {
+    Discrete(Box<dyn Policy + Send>, Option<Box<dyn ValueModel + Send>>),
+    Continuous(Box<dyn ContinuousPolicy + Send>, Option<Box<dyn CriticModel + Send>>),
+}
+
+impl Worker {
+    fn new(actor: Actor<'_>) -> Self {
+        match actor {
+            Actor::Discrete { policy, values } => Self::Discrete(policy(), values.map(|f| f())),
+            Actor::Continuous { policy, critics } => Self::Continuous(policy(), critics.map(|f| f())),
+        }
     }
-    Ok((start, out, end))
+
+    /// Plays one episode of `cond` from `seed` and attaches its values, if any.
+    fn play(
+        &mut self,
+        env: &mut PushEnv,
+        cond: &Condition,
+        seed: u64,
+        id: u64,
+    ) -> Result<(Poses, Vec<EvalTransition>, task::EndReason), EvalError> {
+        match self {
+            Self::Discrete(policy, values) => {
+                policy.reset(seed);
+                let mut p = play_with(env, cond, seed, |obs| Ok(TakenAction::Index(policy.act(obs))))?;
+                if let Some(v) = values {
+                    let n = p.transitions.len();
+                    let q = v.q_values(&p.obs, n);
+                    let b = v.bootstrap(&p.next_obs, n);
+                    attach_values(&mut p.transitions, &q, &b, v.gamma());
+                }
+                Ok((p.start, p.transitions, p.end))
+            }
+            Self::Continuous(policy, critics) => {
+                policy.reset(seed);
+                let failed =
+                    |message: String| EvalError::Policy { episodes: format!("episode {id}"), message };
+                let mut p = play_with(env, cond, seed, |obs| {
+                    policy.act(obs).map(TakenAction::Vector).map_err(failed)
+                })?;
+                if let Some(c) = critics {
+                    let n = p.transitions.len();
+                    let actions: Vec<f32> = p
+                        .transitions
+                        .iter()
+                        .flat_map(|t| t.action.vector().unwrap_or(&[]).to_vec())
+                        .collect();
+                    let rewards: Vec<f64> = p.transitions.iter().map(|t| t.reward).collect();
+                    let terminated: Vec<bool> = p.transitions.iter().map(|t| t.terminated).collect();
+                    let v = c
+                        .values(&p.obs, &actions, &rewards, &p.next_obs, &terminated, n, seed)
+                        .map_err(failed)?;
+                    if v.len() != n {
+                        return Err(failed(format!("critics returned {} rows for {n} transitions", v.len())));
+                    }
+                    attach_critic_values(&mut p.transitions, v, c.gamma());
+                }
+                Ok((p.start, p.transitions, p.end))
+            }
+        }
+    }
 }
 
 /// Fills every transition's values of one finished episode, the only place the evaluator's TD
@@ -277,32 +456,78 @@ pub(crate) fn attach_values(out: &mut [EvalTransition], q: &[f64], b: &[(f64, us
         return;
     }
     let na = q.len() / n;
-    let last = &out[n - 1];
-    let mut g = if last.truncated { b[n - 1].0 } else { 0.0 };
+    let next_values: Vec<f64> = b.iter().map(|&(v, _)| v).collect();
+    let realised = realised_returns(out, &next_values, gamma);
+    for (t, tr) in out.iter_mut().enumerate() {
+        let q_all = q[t * na..(t + 1) * na].to_vec();
+        let online_q = tr.action.index().map_or(f64::NAN, |a| q_all[a]);
+        let (next_value, bootstrap_action) = b[t];
+        let greedy_action = argmax(&q_all);
+        tr.values = Some(TransitionValues {
+            q_all: Some(q_all),
+            critic_q: None,
+            bootstrap_action: Some(bootstrap_action),
+            bootstrap_next_action: None,
+            greedy_action: Some(greedy_action),
+            ..td_values(tr, online_q, next_value, gamma, realised[t])
+        });
+    }
+}
+
+/// The continuous counterpart of [`attach_values`]: `online_q` is the first critic's value
+/// (the learner's own δ is against it), `B` what the learner bootstraps with; the TD target
+/// and realised return are computed by the same code.
+pub(crate) fn attach_critic_values(out: &mut [EvalTransition], values: Vec<CriticValues>, gamma: f64) {
+    let next_values: Vec<f64> = values.iter().map(|v| v.next_value).collect();
+    let realised = realised_returns(out, &next_values, gamma);
+    for ((tr, v), g) in out.iter_mut().zip(values).zip(realised) {
+        let online_q = v.critic_q.first().copied().unwrap_or(f64::NAN);
+        tr.values = Some(TransitionValues {
+            critic_q: Some(v.critic_q),
+            bootstrap_next_action: Some(v.next_action),
+            ..td_values(tr, online_q, v.next_value, gamma, g)
+        });
+    }
+}
+
+/// `G_t` of every step of one finished episode, backwards from its end: bootstrapped with the
+/// last `B` at a truncation, 0 after a termination.
+fn realised_returns(out: &[EvalTransition], next_values: &[f64], gamma: f64) -> Vec<f64> {
+    let n = out.len();
     let mut realised = vec![0.0; n];
+    let Some(last) = out.last() else { return realised };
+    let mut g = if last.truncated { next_values[n - 1] } else { 0.0 };
     for t in (0..n).rev() {
         g = out[t].reward + gamma * g;
         realised[t] = g;
     }
-    for (t, tr) in out.iter_mut().enumerate() {
-        let q_all = q[t * na..(t + 1) * na].to_vec();
-        let online_q = q_all[tr.action];
-        let (next_value, bootstrap_action) = b[t];
-        // γ·(1 − terminated)·B and r + that, both through the project's one TD formula.
-        let bootstrap = gym::td_target(0.0, gamma, tr.terminated, next_value);
-        let target_y = gym::td_target(tr.reward, gamma, tr.terminated, next_value);
-        let greedy_action = argmax(&q_all);
-        tr.values = Some(TransitionValues {
-            q_all,
-            online_q,
-            next_value,
-            bootstrap_action,
-            bootstrap,
-            target_y,
-            td_error: target_y - online_q,
-            greedy_action,
-            realised_return: realised[t],
-        });
+    realised
+}
+
+/// The TD quantities of one transition: `γ·(1 − terminated)·B` and `r + that` through the
+/// project's one TD formula ([`gym::td_target`]), `δ = y − online_q`; the action-set specific
+/// fields empty.
+fn td_values(
+    tr: &EvalTransition,
+    online_q: f64,
+    next_value: f64,
+    gamma: f64,
+    realised_return: f64,
+) -> TransitionValues {
+    let bootstrap = gym::td_target(0.0, gamma, tr.terminated, next_value);
+    let target_y = gym::td_target(tr.reward, gamma, tr.terminated, next_value);
+    TransitionValues {
+        q_all: None,
+        critic_q: None,
+        online_q,
+        next_value,
+        bootstrap_action: None,
+        bootstrap_next_action: None,
+        bootstrap,
+        target_y,
+        td_error: target_y - online_q,
+        greedy_action: None,
+        realised_return,
     }
 }
 
@@ -321,6 +546,36 @@ pub fn evaluate(
     on_episode: &mut dyn FnMut(&Episode, &Condition) -> Result<(), String>,
     on_progress: &mut dyn FnMut(usize, usize),
 ) -> Result<EvalReport, EvalError> {
+    evaluate_actor(
+        panel,
+        Actor::Discrete { policy: policy_factory, values: value_factory },
+        opts,
+        on_episode,
+        on_progress,
+    )
+}
+
+/// [`evaluate`] for any [`Actor`]: a discrete policy or a continuous one (which needs a
+/// continuous action set in `opts.actions`).
+pub fn evaluate_actor(
+    panel: &Panel,
+    actor: Actor<'_>,
+    opts: &EvalOptions<'_>,
+    on_episode: &mut dyn FnMut(&Episode, &Condition) -> Result<(), String>,
+    on_progress: &mut dyn FnMut(usize, usize),
+) -> Result<EvalReport, EvalError> {
+    let continuous = matches!(actor, Actor::Continuous { .. });
+    if continuous != opts.actions.is_continuous() {
+        return Err(EvalError::Policy {
+            episodes: "no episodes".into(),
+            message: format!(
+                "a {} policy cannot act in the {} action set {}",
+                if continuous { "continuous" } else { "discrete" },
+                if opts.actions.is_continuous() { "continuous" } else { "discrete" },
+                opts.actions.name()
+            ),
+        });
+    }
     let total = panel.episodes();
     let n_seeds = panel.seeds.len();
     let next = AtomicUsize::new(0);
@@ -329,12 +584,17 @@ pub fn evaluate(
         panel.conditions.iter().map(|_| Accumulator::default()).collect();
     let mut done = 0usize;
     let mut failure: Option<EvalError> = None;
-    let (mut gamma, mut source) = (None, None);
-    if let Some(f) = value_factory {
-        let v = f();
-        gamma = Some(v.gamma());
-        source = Some(v.bootstrap_source().to_string());
-    }
+    let (gamma, source) = match actor {
+        Actor::Discrete { values: Some(f), .. } => {
+            let v = f();
+            (Some(v.gamma()), Some(v.bootstrap_source().to_string()))
+        }
+        Actor::Continuous { critics: Some(f), .. } => {
+            let c = f();
+            (Some(c.gamma()), Some(c.bootstrap_source()))
+        }
+        _ => (None, None),
+    };
 
     std::thread::scope(|scope| {
         for _ in 0..opts.threads.max(1) {
@@ -352,8 +612,7 @@ pub fn evaluate(
                         return;
                     }
                 };
-                let mut policy = policy_factory();
-                let mut values = value_factory.map(|f| f());
+                let mut worker = Worker::new(actor);
                 loop {
                     if opts.cancel.load(Ordering::SeqCst) {
                         return;
@@ -364,7 +623,7 @@ pub fn evaluate(
                     }
                     let (c, s) = (i / n_seeds, i % n_seeds);
                     let seed = panel.seeds[s];
-                    let r = play(&mut env, policy.as_mut(), values.as_mut(), &panel.conditions[c], seed).map(
+                    let r = worker.play(&mut env, &panel.conditions[c], seed, i as u64).map(
                         |(start, transitions, end)| Episode {
                             condition: c,
                             seed,
@@ -413,7 +672,10 @@ pub fn evaluate(
     if let Some(e) = failure {
         return Err(e);
     }
-    let name = policy_factory().name().to_string();
+    let name = match actor {
+        Actor::Discrete { policy, .. } => policy().name().to_string(),
+        Actor::Continuous { policy, .. } => policy().name().to_string(),
+    };
     finish_report(panel, accumulators, done, name, opts.actions, gamma, source)
 }
 
@@ -489,13 +751,19 @@ impl Accumulator {
             }
             self.collisions += u64::from(t.terms.collision != 0.0);
             self.spikes += u64::from(t.terms.force_spike != 0.0);
-            let name = actions.get(t.action).map(|a| a.name).unwrap_or("?");
-            *self.actions.entry(name.into()).or_default() += 1;
+            if let Some(a) = t.action.index() {
+                let name = actions.get(a).map(|a| a.name).unwrap_or("?");
+                *self.actions.entry(name.into()).or_default() += 1;
+            }
             if let Some(v) = &t.values {
                 self.has_values = true;
                 self.td.push(v.td_error);
                 self.bias.push(v.online_q - v.realised_return);
-                self.max_q.push(v.q_all.iter().copied().fold(f64::NEG_INFINITY, f64::max));
+                // A continuous learner's action is its actor's maximiser of Q_1.
+                self.max_q.push(match &v.q_all {
+                    Some(q) => q.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                    None => v.online_q,
+                });
             }
         }
         self.returns.push(ret);

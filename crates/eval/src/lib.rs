@@ -16,7 +16,8 @@ pub mod stats;
 pub use batched::{BATCH_BOOTSTRAP_SOURCE, BatchDecision, BatchOptions, BatchPolicy, evaluate_batched};
 pub use error::EvalError;
 pub use evaluate::{
-    ConditionMetrics, Episode, EvalOptions, EvalReport, EvalTransition, PolicyFactory, Poses,
-    TransitionValues, ValueFactory, ValueModel, evaluate,
+    Actor, ConditionMetrics, ContinuousPolicy, ContinuousPolicyFactory, CriticFactory, CriticModel,
+    CriticValues, Episode, EvalOptions, EvalReport, EvalTransition, PolicyFactory, Poses, TakenAction,
+    TransitionValues, ValueFactory, ValueModel, evaluate, evaluate_actor,
 };
 pub use panel::{Panel, TUNING_SEED_START};

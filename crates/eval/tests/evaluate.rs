@@ -125,9 +125,9 @@ fn td_errors_bootstrap_through_truncation_and_not_through_termination() {
     for ep in &episodes {
         for t in &ep.transitions {
             let v = t.values.as_ref().unwrap();
-            let q = 0.5 + 0.01 * t.action as f64;
+            let q = 0.5 + 0.01 * t.action.index().unwrap() as f64;
             assert_eq!(v.online_q, q);
-            assert_eq!(v.greedy_action, 8);
+            assert_eq!(v.greedy_action, Some(8));
             let expect_boot = if t.terminated { 0.0 } else { 0.9 * b };
             assert!((v.bootstrap - expect_boot).abs() < 1e-12);
             assert!((v.td_error - (t.reward + expect_boot - q)).abs() < 1e-12);

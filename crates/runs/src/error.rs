@@ -48,6 +48,19 @@ pub enum RunsError {
         /// What was asked (`train`, `eval`, …).
         what: &'static str,
     },
+    /// `--action-set` names a set other than the one the checkpoint was trained in.
+    #[error("eval: this {algorithm} checkpoint was trained in the action set `{trained}`, not `{asked}` (its network has that set's shape)")]
+    CheckpointActionSet {
+        /// The learner.
+        algorithm: &'static str,
+        /// The set it was trained in.
+        trained: String,
+        /// The set asked for.
+        asked: String,
+    },
+    /// Videos were asked of a continuous policy.
+    #[error("eval: videos of continuous-action (planar-box) policies are not rendered yet; run without --videos")]
+    ContinuousVideos,
     /// MuJoCo refused (version check).
     #[error(transparent)]
     Sim(#[from] sim::SimError),

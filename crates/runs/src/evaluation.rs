@@ -52,6 +52,10 @@ pub struct EvalOptions {
     pub videos: usize,
     /// Conditions to film (default: all).
     pub video_conditions: Vec<String>,
+    /// The action set to evaluate a checkpoint in (default: the one it was trained in). A
+    /// learner on a set of the other kind (a DQN checkpoint on `planar-box`, a TD3 one on
+    /// `planar-9`) or a DQN on a discrete set of another size is refused, naming both.
+    pub action_set: Option<String>,
 }
 
 impl Default for EvalOptions {
@@ -64,6 +68,7 @@ impl Default for EvalOptions {
             audit: true,
             videos: 0,
             video_conditions: Vec::new(),
+            action_set: None,
         }
     }
 }
@@ -179,6 +184,87 @@ impl ValueModel for DqnValues {
     }
 }
 
+/// The actor of a DDPG/TD3/SAC checkpoint, deterministic (SAC: its mean action).
+#[derive(Debug)]
+pub struct ContinuousActor {
+    name: String,
+    policy: agent::continuous::ContinuousPolicy,
+}
+
+impl ContinuousActor {
+    /// From checkpoint bytes.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, agent::AgentError> {
+        let policy = agent::continuous::load_continuous_policy(bytes)?;
+        let name = policy.clone().learner_mut().config().algorithm.name().to_string();
+        Ok(Self { name, policy })
+    }
+}
+
+impl eval::ContinuousPolicy for ContinuousActor {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn reset(&mut self, _seed: u64) {}
+
+    fn act(&mut self, obs: &[f32]) -> Result<Vec<f32>, String> {
+        self.policy.act(obs).map_err(|e| e.to_string())
+    }
+}
+
+/// A DDPG/TD3/SAC checkpoint's critics, per the spec's continuous record: each online
+/// critic's `Q_i(s, a)`, and `B` exactly as the learner bootstraps (its own bootstrap code,
+/// `ActorCritic::audit`), its randomness drawn from the episode seed's
+/// [`agent::seeding::STREAM_EVAL_BOOTSTRAP`] stream.
+#[derive(Debug)]
+pub struct CriticValues {
+    policy: agent::continuous::ContinuousPolicy,
+}
+
+impl CriticValues {
+    /// From checkpoint bytes.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, agent::AgentError> {
+        Ok(Self { policy: agent::continuous::load_continuous_policy(bytes)? })
+    }
+}
+
+impl eval::CriticModel for CriticValues {
+    fn gamma(&self) -> f64 {
+        self.policy.clone().learner_mut().config().gamma
+    }
+
+    fn values(
+        &mut self,
+        obs: &[f32],
+        actions: &[f32],
+        rewards: &[f64],
+        next_obs: &[f32],
+        terminated: &[bool],
+        _n: usize,
+        episode_seed: u64,
+    ) -> Result<Vec<eval::CriticValues>, String> {
+        let mut rng = agent::seeding::stream_rng(episode_seed, agent::seeding::STREAM_EVAL_BOOTSTRAP);
+        let rewards: Vec<f32> = rewards.iter().map(|&r| r as f32).collect();
+        let rows = self
+            .policy
+            .learner_mut()
+            .audit(obs, actions, &rewards, next_obs, terminated, &mut rng)
+            .map_err(|e| e.to_string())?;
+        Ok(rows
+            .into_iter()
+            .map(|r| eval::CriticValues {
+                critic_q: r.q.iter().map(|&q| f64::from(q)).collect(),
+                next_value: f64::from(r.bootstrap),
+                next_action: r.next_action,
+            })
+            .collect())
+    }
+
+    fn bootstrap_source(&self) -> String {
+        self.policy.clone().learner_mut().mechanisms().bootstrap_description()
+    }
+}
+
 /// The audit record of one evaluation transition.
 fn record(
     run: &str,
@@ -189,6 +275,7 @@ fn record(
     gamma: Option<f64>,
     source: Option<&str>,
 ) -> audit::TransitionRecord {
+    let source = source.map(String::from);
     let v = t.values.as_ref();
     audit::TransitionRecord {
         run: run.to_string(),
@@ -200,8 +287,9 @@ fn record(
         // The same hash audit::obs_hash gives for the observation itself.
         obs_hash: format!("{:016x}", t.obs_hash),
         next_obs_hash: format!("{:016x}", t.next_obs_hash),
-        action_id: t.action as u32,
-        action_name: actions.get(t.action).map(|a| a.name).unwrap_or("?").to_string(),
+        action_id: t.action.index().map(|a| a as u32),
+        action_name: t.action.index().map(|a| actions.get(a).map(|a| a.name).unwrap_or("?").to_string()),
+        action: t.action.vector().map(|v| v.iter().map(|&x| f64::from(x)).collect()),
         reward: t.reward,
         terms: Some(audit::RewardTermsRecord {
             progress: t.terms.progress,
@@ -214,15 +302,19 @@ fn record(
         truncated: t.truncated,
         gamma: v.and(gamma),
         online_q: v.map(|v| v.online_q),
-        q_all: v.map(|v| v.q_all.clone()),
+        q_all: v.and_then(|v| v.q_all.clone()),
+        critic_q: v.and_then(|v| v.critic_q.clone()),
         next_value: v.map(|v| v.next_value),
-        bootstrap_action: v.map(|v| v.bootstrap_action as u32),
-        bootstrap_source: v.and(source).map(String::from),
+        bootstrap_action: v.and_then(|v| v.bootstrap_action.map(|a| a as u32)),
+        bootstrap_next_action: v
+            .and_then(|v| v.bootstrap_next_action.as_ref())
+            .map(|a| a.iter().map(|&x| f64::from(x)).collect()),
+        bootstrap_source: v.and(source),
         bootstrap: v.map(|v| v.bootstrap),
         target_y: v.map(|v| v.target_y),
         td_error: v.map(|v| v.td_error),
         epsilon: 0.0,
-        greedy_action: v.map(|v| v.greedy_action as u32),
+        greedy_action: v.and_then(|v| v.greedy_action.map(|a| a as u32)),
     }
 }
 
@@ -263,9 +355,44 @@ pub fn evaluate(
                 "training_conditions".into(),
                 if training.is_empty() { "nominal".into() } else { training.clone() },
             );
-            (crate::discrete_action_set(&ck.meta.action_set, "eval")?, Some(ck.bytes))
+            let learner = crate::AgentConfig::from_toml_str(&ck.meta.config_toml)
+                .map_err(|source| RunsError::CheckpointNetworks { source })?;
+            let trained = learner.action_set(Some(&ck.meta.action_set), "eval")?;
+            let actions = match &opts.action_set {
+                Some(name) => {
+                    let asked = learner.action_set(Some(name), "eval")?;
+                    if asked != trained {
+                        return Err(RunsError::CheckpointActionSet {
+                            algorithm: learner.algorithm(),
+                            trained: trained.name().into(),
+                            asked: asked.name().into(),
+                        });
+                    }
+                    asked
+                }
+                None => trained,
+            };
+            if let crate::AgentConfig::Continuous(_) = learner {
+                return evaluate_continuous(
+                    &panel,
+                    &ck.bytes,
+                    path,
+                    &provenance,
+                    opts,
+                    videos,
+                    progress,
+                    cancel,
+                );
+            }
+            (actions, Some(ck.bytes))
         }
-        PolicySpec::Scripted | PolicySpec::Random => (ActionSet::Planar9, None),
+        PolicySpec::Scripted | PolicySpec::Random => {
+            let actions = match &opts.action_set {
+                Some(name) => crate::discrete_action_set(name, "eval")?,
+                None => ActionSet::Planar9,
+            };
+            (actions, None)
+        }
     };
     if let Some(bytes) = &checkpoint {
         // Fail here, once, with context, rather than in every worker.
@@ -305,6 +432,33 @@ pub fn evaluate(
     run(&panel, Player::PerEpisode(&request), opts, videos, progress, cancel)
 }
 
+/// A DDPG/TD3/SAC checkpoint's deterministic actor over the panel, its critics giving the
+/// values (checked here, once, before any worker builds its own).
+#[allow(clippy::too_many_arguments)]
+fn evaluate_continuous(
+    panel: &Panel,
+    bytes: &[u8],
+    path: &Path,
+    provenance: &BTreeMap<String, String>,
+    opts: &EvalOptions,
+    videos: Option<&dyn VideoRecorder>,
+    progress: &mut dyn Progress,
+    cancel: &AtomicBool,
+) -> Result<eval::EvalReport, RunsError> {
+    ContinuousActor::from_bytes(bytes).map_err(|source| RunsError::CheckpointNetworks { source })?;
+    CriticValues::from_bytes(bytes).map_err(|source| RunsError::CheckpointNetworks { source })?;
+    let policy = || -> Box<dyn eval::ContinuousPolicy + Send> {
+        Box::new(ContinuousActor::from_bytes(bytes).expect("verified above"))
+    };
+    let critics = || -> Box<dyn eval::CriticModel + Send> {
+        Box::new(CriticValues::from_bytes(bytes).expect("verified above"))
+    };
+    let run_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let request =
+        ContinuousRequest { policy: &policy, critics: Some(&critics), run_name: Some(&run_name), provenance };
+    run(panel, Player::Continuous(&request), opts, videos, progress, cancel)
+}
+
 /// Evaluates an already-built policy per `opts`; returns the report (also written to
 /// `opts.out`).
 pub fn evaluate_with(
@@ -332,7 +486,17 @@ fn load_panel(opts: &EvalOptions) -> Result<Panel, RunsError> {
 /// policy called once per round for every live episode.
 enum Player<'p, 'a> {
     PerEpisode(&'p EvalRequest<'a>),
+    Continuous(&'p ContinuousRequest<'a>),
     Batched(&'p mut BatchedRequest<'a>),
+}
+
+/// A continuous policy built per worker, with its critics: [`Player::Continuous`]. Its action
+/// set is `planar-box`.
+struct ContinuousRequest<'a> {
+    policy: eval::ContinuousPolicyFactory<'a>,
+    critics: Option<eval::CriticFactory<'a>>,
+    run_name: Option<&'a str>,
+    provenance: &'a BTreeMap<String, String>,
 }
 
 /// A batch policy to evaluate: what [`evaluate_batched`] takes.
@@ -392,6 +556,10 @@ fn run(
             let name = (r.policy)().name().to_string();
             (r.actions, name.clone(), r.run_name.map_or(name, String::from), r.provenance.clone())
         }
+        Player::Continuous(r) => {
+            let name = (r.policy)().name().to_string();
+            (ActionSet::PlanarBox, name.clone(), r.run_name.map_or(name, String::from), r.provenance.clone())
+        }
         Player::Batched(r) => {
             let name = r.policy.name().to_string();
             (r.actions, name.clone(), r.run_name.map_or(name, String::from), r.provenance.clone())
@@ -399,6 +567,9 @@ fn run(
     };
     if opts.videos > 0 && videos.is_none() {
         return Err(RunsError::NoVideoRecorder);
+    }
+    if opts.videos > 0 && matches!(player, Player::Continuous(_)) {
+        return Err(RunsError::ContinuousVideos);
     }
     // Every evaluation records the commit it was built from and the panel file, unless the
     // caller gave them, and which scene ran: part of every result's identity (the report
@@ -437,19 +608,26 @@ fn run(
         Player::PerEpisode(r) => match r.values {
             Some(f) => {
                 let v = f();
-                (Some(v.gamma()), Some(v.bootstrap_source()))
+                (Some(v.gamma()), Some(v.bootstrap_source().to_string()))
+            }
+            None => (None, None),
+        },
+        Player::Continuous(r) => match r.critics {
+            Some(f) => {
+                let c = f();
+                (Some(c.gamma()), Some(c.bootstrap_source()))
             }
             None => (None, None),
         },
         // Used only for transitions that carry values, i.e. when the policy returned Q.
-        Player::Batched(r) => (Some(r.batch.gamma), Some(eval::BATCH_BOOTSTRAP_SOURCE)),
+        Player::Batched(r) => (Some(r.batch.gamma), Some(eval::BATCH_BOOTSTRAP_SOURCE.to_string())),
     };
     let mut on_episode = |ep: &eval::Episode, cond: &task::Condition| {
         let write = |w: &mut audit::AuditWriter| -> Result<(), audit::AuditError> {
             w.write_scene(&scene(ep, 0, &ep.start), audit::episode_log_time(ep.id, 0))?;
             for t in &ep.transitions {
                 let time = audit::episode_log_time(ep.id, t.step as u32 + 1);
-                w.write_transition(&record(&run_name, ep, cond, t, actions, gamma, source), time)?;
+                w.write_transition(&record(&run_name, ep, cond, t, actions, gamma, source.as_deref()), time)?;
                 w.write_scene(&scene(ep, t.step as u32 + 1, &t.poses), time)?;
             }
             Ok(())
@@ -464,6 +642,13 @@ fn run(
         Player::PerEpisode(r) => {
             eval::evaluate(panel, r.policy, r.values, &eval_opts, &mut on_episode, &mut on_progress)
         }
+        Player::Continuous(r) => eval::evaluate_actor(
+            panel,
+            eval::Actor::Continuous { policy: r.policy, critics: r.critics },
+            &eval_opts,
+            &mut on_episode,
+            &mut on_progress,
+        ),
         Player::Batched(r) => {
             eval::evaluate_batched(panel, r.policy, &eval_opts, &r.batch, &mut on_episode, &mut on_progress)
         }

@@ -271,6 +271,21 @@ pub struct Mechanisms {
     pub policy: PolicyKind,
 }
 
+impl Mechanisms {
+    /// What the learner bootstraps with, in words: the audit record's `bootstrap_source` for a
+    /// continuous learner (docs/push-v1.md §"The audit record": "say which").
+    pub fn bootstrap_description(&self) -> String {
+        let critics = if self.twin_critics { "min of 2 target critics" } else { "target critic" };
+        match self.policy {
+            PolicyKind::Deterministic { .. } if self.smoothing.is_some() => {
+                format!("{critics} at the smoothed target actor's action")
+            }
+            PolicyKind::Deterministic { .. } => format!("{critics} at the target actor's action"),
+            PolicyKind::Gaussian { .. } => format!("{critics} at a policy sample, minus alpha·log pi"),
+        }
+    }
+}
+
 fn check(ok: bool, field: &str, reason: &str) -> Result<(), AgentError> {
     if ok { Ok(()) } else { Err(AgentError::config(field, reason)) }
 }
