@@ -706,7 +706,9 @@ pub(crate) fn drive<R: TrainingRun>(
         let step = run.env_steps();
         let at = |every: u64| every > 0 && step.is_multiple_of(every);
 
-        if at(opts.log_every) || step == total {
+        // A checkpoint closes the log interval too: the saved state then holds no half-counted
+        // interval (which a resumed run could not count again), so resuming writes the same lines.
+        if at(opts.log_every) || at(opts.checkpoint_every) || step == total {
             let mut line = JsonMap::new();
             line.insert("global_step".into(), json!(step));
             let learner = run.take_update_stats(&mut line);
