@@ -373,14 +373,52 @@ pub(crate) fn insert_td_error_quantiles(line: &mut JsonMap, abs_td: &[f32]) {
     }
 }
 
+/// What the run directory needs of a learner's trainer (DQN's [`Trainer`], the
+/// actor-critics' `ContinuousTrainer`): both have these methods under these names.
+pub(crate) trait RunTrainer: Sized {
+    /// Counters now.
+    fn progress(&self) -> agent::trainer::Progress;
+    /// The networks as a checkpoint.
+    fn checkpoint_bytes(&self) -> Result<Vec<u8>, agent::AgentError>;
+    /// Everything resume needs.
+    fn state_bytes(&self) -> Result<Vec<u8>, agent::AgentError>;
+    /// The whole config, as checkpoint sidecars record it.
+    fn config_toml(&self) -> Result<String, agent::AgentError>;
+    /// The trainer [`RunTrainer::state_bytes`] saved into `path`.
+    fn load_state(path: &Path) -> Result<Self, agent::AgentError>;
+}
+
+macro_rules! run_trainer {
+    ($($t:ty),*) => {$(
+        impl RunTrainer for $t {
+            fn progress(&self) -> agent::trainer::Progress {
+                <$t>::progress(self)
+            }
+            fn checkpoint_bytes(&self) -> Result<Vec<u8>, agent::AgentError> {
+                <$t>::checkpoint_bytes(self)
+            }
+            fn state_bytes(&self) -> Result<Vec<u8>, agent::AgentError> {
+                <$t>::state_bytes(self)
+            }
+            fn config_toml(&self) -> Result<String, agent::AgentError> {
+                self.config().to_toml_string()
+            }
+            fn load_state(path: &Path) -> Result<Self, agent::AgentError> {
+                <$t>::load_state(path)
+            }
+        }
+    )*};
+}
+run_trainer!(Trainer, agent::continuous::ContinuousTrainer);
+
 /// What the training loop ([`drive`]) needs of one learner's run: DQN here, the actor-critics
 /// in [`crate::train_continuous`]. Everything else — boundaries, logs, evaluations,
 /// checkpoints, the resumable state, status, cancellation — is the loop's, the same for both.
 pub(crate) trait TrainingRun {
-    /// Env steps taken.
-    fn env_steps(&self) -> u64;
-    /// The trainer says it is done.
-    fn finished(&self) -> bool;
+    /// Its trainer.
+    type Trainer: RunTrainer;
+    /// The trainer.
+    fn trainer(&self) -> &Self::Trainer;
     /// The run's env-step budget.
     fn total_timesteps(&self) -> u64;
     /// Trains until `boundary` env steps, adding each finished episode to `episodes` and each
@@ -391,17 +429,15 @@ pub(crate) trait TrainingRun {
     fn take_update_stats(&mut self, line: &mut JsonMap) -> String;
     /// Greedy evaluation on `seeds` nominal tuning seeds ([`tuning_eval`]).
     fn greedy_eval(&mut self, seeds: u64) -> Result<EvalSummary, RunsError>;
-    /// The networks as a checkpoint.
-    fn checkpoint_bytes(&self) -> Result<Vec<u8>, RunsError>;
-    /// Everything resume needs.
-    fn state_bytes(&self) -> Result<Vec<u8>, RunsError>;
-    /// The whole config, as checkpoint sidecars record it.
-    fn config_toml(&self) -> Result<String, RunsError>;
     /// The training-condition distribution in one line (`agent::conditions::describe`).
     fn training_conditions(&self) -> String;
     /// Training reached its budget (close what the run keeps open).
     fn finish(&mut self) -> Result<(), RunsError> {
         Ok(())
+    }
+    /// Env steps taken.
+    fn env_steps(&self) -> u64 {
+        self.trainer().progress().env_steps
     }
 }
 
@@ -492,11 +528,9 @@ struct DqnRun {
 }
 
 impl TrainingRun for DqnRun {
-    fn env_steps(&self) -> u64 {
-        self.trainer.progress().env_steps
-    }
-    fn finished(&self) -> bool {
-        self.trainer.progress().finished
+    type Trainer = Trainer;
+    fn trainer(&self) -> &Trainer {
+        &self.trainer
     }
     fn total_timesteps(&self) -> u64 {
         self.config.total_timesteps
@@ -589,15 +623,6 @@ impl TrainingRun for DqnRun {
         let mut policy = self.trainer.greedy_policy();
         Ok(greedy_eval(&mut policy, &mut self.eval_env, seeds)?)
     }
-    fn checkpoint_bytes(&self) -> Result<Vec<u8>, RunsError> {
-        Ok(self.trainer.checkpoint_bytes()?)
-    }
-    fn state_bytes(&self) -> Result<Vec<u8>, RunsError> {
-        Ok(self.trainer.state_bytes()?)
-    }
-    fn config_toml(&self) -> Result<String, RunsError> {
-        Ok(self.trainer.config().to_toml_string()?)
-    }
     fn training_conditions(&self) -> String {
         agent::conditions::describe(self.trainer.config().training_conditions.as_deref())
     }
@@ -623,17 +648,10 @@ fn train_dqn(
 ) -> Result<PathBuf, RunsError> {
     let (dir, trainer, run_meta) = match target {
         TrainTarget::Resume(dir) => {
-            let (trainer, meta) = open_for_resume(
-                dir,
-                opts,
-                progress,
-                |path| Trainer::load_state(path),
-                |t: &Trainer| t.progress().env_steps,
-                |meta| {
-                    let n = crate::discrete_action_set(&meta.action_set, "train")?.len();
-                    Ok(Trainer::new(&config, task::obs::OBS_DIM, n, meta.seed)?)
-                },
-            )?;
+            let (trainer, meta) = open_for_resume(dir, opts, progress, |meta| {
+                let n = crate::discrete_action_set(&meta.action_set, "train")?.len();
+                Ok(Trainer::new(&config, task::obs::OBS_DIM, n, meta.seed)?)
+            })?;
             (dir.clone(), trainer, meta)
         }
         TrainTarget::New(new) => create_run(new, config, opts)?,
@@ -690,7 +708,7 @@ pub(crate) fn drive<R: TrainingRun>(
     let mut last_eval = None;
     let started = std::time::Instant::now();
     let mut window_start = (started, run.env_steps());
-    while !run.finished() && run.env_steps() < total {
+    while !run.trainer().progress().finished && run.env_steps() < total {
         if cancel.load(Ordering::SeqCst) {
             progress.finish(Finish::Abandon);
             rundir::write_status(&dir, RunState::Interrupted, run.env_steps(), total)?;
@@ -845,16 +863,13 @@ fn create_run(
 }
 
 /// Opens run `dir` to continue it: its scene must be the one it started on; its trainer is
-/// `load`ed from the saved state (whose step `steps` reads, checked against
-/// `trainer_state.json`), or — interrupted before the first save — `fresh` from the run's
+/// loaded from the saved state (its step checked against `trainer_state.json`), or — interrupted before the first save — `fresh` from the run's
 /// own config; logs written after the saved state are cut off (the resumed run writes them
 /// again).
-pub(crate) fn open_for_resume<T>(
+pub(crate) fn open_for_resume<T: RunTrainer>(
     dir: &Path,
     opts: &TrainOptions,
     progress: &mut dyn Progress,
-    load: impl FnOnce(&Path) -> Result<T, agent::AgentError>,
-    steps: impl Fn(&T) -> u64,
     fresh: impl FnOnce(&RunMeta) -> Result<T, RunsError>,
 ) -> Result<(T, RunMeta), RunsError> {
     let meta = RunMeta::read(dir)?;
@@ -872,13 +887,13 @@ pub(crate) fn open_for_resume<T>(
     let state_path = dir.join(rundir::TRAINER_STATE_FILE);
     let (trainer, state) = if state_path.exists() {
         let state = rundir::read_trainer_state_meta(dir)?;
-        let trainer =
-            load(&state_path).map_err(|source| RunsError::LoadState { path: state_path.clone(), source })?;
-        if steps(&trainer) != state.env_steps {
+        let trainer = T::load_state(&state_path)
+            .map_err(|source| RunsError::LoadState { path: state_path.clone(), source })?;
+        if trainer.progress().env_steps != state.env_steps {
             return Err(RunsError::StateMismatch {
                 dir: dir.to_path_buf(),
                 meta_step: state.env_steps,
-                state_step: steps(&trainer),
+                state_step: trainer.progress().env_steps,
             });
         }
         (trainer, state)
@@ -897,7 +912,7 @@ pub(crate) fn open_for_resume<T>(
             .map_err(io("opening", &path))?;
         f.set_len(len).map_err(io("truncating to the saved state", &path))?;
     }
-    progress.note(&format!("resuming {} from step {}", dir.display(), steps(&trainer)));
+    progress.note(&format!("resuming {} from step {}", dir.display(), trainer.progress().env_steps));
     Ok((trainer, meta))
 }
 
@@ -905,7 +920,8 @@ pub(crate) fn open_for_resume<T>(
 /// lengths at it.
 fn save<R: TrainingRun>(dir: &Path, run: &R, meta: &RunMeta, logs: &mut RunLogs) -> Result<(), RunsError> {
     let step = run.env_steps();
-    let bytes = run.checkpoint_bytes()?;
+    let trainer = run.trainer();
+    let bytes = trainer.checkpoint_bytes()?;
     let side = CheckpointMeta {
         format: CHECKPOINT_FORMAT.into(),
         spec_version: meta.spec_version.clone(),
@@ -915,14 +931,14 @@ fn save<R: TrainingRun>(dir: &Path, run: &R, meta: &RunMeta, logs: &mut RunLogs)
         step,
         action_set: meta.action_set.clone(),
         sha256: rundir::sha256_hex(&bytes),
-        config_toml: run.config_toml()?,
+        config_toml: trainer.config_toml()?,
         scene: meta.scene.clone(),
         training_conditions: run.training_conditions(),
     };
     rundir::write_checkpoint(dir, &bytes, &side)?;
     let (metrics_len, timing_len) = logs.sync()?;
     let state = TrainerStateMeta { env_steps: step, metrics_len, timing_len };
-    rundir::write_atomic(&dir.join(rundir::TRAINER_STATE_FILE), &run.state_bytes()?)?;
+    rundir::write_atomic(&dir.join(rundir::TRAINER_STATE_FILE), &trainer.state_bytes()?)?;
     rundir::write_json(&dir.join(rundir::TRAINER_STATE_META_FILE), &state)?;
     rundir::write_status(dir, RunState::Running, step, run.total_timesteps())?;
     Ok(())

@@ -87,11 +87,9 @@ struct ContinuousRun {
 }
 
 impl TrainingRun for ContinuousRun {
-    fn env_steps(&self) -> u64 {
-        self.trainer.progress().env_steps
-    }
-    fn finished(&self) -> bool {
-        self.trainer.progress().finished
+    type Trainer = ContinuousTrainer;
+    fn trainer(&self) -> &ContinuousTrainer {
+        &self.trainer
     }
     fn total_timesteps(&self) -> u64 {
         self.trainer.config().total_timesteps
@@ -155,15 +153,6 @@ impl TrainingRun for ContinuousRun {
         let mut learner = self.trainer.learner().clone();
         tuning_eval(&mut ActorRollout { learner: &mut learner, env: &mut self.eval_env }, seeds)
     }
-    fn checkpoint_bytes(&self) -> Result<Vec<u8>, RunsError> {
-        Ok(self.trainer.checkpoint_bytes()?)
-    }
-    fn state_bytes(&self) -> Result<Vec<u8>, RunsError> {
-        Ok(self.trainer.state_bytes()?)
-    }
-    fn config_toml(&self) -> Result<String, RunsError> {
-        Ok(self.trainer.config().to_toml_string()?)
-    }
     fn training_conditions(&self) -> String {
         agent::conditions::describe(None)
     }
@@ -212,14 +201,8 @@ pub(crate) fn train_continuous(
 ) -> Result<PathBuf, RunsError> {
     let (dir, trainer, run_meta) = match target {
         TrainTarget::Resume(dir) => {
-            let (trainer, meta) = open_for_resume(
-                dir,
-                opts,
-                progress,
-                |path| ContinuousTrainer::load_state(path),
-                |t: &ContinuousTrainer| t.progress().env_steps,
-                |meta| new_trainer(&config, meta.seed),
-            )?;
+            let (trainer, meta) =
+                open_for_resume(dir, opts, progress, |meta| new_trainer(&config, meta.seed))?;
             (dir.clone(), trainer, meta)
         }
         TrainTarget::New(new) => {
