@@ -44,13 +44,16 @@ enum Command {
     ///   pushbench rollout --policy scripted --seeds 1000..1050 --summary
     #[command(verbatim_doc_comment)]
     Rollout(rollout::RolloutArgs),
-    /// Train DQN on push-v1 into a run directory (resumable with --resume).
+    /// Train DQN, DDPG, TD3 or SAC (the config's `algorithm`) on push-v1 into a run directory
+    /// (resumable with --resume).
     ///
-    /// Example:
+    /// Examples:
     ///   pushbench train --config configs/dqn.toml --seed 0 --out runs/dqn-s0
+    ///   pushbench train --config configs/td3.toml --seed 0 --out runs/td3-s0   (planar-box)
     #[command(verbatim_doc_comment)]
     Train(train::TrainArgs),
-    /// Evaluate a checkpoint (or --policy scripted|random) on a panel in one greedy pass.
+    /// Evaluate a checkpoint (DQN, or a DDPG/TD3/SAC deterministic actor) or --policy
+    /// scripted|random on a panel in one greedy pass.
     ///
     /// Example:
     ///   pushbench eval --checkpoint runs/dqn-s0 --panel panels/default.toml --out runs/dqn-s0/eval

@@ -3,7 +3,8 @@
 //! Why here: `agent::continuous::ContinuousEnv` is the seam DDPG, TD3 and SAC train on, and
 //! `task::PushEnv::step_continuous` is push-v1's `planar-box`; neither crate may know the other,
 //! so the driver that knows both joins them. Training and evaluating these learners through
-//! `pushbench train`/`eval` is not wired yet (issue 13); this adapter is what that wiring uses.
+//! `pushbench train` (`train_continuous`) and `bench train` drive the learners through this
+//! adapter; `pushbench eval` plays the same `planar-box` through the evaluator.
 
 use agent::continuous::ContinuousEnv;
 use gym::{Env, Step};

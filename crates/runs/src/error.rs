@@ -29,7 +29,7 @@ pub enum RunsError {
     /// A continuous action set where DQN training, a DQN checkpoint or a per-id policy needs a
     /// discrete one.
     #[error(
-        "{what}: action set `{name}` is continuous; DQN and id-returning policies need a discrete set          (planar-9, planar-5); the continuous learners (agent::continuous) are not wired to {what} yet"
+        "{what}: action set `{name}` is continuous; DQN and id-returning policies need a discrete set (planar-9, planar-5); a DDPG/TD3/SAC config (`algorithm`) acts in it"
     )]
     ContinuousActionSet {
         /// The set named.
@@ -49,7 +49,9 @@ pub enum RunsError {
         what: &'static str,
     },
     /// `--action-set` names a set other than the one the checkpoint was trained in.
-    #[error("eval: this {algorithm} checkpoint was trained in the action set `{trained}`, not `{asked}` (its network has that set's shape)")]
+    #[error(
+        "eval: this {algorithm} checkpoint was trained in the action set `{trained}`, not `{asked}` (its network has that set's shape)"
+    )]
     CheckpointActionSet {
         /// The learner.
         algorithm: &'static str,
@@ -59,7 +61,9 @@ pub enum RunsError {
         asked: String,
     },
     /// Videos were asked of a continuous policy.
-    #[error("eval: videos of continuous-action (planar-box) policies are not rendered yet; run without --videos")]
+    #[error(
+        "eval: videos of continuous-action (planar-box) policies are not rendered yet; run without --videos"
+    )]
     ContinuousVideos,
     /// MuJoCo refused (version check).
     #[error(transparent)]

@@ -37,7 +37,7 @@ pub use external::{ExternalRun, record_external_run};
 pub use progress::{Finish, Progress, Silent, Unit};
 pub use sweep::{
     Cell, CellOptions, CellTiming, ReportOptions, Sweep, SweepOptions, SweepOutcome, SweepTiming,
-    TIMING_FILE, WorkSource, build_report, build_report_with, run_cell, run_sweep,
+    TIMING_FILE, Variant, WorkSource, build_report, build_report_with, run_cell, run_sweep,
 };
 /// The discrete action set named `name`, for `what` (`train`, `eval`, …): an unknown name is
 /// the task's error, a continuous set ([`task::ActionSet::PlanarBox`]) a
