@@ -16,13 +16,23 @@
 //! env and on push-v1 written in pure Python (scripts/push_v1_mujoco.py), run as a subprocess
 //! (scripts/bench_python.py --json) right after, then the training once more: the SB3 figures
 //! are bracketed by two of pushbench's, and every ratio compares figures of this one run.
+//!
+//! `bench train` of a DDPG/TD3/SAC config (`configs/{ddpg,td3,sac}.toml`): the same
+//! procedure on `planar-box` — `agent::continuous::ContinuousTrainer` on
+//! `runs::continuous::PushBoxEnv` (the loop `pushbench train` drives), its floor the raw
+//! physics of random `planar-box` episodes plus the config's own update (whole policy-delay
+//! cycles) × `gradient_steps` ÷ `train_freq`, then SB3's DDPG/TD3/SAC with the config's
+//! hyperparameters on `pushbench/Push-v1` with `action_set="planar-box"` and on the pure-Python
+//! env's `planar-box`. The actor-critic trainer has no pipelined collector, so its one floor is
+//! the sequential one. One table holds every figure; `--train-freq` overrides the config's for
+//! pushbench and SB3 alike (the configs train every step; the issue-13 table's DQN every 4).
 
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::{Subcommand, ValueEnum};
 use gym::{Env, Policy};
-use task::{ActionSet, Condition, PushEnv, RandomPolicy, Start, VecEnv};
+use task::{ActionSet, BoxPolicy, BoxRandomPolicy, Condition, PushEnv, RandomPolicy, Start, VecEnv};
 
 #[derive(Subcommand, Debug)]
 pub enum BenchCommand {
@@ -54,7 +64,10 @@ pub enum BenchCommand {
     },
     /// Training env steps/s vs its sequential floor and two-core work floor, then SB3 DQN
     /// (same hyperparameters) on pushbench/Push-v1 and on a pure-Python MuJoCo push-v1, all in
-    /// this one command: every ratio is between figures measured here.
+    /// this one command: every ratio is between figures measured here. A DDPG/TD3/SAC config
+    /// (configs/td3.toml, …) times the actor-critic trainer on planar-box against its floor
+    /// (physics + update × gradient_steps ÷ train_freq) and SB3's DDPG/TD3/SAC on both envs'
+    /// planar-box, in one table.
     Train {
         /// Agent config.
         #[arg(long, default_value = "configs/dqn.toml")]
@@ -78,6 +91,11 @@ pub enum BenchCommand {
         /// Python interpreter with pushbench, stable_baselines3 and mujoco (the project venv).
         #[arg(long, default_value = ".venv/bin/python")]
         python: std::path::PathBuf,
+        /// Train every N env steps instead of the config's `train_freq`, for pushbench and SB3
+        /// alike (the printed header says which was used). The shipped DDPG/TD3/SAC configs
+        /// train every step (1); configs/dqn.toml, and so the issue-13 table's DQN, every 4.
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+        train_freq: Option<u64>,
     },
     /// (Internal, for `bench train`.) Times raw physics per action and the config's update in
     /// this process, as JSON; `bench train` runs it with one product thread.
@@ -112,20 +130,35 @@ struct Episode {
 }
 
 fn record(total: usize) -> Result<Vec<Episode>> {
-    let mut env = PushEnv::new()?;
-    let mut policy = RandomPolicy::new(ActionSet::Planar9);
+    record_on(ActionSet::Planar9, total)
+}
+
+/// `total` actions of uniformly random episodes on `set` (`planar-box`: `BoxRandomPolicy`,
+/// whose episodes keep no action ids), recorded for a physics replay.
+fn record_on(set: ActionSet, total: usize) -> Result<Vec<Episode>> {
+    let mut env = PushEnv::with_scene(sim::Sim::load_default()?, set)?;
+    let mut discrete = (!set.is_continuous()).then(|| RandomPolicy::new(set));
+    let mut continuous = BoxRandomPolicy::new();
     let cond = Condition::nominal();
     let mut episodes = Vec::new();
     let (mut n, mut seed) = (0, 0u64);
     while n < total {
         let start = PushEnv::draw_start(seed, &cond);
         let mut o = env.reset_to(&start, &cond, seed)?;
-        policy.reset(seed);
         let mut ep = Episode { start, actions: vec![], targets: vec![] };
+        match &mut discrete {
+            Some(policy) => policy.reset(seed),
+            None => continuous.reset(seed),
+        }
         while n < total {
-            let a = policy.act(&o);
-            let s = env.step(a)?;
-            ep.actions.push(a);
+            let s = match &mut discrete {
+                Some(policy) => {
+                    let a = policy.act(&o);
+                    ep.actions.push(a);
+                    env.step(a)?
+                }
+                None => env.step_continuous(&continuous.act(&o))?,
+            };
             ep.targets.push(env.sim().gripper_target());
             n += 1;
             let done = s.done();
@@ -140,15 +173,49 @@ fn record(total: usize) -> Result<Vec<Episode>> {
     Ok(episodes)
 }
 
+/// What `bench train` times, and how long.
+#[derive(Debug, Clone, Copy)]
+struct Window {
+    /// Env steps of pushbench's timed window.
+    steps: u64,
+    /// Updates per floor measurement.
+    iters: usize,
+    /// Random-policy actions whose raw physics is timed.
+    physics_actions: usize,
+    /// Env steps of each SB3 timed window.
+    sb3_steps: u64,
+    /// `--train-freq`: replaces the config's, for pushbench and SB3 alike.
+    train_freq: Option<u64>,
+}
+
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Env { actions, repeats, envs } => bench_env(actions, repeats.max(1), envs.max(1)),
         BenchCommand::Agent { iters, train_steps, config } => {
             bench_agent(iters.max(10), train_steps, &config)
         }
-        BenchCommand::Train { config, steps, iters, physics_actions, sb3_steps, no_python, python } => {
+        BenchCommand::Train {
+            config,
+            steps,
+            iters,
+            physics_actions,
+            sb3_steps,
+            no_python,
+            python,
+            train_freq,
+        } => {
             let python = (!no_python).then_some(python.as_path());
-            bench_train(&config, steps, iters.max(10), physics_actions.max(100), sb3_steps.max(100), python)
+            let window = Window {
+                steps,
+                iters: iters.max(10),
+                physics_actions: physics_actions.max(100),
+                sb3_steps: sb3_steps.max(100),
+                train_freq,
+            };
+            match runs::AgentConfig::from_toml_file(&config)? {
+                runs::AgentConfig::Dqn(_) => bench_train(&config, &window, python),
+                runs::AgentConfig::Continuous(cfg) => bench_train_continuous(&config, cfg, &window, python),
+            }
         }
         BenchCommand::Floor { config, iters, physics_actions } => {
             let floor = measure_floor(&config, iters.max(1), physics_actions.max(1))?;
@@ -314,7 +381,7 @@ fn bench_agent(iters: usize, train_steps: u64, config: &std::path::Path) -> Resu
     }
 
     // End to end: the real trainer on push-v1.
-    let (cfg, sps) = training_sps(config, |c| train_steps.max(c.learning_starts + 1000))?;
+    let (cfg, sps) = training_sps(config, None, |c| train_steps.max(c.learning_starts + 1000))?;
     // Floors: physics alone (20 raw mj_step per env step), and updates alone.
     let episodes = record(2000)?;
     let physics_us = raw_physics_seconds(&episodes, 2000)? * 1e6;
@@ -345,12 +412,17 @@ fn bench_agent(iters: usize, train_steps: u64, config: &std::path::Path) -> Resu
 /// The trainer's env steps/s on push-v1 (nominal, seed 0) for `config` run for
 /// `total_steps(config)` env steps (also the ε schedule's horizon), timed after
 /// `learning_starts + 500` warm-up steps (updates running by then), with the product threads
-/// this process was given. Returns the config as run and the rate.
+/// this process was given; `train_freq` replaces the config's. Returns the config as run and
+/// the rate.
 fn training_sps(
     config: &std::path::Path,
+    train_freq: Option<u64>,
     total_steps: impl Fn(&agent::DqnConfig) -> u64,
 ) -> Result<(agent::DqnConfig, f64)> {
     let mut cfg = agent::DqnConfig::from_toml_file(config)?;
+    if let Some(f) = train_freq {
+        cfg.train_freq = f;
+    }
     let warm = cfg.learning_starts + 500;
     cfg.total_timesteps = total_steps(&cfg).max(warm + 1000);
     let mut env = PushEnv::new()?;
@@ -373,12 +445,29 @@ struct Floor {
     update_us: f64,
 }
 
+/// The physics of random episodes on the config's action set (DQN: planar-9; DDPG/TD3/SAC:
+/// planar-box) and one update of the config's learner (actor-critics: the mean over whole
+/// policy-delay cycles), in this process.
 fn measure_floor(config: &std::path::Path, iters: usize, physics_actions: usize) -> Result<Floor> {
-    let cfg = agent::DqnConfig::from_toml_file(config)?;
-    let episodes = record(physics_actions)?;
+    let (set, update_us) = match runs::AgentConfig::from_toml_file(config)? {
+        runs::AgentConfig::Dqn(cfg) => {
+            let t =
+                agent::bench::time_updates_for(&cfg, task::obs::OBS_DIM, ActionSet::Planar9.len(), iters)?;
+            (ActionSet::Planar9, t.us_per_update)
+        }
+        runs::AgentConfig::Continuous(cfg) => {
+            let t = agent::continuous::bench::time_continuous_updates_for(
+                &cfg,
+                task::obs::OBS_DIM,
+                task::BOX_DIM,
+                iters,
+            )?;
+            (ActionSet::PlanarBox, t.us_per_update)
+        }
+    };
+    let episodes = record_on(set, physics_actions)?;
     let physics_us = raw_physics_seconds(&episodes, physics_actions)? * 1e6;
-    let timing = agent::bench::time_updates_for(&cfg, task::obs::OBS_DIM, ActionSet::Planar9.len(), iters)?;
-    Ok(Floor { gemm_threads: crate::gemm_threads::in_effect(), physics_us, update_us: timing.us_per_update })
+    Ok(Floor { gemm_threads: crate::gemm_threads::in_effect(), physics_us, update_us })
 }
 
 /// Runs `bench floor` in a child process with one product thread.
@@ -398,12 +487,16 @@ fn floor_in_child(config: &std::path::Path, iters: usize, physics_actions: usize
     serde_json::from_str(text.trim()).with_context(|| format!("parsing `bench floor` output {text:?}"))
 }
 
-/// SB3 DQN's training env steps/s on both Python envs, from `scripts/bench_python.py --json`.
+/// SB3's training env steps/s (DQN, or the config's DDPG/TD3/SAC) on both Python envs, from
+/// `scripts/bench_python.py --json`.
 #[derive(Debug, serde::Deserialize)]
 struct Sb3Rates {
     sb3_version: String,
     torch_threads: usize,
     measured_steps: u64,
+    /// The SB3 class that ran (`DQN`, `TD3`, …).
+    #[serde(default)]
+    algorithm: Option<String>,
     sps: std::collections::BTreeMap<String, f64>,
 }
 
@@ -435,13 +528,18 @@ fn sb3_rates(
     config: &std::path::Path,
     steps: u64,
     threads: usize,
+    train_freq: Option<u64>,
 ) -> Result<Sb3Rates> {
-    let out = std::process::Command::new(python)
+    let mut command = std::process::Command::new(python);
+    command
         .arg(script)
         .args(["--json", "--sb3-steps", &steps.to_string(), "--threads", &threads.to_string(), "--config"])
-        .arg(config)
-        .output()
-        .with_context(|| format!("running {} {}", python.display(), script.display()))?;
+        .arg(config);
+    if let Some(f) = train_freq {
+        command.args(["--train-freq", &f.to_string()]);
+    }
+    let out =
+        command.output().with_context(|| format!("running {} {}", python.display(), script.display()))?;
     if !out.status.success() {
         bail!(
             "{} --json failed ({}): {}",
@@ -455,17 +553,11 @@ fn sb3_rates(
     serde_json::from_str(last).with_context(|| format!("parsing {} --json output {last:?}", script.display()))
 }
 
-fn bench_train(
-    config: &std::path::Path,
-    steps: u64,
-    iters: usize,
-    physics_actions: usize,
-    sb3_steps: u64,
-    python: Option<&std::path::Path>,
-) -> Result<()> {
+fn bench_train(config: &std::path::Path, window: &Window, python: Option<&std::path::Path>) -> Result<()> {
+    let Window { steps, iters, physics_actions, sb3_steps, train_freq } = *window;
     let threads = crate::gemm_threads::in_effect();
     let before = floor_in_child(config, iters, physics_actions)?;
-    let (cfg, sps) = training_sps(config, |c| c.learning_starts + 500 + steps)?;
+    let (cfg, sps) = training_sps(config, train_freq, |c| c.learning_starts + 500 + steps)?;
     let after = floor_in_child(config, iters, physics_actions)?;
     let physics_us = before.physics_us.min(after.physics_us);
     let update_us = before.update_us.min(after.update_us);
@@ -518,10 +610,10 @@ fn bench_train(
     }
     // Each trainer at its own default: pushbench trains on one product thread (a second does
     // not speed its update up here), torch uses every core.
-    let rates = sb3_rates(python, script, config, sb3_steps, crate::gemm_threads::cores())?;
+    let rates = sb3_rates(python, script, config, sb3_steps, crate::gemm_threads::cores(), train_freq)?;
     // The training again, after SB3: the peer figures are bracketed by two of ours, so a change
     // of load on a shared machine shows as a spread instead of biasing the ratio unseen.
-    let (_, sps_after) = training_sps(config, |c| c.learning_starts + 500 + steps)?;
+    let (_, sps_after) = training_sps(config, train_freq, |c| c.learning_starts + 500 + steps)?;
     let bracket = (sps + sps_after) / 2.0;
     println!();
     println!(
@@ -541,6 +633,141 @@ fn bench_train(
             rates.sps.get(key).copied().with_context(|| format!("no `{key}` rate in the SB3 measurement"))?;
         println!("| {label} | {rate:.0} | {:.2} × |", bracket / rate);
     }
+    Ok(())
+}
+
+/// `ContinuousTrainer`'s env steps/s on `PushBoxEnv` (nominal push-v1, `planar-box`, seed 0)
+/// over `steps` env steps timed after `learning_starts + 500` warm-up steps (updates running by
+/// then), with the product threads this process was given: the loop `pushbench train` drives
+/// for an actor-critic config, without its periodic evaluations and logs (as for DQN).
+fn continuous_training_sps(cfg: &agent::continuous::ContinuousConfig, steps: u64) -> Result<f64> {
+    let mut cfg = cfg.clone();
+    let warm = cfg.learning_starts + 500;
+    cfg.total_timesteps = warm + steps;
+    let mut env = runs::continuous::PushBoxEnv::new()?;
+    let mut trainer = agent::continuous::ContinuousTrainer::new(&cfg, task::obs::OBS_DIM, task::BOX_DIM, 0)?;
+    trainer.run_until(&mut env, &cond_nominal(), warm, |_| {})?;
+    let t = Instant::now();
+    trainer.run_until(&mut env, &cond_nominal(), cfg.total_timesteps, |_| {})?;
+    Ok(steps as f64 / t.elapsed().as_secs_f64())
+}
+
+/// `bench train` of a DDPG/TD3/SAC config: floor parts (child process, one product thread),
+/// the training window, SB3 on both envs' planar-box, the training window again; then one table
+/// of figures all measured here.
+fn bench_train_continuous(
+    config: &std::path::Path,
+    mut cfg: agent::continuous::ContinuousConfig,
+    window: &Window,
+    python: Option<&std::path::Path>,
+) -> Result<()> {
+    let Window { steps, iters, physics_actions, sb3_steps, train_freq } = *window;
+    let config_train_freq = cfg.train_freq;
+    if let Some(f) = train_freq {
+        cfg.train_freq = f;
+        cfg.validate().with_context(|| format!("{} with --train-freq {f}", config.display()))?;
+    }
+    let algorithm = cfg.algorithm.name().to_uppercase();
+    let threads = crate::gemm_threads::in_effect();
+    let before = floor_in_child(config, iters, physics_actions)?;
+    let sps = continuous_training_sps(&cfg, steps)?;
+    let after = floor_in_child(config, iters, physics_actions)?;
+
+    let script = std::path::Path::new("scripts/bench_python.py");
+    // Each trainer at its own default, as for DQN: pushbench on one product thread, torch on
+    // every core. The training runs again after SB3, so a load change shows as a spread.
+    let sb3 = match python {
+        None => Err("skipped (--no-python)".to_string()),
+        Some(python) => match python_missing(python, script) {
+            Some(why) => Err(format!("SKIPPED: {why}")),
+            None => {
+                let rates =
+                    sb3_rates(python, script, config, sb3_steps, crate::gemm_threads::cores(), train_freq)?;
+                let sps_after = continuous_training_sps(&cfg, steps)?;
+                Ok((rates, sps_after))
+            }
+        },
+    };
+    let physics_us = before.physics_us.min(after.physics_us);
+    let update_us = before.update_us.min(after.update_us);
+    let update_per_step = update_us * cfg.gradient_steps as f64 / cfg.train_freq as f64;
+    let floor_us = physics_us + update_per_step;
+    let measured = match &sb3 {
+        Ok((_, sps_after)) => (sps + sps_after) / 2.0,
+        Err(_) => sps,
+    };
+    let measured_us = 1e6 / measured;
+    let mechanisms = cfg.mechanisms(task::BOX_DIM);
+    let freq_note = match train_freq {
+        Some(f) if f != config_train_freq => {
+            format!("train_freq {f} (--train-freq; the config's: {config_train_freq})")
+        }
+        _ => format!("train_freq {} (the config's)", cfg.train_freq),
+    };
+    println!(
+        "pushbench bench train — {}: {algorithm}, actor {:?}, {} critic(s) {:?}, batch {}, {freq_note}, gradient_steps {}, policy_delay {}; {steps} env steps timed after {} warm-up; training on {threads} product thread(s), floor on {} ({} cores here)",
+        config.display(),
+        cfg.actor_hidden,
+        if mechanisms.twin_critics { 2 } else { 1 },
+        cfg.critic_hidden,
+        cfg.batch_size,
+        cfg.gradient_steps,
+        mechanisms.policy_delay,
+        cfg.learning_starts + 500,
+        before.gemm_threads,
+        crate::gemm_threads::cores(),
+    );
+    println!("| measurement | env steps/s | µs per env step | ratio |");
+    println!("| --- | --- | --- | --- |");
+    let runs_note = if sb3.is_ok() { ", mean of the runs before and after SB3" } else { "" };
+    println!(
+        "| pushbench {algorithm} training (`ContinuousTrainer::run_until` on `PushBoxEnv`, nominal push-v1 planar-box, seed 0{runs_note}) | {measured:.0} | {measured_us:.0} | 1.00 |"
+    );
+    println!(
+        "| floor: physics {physics_us:.0} µs + update {update_us:.0} µs × {} / {} | {:.0} | {floor_us:.0} | measured = {:.2} × floor |",
+        cfg.gradient_steps,
+        cfg.train_freq,
+        1e6 / floor_us,
+        floor_us / measured_us,
+    );
+    match &sb3 {
+        Ok((rates, sps_after)) => {
+            let class = rates.algorithm.as_deref().unwrap_or("?");
+            for (key, label) in [
+                (
+                    "pushbench/Push-v1",
+                    "pushbench/Push-v1, action_set=\"planar-box\" (the Rust env through Gymnasium)",
+                ),
+                (
+                    "push_v1_mujoco",
+                    "push-v1 planar-box in pure Python on the mujoco bindings (scripts/push_v1_mujoco.py)",
+                ),
+            ] {
+                let rate = rates
+                    .sps
+                    .get(key)
+                    .copied()
+                    .with_context(|| format!("no `{key}` rate in the SB3 measurement"))?;
+                println!(
+                    "| SB3 {} {class} on {label} | {rate:.0} | {:.0} | pushbench = {:.2} × SB3 |",
+                    rates.sb3_version,
+                    1e6 / rate,
+                    measured / rate
+                );
+            }
+            println!(
+                "(pushbench before / after SB3: {sps:.0} / {sps_after:.0} env steps/s. SB3: the same hyperparameters (scripts/bench_python.py's mapping), {} env steps timed after the same warm-up per env, {} torch thread(s), run between them.)",
+                rates.measured_steps, rates.torch_threads
+            );
+        }
+        Err(why) => {
+            println!("(SB3 comparison {why}. No peer figure is printed: none was measured in this run.)")
+        }
+    }
+    println!(
+        "(floor parts before / after the training window: physics {:.0} / {:.0} µs, update {:.0} / {:.0} µs; the faster of each is used. This VM is shared: compare ratios, rerun for spread.)",
+        before.physics_us, after.physics_us, before.update_us, after.update_us
+    );
     Ok(())
 }
 
