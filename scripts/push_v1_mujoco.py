@@ -7,7 +7,9 @@ benchmark task, defined"): written from the definition, not from the Rust code, 
 `models/push/scene.xml`; tests/python/test_reference_env.py steps it beside the Rust env from
 the same initial state and compares every observation value, reward term and ending.
 
-Scope: the nominal condition (no perturbations), the `planar-9` action set. The reset draws
+Scope: the nominal condition (no perturbations), the `planar-9` action set and the continuous
+`planar-box` (`PushV1Mujoco(action_set="planar-box")`: the definition's §Continuous set; SB3's
+TD3/SAC train on it in `pushbench bench train --config configs/td3.toml`). The reset draws
 use NumPy's generator (`np.random.default_rng(seed)`), so a seed here is not the Rust env's
 episode; `reset(options={"init": {...}})` starts from an explicit state instead (the keys of
 `pushbench rollout --init`: gripper, object_pos, object_yaw, goal).
@@ -20,7 +22,10 @@ How the definition is read here, where it leaves room:
   geom of the `gripper` subtree and the object (or the table), after every physics step;
   `contact` is "some gripper–object contact exists" at the last physics step;
 - `finger_gap` is the clear distance between the two finger boxes' facing sides;
-- the position target starts at the gripper's initial position; z is set to 0.025 every action.
+- the position target starts at the gripper's initial position; z is set to 0.025 every action;
+- a `planar-box` action is taken as float32 (a finite value beyond float32's range as its
+  largest), clipped to [−1, 1]² (`info["action_clipped"]`, which is not a collision: only the
+  workspace's clipping is), and moves the target by 0.02·a m computed in float64.
 """
 
 from __future__ import annotations
@@ -52,6 +57,8 @@ PLANAR_9 = (
     ("nudge_pos_y", 0.0, 0.005),
     ("nudge_neg_y", 0.0, -0.005),
 )
+ACTION_SETS = ("planar-9", "planar-box")
+BOX_STEP = 0.02  # target move per axis for a planar-box component of 1, m
 SUCCESS_DISTANCE = 0.03
 TABLE_HALF = 0.4
 LOST_Z = -0.02
@@ -62,11 +69,15 @@ UNSTABLE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_
 
 
 class PushV1Mujoco(gymnasium.Env):
-    """push-v1 (nominal, planar-9) as a Gymnasium env on the official MuJoCo Python bindings."""
+    """push-v1 (nominal; planar-9 or planar-box) as a Gymnasium env on the official MuJoCo
+    Python bindings."""
 
     metadata = {"render_modes": []}
 
-    def __init__(self, scene: str | pathlib.Path = SCENE) -> None:
+    def __init__(self, scene: str | pathlib.Path = SCENE, action_set: str = "planar-9") -> None:
+        if action_set not in ACTION_SETS:
+            raise ValueError(f"action_set {action_set!r} is not one this env implements: {', '.join(ACTION_SETS)}")
+        self.action_set = action_set
         m = self.model = mujoco.MjModel.from_xml_path(str(scene))
         self.data = mujoco.MjData(m)
         name = lambda kind, n: mujoco.mj_name2id(m, kind, n)  # noqa: E731
@@ -87,7 +98,10 @@ class PushV1Mujoco(gymnasium.Env):
         fingers = [name(mujoco.mjtObj.mjOBJ_GEOM, f) for f in ("finger_left", "finger_right")]
         self.finger_geoms, self.finger_half_width = fingers, m.geom_size[fingers[0]][1]
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(21,), dtype=np.float32)
-        self.action_space = spaces.Discrete(len(PLANAR_9))
+        if action_set == "planar-box":
+            self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        else:
+            self.action_space = spaces.Discrete(len(PLANAR_9))
         self._force = np.zeros(6)
 
     def _in_subtree(self, body: int, root: int) -> bool:
@@ -169,8 +183,27 @@ class PushV1Mujoco(gymnasium.Env):
         self._steps, self._collided, self._spiked = 0, False, False
         return self._obs.copy(), {}
 
+    @staticmethod
+    def box_action(action) -> tuple[np.ndarray, bool]:
+        """A planar-box action as applied: float32, clipped to [−1, 1]²; and whether it was clipped."""
+        wide = np.asarray(action, dtype=np.float64).reshape(-1)
+        if wide.shape != (2,):
+            raise ValueError(f"a planar-box action has 2 values, got {wide.size}")
+        if not np.all(np.isfinite(wide)):
+            raise ValueError(f"a planar-box action must be finite, got {wide.tolist()}")
+        largest = float(np.finfo(np.float32).max)
+        given = np.clip(wide, -largest, largest).astype(np.float32)
+        applied = np.clip(given, np.float32(-1.0), np.float32(1.0))
+        return applied, bool(np.any(applied != given))
+
     def step(self, action):
-        _, dx, dy = PLANAR_9[int(action)]
+        box_info = {}
+        if self.action_set == "planar-box":
+            applied, action_clipped = self.box_action(action)
+            dx, dy = BOX_STEP * float(applied[0]), BOX_STEP * float(applied[1])
+            box_info = {"action": applied, "action_clipped": action_clipped}
+        else:
+            _, dx, dy = PLANAR_9[int(action)]
         m, d = self.model, self.data
         wanted = self._target + (dx, dy, 0.0)
         wanted[2] = GRIP_Z
@@ -192,7 +225,7 @@ class PushV1Mujoco(gymnasium.Env):
         truncated_now = self._steps >= EPISODE_LIMIT
         if unstable:
             terms = dict.fromkeys(REWARD_WEIGHTS, 0.0)
-            info = {"reward_terms": terms, "end_reason": "unstable", "clipped": clipped}
+            info = {"reward_terms": terms, "end_reason": "unstable", "clipped": clipped, **box_info}
             return self._obs.copy(), 0.0, True, False, info
         mujoco.mj_kinematics(m, d)
         d_after, e_after = self._distances()
@@ -213,5 +246,5 @@ class PushV1Mujoco(gymnasium.Env):
         end = "object_lost" if lost else "success" if success else "time_limit" if truncated_now else None
         terminated = lost or success
         info = {"reward_terms": terms, "end_reason": end, "clipped": clipped,
-                "peak_object_force": peak_object, "peak_table_force": peak_table, "goal_distance": d_after}
+                "peak_object_force": peak_object, "peak_table_force": peak_table, "goal_distance": d_after, **box_info}
         return self._obs.copy(), sum(terms.values()), terminated, truncated_now and not terminated, info
