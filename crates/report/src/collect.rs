@@ -68,6 +68,9 @@ pub struct ConditionEval {
     pub collisions_per_episode: f64,
     /// Force-spike onsets per episode.
     pub force_spikes_per_episode: f64,
+    /// Mean episode length, actions (absent from hand-written files that predate it).
+    #[serde(default)]
+    pub mean_length: Option<f64>,
     /// Quantiles of |δ| (`p05` … `p99`); `None` for a policy without Q-values.
     #[serde(default)]
     pub abs_td_error_quantiles: Option<BTreeMap<String, f64>>,

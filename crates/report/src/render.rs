@@ -95,8 +95,8 @@ impl Report {
             "Success: interquartile mean (IQM) over seeds of each run's success rate, with a 95% \
              percentile bootstrap interval over runs ({} resamples, ChaCha8, base seed {:#x}); the \
              \"{AGGREGATE_CONDITION}\" row takes the IQM over every (run, condition) score with a \
-             bootstrap stratified by condition. Return, collisions, spikes, |δ| quantiles and value \
-             bias are means over seeds; \"{ABSENT}\" means no run had that value (a policy without \
+             bootstrap stratified by condition. Return, collisions, spikes, mean episode length (actions), |δ| \
+             quantiles and value bias are means over seeds; \"{ABSENT}\" means no run had that value (a policy without \
              Q-values). P(improvement) is P(variant > baseline) over all pairs of runs, ties count \
              ½, averaged over conditions, with a 95% bootstrap interval. Only complete runs are in \
              the statistics; the others are counted in `n` and listed below.\n",
@@ -116,17 +116,17 @@ impl Report {
             let _ = writeln!(
                 s,
                 "| variant | condition | n seeds | success IQM [95% CI] | return | collisions/ep | \
-                 spikes/ep | \\|δ\\| p50 | \\|δ\\| p95 | \\|δ\\| p99 | value bias | {} |",
+                 spikes/ep | length | \\|δ\\| p50 | \\|δ\\| p95 | \\|δ\\| p99 | value bias | {} |",
                 markdown_cell(&poi_head)
             );
-            s.push_str("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+            s.push_str("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
             let has_base = self.baseline.is_some();
             for r in &p.rows {
                 let bold = |t: String| if r.aggregate { format!("**{t}**") } else { t };
                 let td = r.abs_td;
                 let _ = writeln!(
                     s,
-                    "| {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {} | {} |",
+                    "| {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {} | {} | {} |",
                     markdown_cell(&self.row_name(r)),
                     bold(markdown_cell(&r.condition)),
                     markdown_cell(&seeds_cell(r)),
@@ -134,6 +134,7 @@ impl Report {
                     r.return_mean,
                     r.collisions_per_episode,
                     r.force_spikes_per_episode,
+                    opt(r.mean_length, 1),
                     opt(td.map(|t| t.p50), 4),
                     opt(td.map(|t| t.p95), 4),
                     opt(td.map(|t| t.p99), 4),
@@ -153,6 +154,14 @@ impl Report {
                 let _ = writeln!(s, "- {name} (seeds {}): {}", seeds.join(", "), dirs.join(", "));
                 if let Some(t) = &r.training_conditions {
                     let _ = writeln!(s, "  - trained on: {}", markdown_cell(t));
+                }
+                let learner: Vec<String> =
+                    [("learner", r.trainer.as_deref()), ("action set", r.action_set.as_deref())]
+                        .into_iter()
+                        .filter_map(|(k, v)| v.map(|v| format!("{k} {}", markdown_cell(v))))
+                        .collect();
+                if !learner.is_empty() {
+                    let _ = writeln!(s, "  - {}", learner.join(", "));
                 }
                 if let Some(also) = self.same_as.get(v) {
                     let also: Vec<String> = also.iter().map(|a| format!("`{a}`")).collect();
@@ -248,6 +257,9 @@ impl Report {
             "task",
             "checkpoint_steps",
             "training_conditions",
+            "mean_length",
+            "action_set",
+            "trainer",
         ];
         let mut s = csv_record(header);
         let o = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
@@ -284,6 +296,9 @@ impl Report {
                     r.task.clone().unwrap_or_default(),
                     r.checkpoint_steps.iter().map(u64::to_string).collect::<Vec<_>>().join(";"),
                     r.training_conditions.clone().unwrap_or_default(),
+                    o(r.mean_length),
+                    r.action_set.clone().unwrap_or_default(),
+                    r.trainer.clone().unwrap_or_default(),
                 ];
                 s += &csv_record(&row);
             }

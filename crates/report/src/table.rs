@@ -96,6 +96,9 @@ pub struct Row {
     pub collisions_per_episode: f64,
     /// Mean over runs of force spikes per episode.
     pub force_spikes_per_episode: f64,
+    /// Mean over the runs that have it of the mean episode length (actions); `None` when no
+    /// run's evaluation recorded it.
+    pub mean_length: Option<f64>,
     /// Mean over the runs that have them of the |δ| quantiles; `None` (absent) when no run
     /// has Q-values.
     pub abs_td: Option<TdQuantiles>,
@@ -121,6 +124,11 @@ pub struct Row {
     /// The training-condition distribution its runs trained under (`nominal`, or each
     /// component with its probability and ranges; one value: a row never mixes them).
     pub training_conditions: Option<String>,
+    /// The action set its runs acted in (one value: a row never mixes them).
+    pub action_set: Option<String>,
+    /// What trained its runs (`run.json`'s `trainer`: `pushbench dqn`, `pushbench td3`, an
+    /// external trainer's name); `None` for policies that were not trained here.
+    pub trainer: Option<String>,
 }
 
 /// One table: every variant evaluated on one panel hash.
@@ -592,6 +600,7 @@ impl RowCtx<'_> {
             return_mean: avg(&|c| c.return_mean),
             collisions_per_episode: avg(&|c| c.collisions_per_episode),
             force_spikes_per_episode: avg(&|c| c.force_spikes_per_episode),
+            mean_length: stats::mean(&cells.iter().filter_map(|c| c.mean_length).collect::<Vec<_>>()),
             abs_td,
             value_bias: stats::mean(&biases),
             runs_with_values: with_values,
@@ -608,6 +617,8 @@ impl RowCtx<'_> {
                 .collect(),
             task: self.runs.first().and_then(|(r, e)| identity(r, e).task),
             training_conditions: self.runs.first().and_then(|(r, e)| identity(r, e).training_conditions),
+            action_set: self.runs.first().and_then(|(r, e)| identity(r, e).action_set),
+            trainer: self.runs.first().and_then(|(r, _)| r.run.as_ref()).map(|m| m.trainer.clone()),
         }
     }
 }

@@ -127,8 +127,8 @@ fn table_md_and_csv_parse_and_keep_awkward_names() {
     let tables = markdown_tables(&md);
     assert_eq!(tables.len(), 2, "the panel's table and the failed runs' table:\n{md}");
     let main = &tables[0];
-    assert_eq!(main.header.len(), 12, "{:?}", main.header);
-    assert_eq!(&main.header[7..10], ["|δ| p50", "|δ| p95", "|δ| p99"]);
+    assert_eq!(main.header.len(), 13, "{:?}", main.header);
+    assert_eq!(&main.header[7..11], ["length", "|δ| p50", "|δ| p95", "|δ| p99"]);
     let mut found: Vec<(String, String)> = (0..main.rows.len())
         .map(|i| (main.cell(i, "variant").into(), main.cell(i, "condition").into()))
         .collect();

@@ -667,9 +667,14 @@ fn training_conditions_are_shown_in_the_row() {
     let md = rep.markdown();
     assert!(md.contains("| dqn (trained on nominal + randomized) | nominal |"), "{md}");
     assert!(md.contains(&format!("  - trained on: {described}")), "{md}");
+    // Mean episode length is a column; each variant's action set is listed under the table.
+    assert_eq!(row(&rep, "dqn", "nominal").mean_length, Some(40.0));
+    assert!(md.contains("| 40.0 |") && md.contains("action set planar-9"), "{md}");
     let csv = rep.csv();
-    assert!(csv.lines().next().unwrap().ends_with(",training_conditions"), "{csv}");
-    assert!(csv.lines().nth(1).unwrap().ends_with(described), "{csv}");
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let column =
+        header.iter().position(|h| *h == "training_conditions").expect("a training_conditions column");
+    assert_eq!(csv.lines().nth(1).unwrap().split(',').nth(column), Some(described), "{csv}");
     // Runs that recorded nothing (before training conditions existed) trained on nominal.
     let t = Tmp::new("training-old");
     write_run(&t.path().join("r"), &spec(0, &conds(0.5, 0.5)));
