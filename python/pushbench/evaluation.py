@@ -15,6 +15,25 @@ all A actions. With values, TD errors and value bias are computed as for a check
 ``B(s′) = max_a Q(s′, a)`` of what the policy returned for s′ (``bootstrap_source`` "policy"),
 at the training ``gamma`` (required then). An ended episode's final observation is sent once
 more, for its values only; the action returned for it is ignored.
+
+The continuous action set ``planar-box`` (``action_set="planar-box"``). The policy returns
+actions as a float ``(n, 2)`` array, or ``(actions, q_values)`` with ``q_values`` each critic's
+value *of the actions it returned*: a ``(n,)`` array for one critic or ``(n, k)`` for k critics
+(twin critics: k = 2). A value outside [−1, 1] is clipped to the box by the env, as in training
+(push-v1 §Actions; the audit record keeps the action as returned); a NaN or infinite action or
+value, or a wrong shape, is a ``ValueError`` naming the episode or the batch. With values, the
+continuous audit record is filled as follows, at the training ``gamma`` (required then):
+
+- ``critic_q`` at step t is the row returned with a_t, i.e. Q_i(s_t, a_t) with a_t = π(s_t)
+  (the policy is deterministic: the action valued is the action taken); ``online_q`` is the
+  first critic's, and TD quantiles and value bias use it.
+- ``B(s_{t+1}) = min_i Q_i(s_{t+1}, π(s_{t+1}))``: the smallest of the values the policy
+  returned for the next observation, at the action it returned there
+  (``bootstrap_next_action``). The final observation is sent once more for this, its action
+  not stepped. So B is the policy's own value of s′ — whatever the callable's critics are
+  (online critics, usually), with no target network, no target-policy smoothing noise and no
+  entropy term — not necessarily the target its learner trained against;
+  ``bootstrap_source`` says ``"policy"``.
 """
 
 from __future__ import annotations
@@ -106,6 +125,56 @@ def _adapter(policy: Callable, n_actions: int, gamma: float | None) -> Callable:
     return decide
 
 
+def _continuous_adapter(policy: Callable, action_dim: int, gamma: float | None) -> Callable:
+    """Checks each answer of a ``planar-box`` policy for type and shape and hands Rust exactly
+    ``(float32 (n·dim,), float64 (n·k,) or None, k)``; non-finite values are the evaluator's to
+    refuse (it names the episode)."""
+
+    def decide(obs: np.ndarray, ids: np.ndarray):
+        n = len(ids)
+        answer = policy(obs, ids)
+        q = None
+        if isinstance(answer, tuple):
+            if len(answer) != 2:
+                raise TypeError(
+                    f"policy returned a tuple of {len(answer)} on {_describe(ids)}; "
+                    "return actions, or (actions, q_values)"
+                )
+            answer, q = answer
+        actions = np.asarray(answer)
+        if actions.dtype.kind not in "fiu":
+            raise TypeError(
+                f"policy returned actions of dtype {actions.dtype} on {_describe(ids)}; "
+                "planar-box actions are float vectors"
+            )
+        if actions.shape != (n, action_dim):
+            raise ValueError(
+                f"policy returned actions of shape {actions.shape} for a batch of {n} observations "
+                f"({_describe(ids)}); planar-box is a continuous action set: expected ({n}, {action_dim})"
+            )
+        actions = np.ascontiguousarray(actions, dtype=np.float32).reshape(-1)
+        if q is None:
+            return actions, None, 0
+        if gamma is None:
+            raise ValueError(
+                "policy returned critic values but gamma was not given: pass the discount it was trained "
+                "with, pushbench.evaluate(..., gamma=γ); TD targets and value bias are computed at that γ"
+            )
+        q = np.asarray(q)
+        if q.dtype.kind not in "fiu":
+            raise TypeError(f"policy returned Q-values of dtype {q.dtype} on {_describe(ids)}; expected floats")
+        if q.ndim == 1 and q.shape == (n,):
+            q = q.reshape(n, 1)
+        if q.ndim != 2 or q.shape[0] != n or q.shape[1] < 1:
+            raise ValueError(
+                f"policy returned Q-values of shape {q.shape} for a batch of {n} observations "
+                f"({_describe(ids)}); expected ({n},) for one critic or ({n}, k) for k critics"
+            )
+        return actions, np.ascontiguousarray(q, dtype=np.float64).reshape(-1), int(q.shape[1])
+
+    return decide
+
+
 def evaluate(
     policy: Callable,
     *,
@@ -122,7 +191,8 @@ def evaluate(
 
     Args:
         policy: ``policy(obs, episode_ids)`` (see the module doc): actions, or
-            ``(actions, q_values)``.
+            ``(actions, q_values)`` (``planar-box``: ``(n, 2)`` float actions and ``(n,)`` or
+            ``(n, k)`` critic values of those actions).
         name: what the policy is ("sb3 DQN, seed 0"): the ``policy`` of metrics.json and of
             its provenance, and the ``run`` of every audit record.
         panel: a panel name (``"default"``, ``"smoke"``, ``"tune"``: ``panels/NAME.toml`` of
@@ -134,7 +204,8 @@ def evaluate(
         threads: threads stepping the episodes (default: every core; results do not depend
             on it).
         scene: MJCF scene (default: the shipped ``models/push/scene.xml``).
-        action_set: ``"planar-9"`` or ``"planar-5"``.
+        action_set: ``"planar-9"``, ``"planar-5"`` or the continuous ``"planar-box"`` (see the
+            module doc for what its values and B are).
 
     Returns:
         metrics.json as a dict.
@@ -161,10 +232,14 @@ def evaluate(
             raise TypeError(f"{field} must be an integer, got {type(value).__name__} {value!r}")
         if value < least:
             raise ValueError(f"{field} must be at least {least}, got {value}")
-    n_actions = len(_native.action_names(action_set))
+    action_dim = _native.action_dim(action_set)
+    if action_dim is None:
+        decide = _adapter(policy, len(_native.action_names(action_set)), gamma)
+    else:
+        decide = _continuous_adapter(policy, action_dim, gamma)
     out = pathlib.Path(out)
     _native.evaluate(
-        _adapter(policy, n_actions, gamma),
+        decide,
         name,
         os.fspath(panel),
         out,
@@ -200,7 +275,8 @@ def record_run(
         config_toml: its hyperparameters as TOML text (checked to parse), or None.
         curve: ``(env steps, greedy success rate)`` pairs, steps increasing, rates in [0, 1]:
             the learning curve (``eval/success_rate`` lines of metrics.jsonl).
-        action_set, scene: what it acts in and trained on.
+        action_set, scene: what it acts in (``"planar-box"`` for a continuous agent) and
+            trained on.
         training_conditions: the conditions its training episodes ran under, in words
             ("nominal": every episode on the env's default condition); the report shows it
             in the row and refuses to pool runs that differ in it.

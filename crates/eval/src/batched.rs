@@ -16,6 +16,16 @@
 //! `"policy"`: the evaluator sees no separate target network), and each episode's final
 //! observation is sent once more, in the next round, for its values only (its action is
 //! ignored), so a truncated episode bootstraps exactly as docs/push-v1.md says.
+//!
+//! A continuous action set (`planar-box`) is played the same way through
+//! [`BatchPolicy::decide_continuous`]: the policy returns an action vector per row and, with
+//! values, each of its `k` critics' `Q_i(s, π(s))` *of the action it returned*. Because that
+//! action is the one taken, round `t`'s row is `Q_i(s_t, a_t)` (the continuous record's
+//! `critic_q`; `online_q` is the first critic), and `B(s_{t+1})` is `min_i Q_i(s_{t+1},
+//! π(s_{t+1}))` of the next round's row, at the action returned there (its
+//! `bootstrap_next_action`): the policy's own value of the next state, with no target network,
+//! no smoothing noise and no entropy term (bootstrap source `"policy"` again). The final
+//! observation's extra round supplies the last `B` and its action, which is not stepped.
 
 use std::collections::BTreeMap;
 use std::sync::atomic::Ordering;
@@ -24,12 +34,14 @@ use gym::Env;
 use task::PushEnv;
 
 use crate::evaluate::{
-    Accumulator, EvalOptions, EvalTransition, TakenAction, attach_values, finish_report, poses,
+    Accumulator, CriticValues, EvalOptions, EvalTransition, TakenAction, attach_critic_values, attach_values,
+    finish_report, poses,
 };
 use crate::{Episode, EvalError, EvalReport, Panel};
 
 /// `bootstrap_source` of a batched evaluation with values: `B(s′)` is the max of the values the
-/// policy itself returned for `s′`.
+/// policy itself returned for `s′` (a continuous policy: the min over its critics of the values
+/// it returned for `s′` at its own action there).
 pub const BATCH_BOOTSTRAP_SOURCE: &str = "policy";
 
 /// What a batch policy returns for `n` observations.
@@ -41,12 +53,43 @@ pub struct BatchDecision {
     pub q_values: Option<Vec<f64>>,
 }
 
+/// What a batch policy returns for `n` observations in a continuous action set.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContinuousBatchDecision {
+    /// One action vector per observation, row-major `n × action_dim`, as the policy chose it
+    /// (the env clips a value outside the box, as in training, and the audit keeps the chosen one).
+    pub actions: Vec<f32>,
+    /// Each critic's `Q_i(s, a)` of the returned action, row-major `n × critics`, when the
+    /// policy has values.
+    pub critic_q: Option<Vec<f64>>,
+    /// How many critics `critic_q` has per row (≥ 1 when `critic_q` is given).
+    pub critics: usize,
+}
+
 /// A policy called once per round with every live episode's observation.
+///
+/// A policy implements the method of the action sets it acts in: [`decide`](Self::decide) for a
+/// discrete set, [`decide_continuous`](Self::decide_continuous) for `planar-box`; the other one
+/// refuses by default, so a policy evaluated in the wrong kind of set is an error naming both.
 pub trait BatchPolicy {
     /// Decides for `n` observations (`obs` is `n × obs_dim`, row-major). `episodes[i]` is the
     /// panel episode id of row `i` (`condition × seeds + seed index`). An `Err` stops the
     /// evaluation and is reported with the episode ids of the batch.
-    fn decide(&mut self, obs: &[f32], n: usize, episodes: &[u64]) -> Result<BatchDecision, String>;
+    fn decide(&mut self, obs: &[f32], n: usize, episodes: &[u64]) -> Result<BatchDecision, String> {
+        let _ = (obs, n, episodes);
+        Err(format!("{} acts with action vectors: it cannot act in a discrete action set", self.name()))
+    }
+    /// [`decide`](Self::decide) for a continuous action set: action vectors and, optionally,
+    /// each critic's value of them.
+    fn decide_continuous(
+        &mut self,
+        obs: &[f32],
+        n: usize,
+        episodes: &[u64],
+    ) -> Result<ContinuousBatchDecision, String> {
+        let _ = (obs, n, episodes);
+        Err(format!("{} acts with action ids: it cannot act in a continuous action set", self.name()))
+    }
     /// A short stable name for tables.
     fn name(&self) -> &str;
 }
@@ -75,8 +118,12 @@ struct Live {
     obs: Vec<f32>,
     start: crate::Poses,
     transitions: Vec<EvalTransition>,
-    /// `Q(s_t, ·)` of each step, when the policy has values.
+    /// `Q(s_t, ·)` of each step, when the policy has values (continuous: each critic's
+    /// `Q_i(s_t, a_t)`), the final observation's row included once it came.
     q_rows: Vec<f64>,
+    /// Continuous: the action vector returned at each round, the final observation's included
+    /// (the one its `B` was computed at).
+    actions: Vec<f32>,
     /// Set once the episode ended: it waits one more round for the values of its final
     /// observation (values mode) before it is finished.
     end: Option<task::EndReason>,
@@ -106,6 +153,10 @@ pub fn evaluate_batched(
     // Unknown until the policy's first answer: does it return values?
     let mut has_values: Option<bool> = None;
     let threads = opts.threads.max(1);
+    // A continuous set is decided with vectors; how many critics its values have is known
+    // from the first answer with values.
+    let action_dim = opts.actions.action_dim();
+    let mut critics: Option<usize> = None;
 
     while done < total {
         if opts.cancel.load(Ordering::SeqCst) {
@@ -133,6 +184,7 @@ pub fn evaluate_batched(
                 start,
                 transitions: Vec::new(),
                 q_rows: Vec::new(),
+                actions: Vec::new(),
                 end: None,
             });
             next_id += 1;
@@ -146,26 +198,64 @@ pub fn evaluate_batched(
         for l in &live {
             obs.extend_from_slice(&l.obs);
         }
-        let decision = policy
-            .decide(&obs, n, &ids)
-            .map_err(|message| EvalError::Policy { episodes: describe(&ids), message })?;
-        check_decision(&decision, n, n_actions, &ids, &live)?;
-        let values = *has_values.get_or_insert(decision.q_values.is_some());
-        if values != decision.q_values.is_some() {
+        let returned_values;
+        let taken: Vec<TakenAction> = match action_dim {
+            None => {
+                let decision = policy
+                    .decide(&obs, n, &ids)
+                    .map_err(|message| EvalError::Policy { episodes: describe(&ids), message })?;
+                check_decision(&decision, n, n_actions, &ids, &live)?;
+                returned_values = decision.q_values.is_some();
+                if let Some(q) = &decision.q_values {
+                    for (i, l) in live.iter_mut().enumerate() {
+                        l.q_rows.extend_from_slice(&q[i * n_actions..(i + 1) * n_actions]);
+                    }
+                }
+                decision.actions.into_iter().map(TakenAction::Index).collect()
+            }
+            Some(dim) => {
+                let decision = policy
+                    .decide_continuous(&obs, n, &ids)
+                    .map_err(|message| EvalError::Policy { episodes: describe(&ids), message })?;
+                check_continuous_decision(&decision, n, dim, &ids)?;
+                returned_values = decision.critic_q.is_some();
+                if let Some(q) = &decision.critic_q {
+                    let k = decision.critics;
+                    if *critics.get_or_insert(k) != k {
+                        return Err(EvalError::Policy {
+                            episodes: describe(&ids),
+                            message: format!(
+                                "returned the values of {k} critics after {} on earlier calls",
+                                critics.unwrap_or(k)
+                            ),
+                        });
+                    }
+                    for (i, l) in live.iter_mut().enumerate() {
+                        l.q_rows.extend_from_slice(&q[i * k..(i + 1) * k]);
+                    }
+                }
+                for (i, l) in live.iter_mut().enumerate() {
+                    l.actions.extend_from_slice(&decision.actions[i * dim..(i + 1) * dim]);
+                }
+                decision.actions.chunks(dim).map(|a| TakenAction::Vector(a.to_vec())).collect()
+            }
+        };
+        let values = *has_values.get_or_insert(returned_values);
+        if values != returned_values {
             return Err(EvalError::Policy {
                 episodes: describe(&ids),
                 message: "returned Q-values on some calls and not on others".into(),
             });
         }
-        if let Some(q) = &decision.q_values {
-            for (i, l) in live.iter_mut().enumerate() {
-                l.q_rows.extend_from_slice(&q[i * n_actions..(i + 1) * n_actions]);
-            }
-        }
+        // Values per row of `q_rows`: one per action (discrete), one per critic (continuous).
+        let width = match action_dim {
+            None => n_actions,
+            Some(_) => critics.unwrap_or(0),
+        };
 
         // Step every episode still running, on `threads` workers (each episode's result
         // depends on its own env only, so the thread count changes nothing).
-        step_all(&mut live, &decision.actions, threads)?;
+        step_all(&mut live, taken, threads)?;
 
         // Finish what is complete: without values at once, with values one round after the
         // end (its final row now has Q). Keep the panel order for the audit.
@@ -176,19 +266,26 @@ pub fn evaluate_batched(
                 continue;
             };
             let steps = l.transitions.len();
-            if values && l.q_rows.len() < (steps + 1) * n_actions {
+            if values && l.q_rows.len() < (steps + 1) * width {
                 still.push(l);
                 continue;
             }
-            if values {
-                let b: Vec<(f64, usize)> = (1..=steps)
-                    .map(|t| {
-                        let row = &l.q_rows[t * n_actions..(t + 1) * n_actions];
-                        let a = crate::evaluate::argmax(row);
-                        (row[a], a)
-                    })
-                    .collect();
-                attach_values(&mut l.transitions, &l.q_rows[..steps * n_actions], &b, batch.gamma);
+            match (values, action_dim) {
+                (false, _) => {}
+                (true, None) => {
+                    let b: Vec<(f64, usize)> = (1..=steps)
+                        .map(|t| {
+                            let row = &l.q_rows[t * n_actions..(t + 1) * n_actions];
+                            let a = crate::evaluate::argmax(row);
+                            (row[a], a)
+                        })
+                        .collect();
+                    attach_values(&mut l.transitions, &l.q_rows[..steps * n_actions], &b, batch.gamma);
+                }
+                (true, Some(dim)) => {
+                    let critic_values = policy_critic_values(&l.q_rows, &l.actions, steps, width, dim);
+                    attach_critic_values(&mut l.transitions, critic_values, batch.gamma);
+                }
             }
             let ep = Episode {
                 condition: l.condition,
@@ -219,20 +316,24 @@ pub fn evaluate_batched(
 }
 
 /// Advances every running episode by its action; ended ones (waiting for values) are skipped.
-fn step_all(live: &mut [Live], actions: &[usize], threads: usize) -> Result<(), EvalError> {
+fn step_all(live: &mut [Live], actions: Vec<TakenAction>, threads: usize) -> Result<(), EvalError> {
     let chunk = live.len().div_ceil(threads).max(1);
+    let mut actions = actions.into_iter();
     let results: Vec<Result<(), EvalError>> = std::thread::scope(|scope| {
         let handles: Vec<_> = live
             .chunks_mut(chunk)
-            .zip(actions.chunks(chunk))
-            .map(|(ls, acts)| {
+            .map(|ls| {
+                let acts: Vec<TakenAction> = actions.by_ref().take(ls.len()).collect();
                 scope.spawn(move || -> Result<(), EvalError> {
-                    for (l, &a) in ls.iter_mut().zip(acts) {
+                    for (l, a) in ls.iter_mut().zip(acts) {
                         if l.end.is_some() {
                             continue;
                         }
-                        let s = l.env.step(a)?;
-                        l.transitions.push(EvalTransition::of(&l.obs, TakenAction::Index(a), &s, &l.env));
+                        let s = match &a {
+                            TakenAction::Index(i) => l.env.step(*i)?,
+                            TakenAction::Vector(v) => l.env.step_continuous(v)?,
+                        };
+                        l.transitions.push(EvalTransition::of(&l.obs, a, &s, &l.env));
                         l.obs = s.obs;
                         l.end = s.info.end;
                     }
@@ -243,6 +344,68 @@ fn step_all(live: &mut [Live], actions: &[usize], threads: usize) -> Result<(), 
         handles.into_iter().map(|h| h.join().unwrap_or(Err(EvalError::WorkerPanic))).collect()
     });
     results.into_iter().collect()
+}
+
+/// The critic values of one finished continuous episode of `steps` transitions from the rows
+/// the policy returned (`q_rows`: `(steps + 1) × critics`, `actions`: `(steps + 1) × dim`):
+/// step `t`'s `critic_q` is row `t` (the values of the action it took), its `B` the smallest
+/// critic of row `t + 1`, at the action returned there.
+fn policy_critic_values(
+    q_rows: &[f64],
+    actions: &[f32],
+    steps: usize,
+    critics: usize,
+    dim: usize,
+) -> Vec<CriticValues> {
+    let row = |t: usize| &q_rows[t * critics..(t + 1) * critics];
+    (0..steps)
+        .map(|t| CriticValues {
+            critic_q: row(t).to_vec(),
+            next_value: row(t + 1).iter().copied().fold(f64::INFINITY, f64::min),
+            next_action: actions[(t + 1) * dim..(t + 2) * dim].to_vec(),
+        })
+        .collect()
+}
+
+/// Refuses a continuous decision of the wrong shape or with a non-finite action or value,
+/// naming the episode (a value outside the box is the env's to clip, as in training).
+fn check_continuous_decision(
+    d: &ContinuousBatchDecision,
+    n: usize,
+    dim: usize,
+    ids: &[u64],
+) -> Result<(), EvalError> {
+    let bad = |message: String| EvalError::Policy { episodes: describe(ids), message };
+    if d.actions.len() != n * dim {
+        return Err(bad(format!(
+            "returned {} action values for a batch of {n} observations × {dim} (expected {})",
+            d.actions.len(),
+            n * dim
+        )));
+    }
+    if let Some(k) = d.actions.iter().position(|v| !v.is_finite()) {
+        return Err(EvalError::Policy {
+            episodes: format!("episode {}", ids[k / dim]),
+            message: format!("action component {} is {}", k % dim, d.actions[k]),
+        });
+    }
+    if let Some(q) = &d.critic_q {
+        let k = d.critics;
+        if k == 0 || q.len() != n * k {
+            return Err(bad(format!(
+                "returned {} critic values for a batch of {n} observations × {k} critics (expected {})",
+                q.len(),
+                n * k
+            )));
+        }
+        if let Some(i) = q.iter().position(|v| !v.is_finite()) {
+            return Err(EvalError::Policy {
+                episodes: format!("episode {}", ids[i / k]),
+                message: format!("the value of critic {} is {}", i % k, q[i]),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Refuses a decision of the wrong shape, an action out of range or a non-finite value, naming

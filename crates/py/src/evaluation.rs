@@ -4,8 +4,8 @@
 //! own runs.
 //!
 //! Why batched: a torch policy pays a fixed cost per call, so the evaluator calls it once per
-//! round with every live episode's observations (`eval::BatchPolicy`). Why the GIL is held only
-//! inside [`PyBatchPolicy::decide`]: the physics of every round runs in Rust threads, and the
+//! round with every live episode's observations (`eval::BatchPolicy`: action ids, or action
+//! vectors for `planar-box`). Why the GIL is held only inside [`PyBatchPolicy::call`]: the physics of every round runs in Rust threads, and the
 //! interpreter (Ctrl-C included) stays responsive between rounds.
 //!
 //! What a Python policy does wrong is a Python exception, never a lost one: the exception the
@@ -17,6 +17,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use eval::batched::ContinuousBatchDecision;
 use eval::{BatchDecision, BatchPolicy};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
@@ -82,8 +83,16 @@ struct PyBatchPolicy<'a> {
     cancel: &'a AtomicBool,
 }
 
-impl BatchPolicy for PyBatchPolicy<'_> {
-    fn decide(&mut self, obs: &[f32], n: usize, episodes: &[u64]) -> Result<BatchDecision, String> {
+impl PyBatchPolicy<'_> {
+    /// Calls `decide(obs, ids)` and reads its answer with `read`; a Python exception (the
+    /// policy's, or Ctrl-C seen between rounds) is kept in `raised` and its text returned.
+    fn call<T>(
+        &mut self,
+        obs: &[f32],
+        n: usize,
+        episodes: &[u64],
+        read: impl FnOnce(&Bound<'_, PyAny>) -> PyResult<T>,
+    ) -> Result<T, String> {
         Python::attach(|py| {
             // Ctrl-C while the physics ran (GIL released) is seen here, between rounds.
             if let Err(e) = py.check_signals() {
@@ -92,34 +101,11 @@ impl BatchPolicy for PyBatchPolicy<'_> {
                 self.raised = Some(e);
                 return Err(text);
             }
-            let answer = (|| -> PyResult<BatchDecision> {
+            let answer = (|| -> PyResult<T> {
                 let obs_array = PyArray1::from_slice(py, obs).reshape([n, OBS_DIM])?;
                 let ids = PyArray1::from_slice(py, episodes);
                 let out = self.decide.bind(py).call1((obs_array, ids))?;
-                let (actions, q): (PyReadonlyArray1<'_, i64>, Option<PyReadonlyArray1<'_, f64>>) =
-                    out.extract()?;
-                let actions = actions
-                    .as_slice()?
-                    .iter()
-                    .zip(episodes)
-                    .map(|(&a, id)| {
-                        usize::try_from(a).map_err(|_| {
-                            PyValueError::new_err(format!(
-                                "policy failed on episode {id}: action {a} is out of range (negative)"
-                            ))
-                        })
-                    })
-                    .collect::<PyResult<Vec<usize>>>()?;
-                let q_values = match q {
-                    Some(q) => {
-                        if q.ndim() != 1 {
-                            return Err(PyTypeError::new_err("internal: Q-values must come flattened"));
-                        }
-                        Some(q.as_slice()?.to_vec())
-                    }
-                    None => None,
-                };
-                Ok(BatchDecision { actions, q_values })
+                read(&out)
             })();
             answer.map_err(|e| {
                 if e.is_instance_of::<pyo3::exceptions::PyKeyboardInterrupt>(py) {
@@ -128,6 +114,55 @@ impl BatchPolicy for PyBatchPolicy<'_> {
                 let text = e.to_string();
                 self.raised = Some(e);
                 text
+            })
+        })
+    }
+}
+
+/// A flat array the adapter handed over (it flattens; anything else is a bug of the adapter).
+fn flat<T: numpy::Element + Copy>(array: &PyReadonlyArray1<'_, T>, what: &str) -> PyResult<Vec<T>> {
+    if array.ndim() != 1 {
+        return Err(PyTypeError::new_err(format!("internal: {what} must come flattened")));
+    }
+    Ok(array.as_slice()?.to_vec())
+}
+
+impl BatchPolicy for PyBatchPolicy<'_> {
+    fn decide(&mut self, obs: &[f32], n: usize, episodes: &[u64]) -> Result<BatchDecision, String> {
+        self.call(obs, n, episodes, |out| {
+            let (actions, q): (PyReadonlyArray1<'_, i64>, Option<PyReadonlyArray1<'_, f64>>) =
+                out.extract()?;
+            let actions = actions
+                .as_slice()?
+                .iter()
+                .zip(episodes)
+                .map(|(&a, id)| {
+                    usize::try_from(a).map_err(|_| {
+                        PyValueError::new_err(format!(
+                            "policy failed on episode {id}: action {a} is out of range (negative)"
+                        ))
+                    })
+                })
+                .collect::<PyResult<Vec<usize>>>()?;
+            let q_values = q.map(|q| flat(&q, "Q-values")).transpose()?;
+            Ok(BatchDecision { actions, q_values })
+        })
+    }
+
+    /// The adapter returns `(actions (n·dim,) float32, critic_q (n·k,) float64 or None, k)`.
+    fn decide_continuous(
+        &mut self,
+        obs: &[f32],
+        n: usize,
+        episodes: &[u64],
+    ) -> Result<ContinuousBatchDecision, String> {
+        self.call(obs, n, episodes, |out| {
+            let (actions, q, critics): (PyReadonlyArray1<'_, f32>, Option<PyReadonlyArray1<'_, f64>>, usize) =
+                out.extract()?;
+            Ok(ContinuousBatchDecision {
+                actions: flat(&actions, "actions")?,
+                critic_q: q.map(|q| flat(&q, "critic values")).transpose()?,
+                critics,
             })
         })
     }
@@ -156,8 +191,7 @@ pub(crate) fn evaluate(
     action_set: &str,
 ) -> PyResult<()> {
     guarded("evaluate", || {
-        let actions =
-            runs::discrete_action_set(action_set, "pushbench.evaluate").map_err(|e| runs_err(&e))?;
+        let actions = ActionSet::from_name(action_set).map_err(task_err)?;
         if batch_size == 0 {
             return Err(PyValueError::new_err("batch_size must be at least 1, got 0"));
         }
@@ -269,8 +303,7 @@ pub(crate) fn record_run(
             variant,
             seed,
             trainer,
-            action_set: runs::discrete_action_set(action_set, "pushbench.record_run")
-                .map_err(|e| runs_err(&e))?,
+            action_set: ActionSet::from_name(action_set).map_err(task_err)?,
             scene: scene_path(scene),
             config_toml,
             curve,
@@ -285,6 +318,13 @@ pub(crate) fn record_run(
 pub(crate) fn action_names(action_set: &str) -> PyResult<Vec<&'static str>> {
     let set = ActionSet::from_name(action_set).map_err(task_err)?;
     Ok(set.actions().iter().map(|a| a.name).collect())
+}
+
+/// Length of an action of `action_set`: `Some(2)` for the continuous `planar-box`, `None` for
+/// a discrete set (a `ValueError` for an unknown set).
+#[pyfunction]
+pub(crate) fn action_dim(action_set: &str) -> PyResult<Option<usize>> {
+    Ok(ActionSet::from_name(action_set).map_err(task_err)?.action_dim())
 }
 
 /// The panel file `pushbench.evaluate(panel=…)` reads for a name or a path.

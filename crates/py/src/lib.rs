@@ -614,6 +614,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(evaluation::evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(evaluation::record_run, m)?)?;
     m.add_function(wrap_pyfunction!(evaluation::action_names, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluation::action_dim, m)?)?;
     m.add_function(wrap_pyfunction!(evaluation::py_panel_path, m)?)?;
     m.add_function(wrap_pyfunction!(mujoco_version, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_test, m)?)?;
