@@ -25,11 +25,19 @@ Measures, in this process:
 
 `--json` measures only the two SB3 rates (pushbench/Push-v1 first, then the pure-Python env,
 back to back) and prints them as one JSON object: `pushbench bench train` runs this script so,
-as a subprocess in the same command as its own training measurement.
+as a subprocess in the same command as its own training measurement. With a DDPG/TD3/SAC
+config (`algorithm = "ddpg" | "td3" | "sac"`, configs/{ddpg,td3,sac}.toml) it times SB3's
+DDPG/TD3/SAC instead, on both envs' `planar-box` (`pushbench/Push-v1` with
+`action_set="planar-box"`, `PushV1Mujoco(action_set="planar-box")`), with the config mapped
+key by key in `sb3_continuous` (a key SB3 cannot express is refused, except SAC's log σ range,
+which SB3 fixes at a clamp to [−20, 2]: it changes no work per step, so the speed comparison
+keeps it and says so). `--train-freq N` replaces the config's `train_freq` (as `pushbench
+bench train --train-freq N` does for its own trainer).
 """
 
 import argparse
 import json
+import math
 import os
 import pathlib
 import re
@@ -62,29 +70,107 @@ def rust_training_sps(config: pathlib.Path, total_steps: int, threads: int) -> f
     return float(found.group(1))
 
 
-def pushbench_env():
+def pushbench_env(action_set: str = "planar-9"):
     """pushbench/Push-v1 as a user makes it (the scene named, so a wheel built in another
     checkout still reads this one's models/push/scene.xml)."""
     import gymnasium
 
-    return gymnasium.make("pushbench/Push-v1", scene=str(REPO / "models" / "push" / "scene.xml"))
+    return gymnasium.make("pushbench/Push-v1", scene=str(REPO / "models" / "push" / "scene.xml"), action_set=action_set)
 
 
-def pure_python_env():
+def pure_python_env(action_set: str = "planar-9"):
     """push-v1 in pure Python on the `mujoco` bindings (scripts/push_v1_mujoco.py)."""
     sys.path.insert(0, str(REPO / "scripts"))
     from push_v1_mujoco import PushV1Mujoco
 
-    return PushV1Mujoco()
+    return PushV1Mujoco(action_set=action_set)
 
 
-def sb3_training_sps(config_path: pathlib.Path, measured_steps: int, threads: int, make_env=pushbench_env) -> tuple[float, int, str]:
-    """SB3 DQN's env steps per second on `make_env()` over `measured_steps` steps after
-    learning_starts + 500 (the window `pushbench bench agent` and `bench train` time); returns
-    (SPS, the run's total steps, the SB3 version)."""
+CONTINUOUS = ("ddpg", "td3", "sac")
+
+
+def sb3_continuous(config: dict, action_dim: int = 2):
+    """(SB3 class, keyword arguments) for a configs/{ddpg,td3,sac}.toml, key by key."""
+    import numpy as np
+    from stable_baselines3 import DDPG, SAC, TD3
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    algorithm = config["algorithm"]
+
+    def need(table: dict, key: str, where: str = ""):
+        if key not in table:
+            raise SystemExit(f"configs: `{where}{key}` is missing (the SB3 mapping reads every key from the config)")
+        return table[key]
+
+    def refuse(key, value, why):
+        raise SystemExit(f"configs: `{key}` = {value!r} has no SB3 {algorithm.upper()} equivalent ({why})")
+
+    lr = need(config, "actor_lr")
+    if need(config, "critic_lr") != lr:
+        refuse("critic_lr", config["critic_lr"], f"SB3 trains actor and critics at one learning_rate; actor_lr is {lr}")
+    if math.isfinite(need(config, "max_grad_norm")):
+        refuse("max_grad_norm", config["max_grad_norm"], "SB3's DDPG/TD3/SAC do not clip gradients")
+    section = need(config, algorithm)
+    where = f"{algorithm}."
+    twin = algorithm != "ddpg" and need(section, "twin_critics", where)
+    arguments = dict(
+        learning_rate=lr,                                             # actor_lr = critic_lr
+        gamma=need(config, "gamma"),                                  # gamma
+        batch_size=need(config, "batch_size"),                        # batch_size
+        tau=need(config, "tau"),                                      # tau
+        buffer_size=need(need(config, "replay"), "capacity", "replay."),  # replay.capacity
+        learning_starts=need(config, "learning_starts"),              # learning_starts
+        train_freq=(need(config, "train_freq"), "step"),              # train_freq
+        gradient_steps=need(config, "gradient_steps"),                # gradient_steps
+        n_steps=need(config, "n_step"),                               # n_step
+        policy_kwargs=dict(
+            net_arch=dict(pi=list(need(config, "actor_hidden")), qf=list(need(config, "critic_hidden"))),
+            n_critics=2 if twin else 1,                               # [td3|sac].twin_critics (DDPG: 1)
+            optimizer_kwargs=dict(eps=need(config, "adam_eps")),      # adam_eps
+        ),
+    )
+    if algorithm in ("ddpg", "td3"):
+        sigma = need(section, "exploration_noise", where)
+        arguments["action_noise"] = NormalActionNoise(np.zeros(action_dim), sigma * np.ones(action_dim))
+    if algorithm == "ddpg":
+        return DDPG, arguments
+    if algorithm == "td3":
+        smoothing = need(section, "target_smoothing", where)
+        arguments.update(
+            policy_delay=need(section, "policy_delay", where),
+            target_policy_noise=need(section, "target_noise", where) if smoothing else 0.0,
+            target_noise_clip=need(section, "target_noise_clip", where),
+        )
+        return TD3, arguments
+    alpha = need(section, "alpha", where)
+    if need(section, "learn_alpha", where):
+        if need(section, "alpha_lr", where) != lr:
+            refuse("sac.alpha_lr", section["alpha_lr"], f"SB3 learns the entropy coefficient at learning_rate = {lr}")
+        arguments["ent_coef"] = "auto" if alpha == 1.0 else f"auto_{alpha}"
+    else:
+        arguments["ent_coef"] = alpha
+    arguments["target_entropy"] = section.get("target_entropy", "auto")  # absent: −|A|, SB3's "auto"
+    return SAC, arguments
+
+
+def load_config(config_path: pathlib.Path, train_freq: int | None = None) -> dict:
+    """The agent config as a dict, `train_freq` replaced when given."""
+    import tomllib
+
+    config = tomllib.loads(config_path.read_text())
+    if train_freq is not None:
+        config["train_freq"] = train_freq
+    return config
+
+
+def sb3_training_sps(config_path: pathlib.Path, measured_steps: int, threads: int, make_env=pushbench_env,
+                     train_freq: int | None = None) -> tuple[float, int, str, str]:
+    """SB3's env steps per second (DQN; DDPG/TD3/SAC for such a config, on planar-box) on
+    `make_env(action_set)` over `measured_steps` steps after learning_starts + 500 (the window
+    `pushbench bench agent` and `bench train` time); returns (SPS, the run's total steps, the
+    SB3 version, the SB3 class's name)."""
     import stable_baselines3
     import torch
-    import tomllib
     from stable_baselines3 import DQN
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -92,13 +178,19 @@ def sb3_training_sps(config_path: pathlib.Path, measured_steps: int, threads: in
     from sb3_dqn import ScaleObservation, sb3_arguments
 
     torch.set_num_threads(threads)
-    config = tomllib.loads(config_path.read_text())
+    config = load_config(config_path, train_freq)
     warm = config["learning_starts"] + 500
     total = warm + measured_steps
-    env = make_env()
+    continuous = config.get("algorithm", "dqn") in CONTINUOUS
+    env = make_env("planar-box" if continuous else "planar-9")
     if config.get("obs_scale"):
         env = ScaleObservation(env, config["obs_scale"])
-    model = DQN("MlpPolicy", env, seed=0, verbose=0, **sb3_arguments(config))
+    if continuous:
+        algorithm, arguments = sb3_continuous(config, env.action_space.shape[0])
+        model = algorithm("MlpPolicy", env, seed=0, verbose=0, device="cpu", **arguments)
+    else:
+        algorithm = DQN
+        model = DQN("MlpPolicy", env, seed=0, verbose=0, **sb3_arguments(config))
     marks = {}
 
     class Clock(BaseCallback):
@@ -108,7 +200,7 @@ def sb3_training_sps(config_path: pathlib.Path, measured_steps: int, threads: in
             return True
 
     model.learn(total_timesteps=total, callback=Clock())
-    return measured_steps / (marks[total] - marks[warm]), total, stable_baselines3.__version__
+    return measured_steps / (marks[total] - marks[warm]), total, stable_baselines3.__version__, algorithm.__name__
 
 
 def python_steps(steps: int, seed: int = 0) -> float:
@@ -151,16 +243,25 @@ def main() -> None:
     p.add_argument("--config", type=pathlib.Path, default=REPO / "configs" / "dqn.toml")
     p.add_argument("--threads", type=int, default=1, help="threads for both trainers' matrix products")
     p.add_argument("--json", action="store_true",
-                   help="measure only SB3 DQN on both envs (back to back) and print one JSON object")
+                   help="measure only SB3 (DQN, or the config's DDPG/TD3/SAC on planar-box) on both envs "
+                        "(back to back) and print one JSON object")
+    p.add_argument("--train-freq", type=int, default=None,
+                   help="replaces the config's train_freq (pushbench bench train --train-freq passes it)")
     args = p.parse_args()
+    if args.train_freq is not None and args.train_freq < 1:
+        p.error(f"--train-freq must be at least 1, got {args.train_freq}")
 
     if args.json:
         rates = {}
         for name, make_env in (("pushbench/Push-v1", pushbench_env), ("push_v1_mujoco", pure_python_env)):
-            rates[name], total, version = sb3_training_sps(args.config, args.sb3_steps, args.threads, make_env)
-        print(json.dumps({"sb3_version": version, "torch_threads": args.threads, "measured_steps": args.sb3_steps,
-                          "total_steps": total, "sps": rates}))
+            rates[name], total, version, algorithm = sb3_training_sps(
+                args.config, args.sb3_steps, args.threads, make_env, args.train_freq)
+        print(json.dumps({"sb3_version": version, "algorithm": algorithm, "torch_threads": args.threads,
+                          "measured_steps": args.sb3_steps, "total_steps": total,
+                          "train_freq": load_config(args.config, args.train_freq)["train_freq"], "sps": rates}))
         return
+    if load_config(args.config).get("algorithm", "dqn") in CONTINUOUS:
+        p.error(f"{args.config} is an actor-critic config: only --json times it (pushbench bench train --config {args.config})")
 
     _native.bench_rust_steps(1000)  # warm-up (page faults, caches)
     rust = python = one = two = float("inf")
@@ -181,13 +282,13 @@ def main() -> None:
     print(f"| PushVecEnv, {args.num_envs} envs, 2 threads | {1e6 / sps2:.1f} µs/env step | {sps2 / sps1:.2f} × 1 thread (target ≥ 1.6) |")
 
     if args.sb3_steps > 0:
-        sb3, total, version = sb3_training_sps(args.config, args.sb3_steps, args.threads)
+        sb3, total, version, _ = sb3_training_sps(args.config, args.sb3_steps, args.threads)
         rust_sps = rust_training_sps(args.config, total, args.threads)
         print(f"| pushbench train ({args.config.name}, `pushbench bench agent`, {args.threads} thread(s)) "
               f"| {rust_sps:.0f} env steps/s | 1.00 × |")
         print(f"| SB3 {version} DQN on pushbench/Push-v1 (same config and window, {args.threads} torch thread(s)) "
               f"| {sb3:.0f} env steps/s | {sb3 / rust_sps:.2f} × pushbench train |")
-        reference, _, _ = sb3_training_sps(args.config, args.sb3_steps, args.threads, pure_python_env)
+        reference, _, _, _ = sb3_training_sps(args.config, args.sb3_steps, args.threads, pure_python_env)
         print(f"| SB3 {version} DQN on push-v1 in pure Python (scripts/push_v1_mujoco.py, same config and window) "
               f"| {reference:.0f} env steps/s | {reference / rust_sps:.2f} × pushbench train |")
 

@@ -96,6 +96,10 @@ pub enum BenchCommand {
         /// train every step (1); configs/dqn.toml, and so the issue-13 table's DQN, every 4.
         #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
         train_freq: Option<u64>,
+        /// torch threads of the SB3 runs (default: every core, torch's own default; pushbench
+        /// trains on one product thread either way).
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+        torch_threads: Option<u64>,
     },
     /// (Internal, for `bench train`.) Times raw physics per action and the config's update in
     /// this process, as JSON; `bench train` runs it with one product thread.
@@ -186,6 +190,8 @@ struct Window {
     sb3_steps: u64,
     /// `--train-freq`: replaces the config's, for pushbench and SB3 alike.
     train_freq: Option<u64>,
+    /// torch threads of the SB3 runs.
+    torch_threads: usize,
 }
 
 pub fn run(cmd: BenchCommand) -> Result<()> {
@@ -203,6 +209,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             no_python,
             python,
             train_freq,
+            torch_threads,
         } => {
             let python = (!no_python).then_some(python.as_path());
             let window = Window {
@@ -211,6 +218,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                 physics_actions: physics_actions.max(100),
                 sb3_steps: sb3_steps.max(100),
                 train_freq,
+                torch_threads: torch_threads.map_or_else(crate::gemm_threads::cores, |t| t as usize),
             };
             match runs::AgentConfig::from_toml_file(&config)? {
                 runs::AgentConfig::Dqn(_) => bench_train(&config, &window, python),
@@ -554,7 +562,7 @@ fn sb3_rates(
 }
 
 fn bench_train(config: &std::path::Path, window: &Window, python: Option<&std::path::Path>) -> Result<()> {
-    let Window { steps, iters, physics_actions, sb3_steps, train_freq } = *window;
+    let Window { steps, iters, physics_actions, sb3_steps, train_freq, torch_threads } = *window;
     let threads = crate::gemm_threads::in_effect();
     let before = floor_in_child(config, iters, physics_actions)?;
     let (cfg, sps) = training_sps(config, train_freq, |c| c.learning_starts + 500 + steps)?;
@@ -610,7 +618,7 @@ fn bench_train(config: &std::path::Path, window: &Window, python: Option<&std::p
     }
     // Each trainer at its own default: pushbench trains on one product thread (a second does
     // not speed its update up here), torch uses every core.
-    let rates = sb3_rates(python, script, config, sb3_steps, crate::gemm_threads::cores(), train_freq)?;
+    let rates = sb3_rates(python, script, config, sb3_steps, torch_threads, train_freq)?;
     // The training again, after SB3: the peer figures are bracketed by two of ours, so a change
     // of load on a shared machine shows as a spread instead of biasing the ratio unseen.
     let (_, sps_after) = training_sps(config, train_freq, |c| c.learning_starts + 500 + steps)?;
@@ -661,7 +669,7 @@ fn bench_train_continuous(
     window: &Window,
     python: Option<&std::path::Path>,
 ) -> Result<()> {
-    let Window { steps, iters, physics_actions, sb3_steps, train_freq } = *window;
+    let Window { steps, iters, physics_actions, sb3_steps, train_freq, torch_threads } = *window;
     let config_train_freq = cfg.train_freq;
     if let Some(f) = train_freq {
         cfg.train_freq = f;
@@ -681,8 +689,7 @@ fn bench_train_continuous(
         Some(python) => match python_missing(python, script) {
             Some(why) => Err(format!("SKIPPED: {why}")),
             None => {
-                let rates =
-                    sb3_rates(python, script, config, sb3_steps, crate::gemm_threads::cores(), train_freq)?;
+                let rates = sb3_rates(python, script, config, sb3_steps, torch_threads, train_freq)?;
                 let sps_after = continuous_training_sps(&cfg, steps)?;
                 Ok((rates, sps_after))
             }
