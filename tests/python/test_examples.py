@@ -1,9 +1,13 @@
 """The examples run end to end (tiny budgets: they check wiring, not learning)."""
 
+import importlib.util
 import json
 import subprocess
 import sys
 import tomllib
+
+import numpy as np
+import pytest
 
 
 def run(repo, *args):
@@ -35,3 +39,84 @@ def test_sb3_dqn_example_trains_records_and_evaluates_a_run(repo, tmp_path):
 def test_cleanrl_dqn_example_runs_on_the_vector_env(repo):
     out = run(repo, "examples/cleanrl_dqn.py", "--total-timesteps", "1600", "--num-envs", "4")
     assert out.strip().splitlines()[-1].startswith("done: ")
+
+
+def small_config(repo, tmp_path, algo):
+    """configs/ALGO.toml with learning starting after 100 steps on batches of 32, so a few
+    hundred steps train (every other key the config's)."""
+    text = (repo / "configs" / f"{algo}.toml").read_text()
+    config = tomllib.loads(text)
+    assert config["learning_starts"] > 100 and config["batch_size"] > 32
+    path = tmp_path / f"{algo}-small.toml"
+    path.write_text(text.replace(f"learning_starts = {config['learning_starts']}", "learning_starts = 100")
+                    .replace(f"batch_size = {config['batch_size']}", "batch_size = 32"))
+    return path
+
+
+def test_sb3_td3_example_trains_records_and_evaluates_a_continuous_run(repo, tmp_path):
+    config_path = small_config(repo, tmp_path, "td3")
+    run_dir = tmp_path / "run"
+    out = run(repo, "examples/sb3_continuous.py", "--algo", "td3", "--config", str(config_path), "--steps", "400",
+              "--eval-every", "200", "--train-freq", "4", "--net", "32", "32", "--seed", "2", "--panel", "smoke",
+              "--out", str(run_dir))
+    assert "trained 400 steps in" in out and "evaluated on panel smoke (9 episodes) in" in out
+    assert (run_dir / "model.zip").is_file()
+    meta = json.loads((run_dir / "run.json").read_text())
+    assert meta["seed"] == 2 and meta["config_source"] == "sb3-td3" and meta["action_set"] == "planar-box"
+    assert meta["trainer"].startswith("stable-baselines3 ") and meta["trainer"].endswith(" TD3")
+    config = tomllib.loads((run_dir / "config.toml").read_text())
+    td3 = tomllib.loads((repo / "configs" / "td3.toml").read_text())
+    assert (config["gamma"], config["learning_rate"], config["tau"]) == (td3["gamma"], td3["actor_lr"], td3["tau"])
+    assert config["buffer_size"] == td3["replay"]["capacity"] and config["obs_scale"] == td3["obs_scale"]
+    assert config["policy_delay"] == td3["td3"]["policy_delay"]
+    assert config["exploration_noise"] == td3["td3"]["exploration_noise"]
+    assert (config["target_policy_noise"], config["target_noise_clip"]) == (td3["td3"]["target_noise"],
+                                                                            td3["td3"]["target_noise_clip"])
+    assert config["train_freq"] == 4 and config["n_critics"] == 2
+    assert config["actor_net_arch"] == config["critic_net_arch"] == [32, 32]
+    curve = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    assert [p["global_step"] for p in curve] == [200, 400]
+    metrics = json.loads((run_dir / "eval" / "metrics.json").read_text())
+    assert metrics["complete"] and metrics["panel"] == "smoke" and metrics["action_set"] == "planar-box"
+    assert metrics["gamma"] == td3["gamma"] and metrics["bootstrap_source"] == "policy"
+    assert metrics["provenance"]["policy"] == "sb3 TD3, seed 2"
+    assert all(c["value_bias"] is not None for c in metrics["conditions"])
+
+
+def load_example(repo, name):
+    spec = importlib.util.spec_from_file_location(name, repo / "examples" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("algo", ["td3", "sac"])
+def test_the_evaluated_continuous_policy_is_sb3s_own_greedy_action(repo, tmp_path, algo):
+    import gymnasium
+    import torch
+
+    example = load_example(repo, "sb3_continuous")
+    config = tomllib.loads(small_config(repo, tmp_path, algo).read_text())
+    config["actor_hidden"] = config["critic_hidden"] = [16]
+    torch.set_num_threads(1)
+    env = example.ScaleObservation(gymnasium.make("pushbench/Push-v1", action_set="planar-box"), config["obs_scale"])
+    model = example.build_model(algo, env, example.sb3_arguments(config), seed=0)
+    before = [p.detach().clone() for p in model.actor.parameters()]
+    model.learn(total_timesteps=200)
+    assert any(not torch.equal(a, b) for a, b in zip(before, model.actor.parameters())), "training did not change the actor"
+
+    obs = np.stack([env.unwrapped.reset(seed=s)[0] for s in range(5)])
+    actions, q = example.critic_policy(model, env.scale)(obs.astype(np.float32), np.arange(5, dtype=np.uint64))
+    greedy, _ = model.predict(obs * env.scale, deterministic=True)
+    assert actions.shape == (5, 2) and actions.dtype == np.float32
+    assert np.allclose(actions, greedy, atol=1e-6)
+    assert q.shape == (5, 2) and np.all(np.isfinite(q))
+
+
+def test_a_config_sb3_cannot_express_is_refused(repo):
+    example = load_example(repo, "sb3_continuous")
+    config = tomllib.loads((repo / "configs" / "td3.toml").read_text())
+    with pytest.raises(SystemExit, match="one learning rate"):
+        example.sb3_arguments(config | {"critic_lr": config["actor_lr"] / 2})
+    with pytest.raises(SystemExit, match="do not clip gradients"):
+        example.sb3_arguments(config | {"max_grad_norm": 10.0})
