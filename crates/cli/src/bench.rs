@@ -61,6 +61,14 @@ pub enum BenchCommand {
         /// Agent config for the end-to-end measurement.
         #[arg(long, default_value = "configs/dqn.toml")]
         config: std::path::PathBuf,
+        /// Actor-critic configs whose end-to-end training SPS is measured too, each on
+        /// planar-box against physics + its update ÷ train_freq (`bench train --config` adds
+        /// SB3); empty (`--continuous-configs ''`) for none.
+        #[arg(long, value_delimiter = ',', default_value = "configs/td3.toml,configs/sac.toml")]
+        continuous_configs: Vec<std::path::PathBuf>,
+        /// Environment steps of each actor-critic training measurement (after learning_starts + 500).
+        #[arg(long, default_value_t = 2000)]
+        continuous_train_steps: u64,
     },
     /// Training env steps/s vs its sequential floor and two-core work floor, then SB3 DQN
     /// (same hyperparameters) on pushbench/Push-v1 and on a pure-Python MuJoCo push-v1, all in
@@ -197,8 +205,10 @@ struct Window {
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Env { actions, repeats, envs } => bench_env(actions, repeats.max(1), envs.max(1)),
-        BenchCommand::Agent { iters, train_steps, config } => {
-            bench_agent(iters.max(10), train_steps, &config)
+        BenchCommand::Agent { iters, train_steps, config, continuous_configs, continuous_train_steps } => {
+            let continuous: Vec<_> =
+                continuous_configs.into_iter().filter(|p| !p.as_os_str().is_empty()).collect();
+            bench_agent(iters.max(10), train_steps, &config, &continuous, continuous_train_steps.max(100))
         }
         BenchCommand::Train {
             config,
@@ -346,7 +356,13 @@ fn bench_env(total: usize, repeats: usize, n_envs: usize) -> Result<()> {
     Ok(())
 }
 
-fn bench_agent(iters: usize, train_steps: u64, config: &std::path::Path) -> Result<()> {
+fn bench_agent(
+    iters: usize,
+    train_steps: u64,
+    config: &std::path::Path,
+    continuous_configs: &[std::path::PathBuf],
+    continuous_train_steps: u64,
+) -> Result<()> {
     use agent::bench::{sgemm_gflops, time_updates, update_floor_us};
     let obs = task::obs::OBS_DIM;
     let n_actions = ActionSet::Planar9.len();
@@ -411,8 +427,38 @@ fn bench_agent(iters: usize, train_steps: u64, config: &std::path::Path) -> Resu
         cfg.train_freq,
         sps / floor_sps,
     );
+    // The actor-critics end to end: ContinuousTrainer on planar-box, each against its own
+    // floor (physics of random planar-box episodes + its config's update ÷ train_freq).
+    if !continuous_configs.is_empty() {
+        let box_episodes = record_on(ActionSet::PlanarBox, 2000)?;
+        let box_physics_us = raw_physics_seconds(&box_episodes, 2000)? * 1e6;
+        for path in continuous_configs {
+            let ccfg = match runs::AgentConfig::from_toml_file(path)? {
+                runs::AgentConfig::Continuous(c) => c,
+                runs::AgentConfig::Dqn(_) => {
+                    bail!("--continuous-configs: {} is a DQN config, not DDPG/TD3/SAC", path.display())
+                }
+            };
+            let sps = continuous_training_sps(&ccfg, continuous_train_steps)?;
+            let update_us =
+                agent::continuous::bench::time_continuous_updates_for(&ccfg, obs, task::BOX_DIM, iters)?
+                    .us_per_update;
+            let update_us_per_step = update_us * ccfg.gradient_steps as f64 / ccfg.train_freq as f64;
+            let floor_sps = 1e6 / (box_physics_us + update_us_per_step);
+            println!(
+                "| {} training SPS ({}, planar-box, actor {:?}, critics {:?}, batch {}, train_freq {}) | {sps:.0} env steps/s | {floor_sps:.0} (physics {box_physics_us:.0} µs + updates {update_us_per_step:.0} µs per step, {threads} product thread(s)) | {:.2} × floor |",
+                ccfg.algorithm.name().to_uppercase(),
+                path.display(),
+                ccfg.actor_hidden,
+                ccfg.critic_hidden,
+                ccfg.batch_size,
+                ccfg.train_freq,
+                sps / floor_sps,
+            );
+        }
+    }
     println!(
-        "(`pushbench bench train`: the same training figure against its one-core and two-core floors, and SB3)"
+        "(`pushbench bench train [--config configs/td3.toml]`: the same training figures against their floors on one product thread, and SB3)"
     );
     Ok(())
 }
