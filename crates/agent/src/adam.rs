@@ -56,21 +56,72 @@ impl Adam {
     /// One Adam step: `m ← β₁m + (1−β₁)g`, `v ← β₂v + (1−β₂)g²`,
     /// `θ ← θ − α · m̂ / (√v̂ + ε)` with `m̂ = m/(1−β₁ᵗ)`, `v̂ = v/(1−β₂ᵗ)`.
     pub fn step(&mut self, params: &mut [f32], grads: &[f32]) {
-        assert_eq!(params.len(), self.m.len(), "Adam: parameter count changed");
-        assert_eq!(grads.len(), self.m.len(), "Adam: gradient length differs");
+        self.check_lengths(params.len(), grads.len());
+        let rule = self.advance();
+        rule.apply(params, grads, &mut self.m, &mut self.v);
+    }
+
+    /// [`Adam::step`] with the gradient first multiplied by `grad_scale` when given (the
+    /// clip's coefficient, [`clip_coefficient`]; the scaled gradient stays in `grads`), as two
+    /// parameter ranges ([`crate::parallel::split`]): the same values as scaling then stepping,
+    /// element by element.
+    pub fn step_split(&mut self, params: &mut [f32], grads: &mut [f32], grad_scale: Option<f32>) {
+        self.check_lengths(params.len(), grads.len());
+        let rule = self.advance();
+        let mid = crate::parallel::split_point(params.len());
+        let (p_lo, p_hi) = params.split_at_mut(mid);
+        let (g_lo, g_hi) = grads.split_at_mut(mid);
+        let (m_lo, m_hi) = self.m.split_at_mut(mid);
+        let (v_lo, v_hi) = self.v.split_at_mut(mid);
+        crate::parallel::split([(p_lo, g_lo, m_lo, v_lo), (p_hi, g_hi, m_hi, v_hi)], |(p, g, m, v)| {
+            if let Some(scale) = grad_scale {
+                scale_gradient(g, scale);
+            }
+            rule.apply(p, g, m, v);
+        });
+    }
+
+    fn check_lengths(&self, params: usize, grads: usize) {
+        assert_eq!(params, self.m.len(), "Adam: parameter count changed");
+        assert_eq!(grads, self.m.len(), "Adam: gradient length differs");
+    }
+
+    /// Counts the step and returns its per-element rule (the bias corrections of step t).
+    fn advance(&mut self) -> AdamRule {
         self.step += 1;
         let t = i32::try_from(self.step).unwrap_or(i32::MAX);
         let bias1 = 1.0 - f64::from(self.beta1).powi(t);
         let bias2 = 1.0 - f64::from(self.beta2).powi(t);
         // torch's arrangement: step = lr / bias1, denom = sqrt(v) / sqrt(bias2) + eps.
-        let step_size = (f64::from(self.lr) / bias1) as f32;
-        let inv_sqrt_bias2 = (1.0 / bias2.sqrt()) as f32;
+        AdamRule {
+            step_size: (f64::from(self.lr) / bias1) as f32,
+            inv_sqrt_bias2: (1.0 / bias2.sqrt()) as f32,
+            beta1: self.beta1,
+            beta2: self.beta2,
+            eps: self.eps,
+        }
+    }
+}
+
+/// One step's constants; [`AdamRule::apply`] is the one home of the per-parameter update.
+#[derive(Debug, Clone, Copy)]
+struct AdamRule {
+    step_size: f32,
+    inv_sqrt_bias2: f32,
+    beta1: f32,
+    beta2: f32,
+    eps: f32,
+}
+
+impl AdamRule {
+    /// The update of each parameter from its gradient and moments (any index range).
+    fn apply(&self, params: &mut [f32], grads: &[f32], m: &mut [f32], v: &mut [f32]) {
         let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
-        for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(&mut self.m).zip(&mut self.v) {
+        for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(m).zip(v) {
             *m = b1 * *m + (1.0 - b1) * g;
             *v = b2 * *v + (1.0 - b2) * g * g;
-            let denom = v.sqrt() * inv_sqrt_bias2 + eps;
-            *p -= step_size * *m / denom;
+            let denom = v.sqrt() * self.inv_sqrt_bias2 + eps;
+            *p -= self.step_size * *m / denom;
         }
     }
 }
@@ -85,13 +136,23 @@ pub fn global_norm(grads: &[f32]) -> f32 {
 /// clipping. `max_norm = inf` never scales.
 pub fn clip_by_global_norm(grads: &mut [f32], max_norm: f32) -> f32 {
     let norm = global_norm(grads);
-    let coef = max_norm / (norm + 1e-6);
-    if coef < 1.0 {
-        for g in grads.iter_mut() {
-            *g *= coef;
-        }
+    if let Some(coef) = clip_coefficient(norm, max_norm) {
+        scale_gradient(grads, coef);
     }
     norm
+}
+
+/// The factor the clip scales a gradient of global norm `norm` by: `max_norm / (norm + 1e-6)`
+/// when that is below 1, `None` otherwise (torch's `clip_grad_norm_`).
+pub fn clip_coefficient(norm: f32, max_norm: f32) -> Option<f32> {
+    let coef = max_norm / (norm + 1e-6);
+    (coef < 1.0).then_some(coef)
+}
+
+fn scale_gradient(grads: &mut [f32], coef: f32) {
+    for g in grads.iter_mut() {
+        *g *= coef;
+    }
 }
 
 #[cfg(test)]

@@ -19,6 +19,7 @@ pub mod dqn;
 pub mod error;
 pub mod loss;
 pub mod mlp;
+pub mod parallel;
 pub mod qnet;
 pub mod replay;
 pub mod seeding;

@@ -13,8 +13,9 @@
 //! path does not allocate. A single observation (acting) takes a matrix-vector path instead of
 //! GEMM, so its Q-values can differ from the batched ones in the last bits.
 
-use crate::adam::{Adam, clip_by_global_norm};
+use crate::adam::{Adam, clip_coefficient, global_norm};
 use crate::error::AgentError;
+use crate::parallel::{split, split_point};
 use crate::qnet::{NamedTensor, QNetwork, TdSettings, TdStepStats};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -184,7 +185,9 @@ impl Mlp {
             .sum()
     }
 
-    /// Forward pass of `batch` rows of `obs`; every layer's output stays in `acts`.
+    /// Forward pass of `batch` rows of `obs`; every layer's output stays in `acts`. Each layer
+    /// runs as two halves of the batch ([`crate::parallel::split`]): rows are independent, so
+    /// the halves compute exactly what one product over the whole batch would.
     pub fn forward_cached(&self, obs: &[f32], batch: usize, acts: &mut Activations) {
         assert_eq!(obs.len(), batch * self.sizes[0], "forward: obs length");
         acts.ensure(&self.sizes, batch);
@@ -193,90 +196,138 @@ impl Mlp {
             let (before, rest) = acts.outputs.split_at_mut(i);
             let input: &[f32] = if i == 0 { obs } else { &before[i - 1][..batch * l.fan_in] };
             let out = &mut rest[0][..batch * l.fan_out];
-            let bias = &self.params[l.bias_offset..l.bias_offset + l.fan_out];
-            for row in out.chunks_exact_mut(l.fan_out) {
-                row.copy_from_slice(bias);
-            }
-            let weight = &self.params[l.weight_offset..l.bias_offset];
+            let relu = i + 1 < n_layers;
             if batch == 1 {
-                // One observation (acting): a matrix-vector product; sgemm's packing of W
-                // would cost more than the product itself.
-                for (o, w_row) in out.iter_mut().zip(weight.chunks_exact(l.fan_in)) {
-                    *o += dot(w_row, input);
-                }
-                if i + 1 < n_layers {
-                    for x in out.iter_mut() {
-                        *x = x.max(0.0);
-                    }
-                }
+                self.layer_forward_one(l, input, out, relu);
                 continue;
             }
-            // out[b, o] += Σ_i input[b, i] · W[o, i]: B = Wᵀ as the strided view (1, fan_in).
-            gemm(
-                (batch, l.fan_in, l.fan_out),
-                input,
-                (l.fan_in, 1),
-                weight,
-                (1, l.fan_in),
-                1.0,
-                out,
-                (l.fan_out, 1),
-            );
-            if i + 1 < n_layers {
-                for x in out.iter_mut() {
-                    *x = x.max(0.0);
-                }
+            let mid = split_point(batch);
+            let (in_lo, in_hi) = input.split_at(mid * l.fan_in);
+            let (out_lo, out_hi) = out.split_at_mut(mid * l.fan_out);
+            split([(in_lo, out_lo), (in_hi, out_hi)], |(x, y)| self.layer_forward_rows(l, x, y, relu));
+        }
+    }
+
+    /// One observation (acting) through layer `l`: a matrix-vector product; sgemm's packing of
+    /// W would cost more than the product itself.
+    fn layer_forward_one(&self, l: &LayerLayout, input: &[f32], out: &mut [f32], relu: bool) {
+        out.copy_from_slice(&self.params[l.bias_offset..l.bias_offset + l.fan_out]);
+        let weight = &self.params[l.weight_offset..l.bias_offset];
+        for (o, w_row) in out.iter_mut().zip(weight.chunks_exact(l.fan_in)) {
+            *o += dot(w_row, input);
+        }
+        if relu {
+            for x in out.iter_mut() {
+                *x = x.max(0.0);
+            }
+        }
+    }
+
+    /// Rows of a batch through layer `l` (`input` and `out` hold the same rows): bias, one GEMM,
+    /// then ReLU on hidden layers. Used for a batch (>1 row) even when given a single row, so a
+    /// row's values do not depend on where the batch was split.
+    fn layer_forward_rows(&self, l: &LayerLayout, input: &[f32], out: &mut [f32], relu: bool) {
+        let rows = out.len() / l.fan_out;
+        let bias = &self.params[l.bias_offset..l.bias_offset + l.fan_out];
+        for row in out.chunks_exact_mut(l.fan_out) {
+            row.copy_from_slice(bias);
+        }
+        let weight = &self.params[l.weight_offset..l.bias_offset];
+        // out[b, o] += Σ_i input[b, i] · W[o, i]: B = Wᵀ as the strided view (1, fan_in).
+        gemm(
+            (rows, l.fan_in, l.fan_out),
+            input,
+            (l.fan_in, 1),
+            weight,
+            (1, l.fan_in),
+            1.0,
+            out,
+            (l.fan_out, 1),
+        );
+        if relu {
+            for x in out.iter_mut() {
+                *x = x.max(0.0);
             }
         }
     }
 
     /// Backward pass after [`Mlp::forward_cached`] on the same `obs`: `acts.delta` holds
     /// d loss / d output (`batch × n_outputs`); writes d loss / d params into `grads`.
+    /// Per layer, two parts ([`crate::parallel::split`]): each takes half of the weight
+    /// gradient's rows (output units; every element's sum over the batch stays whole and in
+    /// order) with their bias gradients, and half of the batch rows of `δ_prev`.
     pub fn backward(&self, obs: &[f32], batch: usize, acts: &mut Activations, grads: &mut [f32]) {
         assert_eq!(grads.len(), self.params.len(), "backward: grads length");
         let Activations { outputs, delta, delta_prev, .. } = acts;
         for (i, l) in self.layers.iter().enumerate().rev() {
             let input: &[f32] = if i == 0 { obs } else { &outputs[i - 1][..batch * l.fan_in] };
             let d = &delta[..batch * l.fan_out];
-            // dW[o, i] = Σ_b δ[b, o] · input[b, i]: A = δᵀ as the strided view (1, fan_out).
-            gemm(
-                (l.fan_out, batch, l.fan_in),
-                d,
-                (1, l.fan_out),
-                input,
-                (l.fan_in, 1),
-                0.0,
-                &mut grads[l.weight_offset..l.bias_offset],
-                (l.fan_in, 1),
-            );
-            let db = &mut grads[l.bias_offset..l.bias_offset + l.fan_out];
-            db.fill(0.0);
-            for row in d.chunks_exact(l.fan_out) {
-                for (g, &x) in db.iter_mut().zip(row) {
-                    *g += x;
-                }
-            }
+            let (dw, db) =
+                grads[l.weight_offset..l.bias_offset + l.fan_out].split_at_mut(l.fan_in * l.fan_out);
+            let unit_mid = split_point(l.fan_out);
+            let (dw_lo, dw_hi) = dw.split_at_mut(unit_mid * l.fan_in);
+            let (db_lo, db_hi) = db.split_at_mut(unit_mid);
+            let weight_parts = [(0, dw_lo, db_lo), (unit_mid, dw_hi, db_hi)];
             if i == 0 {
+                split(weight_parts, |(first, dw, db)| self.weight_gradient_units(l, d, input, first, dw, db));
                 break;
             }
-            self.delta_through(l, batch, d, &mut delta_prev[..batch * l.fan_in], Some(input));
+            let row_mid = split_point(batch);
+            let (d_lo, d_hi) = d.split_at(row_mid * l.fan_out);
+            let (in_lo, in_hi) = input.split_at(row_mid * l.fan_in);
+            let (dp_lo, dp_hi) = delta_prev[..batch * l.fan_in].split_at_mut(row_mid * l.fan_in);
+            let [w_lo, w_hi] = weight_parts;
+            split(
+                [(w_lo, d_lo, in_lo, dp_lo), (w_hi, d_hi, in_hi, dp_hi)],
+                |((first, dw, db), d_rows, x, dp)| {
+                    self.weight_gradient_units(l, d, input, first, dw, db);
+                    self.delta_through(l, d_rows, dp, Some(x));
+                },
+            );
             std::mem::swap(delta, delta_prev);
         }
     }
 
-    /// `δ_prev[b, i] = Σ_o δ[b, o] · W[o, i]` for layer `l`, then, when `relu_input` (the
-    /// layer's input, the previous layer's ReLU output) is given, through that ReLU: the one
-    /// home of this step for [`Mlp::backward`] and [`Mlp::input_gradient`].
-    fn delta_through(
+    /// Weight and bias gradient of layer `l` for the output units `first..first + db.len()`:
+    /// `dW[o, i] = Σ_b δ[b, o] · input[b, i]` (into `dw`, those units' rows) and
+    /// `db[o] = Σ_b δ[b, o]`, each sum over the whole batch in batch order.
+    fn weight_gradient_units(
         &self,
         l: &LayerLayout,
-        batch: usize,
         d: &[f32],
-        dp: &mut [f32],
-        relu_input: Option<&[f32]>,
+        input: &[f32],
+        first: usize,
+        dw: &mut [f32],
+        db: &mut [f32],
     ) {
+        let (units, batch) = (db.len(), d.len() / l.fan_out);
+        // A = δᵀ (those units' columns of δ) as the strided view (1, fan_out).
+        gemm(
+            (units, batch, l.fan_in),
+            &d[first..],
+            (1, l.fan_out),
+            input,
+            (l.fan_in, 1),
+            0.0,
+            dw,
+            (l.fan_in, 1),
+        );
+        db.fill(0.0);
+        for row in d.chunks_exact(l.fan_out) {
+            for (g, &x) in db.iter_mut().zip(&row[first..]) {
+                *g += x;
+            }
+        }
+    }
+
+    /// `δ_prev[b, i] = Σ_o δ[b, o] · W[o, i]` for the rows of `d` (layer `l`'s output
+    /// gradient; `dp` the same rows), then, when `relu_input` (those rows of the layer's input,
+    /// the previous layer's ReLU output) is given, through that ReLU: the one home of this step
+    /// for [`Mlp::backward`] and [`Mlp::input_gradient`]. Rows are independent.
+    fn delta_through(&self, l: &LayerLayout, d: &[f32], dp: &mut [f32], relu_input: Option<&[f32]>) {
+        let rows = d.len() / l.fan_out;
         let weight = &self.params[l.weight_offset..l.bias_offset];
-        gemm((batch, l.fan_out, l.fan_in), d, (l.fan_out, 1), weight, (l.fan_in, 1), 0.0, dp, (l.fan_in, 1));
+        gemm((rows, l.fan_out, l.fan_in), d, (l.fan_out, 1), weight, (l.fan_in, 1), 0.0, dp, (l.fan_in, 1));
         if let Some(input) = relu_input {
             // Unconditional store (a select, not a branch) so the mask vectorises; the same
             // values as `if h <= 0 { g = 0 }`, 20% of an update when it was a branch.
@@ -303,11 +354,11 @@ impl Mlp {
             let d = &delta[..batch * l.fan_out];
             if i == 0 {
                 // The network's input has no ReLU in front of it.
-                self.delta_through(l, batch, d, input_grad, None);
+                self.delta_through(l, d, input_grad, None);
                 break;
             }
             let input = &outputs[i - 1][..batch * l.fan_in];
-            self.delta_through(l, batch, d, &mut delta_prev[..batch * l.fan_in], Some(input));
+            self.delta_through(l, d, &mut delta_prev[..batch * l.fan_in], Some(input));
             std::mem::swap(delta, delta_prev);
         }
     }
@@ -315,11 +366,17 @@ impl Mlp {
 
 /// Polyak averaging of a target's parameters toward the online ones:
 /// `θ⁻ ← τθ + (1 − τ)θ⁻` elementwise (DQN's `target.kind = "polyak"`, the actor-critics' τ).
+/// Elementwise, so it runs as two index ranges ([`crate::parallel::split`]).
 pub fn polyak_update(target: &mut [f32], online: &[f32], tau: f32) {
     assert_eq!(target.len(), online.len(), "polyak: parameter count differs");
-    for (t, &o) in target.iter_mut().zip(online) {
-        *t = tau * o + (1.0 - tau) * *t;
-    }
+    let mid = split_point(target.len());
+    let (t_lo, t_hi) = target.split_at_mut(mid);
+    let (o_lo, o_hi) = online.split_at(mid);
+    split([(t_lo, o_lo), (t_hi, o_hi)], |(target, online)| {
+        for (t, &o) in target.iter_mut().zip(online) {
+            *t = tau * o + (1.0 - tau) * *t;
+        }
+    });
 }
 
 /// Per-layer outputs and backward scratch for batches up to a capacity.
@@ -546,9 +603,12 @@ impl QNetwork for MlpQNetwork {
         td_errors: &mut [f32],
     ) -> TdStepStats {
         let (loss, mean_q, _) = self.loss_and_gradient(obs, actions, targets, settings.loss, td_errors);
-        let grad_norm = clip_by_global_norm(&mut self.grads, settings.max_grad_norm);
+        // The norm is one f64 sum in parameter order (whole, on this thread); the scaling and
+        // Adam are elementwise and run as two parameter ranges, fused in one pass per range.
+        let grad_norm = global_norm(&self.grads);
+        let scale = clip_coefficient(grad_norm, settings.max_grad_norm);
         self.adam.lr = settings.lr;
-        self.adam.step(&mut self.mlp.params, &self.grads);
+        self.adam.step_split(&mut self.mlp.params, &mut self.grads, scale);
         TdStepStats { loss, mean_q, grad_norm }
     }
 

@@ -29,6 +29,7 @@ use crate::config::{Collector, DqnConfig};
 use crate::dqn::{Dqn, GreedyPolicy, UpdateStats};
 use crate::error::AgentError;
 use crate::mlp::MlpQNetwork;
+use crate::parallel::{Crew, SetOnDrop};
 use crate::qnet::{QNetwork, argmax};
 use crate::replay::{ReplayBuffer, ReplaySnapshot};
 use crate::seeding::{
@@ -38,6 +39,7 @@ use gym::Env;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+use std::sync::atomic::AtomicBool;
 
 /// Format tag of trainer-state files.
 pub const TRAINER_STATE_FORMAT: &str = "pushbench-dqn-trainer-state-v1";
@@ -122,6 +124,9 @@ pub struct Trainer<Q: QNetwork = MlpQNetwork> {
     pending_update: bool,
     /// Pipelined collector: the network the collector acts with (a copy of the online one).
     acting: Option<Q>,
+    /// Threads that do nothing but take parts of the update's phases (see
+    /// [`Trainer::set_update_helpers`]); not part of the state: the bytes do not depend on it.
+    update_helpers: usize,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -228,6 +233,7 @@ impl Trainer<MlpQNetwork> {
             q: vec![0.0; n_actions],
             pending_update: meta.pending_update,
             acting: None,
+            update_helpers: 0,
             config,
             dqn,
         })
@@ -256,10 +262,20 @@ impl<Q: QNetwork> Trainer<Q> {
             q: vec![0.0; n_actions],
             pending_update: false,
             acting: None,
+            update_helpers: 0,
             config,
             seed,
             dqn,
         }
+    }
+
+    /// Starts `n` threads (for each [`Trainer::run_until`] call) that only take parts of the
+    /// update's products and elementwise passes ([`crate::parallel`]); 0 (the default): none.
+    /// The pipelined collector's thread helps anyway once its round's steps are done, so this is
+    /// for the sequential collector on an otherwise idle core (a helper spins between updates).
+    /// The trained bytes are the same for any `n` (tested).
+    pub fn set_update_helpers(&mut self, n: usize) {
+        self.update_helpers = n;
     }
 
     /// The learner.
@@ -401,10 +417,19 @@ impl<Q: QNetwork> Trainer<Q> {
         if self.needs_env_replay {
             self.replay_episode(env, conditions)?;
         }
-        match self.config.collector {
-            Collector::Sequential => self.run_sequential(env, conditions, step_limit, on_event),
-            Collector::Pipelined => self.run_pipelined(env, conditions, step_limit, on_event),
-        }
+        // This thread leads the update's split phases; helpers (dedicated ones, and the
+        // pipelined collector between its rounds' steps) may take parts of them.
+        let crew = Crew::new();
+        std::thread::scope(|scope| {
+            let _release = crew.release_on_drop();
+            for _ in 0..self.update_helpers {
+                scope.spawn(|| crew.help());
+            }
+            crew.lead(|| match self.config.collector {
+                Collector::Sequential => self.run_sequential(env, conditions, step_limit, on_event),
+                Collector::Pipelined => self.run_pipelined(env, conditions, step_limit, on_event, &crew),
+            })
+        })
     }
 
     /// The sequential loop: per step act, step, store, count, sync the target on its period,
@@ -506,14 +531,17 @@ impl<Q: QNetwork> Trainer<Q> {
     /// `train_freq`), a scoped thread collects the round's steps with a copy of the online
     /// network taken at the round's start, while this thread runs the previous round's updates
     /// (reporting them); then the collected transitions enter replay in order, the target
-    /// follows its env-step period, and the episode ends are reported. Every value depends only
-    /// on the config, the seed and the environment, never on which thread finished first.
+    /// follows its env-step period, and the episode ends are reported. Once its steps are done,
+    /// the collector helps with the rest of the update (`crew`, led by this thread). Every value
+    /// depends only on the config, the seed and the environment, never on which thread finished
+    /// first or ran which part.
     fn run_pipelined<E, F>(
         &mut self,
         env: &mut E,
         conditions: &(dyn ConditionSchedule<E::Condition> + Sync),
         step_limit: u64,
         mut on_event: F,
+        crew: &Crew,
     ) -> Result<Progress, AgentError>
     where
         E: Env + Send,
@@ -545,12 +573,18 @@ impl<Q: QNetwork> Trainer<Q> {
             };
             let (dqn, replay, replay_rng, env_steps) =
                 (&mut self.dqn, &self.replay, &mut self.replay_rng, self.env_steps);
+            let round_trained = AtomicBool::new(false);
             let collected = std::thread::scope(|scope| {
-                let worker =
-                    scope.spawn(|| collector.run(env, conditions, round_end).map(|()| collector.steps));
+                let worker = scope.spawn(|| {
+                    let collected = collector.run(env, conditions, round_end).map(|()| collector.steps);
+                    crew.help_until(&round_trained);
+                    collected
+                });
+                let trained = SetOnDrop(&round_trained);
                 if due {
                     Self::train_round(dqn, replay, replay_rng, gradient_steps, env_steps, &mut on_event);
                 }
+                drop(trained);
                 worker.join()
             });
             let steps = match collected {

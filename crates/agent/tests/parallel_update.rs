@@ -1,0 +1,144 @@
+//! The update's split phases (`agent::parallel`) give the same bytes whoever runs the parts:
+//! no crew (every part on the calling thread, in order), a crew with 1 or 2 helper threads, and
+//! the trainer with 0, 1 or 2 dedicated helpers under both collectors (the pipelined collector's
+//! own thread helps too). Batch and layer widths are not multiples of the split's 8-row tiles,
+//! so uneven and single-row parts occur.
+mod common;
+
+use agent::parallel::Crew;
+use agent::replay::ReplayBuffer;
+use agent::{Collector, Dqn, DqnConfig, ExplorationConfig, QNetwork, TargetConfig, Trainer};
+use common::Chain;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn config(collector: Collector, target: TargetConfig, double_q: bool) -> DqnConfig {
+    DqnConfig {
+        total_timesteps: 1200,
+        gamma: 0.9,
+        lr: 1e-3,
+        batch_size: 42,
+        hidden: vec![40, 9],
+        learning_starts: 100,
+        train_freq: 3,
+        gradient_steps: 2,
+        max_grad_norm: 0.5, // small, so the clip's scaling runs
+        double_q,
+        target,
+        exploration: ExplorationConfig { start: 1.0, end: 0.1, fraction: 0.5 },
+        collector,
+        ..DqnConfig::default()
+    }
+}
+
+/// Everything an update leaves behind, as bytes: parameters and Adam moments of the online net,
+/// the target's parameters, and each update's statistics and TD errors.
+#[derive(Debug, PartialEq)]
+struct Trace {
+    params: Vec<agent::qnet::NamedTensor>,
+    target: Vec<agent::qnet::NamedTensor>,
+    moments: Vec<agent::qnet::NamedTensor>,
+    per_update: Vec<(u32, u32, u32, Vec<u32>)>,
+}
+
+/// 150 updates of a learner on a fixed replay, with `helpers` helper threads (`None`: no crew).
+/// Returns the trace and how many parts the helpers ran.
+fn updates(config: &DqnConfig, helpers: Option<usize>) -> (Trace, u64) {
+    let (d, n) = (7, 5);
+    let mut dqn = Dqn::new(config, d, n, 17).unwrap();
+    let mut replay = ReplayBuffer::new(500, d);
+    let mut data = ChaCha8Rng::seed_from_u64(4);
+    // Random episodes (each next observation is the following step's observation).
+    let draw = |data: &mut ChaCha8Rng| -> Vec<f32> { (0..d).map(|_| data.random_range(-1.0..1.0)).collect() };
+    let mut obs = draw(&mut data);
+    for _ in 0..400 {
+        let next = draw(&mut data);
+        let terminated = data.random_bool(0.1);
+        replay
+            .push(&obs, data.random_range(0..n), data.random_range(-1.0..1.0), &next, terminated, false)
+            .unwrap();
+        obs = if terminated { draw(&mut data) } else { next };
+    }
+    let mut sample = ChaCha8Rng::seed_from_u64(9);
+    let mut per_update = Vec::new();
+    let mut run = |dqn: &mut Dqn| {
+        for _ in 0..150 {
+            let s = dqn.update(&replay, &mut sample);
+            let td = dqn.last_td_errors().iter().map(|x| x.to_bits()).collect();
+            per_update.push((s.loss.to_bits(), s.mean_q.to_bits(), s.grad_norm.to_bits(), td));
+        }
+    };
+    let crew = Crew::new();
+    match helpers {
+        None => run(&mut dqn),
+        Some(k) => std::thread::scope(|scope| {
+            let _release = crew.release_on_drop();
+            for _ in 0..k {
+                scope.spawn(|| crew.help());
+            }
+            crew.lead(|| run(&mut dqn));
+        }),
+    }
+    let trace = Trace {
+        params: dqn.online().parameters(),
+        target: dqn.target().map(QNetwork::parameters).unwrap_or_default(),
+        moments: dqn.online().optimizer_state().1,
+        per_update,
+    };
+    (trace, crew.parts_helped())
+}
+
+#[test]
+fn an_update_split_across_threads_is_bit_identical() {
+    for (target, double_q) in
+        [(TargetConfig::Hard { period: 50 }, false), (TargetConfig::Polyak { tau: 0.05 }, true)]
+    {
+        let config = config(Collector::Sequential, target.clone(), double_q);
+        let (alone, _) = updates(&config, None);
+        for helpers in [1, 2] {
+            // Repeated until the helpers did take parts (on a loaded machine they may not be
+            // scheduled in time): every repetition must match.
+            let mut helped = 0;
+            for _ in 0..50 {
+                let (shared, parts) = updates(&config, Some(helpers));
+                assert!(
+                    shared == alone,
+                    "{helpers} helper(s) changed the update ({target:?}, double_q {double_q})"
+                );
+                helped += parts;
+                if helped > 100 {
+                    break;
+                }
+            }
+            assert!(
+                helped > 100,
+                "{helpers} helper(s) took only {helped} parts: the test would prove little"
+            );
+        }
+        // The trace can tell runs apart: another learning rate changes it.
+        let other = DqnConfig { lr: 2e-3, ..config.clone() };
+        assert!(updates(&other, None).0 != alone);
+    }
+}
+
+fn trained_state(config: &DqnConfig, helpers: usize) -> Vec<u8> {
+    let mut env = Chain::new(6, 9);
+    let mut t = Trainer::for_env(config, &env, 5).unwrap();
+    t.set_update_helpers(helpers);
+    // In chunks, as the CLI runs it (each call leads its own crew).
+    for limit in [333, 800, u64::MAX] {
+        t.run_until(&mut env, &(), limit, |_| {}).unwrap();
+    }
+    t.state_bytes().unwrap()
+}
+
+#[test]
+fn trainer_bytes_do_not_depend_on_update_helpers() {
+    for collector in [Collector::Sequential, Collector::Pipelined] {
+        let config = config(collector, TargetConfig::Polyak { tau: 0.05 }, true);
+        let want = trained_state(&config, 0);
+        for helpers in [1, 2] {
+            assert!(trained_state(&config, helpers) == want, "{collector:?} with {helpers} helper(s)");
+        }
+    }
+}
