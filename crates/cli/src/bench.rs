@@ -48,9 +48,10 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 16)]
         envs: usize,
     },
-    /// DQN update time vs the GEMM FLOP floor, greedy-action time, and end-to-end training SPS
-    /// vs its floors (20 raw mj_step per env step; update time ÷ train_freq). Matrix products
-    /// use every core, as in training; `MATMUL_NUM_THREADS=1 pushbench bench agent` for one.
+    /// DQN, TD3 and SAC update time vs the GEMM FLOP floor, greedy-action time, and end-to-end
+    /// training SPS (DQN; TD3 and SAC on planar-box) vs its floor (20 raw mj_step per env step +
+    /// update time ÷ train_freq). Matrix products use every core;
+    /// `MATMUL_NUM_THREADS=1 pushbench bench agent` for one (`bench train` trains on one).
     Agent {
         /// Timed updates per network size.
         #[arg(long, default_value_t = 300)]
