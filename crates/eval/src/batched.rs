@@ -455,3 +455,194 @@ fn describe(ids: &[u64]) -> String {
         [first, .., last] => format!("episodes {first}…{last} (a batch of {})", ids.len()),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    //! The continuous batched path against the per-episode evaluator on real MuJoCo: a batch
+    //! policy returning `(π(s), Q_i(s, π(s)))` gives exactly the episodes and metrics of the same
+    //! actor evaluated per episode with a [`CriticModel`] whose `B(s′)` is `min_i Q_i(s′, π(s′))`
+    //! at `π(s′)` — what the module doc says the batched path computes.
+
+    use std::path::Path;
+    use std::sync::atomic::AtomicBool;
+
+    use task::ActionSet;
+
+    use super::*;
+    use crate::evaluate::{ContinuousPolicy, CriticModel, CriticValues};
+
+    const PANEL: &str = r#"
+name = "t"
+seeds = [1000, 1001]
+[[condition]]
+name = "nominal"
+[[condition]]
+name = "low-friction"
+friction_scale = 0.3
+"#;
+
+    /// A state-dependent actor that leaves the box (the env clips) and two critics of (s, a).
+    fn actor(obs: &[f32]) -> Vec<f32> {
+        // obj_minus_grip (x, y), scaled so the push towards the object leaves the box.
+        vec![20.0 * obs[13], 20.0 * obs[14] - 0.1]
+    }
+
+    fn critics(obs: &[f32], a: &[f32]) -> Vec<f64> {
+        let s: f64 = obs.iter().map(|&v| f64::from(v)).sum();
+        vec![0.1 * s + f64::from(a[0]), 0.05 * s - f64::from(a[1]) * f64::from(obs[13])]
+    }
+
+    struct Actor;
+    impl ContinuousPolicy for Actor {
+        fn name(&self) -> &str {
+            "linear"
+        }
+        fn reset(&mut self, _: u64) {}
+        fn act(&mut self, obs: &[f32]) -> Result<Vec<f32>, String> {
+            Ok(actor(obs))
+        }
+    }
+
+    struct Critics;
+    impl CriticModel for Critics {
+        fn gamma(&self) -> f64 {
+            0.9
+        }
+        fn values(
+            &mut self,
+            obs: &[f32],
+            actions: &[f32],
+            _: &[f64],
+            next_obs: &[f32],
+            _: &[bool],
+            n: usize,
+            _: u64,
+        ) -> Result<Vec<CriticValues>, String> {
+            let d = obs.len() / n;
+            Ok((0..n)
+                .map(|t| {
+                    let next = &next_obs[t * d..(t + 1) * d];
+                    let next_action = actor(next);
+                    CriticValues {
+                        critic_q: critics(&obs[t * d..(t + 1) * d], &actions[t * 2..(t + 1) * 2]),
+                        next_value: critics(next, &next_action).into_iter().fold(f64::INFINITY, f64::min),
+                        next_action,
+                    }
+                })
+                .collect())
+        }
+        fn bootstrap_source(&self) -> String {
+            BATCH_BOOTSTRAP_SOURCE.into()
+        }
+    }
+
+    struct Batch {
+        values: bool,
+    }
+    impl BatchPolicy for Batch {
+        fn decide_continuous(
+            &mut self,
+            obs: &[f32],
+            n: usize,
+            _: &[u64],
+        ) -> Result<ContinuousBatchDecision, String> {
+            let rows: Vec<&[f32]> = obs.chunks(obs.len() / n).collect();
+            let actions: Vec<f32> = rows.iter().flat_map(|o| actor(o)).collect();
+            let q: Vec<f64> = rows.iter().zip(actions.chunks(2)).flat_map(|(o, a)| critics(o, a)).collect();
+            Ok(ContinuousBatchDecision { actions, critic_q: self.values.then_some(q), critics: 2 })
+        }
+        fn name(&self) -> &str {
+            "linear"
+        }
+    }
+
+    type Played = (EvalReport, Vec<Episode>);
+
+    fn options<'a>(threads: usize, scene: &'a Path, cancel: &'a AtomicBool) -> EvalOptions<'a> {
+        EvalOptions { threads, scene, actions: ActionSet::PlanarBox, cancel }
+    }
+
+    fn per_episode(values: bool) -> Played {
+        let (panel, cancel, scene) = (
+            Panel::parse(PANEL, Path::new("<test>")).unwrap(),
+            AtomicBool::new(false),
+            sim::default_scene_path(),
+        );
+        let policy = || -> Box<dyn ContinuousPolicy + Send> { Box::new(Actor) };
+        let make = || -> Box<dyn CriticModel + Send> { Box::new(Critics) };
+        let mut eps = Vec::new();
+        let actor = crate::Actor::Continuous {
+            policy: &policy,
+            critics: values.then_some(&make as crate::CriticFactory<'_>),
+        };
+        let report = crate::evaluate_actor(
+            &panel,
+            actor,
+            &options(2, &scene, &cancel),
+            &mut |e, _| {
+                eps.push(e.clone());
+                Ok(())
+            },
+            &mut |_, _| {},
+        )
+        .unwrap();
+        (report, eps)
+    }
+
+    fn batched(values: bool, max_live: usize, threads: usize) -> Result<Played, EvalError> {
+        let (panel, cancel, scene) = (
+            Panel::parse(PANEL, Path::new("<test>")).unwrap(),
+            AtomicBool::new(false),
+            sim::default_scene_path(),
+        );
+        let mut eps = Vec::new();
+        let report = evaluate_batched(
+            &panel,
+            &mut Batch { values },
+            &options(threads, &scene, &cancel),
+            &BatchOptions { max_live, gamma: 0.9 },
+            &mut |e, _| {
+                eps.push(e.clone());
+                Ok(())
+            },
+            &mut |_, _| {},
+        )?;
+        Ok((report, eps))
+    }
+
+    #[test]
+    fn continuous_batches_equal_the_per_episode_actor_with_the_documented_bootstrap() {
+        for values in [true, false] {
+            let want = per_episode(values);
+            for (max_live, threads) in [(64, 2), (3, 1)] {
+                let got = batched(values, max_live, threads).unwrap();
+                assert_eq!(got.1, want.1, "episodes, values {values}, max_live {max_live}");
+                assert_eq!(got.0, want.0, "report, values {values}, max_live {max_live}");
+            }
+            let first = &want.1[0].transitions;
+            assert_eq!(first[0].values.is_some(), values);
+            assert!(
+                want.1.iter().flat_map(|e| &e.transitions).any(|t| t.action.vector().unwrap()[0].abs() > 1.0)
+            );
+        }
+    }
+
+    #[test]
+    fn a_policy_of_the_other_kind_is_refused_naming_it() {
+        let (panel, cancel, scene) = (
+            Panel::parse(PANEL, Path::new("<test>")).unwrap(),
+            AtomicBool::new(false),
+            sim::default_scene_path(),
+        );
+        let err = evaluate_batched(
+            &panel,
+            &mut Batch { values: false },
+            &EvalOptions { threads: 1, scene: &scene, actions: ActionSet::Planar9, cancel: &cancel },
+            &BatchOptions::default(),
+            &mut |_, _| Ok(()),
+            &mut |_, _| {},
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("linear acts with action vectors"), "{err}");
+    }
+}
