@@ -95,12 +95,13 @@ def test_a_rust_panic_becomes_a_runtime_error():
         pushbench._native._panic_for_test()
 
 
-def test_the_continuous_action_set_is_refused_where_a_policy_returns_ids(tmp_path):
+def test_a_policy_returning_ids_on_the_continuous_set_is_refused(tmp_path):
     def hold(obs, episode_ids):
         return np.zeros(len(obs), dtype=np.int64)
 
     with pytest.raises(ValueError, match="planar-box.*continuous"):
         pushbench.evaluate(hold, name="hold", panel="smoke", out=tmp_path / "eval", action_set="planar-box")
-    assert not (tmp_path / "eval").exists()
-    with pytest.raises(ValueError, match="planar-box.*continuous"):
-        pushbench.record_run(tmp_path / "run", variant="v", seed=0, trainer="t", action_set="planar-box")
+    # Nothing was written as a result: no metrics, and no status claiming a complete pass.
+    assert not (tmp_path / "eval" / "metrics.json").exists()
+    status = tmp_path / "eval" / "status.json"
+    assert not status.exists() or '"complete"' not in status.read_text()

@@ -13,7 +13,10 @@ pub mod output;
 pub mod panel;
 pub mod stats;
 
-pub use batched::{BATCH_BOOTSTRAP_SOURCE, BatchDecision, BatchOptions, BatchPolicy, evaluate_batched};
+pub use batched::{
+    BATCH_BOOTSTRAP_SOURCE, BatchDecision, BatchOptions, BatchPolicy, ContinuousBatchDecision,
+    evaluate_batched,
+};
 pub use error::EvalError;
 pub use evaluate::{
     Actor, ConditionMetrics, ContinuousPolicy, ContinuousPolicyFactory, CriticFactory, CriticModel,
