@@ -63,9 +63,18 @@ impl Default for Crew {
 
 /// Spin a little, then yield: waits are short (a part is tens of µs) but must not starve a
 /// thread that shares the core.
-struct Backoff(u32);
+#[derive(Debug, Default)]
+pub struct Backoff(u32);
 
 impl Backoff {
+    /// Waits until `ready()` (spinning, then yielding).
+    pub fn until(ready: impl Fn() -> bool) {
+        let mut backoff = Self::default();
+        while !ready() {
+            backoff.wait();
+        }
+    }
+
     fn wait(&mut self) {
         if self.0 < 128 {
             self.0 += 1;
@@ -122,11 +131,11 @@ impl Crew {
     /// part it is running, if any). A panicking part is reported to the leader, and this helper
     /// stops helping.
     pub fn help(&self) {
-        self.help_until(&self.released);
+        self.help_until(|| false);
     }
 
-    /// [`Crew::help`] until `stop` (or [`Crew::release`]) is set.
-    pub fn help_until(&self, stop: &AtomicBool) {
+    /// [`Crew::help`] until `stop()` is true (checked between parts) or [`Crew::release`].
+    pub fn help_until(&self, stop: impl Fn() -> bool) {
         let mut backoff = Backoff(0);
         loop {
             let s = self.state.load(Ordering::Acquire);
@@ -150,7 +159,7 @@ impl Crew {
                 backoff = Backoff(0);
                 continue;
             }
-            if stop.load(Ordering::Acquire) || self.released.load(Ordering::Acquire) {
+            if stop() || self.released.load(Ordering::Acquire) {
                 return;
             }
             backoff.wait();

@@ -29,7 +29,7 @@ use crate::config::{Collector, DqnConfig};
 use crate::dqn::{Dqn, GreedyPolicy, UpdateStats};
 use crate::error::AgentError;
 use crate::mlp::MlpQNetwork;
-use crate::parallel::{Crew, SetOnDrop};
+use crate::parallel::{Backoff, Crew, SetOnDrop};
 use crate::qnet::{QNetwork, argmax};
 use crate::replay::{ReplayBuffer, ReplaySnapshot};
 use crate::seeding::{
@@ -39,7 +39,8 @@ use gym::Env;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use std::sync::atomic::AtomicBool;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 /// Format tag of trainer-state files.
 pub const TRAINER_STATE_FORMAT: &str = "pushbench-dqn-trainer-state-v1";
@@ -479,10 +480,7 @@ impl<Q: QNetwork> Trainer<Q> {
                 ep.obs = step.obs;
                 self.episode = Some(ep);
             }
-            if self.env_steps > self.config.learning_starts
-                && self.env_steps.is_multiple_of(self.config.train_freq)
-                && self.dqn.can_update(&self.replay)
-            {
+            if round_trains(&self.config, self.env_steps, &self.dqn, &self.replay) {
                 for _ in 0..self.config.gradient_steps {
                     let stats = self.dqn.update(&self.replay, &mut self.replay_rng);
                     on_event(TrainEvent::Update {
@@ -496,14 +494,6 @@ impl<Q: QNetwork> Trainer<Q> {
             }
         }
         Ok(self.progress())
-    }
-
-    /// `true` when the round that ended at the current step trains (`learning_starts` passed,
-    /// a multiple of `train_freq`, enough transitions).
-    fn round_trains(&self) -> bool {
-        self.env_steps > self.config.learning_starts
-            && self.env_steps.is_multiple_of(self.config.train_freq)
-            && self.dqn.can_update(&self.replay)
     }
 
     /// The round's `gradient_steps` updates, each reported to `on_event`.
@@ -528,13 +518,13 @@ impl<Q: QNetwork> Trainer<Q> {
     }
 
     /// The pipelined loop ([`Collector::Pipelined`]): round by round (up to the next multiple of
-    /// `train_freq`), a scoped thread collects the round's steps with a copy of the online
-    /// network taken at the round's start, while this thread runs the previous round's updates
-    /// (reporting them); then the collected transitions enter replay in order, the target
-    /// follows its env-step period, and the episode ends are reported. Once its steps are done,
-    /// the collector helps with the rest of the update (`crew`, led by this thread). Every value
-    /// depends only on the config, the seed and the environment, never on which thread finished
-    /// first or ran which part.
+    /// `train_freq`), a collector thread (one for the whole call) collects the round's steps with
+    /// a copy of the online network taken at the round's start, while this thread runs the
+    /// previous round's updates (reporting them); then the collected transitions enter replay in
+    /// order, the target follows its env-step period, and the episode ends are reported. Once
+    /// its steps are done, the collector helps with the rest of the update (`crew`, led by this
+    /// thread). Every value depends only on the config, the seed and the environment, never on
+    /// which thread finished first or ran which part.
     fn run_pipelined<E, F>(
         &mut self,
         env: &mut E,
@@ -552,57 +542,65 @@ impl<Q: QNetwork> Trainer<Q> {
         let train_freq = self.config.train_freq;
         let gradient_steps = self.config.gradient_steps;
         let obs_dim = self.replay.obs_dim();
-        while self.env_steps < limit {
-            let round_end = ((self.env_steps / train_freq + 1) * train_freq).min(limit);
-            match &mut self.acting {
-                Some(a) => a.copy_from(self.dqn.online()),
-                None => self.acting = Some(self.dqn.online().clone()),
-            }
-            let due = std::mem::take(&mut self.pending_update);
-            let mut collector = Collection {
-                config: &self.config,
-                seed: self.seed,
-                explore_rng: &mut self.explore_rng,
-                acting: self.acting.as_mut().expect("set above"),
-                q: &mut self.q,
-                episode: &mut self.episode,
-                episodes: self.episodes,
-                env_steps: self.env_steps,
-                obs_dim,
-                steps: Vec::with_capacity((round_end - self.env_steps) as usize),
-            };
-            let (dqn, replay, replay_rng, env_steps) =
-                (&mut self.dqn, &self.replay, &mut self.replay_rng, self.env_steps);
-            let round_trained = AtomicBool::new(false);
-            let collected = std::thread::scope(|scope| {
-                let worker = scope.spawn(|| {
-                    let collected = collector.run(env, conditions, round_end).map(|()| collector.steps);
-                    crew.help_until(&round_trained);
-                    collected
-                });
-                let trained = SetOnDrop(&round_trained);
-                if due {
-                    Self::train_round(dqn, replay, replay_rng, gradient_steps, env_steps, &mut on_event);
+        let acting = Mutex::new(match self.acting.take() {
+            Some(a) => a,
+            None => self.dqn.online().clone(),
+        });
+        let handoff = Handoff::default();
+        let mut collector = Collection {
+            config: &self.config,
+            seed: self.seed,
+            explore_rng: &mut self.explore_rng,
+            acting: &acting,
+            q: &mut self.q,
+            episode: &mut self.episode,
+            episodes: self.episodes,
+            env_steps: self.env_steps,
+            obs_dim,
+            steps: Vec::new(),
+        };
+        let (dqn, replay, replay_rng) = (&mut self.dqn, &mut self.replay, &mut self.replay_rng);
+        let (env_steps, episodes, pending_update) =
+            (&mut self.env_steps, &mut self.episodes, &mut self.pending_update);
+        let config = &self.config;
+        let result = std::thread::scope(|scope| -> Result<(), AgentError> {
+            // Ends the collector however this thread leaves the scope (error or panic too).
+            let _quit = SetOnDrop(&handoff.quit);
+            scope.spawn(|| collector.serve(env, conditions, &handoff, crew));
+            let mut round = 0;
+            while *env_steps < limit {
+                round += 1;
+                let round_end = ((*env_steps / train_freq + 1) * train_freq).min(limit);
+                acting.lock().expect("collector alive").copy_from(dqn.online());
+                *handoff.order.lock().expect("collector alive") =
+                    Some(RoundOrder { end: round_end, episodes: *episodes, env_steps: *env_steps });
+                handoff.posted.store(round, Ordering::Release);
+                if std::mem::take(pending_update) {
+                    Self::train_round(dqn, replay, replay_rng, gradient_steps, *env_steps, &mut on_event);
                 }
-                drop(trained);
-                worker.join()
-            });
-            let steps = match collected {
-                Ok(result) => result?,
-                Err(panic) => std::panic::resume_unwind(panic),
-            };
-            for c in steps {
-                self.replay.push(&c.obs, c.action, c.reward, &c.next_obs, c.terminated, c.truncated)?;
-                self.replay.tag_newest(c.tag);
-                self.env_steps += 1;
-                self.dqn.after_env_step(self.env_steps);
-                if let Some(end) = c.ended {
-                    on_event(TrainEvent::EpisodeEnd(end));
-                    self.episodes += 1;
+                handoff.trained.store(round, Ordering::Release);
+                Backoff::until(|| handoff.returned.load(Ordering::Acquire) >= round);
+                let steps = match handoff.result.lock().expect("collector alive").take() {
+                    Some(Ok(collected)) => collected?,
+                    Some(Err(panic)) => std::panic::resume_unwind(panic),
+                    None => unreachable!("the collector returns every round it was given"),
+                };
+                for c in steps {
+                    replay.push(&c.obs, c.action, c.reward, &c.next_obs, c.terminated, c.truncated)?;
+                    replay.tag_newest(c.tag);
+                    *env_steps += 1;
+                    dqn.after_env_step(*env_steps);
+                    if let Some(end) = c.ended {
+                        on_event(TrainEvent::EpisodeEnd(end));
+                        *episodes += 1;
+                    }
                 }
+                *pending_update = round_trains(config, *env_steps, dqn, replay);
             }
-            self.pending_update = self.round_trains();
-        }
+            Ok(())
+        });
+        self.acting = acting.into_inner().ok();
+        result?;
         if self.pending_update && self.env_steps >= self.config.total_timesteps {
             // The last round has no next round to overlap with.
             self.pending_update = false;
@@ -688,6 +686,19 @@ impl EpisodeInProgress {
     }
 }
 
+/// `true` when the round that ended at `env_steps` trains (`learning_starts` passed, a multiple
+/// of `train_freq`, enough transitions): one home for both loops.
+fn round_trains<Q: QNetwork>(
+    config: &DqnConfig,
+    env_steps: u64,
+    dqn: &Dqn<Q>,
+    replay: &ReplayBuffer,
+) -> bool {
+    env_steps > config.learning_starts
+        && env_steps.is_multiple_of(config.train_freq)
+        && dqn.can_update(replay)
+}
+
 /// `env.step(action)`, its observation's length checked.
 fn step_checked<E: Env>(
     env: &mut E,
@@ -736,12 +747,41 @@ struct Collected {
     ended: Option<EpisodeSummary>,
 }
 
-/// What the pipelined loop's collector thread owns for one round.
+/// A round the pipelined loop's collector is to collect: up to `end` steps in total, starting
+/// after `env_steps` steps and `episodes` episodes.
+struct RoundOrder {
+    end: u64,
+    episodes: u64,
+    env_steps: u64,
+}
+
+/// A round's transitions, an environment error, or the collector's panic.
+type RoundResult = std::thread::Result<Result<Vec<Collected>, AgentError>>;
+
+/// Between the pipelined loop and its collector thread. Rounds are numbered from 1; each
+/// counter holds the last round that reached that point, so waits are on atomics (spinning,
+/// then yielding: a round is ≈ 1 ms) and the mutexes are never contended.
+#[derive(Default)]
+struct Handoff {
+    order: Mutex<Option<RoundOrder>>,
+    result: Mutex<Option<RoundResult>>,
+    /// Rounds ordered by the loop.
+    posted: AtomicU64,
+    /// Rounds whose updates the loop has finished (the collector stops helping).
+    trained: AtomicU64,
+    /// Rounds whose result the collector has stored.
+    returned: AtomicU64,
+    /// The loop is done (or failed): the collector returns.
+    quit: AtomicBool,
+}
+
+/// What the pipelined loop's collector thread owns for the loop's duration.
 struct Collection<'a, Q> {
     config: &'a DqnConfig,
     seed: u64,
     explore_rng: &'a mut ChaCha8Rng,
-    acting: &'a mut Q,
+    /// The network it acts with; the loop refreshes it from the online one between rounds.
+    acting: &'a Mutex<Q>,
     q: &'a mut Vec<f32>,
     episode: &'a mut Option<EpisodeInProgress>,
     /// Episodes finished before this round.
@@ -753,6 +793,45 @@ struct Collection<'a, Q> {
 }
 
 impl<Q: QNetwork> Collection<'_, Q> {
+    /// The collector thread: for each round the loop posts, collect it, hand its result back,
+    /// then help with the loop's updates until they are done; return when the loop quits.
+    fn serve<E: Env>(
+        &mut self,
+        env: &mut E,
+        conditions: &dyn ConditionSchedule<E::Condition>,
+        handoff: &Handoff,
+        crew: &Crew,
+    ) {
+        let mut round = 0;
+        loop {
+            Backoff::until(|| {
+                handoff.posted.load(Ordering::Acquire) > round || handoff.quit.load(Ordering::Acquire)
+            });
+            if handoff.posted.load(Ordering::Acquire) <= round {
+                return; // quit, no round pending
+            }
+            round += 1;
+            let order =
+                handoff.order.lock().ok().and_then(|mut o| o.take()).expect("a posted round has an order");
+            self.episodes = order.episodes;
+            self.env_steps = order.env_steps;
+            let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                self.run(env, conditions, order.end).map(|()| std::mem::take(&mut self.steps))
+            }));
+            let failed = !matches!(result, Ok(Ok(_)));
+            if let Ok(mut slot) = handoff.result.lock() {
+                *slot = Some(result);
+            }
+            handoff.returned.store(round, Ordering::Release);
+            if failed {
+                return;
+            }
+            crew.help_until(|| {
+                handoff.trained.load(Ordering::Acquire) >= round || handoff.quit.load(Ordering::Acquire)
+            });
+        }
+    }
+
     /// Steps `env` until `round_end` steps were taken in total, as the sequential loop would,
     /// acting with `acting`.
     fn run<E: Env>(
@@ -768,7 +847,10 @@ impl<Q: QNetwork> Collection<'_, Q> {
                 Some(ep) => ep,
                 None => EpisodeInProgress::start(env, conditions, self.seed, episodes, self.obs_dim)?,
             };
-            let action = select_action(self.config, steps, self.explore_rng, self.acting, self.q, &ep.obs);
+            let action = {
+                let mut acting = self.acting.lock().expect("the loop does not panic holding it");
+                select_action(self.config, steps, self.explore_rng, &mut *acting, self.q, &ep.obs)
+            };
             let step = step_checked(env, action, self.obs_dim)?;
             steps += 1;
             let tag = [episodes as u32, ep.actions.len() as u32, ep.condition];
