@@ -4,7 +4,9 @@
 //! the gradient-step counter together; the trainer decides *when* to call it, this module *what*
 //! one update is. Everything is preallocated at construction (no allocation per update). The
 //! matrix products may use several threads (matrixmultiply splits the rows of each product, so
-//! every sum keeps its order): results do not depend on the thread count (tested).
+//! every sum keeps its order), and the network's products and elementwise passes run as two
+//! fixed parts that a helper thread may take ([`crate::parallel`]): results do not depend on the
+//! thread count or on who helped (tested).
 //!
 //! Target-network synchronisation:
 //! - `target.kind = "hard"`: copy every `period` **environment** steps ([`Dqn::after_env_step`],

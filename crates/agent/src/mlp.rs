@@ -3,7 +3,11 @@
 //! Why hand-written: the DQN update for the push task is small (24→256→256→9, batch 256), so
 //! framework overhead dominates; one GEMM per product on plain row-major slices is faster than
 //! PyTorch on this machine and bit-reproducible: with matrixmultiply's threading each thread
-//! computes whole rows of a product, so sums keep their order for any thread count.
+//! computes whole rows of a product, so sums keep their order for any thread count. The same
+//! holds one level up: each layer's forward and backward step is two parts with fixed row
+//! boundaries ([`crate::parallel::split`]), which a helper thread may take (the pipelined
+//! collector once its round's steps are done); every output element is the same dot product in
+//! the same order either way, so the bytes do not depend on who ran which part.
 //!
 //! Layout: all parameters live in one flat `Vec<f32>`; layer `l` is a weight `[out, in]`
 //! (torch's `nn.Linear` convention) followed by its bias `[out]`. Hidden layers use ReLU, the head

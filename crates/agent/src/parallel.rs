@@ -138,6 +138,11 @@ impl Crew {
     pub fn help_until(&self, stop: impl Fn() -> bool) {
         let mut backoff = Backoff(0);
         loop {
+            // Checked first: a helper that is due elsewhere (the collector's next round) leaves
+            // the leader's next phase to the leader.
+            if stop() || self.released.load(Ordering::Acquire) {
+                return;
+            }
             let s = self.state.load(Ordering::Acquire);
             let claimed = s & CLAIM_MASK;
             if claimed < PARTS
@@ -158,9 +163,6 @@ impl Crew {
                 }
                 backoff = Backoff(0);
                 continue;
-            }
-            if stop() || self.released.load(Ordering::Acquire) {
-                return;
             }
             backoff.wait();
         }

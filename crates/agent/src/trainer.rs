@@ -11,6 +11,10 @@
 //! target on its period, and — when more than `learning_starts` steps were taken and the count is
 //! a multiple of `train_freq` — do `gradient_steps` updates.
 //!
+//! Threads: each [`Trainer::run_until`] call leads a [`crate::parallel::Crew`]: the update's split
+//! phases may be taken up by the pipelined collector's thread (once its round's steps are done)
+//! and by [`Trainer::set_update_helpers`] threads. None of them changes a byte.
+//!
 //! Resume across an episode: a generic environment cannot be snapshotted, so the state keeps the
 //! in-progress episode's reset seed and actions; the first [`Trainer::run_until`] after
 //! [`Trainer::from_state_bytes`] replays them and checks that the observation matches the saved
