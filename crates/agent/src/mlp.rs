@@ -622,7 +622,12 @@ impl QNetwork for MlpQNetwork {
     }
 
     fn copy_from(&mut self, other: &Self) {
-        self.mlp.params.copy_from_slice(&other.mlp.params);
+        // Two halves ([`crate::parallel::split`]): the pipelined loop copies the whole network
+        // for its collector every round.
+        let mid = split_point(other.mlp.params.len());
+        let (to_lo, to_hi) = self.mlp.params.split_at_mut(mid);
+        let (from_lo, from_hi) = other.mlp.params.split_at(mid);
+        split([(to_lo, from_lo), (to_hi, from_hi)], |(to, from)| to.copy_from_slice(from));
     }
 
     fn polyak_from(&mut self, other: &Self, tau: f32) {

@@ -253,8 +253,9 @@ pub fn split<T: Send>(parts: [T; 2], work: impl Fn(T) + Sync) {
     unsafe { &*crew }.run(parts, &work);
 }
 
-/// Where a split of `n` rows (or elements) falls: half, rounded up to a multiple of 8 (whole
-/// register tiles of the GEMM kernels), at most `n`. A function of `n` only.
+/// Where a split of `n` rows (or elements) falls: half, rounded up to a multiple of 8 (so the
+/// edge falls on a tile edge of matrixmultiply's 8- and 16-row kernels: fewer partial tiles;
+/// the values do not depend on it), at most `n`. A function of `n` only.
 pub fn split_point(n: usize) -> usize {
     n.div_ceil(2).next_multiple_of(8).min(n)
 }

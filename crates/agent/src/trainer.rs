@@ -582,7 +582,6 @@ impl<Q: QNetwork> Trainer<Q> {
                 if std::mem::take(pending_update) {
                     Self::train_round(dqn, replay, replay_rng, gradient_steps, *env_steps, &mut on_event);
                 }
-                handoff.trained.store(round, Ordering::Release);
                 Backoff::until(|| handoff.returned.load(Ordering::Acquire) >= round);
                 let steps = match handoff.result.lock().expect("collector alive").take() {
                     Some(Ok(collected)) => collected?,
@@ -771,8 +770,6 @@ struct Handoff {
     result: Mutex<Option<RoundResult>>,
     /// Rounds ordered by the loop.
     posted: AtomicU64,
-    /// Rounds whose updates the loop has finished (the collector stops helping).
-    trained: AtomicU64,
     /// Rounds whose result the collector has stored.
     returned: AtomicU64,
     /// The loop is done (or failed): the collector returns.
@@ -798,7 +795,7 @@ struct Collection<'a, Q> {
 
 impl<Q: QNetwork> Collection<'_, Q> {
     /// The collector thread: for each round the loop posts, collect it, hand its result back,
-    /// then help with the loop's updates until they are done; return when the loop quits.
+    /// then help with the loop's split phases until it posts the next; return when it quits.
     fn serve<E: Env>(
         &mut self,
         env: &mut E,
@@ -830,8 +827,10 @@ impl<Q: QNetwork> Collection<'_, Q> {
             if failed {
                 return;
             }
+            // Until the next round is posted: the rest of this round's updates, and the copy of
+            // the online network into `acting` that precedes the next post.
             crew.help_until(|| {
-                handoff.trained.load(Ordering::Acquire) >= round || handoff.quit.load(Ordering::Acquire)
+                handoff.posted.load(Ordering::Acquire) > round || handoff.quit.load(Ordering::Acquire)
             });
         }
     }
