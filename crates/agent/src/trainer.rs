@@ -570,7 +570,7 @@ impl<Q: QNetwork> Trainer<Q> {
         let result = std::thread::scope(|scope| -> Result<(), AgentError> {
             // Ends the collector however this thread leaves the scope (error or panic too).
             let _quit = SetOnDrop(&handoff.quit);
-            scope.spawn(|| collector.serve(env, conditions, &handoff, crew));
+            let worker = scope.spawn(|| collector.serve(env, conditions, &handoff, crew));
             let mut round = 0;
             while *env_steps < limit {
                 round += 1;
@@ -582,11 +582,15 @@ impl<Q: QNetwork> Trainer<Q> {
                 if std::mem::take(pending_update) {
                     Self::train_round(dqn, replay, replay_rng, gradient_steps, *env_steps, &mut on_event);
                 }
-                Backoff::until(|| handoff.returned.load(Ordering::Acquire) >= round);
-                let steps = match handoff.result.lock().expect("collector alive").take() {
+                let returned = || handoff.returned.load(Ordering::Acquire) >= round;
+                Backoff::until(|| returned() || worker.is_finished());
+                let result =
+                    if returned() { handoff.result.lock().ok().and_then(|mut r| r.take()) } else { None };
+                let steps = match result {
                     Some(Ok(collected)) => collected?,
                     Some(Err(panic)) => std::panic::resume_unwind(panic),
-                    None => unreachable!("the collector returns every round it was given"),
+                    // The collector ended without a result (it cannot, short of a bug): say so.
+                    None => panic!("the pipelined collector thread stopped before returning round {round}"),
                 };
                 for c in steps {
                     replay.push(&c.obs, c.action, c.reward, &c.next_obs, c.terminated, c.truncated)?;
