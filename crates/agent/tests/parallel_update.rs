@@ -142,3 +142,64 @@ fn trainer_bytes_do_not_depend_on_update_helpers() {
         }
     }
 }
+
+/// A chain that fails (an error, or a panic) at its `fail_at`-th step.
+struct Failing {
+    chain: Chain,
+    steps: u64,
+    fail_at: u64,
+    panic: bool,
+}
+
+impl gym::Env for Failing {
+    type Condition = ();
+    type Info = ();
+    type Error = common::TestEnvError;
+
+    fn obs_dim(&self) -> usize {
+        self.chain.obs_dim()
+    }
+
+    fn n_actions(&self) -> usize {
+        self.chain.n_actions()
+    }
+
+    fn reset(&mut self, seed: u64, c: &()) -> Result<Vec<f32>, Self::Error> {
+        self.chain.reset(seed, c)
+    }
+
+    fn step(&mut self, action: usize) -> Result<gym::Step<()>, Self::Error> {
+        self.steps += 1;
+        if self.steps == self.fail_at {
+            assert!(!self.panic, "the environment panics at step {}", self.steps);
+            return Err(common::TestEnvError(format!("fails at step {}", self.steps)));
+        }
+        self.chain.step(action)
+    }
+}
+
+/// The pipelined collector's failures reach the caller (with helpers running), not a hang: an
+/// environment error as the typed error, a panic as a panic.
+#[test]
+fn collector_failures_reach_the_caller() {
+    use gym::Env;
+    let config = config(Collector::Pipelined, TargetConfig::Hard { period: 50 }, false);
+    for panic in [false, true] {
+        let mut env = Failing { chain: Chain::new(6, 9), steps: 0, fail_at: 700, panic };
+        let mut t = Trainer::for_env(&config, &env, 5).unwrap();
+        t.set_update_helpers(1);
+        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            t.run_until(&mut env, &(), u64::MAX, |_| {}).map(|p| p.env_steps)
+        }));
+        match outcome {
+            Ok(Err(agent::AgentError::Env(e))) if !panic => {
+                assert!(e.to_string().contains("step 700"), "{e}")
+            }
+            Err(payload) if panic => {
+                let message = payload.downcast_ref::<String>().cloned().unwrap_or_default();
+                assert!(message.contains("panics at step 700"), "{message}");
+            }
+            other => panic!("panic {panic}: {other:?}"),
+        }
+    }
+}
