@@ -182,7 +182,6 @@ impl gym::Env for Failing {
 /// environment error as the typed error, a panic as a panic.
 #[test]
 fn collector_failures_reach_the_caller() {
-    use gym::Env;
     let config = config(Collector::Pipelined, TargetConfig::Hard { period: 50 }, false);
     for panic in [false, true] {
         let mut env = Failing { chain: Chain::new(6, 9), steps: 0, fail_at: 700, panic };
