@@ -28,16 +28,14 @@ back to back) and prints them as one JSON object: `pushbench bench train` runs t
 as a subprocess in the same command as its own training measurement. With a DDPG/TD3/SAC
 config (`algorithm = "ddpg" | "td3" | "sac"`, configs/{ddpg,td3,sac}.toml) it times SB3's
 DDPG/TD3/SAC instead, on both envs' `planar-box` (`pushbench/Push-v1` with
-`action_set="planar-box"`, `PushV1Mujoco(action_set="planar-box")`), with the config mapped
-key by key in `sb3_continuous` (a key SB3 cannot express is refused, except SAC's log σ range,
-which SB3 fixes at a clamp to [−20, 2]: it changes no work per step, so the speed comparison
-keeps it and says so). `--train-freq N` replaces the config's `train_freq` (as `pushbench
-bench train --train-freq N` does for its own trainer).
+`action_set="planar-box"`, `PushV1Mujoco(action_set="planar-box")`), the config mapped key by
+key as examples/sb3_continuous.py maps it (DDPG as TD3 with its switches off, which is SB3's
+DDPG). `--train-freq N` replaces the config's `train_freq` (as `pushbench bench train
+--train-freq N` does for its own trainer).
 """
 
 import argparse
 import json
-import math
 import os
 import pathlib
 import re
@@ -89,68 +87,24 @@ def pure_python_env(action_set: str = "planar-9"):
 CONTINUOUS = ("ddpg", "td3", "sac")
 
 
-def sb3_continuous(config: dict, action_dim: int = 2):
-    """(SB3 class, keyword arguments) for a configs/{ddpg,td3,sac}.toml, key by key."""
-    import numpy as np
-    from stable_baselines3 import DDPG, SAC, TD3
-    from stable_baselines3.common.noise import NormalActionNoise
+def sb3_continuous_model(config: dict, env, seed: int = 0):
+    """SB3's model for a configs/{ddpg,td3,sac}.toml: examples/sb3_continuous.py's key-by-key
+    mapping (the one home of it). DDPG is mapped as what configs/ddpg.toml says it is, TD3 with
+    its three switches off (one critic, no delay, no target smoothing): SB3's `DDPG` is that
+    `TD3` too. Returns (model, the algorithm's name)."""
+    sys.path.insert(0, str(REPO / "examples"))
+    from sb3_continuous import build_model, sb3_arguments
 
     algorithm = config["algorithm"]
-
-    def need(table: dict, key: str, where: str = ""):
-        if key not in table:
-            raise SystemExit(f"configs: `{where}{key}` is missing (the SB3 mapping reads every key from the config)")
-        return table[key]
-
-    def refuse(key, value, why):
-        raise SystemExit(f"configs: `{key}` = {value!r} has no SB3 {algorithm.upper()} equivalent ({why})")
-
-    lr = need(config, "actor_lr")
-    if need(config, "critic_lr") != lr:
-        refuse("critic_lr", config["critic_lr"], f"SB3 trains actor and critics at one learning_rate; actor_lr is {lr}")
-    if math.isfinite(need(config, "max_grad_norm")):
-        refuse("max_grad_norm", config["max_grad_norm"], "SB3's DDPG/TD3/SAC do not clip gradients")
-    section = need(config, algorithm)
-    where = f"{algorithm}."
-    twin = algorithm != "ddpg" and need(section, "twin_critics", where)
-    arguments = dict(
-        learning_rate=lr,                                             # actor_lr = critic_lr
-        gamma=need(config, "gamma"),                                  # gamma
-        batch_size=need(config, "batch_size"),                        # batch_size
-        tau=need(config, "tau"),                                      # tau
-        buffer_size=need(need(config, "replay"), "capacity", "replay."),  # replay.capacity
-        learning_starts=need(config, "learning_starts"),              # learning_starts
-        train_freq=(need(config, "train_freq"), "step"),              # train_freq
-        gradient_steps=need(config, "gradient_steps"),                # gradient_steps
-        n_steps=need(config, "n_step"),                               # n_step
-        policy_kwargs=dict(
-            net_arch=dict(pi=list(need(config, "actor_hidden")), qf=list(need(config, "critic_hidden"))),
-            n_critics=2 if twin else 1,                               # [td3|sac].twin_critics (DDPG: 1)
-            optimizer_kwargs=dict(eps=need(config, "adam_eps")),      # adam_eps
-        ),
-    )
-    if algorithm in ("ddpg", "td3"):
-        sigma = need(section, "exploration_noise", where)
-        arguments["action_noise"] = NormalActionNoise(np.zeros(action_dim), sigma * np.ones(action_dim))
     if algorithm == "ddpg":
-        return DDPG, arguments
-    if algorithm == "td3":
-        smoothing = need(section, "target_smoothing", where)
-        arguments.update(
-            policy_delay=need(section, "policy_delay", where),
-            target_policy_noise=need(section, "target_noise", where) if smoothing else 0.0,
-            target_noise_clip=need(section, "target_noise_clip", where),
-        )
-        return TD3, arguments
-    alpha = need(section, "alpha", where)
-    if need(section, "learn_alpha", where):
-        if need(section, "alpha_lr", where) != lr:
-            refuse("sac.alpha_lr", section["alpha_lr"], f"SB3 learns the entropy coefficient at learning_rate = {lr}")
-        arguments["ent_coef"] = "auto" if alpha == 1.0 else f"auto_{alpha}"
-    else:
-        arguments["ent_coef"] = alpha
-    arguments["target_entropy"] = section.get("target_entropy", "auto")  # absent: −|A|, SB3's "auto"
-    return SAC, arguments
+        ddpg = config.get("ddpg", {})
+        config = {key: value for key, value in config.items() if key != "ddpg"} | {
+            "algorithm": "td3",
+            "td3": {"exploration_noise": ddpg.get("exploration_noise", 0.1), "twin_critics": False,
+                    "policy_delay": 1, "target_smoothing": False},
+        }
+    arguments = sb3_arguments(config) | {"device": "cpu"}
+    return build_model(config["algorithm"], env, arguments, seed), algorithm.upper()
 
 
 def load_config(config_path: pathlib.Path, train_freq: int | None = None) -> dict:
@@ -186,11 +140,9 @@ def sb3_training_sps(config_path: pathlib.Path, measured_steps: int, threads: in
     if config.get("obs_scale"):
         env = ScaleObservation(env, config["obs_scale"])
     if continuous:
-        algorithm, arguments = sb3_continuous(config, env.action_space.shape[0])
-        model = algorithm("MlpPolicy", env, seed=0, verbose=0, device="cpu", **arguments)
+        model, name = sb3_continuous_model(config, env)
     else:
-        algorithm = DQN
-        model = DQN("MlpPolicy", env, seed=0, verbose=0, **sb3_arguments(config))
+        model, name = DQN("MlpPolicy", env, seed=0, verbose=0, **sb3_arguments(config)), "DQN"
     marks = {}
 
     class Clock(BaseCallback):
@@ -200,7 +152,7 @@ def sb3_training_sps(config_path: pathlib.Path, measured_steps: int, threads: in
             return True
 
     model.learn(total_timesteps=total, callback=Clock())
-    return measured_steps / (marks[total] - marks[warm]), total, stable_baselines3.__version__, algorithm.__name__
+    return measured_steps / (marks[total] - marks[warm]), total, stable_baselines3.__version__, name
 
 
 def python_steps(steps: int, seed: int = 0) -> float:

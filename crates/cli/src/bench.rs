@@ -22,8 +22,8 @@
 //! `runs::continuous::PushBoxEnv` (the loop `pushbench train` drives), its floor the raw
 //! physics of random `planar-box` episodes plus the config's own update (whole policy-delay
 //! cycles) × `gradient_steps` ÷ `train_freq`, then SB3's DDPG/TD3/SAC with the config's
-//! hyperparameters on `pushbench/Push-v1` with `action_set="planar-box"` and on the pure-Python
-//! env's `planar-box`. The actor-critic trainer has no pipelined collector, so its one floor is
+//! hyperparameters (examples/sb3_continuous.py's mapping) on `pushbench/Push-v1` with
+//! `action_set="planar-box"` and on the pure-Python env's `planar-box`. The actor-critic trainer has no pipelined collector, so its one floor is
 //! the sequential one. One table holds every figure; `--train-freq` overrides the config's for
 //! pushbench and SB3 alike (the configs train every step; the issue-13 table's DQN every 4).
 
@@ -810,7 +810,7 @@ fn bench_train_continuous(
                 );
             }
             println!(
-                "(pushbench before / after SB3: {sps:.0} / {sps_after:.0} env steps/s. SB3: the same hyperparameters (scripts/bench_python.py's mapping), {} env steps timed after the same warm-up per env, {} torch thread(s), run between them.)",
+                "(pushbench before / after SB3: {sps:.0} / {sps_after:.0} env steps/s. SB3: the same hyperparameters (examples/sb3_continuous.py's mapping; DDPG as TD3 with its switches off), {} env steps timed after the same warm-up per env, {} torch thread(s), run between them.)",
                 rates.measured_steps, rates.torch_threads
             );
         }
