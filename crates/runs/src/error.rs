@@ -39,7 +39,7 @@ pub enum RunsError {
     },
     /// A learner paired with an action set of the other kind (DQN on `planar-box`, TD3 on
     /// `planar-9`).
-    #[error("{what}: {algorithm} cannot act in the action set `{action_set}` ({})", if *algorithm == "dqn" { "DQN needs a discrete set: planar-9, planar-5" } else { "the actor-critics act in the continuous set planar-box" })]
+    #[error("{what}: {algorithm} cannot act in the action set `{action_set}` ({})", if *algorithm == "dqn" { "planar-box is continuous; DQN needs a discrete set: planar-9, planar-5" } else { "the actor-critics act in the continuous set planar-box, not a discrete one" })]
     LearnerActionSet {
         /// The learner (`dqn`, `td3`, …).
         algorithm: &'static str,
