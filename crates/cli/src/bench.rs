@@ -391,8 +391,8 @@ fn bench_agent(
             update_256 = t.us_per_update;
         }
     }
-    // The continuous learners' updates (agent::continuous, not yet wired to push-v1's
-    // planar-box): one gradient step, averaged over whole policy-delay cycles.
+    // The continuous learners' updates (agent::continuous): one gradient step, averaged over
+    // whole policy-delay cycles; their training on planar-box is timed further down.
     for algorithm in [agent::continuous::Algorithm::Td3, agent::continuous::Algorithm::Sac] {
         let t =
             agent::continuous::bench::time_continuous_updates(algorithm, &[256, 256], 256, obs, 2, iters)?;
