@@ -194,8 +194,8 @@ pub struct ContinuousActor {
 impl ContinuousActor {
     /// From checkpoint bytes.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, agent::AgentError> {
-        let policy = agent::continuous::load_continuous_policy(bytes)?;
-        let name = policy.clone().learner_mut().config().algorithm.name().to_string();
+        let mut policy = agent::continuous::load_continuous_policy(bytes)?;
+        let name = policy.learner_mut().config().algorithm.name().to_string();
         Ok(Self { name, policy })
     }
 }
@@ -219,18 +219,24 @@ impl eval::ContinuousPolicy for ContinuousActor {
 #[derive(Debug)]
 pub struct CriticValues {
     policy: agent::continuous::ContinuousPolicy,
+    gamma: f64,
+    bootstrap_source: String,
 }
 
 impl CriticValues {
     /// From checkpoint bytes.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, agent::AgentError> {
-        Ok(Self { policy: agent::continuous::load_continuous_policy(bytes)? })
+        let mut policy = agent::continuous::load_continuous_policy(bytes)?;
+        let learner = policy.learner_mut();
+        let (gamma, bootstrap_source) =
+            (learner.config().gamma, learner.mechanisms().bootstrap_description());
+        Ok(Self { policy, gamma, bootstrap_source })
     }
 }
 
 impl eval::CriticModel for CriticValues {
     fn gamma(&self) -> f64 {
-        self.policy.clone().learner_mut().config().gamma
+        self.gamma
     }
 
     fn values(
@@ -261,7 +267,7 @@ impl eval::CriticModel for CriticValues {
     }
 
     fn bootstrap_source(&self) -> String {
-        self.policy.clone().learner_mut().mechanisms().bootstrap_description()
+        self.bootstrap_source.clone()
     }
 }
 
