@@ -75,21 +75,27 @@ def _check_callable(policy: Any) -> None:
         ) from None
 
 
+def _answer(policy: Callable, obs: np.ndarray, ids: np.ndarray):
+    """``policy(obs, ids)`` split into ``(actions, q_values or None)``; a tuple of another
+    length is a TypeError naming the episodes (both adapters' first step)."""
+    answer = policy(obs, ids)
+    if not isinstance(answer, tuple):
+        return answer, None
+    if len(answer) != 2:
+        raise TypeError(
+            f"policy returned a tuple of {len(answer)} on {_describe(ids)}; "
+            "return actions, or (actions, q_values)"
+        )
+    return answer
+
+
 def _adapter(policy: Callable, n_actions: int, gamma: float | None) -> Callable:
     """Checks each answer of ``policy`` for type and shape and hands Rust exactly
     ``(int64 (n,), float64 (n·A,) or None)``; ranges and NaN are the evaluator's to refuse."""
 
     def decide(obs: np.ndarray, ids: np.ndarray):
         n = len(ids)
-        answer = policy(obs, ids)
-        q = None
-        if isinstance(answer, tuple):
-            if len(answer) != 2:
-                raise TypeError(
-                    f"policy returned a tuple of {len(answer)} on {_describe(ids)}; "
-                    "return actions, or (actions, q_values)"
-                )
-            answer, q = answer
+        answer, q = _answer(policy, obs, ids)
         actions = np.asarray(answer)
         if actions.dtype.kind not in "iu":
             raise TypeError(
@@ -132,15 +138,7 @@ def _continuous_adapter(policy: Callable, action_dim: int, gamma: float | None) 
 
     def decide(obs: np.ndarray, ids: np.ndarray):
         n = len(ids)
-        answer = policy(obs, ids)
-        q = None
-        if isinstance(answer, tuple):
-            if len(answer) != 2:
-                raise TypeError(
-                    f"policy returned a tuple of {len(answer)} on {_describe(ids)}; "
-                    "return actions, or (actions, q_values)"
-                )
-            answer, q = answer
+        answer, q = _answer(policy, obs, ids)
         actions = np.asarray(answer)
         if actions.dtype.kind not in "fiu":
             raise TypeError(
