@@ -126,9 +126,70 @@ impl AdamRule {
     }
 }
 
-/// Global L2 norm of the gradient, accumulated in f64 so it does not depend on summation luck.
+/// Global L2 norm of the gradient: `√(Σ g²)` with the sum in f64, in parameter order, rounded to
+/// f32 ([`ordered_norm`]: the definition, which every trained byte depends on).
+///
+/// Why it is not simply that loop: an f64 sum in order is one long dependency chain, ≈ 45 µs for
+/// a [256, 256] network, and on one thread while the other core waits. So the squares are summed
+/// in two halves ([`crate::parallel::split`]), each in eight lanes, and the f32 result is
+/// *certified* to be the ordered one ([`certified_norm`]): every square is exact in f64, so any
+/// two summation orders of them agree to a bound known in advance, and when no f32 rounding
+/// boundary of the root lies within that bound the two roundings are the same number. Only
+/// otherwise (about one update in 10⁴, and any NaN or ∞) is the ordered sum computed.
 pub fn global_norm(grads: &[f32]) -> f32 {
+    if grads.is_empty() {
+        return ordered_norm(grads); // −0.0, as the ordered sum's fold starts there
+    }
+    let mid = crate::parallel::split_point(grads.len());
+    let (lo, hi) = grads.split_at(mid);
+    let mut halves = [0.0f64; 2];
+    let (first, second) = halves.split_at_mut(1);
+    crate::parallel::split([(lo, &mut first[0]), (hi, &mut second[0])], |(g, sum)| {
+        *sum = unordered_square_sum(g);
+    });
+    certified_norm(halves[0] + halves[1], grads.len()).unwrap_or_else(|| ordered_norm(grads))
+}
+
+/// The definition of [`global_norm`]: squares summed in f64 in parameter order.
+pub fn ordered_norm(grads: &[f32]) -> f32 {
     grads.iter().map(|&g| f64::from(g) * f64::from(g)).sum::<f64>().sqrt() as f32
+}
+
+/// `Σ g²` in f64 in eight independent lanes (vectorises; another summation order).
+fn unordered_square_sum(grads: &[f32]) -> f64 {
+    let mut lanes = [0.0f64; 8];
+    let chunks = grads.chunks_exact(8);
+    let rest = chunks.remainder();
+    for chunk in chunks {
+        for (lane, &g) in lanes.iter_mut().zip(chunk) {
+            *lane += f64::from(g) * f64::from(g);
+        }
+    }
+    let mut sum: f64 = lanes.iter().sum();
+    for &g in rest {
+        sum += f64::from(g) * f64::from(g);
+    }
+    sum
+}
+
+/// `√S as f32` of the ordered sum `S` of `n` exact f64 squares, given `approx`, the same squares
+/// summed in another order, when that value can be told from `approx`; `None` otherwise.
+///
+/// The bound: any f64 summation of `n` non-negative terms lies within a relative γₙ = n·u/(1−n·u)
+/// of the exact sum (u = 2⁻⁵³; Higham, *Accuracy and Stability of Numerical Algorithms*, §4.2),
+/// so the ordered sum lies within about 2γₙ of `approx`; the margin, 4γₙ + 4u, also covers the
+/// rounding of the interval's ends. `sqrt` (correctly rounded) and the cast to f32 (to nearest)
+/// are both monotone, so if both ends of the interval give the same f32, so does every point of
+/// it, the ordered sum included.
+pub fn certified_norm(approx: f64, n: usize) -> Option<f32> {
+    let nu = n as f64 * (f64::EPSILON / 2.0);
+    if !approx.is_finite() || nu >= 1e-6 {
+        return None;
+    }
+    let margin = 4.0 * nu / (1.0 - nu) + 2.0 * f64::EPSILON;
+    let low = (approx * (1.0 - margin)).sqrt() as f32;
+    let high = (approx * (1.0 + margin)).sqrt() as f32;
+    (low == high).then_some(low)
 }
 
 /// Scales `grads` so its global norm is at most `max_norm` (torch's `clip_grad_norm_`:
@@ -223,6 +284,46 @@ mod tests {
         for (a, b) in p.iter().zip(&theta) {
             assert!((f64::from(*a) - b).abs() < 1e-5, "{a} vs {b}");
         }
+    }
+
+    #[test]
+    fn the_fast_norm_is_the_ordered_norm_bit_for_bit() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let (mut cases, mut uncertified) = (0, 0);
+        for size in [1usize, 2, 7, 8, 9, 100, 1000, 73_737, 140_000] {
+            for _ in 0..if size > 10_000 { 60 } else { 400 } {
+                // Magnitudes spread over up to 40 decades, so the sum's order matters in f64.
+                let spread = rng.random_range(0.0..40.0f64);
+                let g: Vec<f32> = (0..size)
+                    .map(|_| {
+                        let sign = if rng.random::<bool>() { 1.0 } else { -1.0 };
+                        (sign * 10f64.powf(rng.random_range(-spread / 2.0..spread / 2.0))) as f32
+                    })
+                    .collect();
+                let halves = unordered_square_sum(&g[..size / 2]) + unordered_square_sum(&g[size / 2..]);
+                uncertified += usize::from(certified_norm(halves, size).is_none());
+                assert_eq!(global_norm(&g).to_bits(), ordered_norm(&g).to_bits(), "size {size}");
+                cases += 1;
+            }
+        }
+        assert!(uncertified * 100 < cases, "{uncertified} of {cases} fell back to the ordered sum");
+    }
+
+    #[test]
+    fn a_sum_near_an_f32_rounding_boundary_is_not_certified() {
+        // The root of `approx` lies exactly half-way between two adjacent f32 values: no order
+        // of summation can be told apart from another there, so the ordered sum must be used.
+        let r = 1.5f32;
+        let mid = (f64::from(r) + f64::from(r.next_up())) / 2.0;
+        assert_eq!(certified_norm(mid * mid, 1000), None);
+        assert_eq!(certified_norm(f64::from(r) * f64::from(r), 1000), Some(r));
+        assert_eq!(certified_norm(0.0, 10), Some(0.0));
+        assert_eq!(certified_norm(f64::NAN, 10), None);
+        assert_eq!(certified_norm(f64::INFINITY, 10), None);
+        // And through `global_norm`, NaN and ∞ gradients give the ordered sum's answer.
+        assert!(global_norm(&[1.0, f32::NAN]).is_nan());
+        assert_eq!(global_norm(&[f32::INFINITY, 1.0]), f32::INFINITY);
     }
 
     #[test]

@@ -607,8 +607,9 @@ impl QNetwork for MlpQNetwork {
         td_errors: &mut [f32],
     ) -> TdStepStats {
         let (loss, mean_q, _) = self.loss_and_gradient(obs, actions, targets, settings.loss, td_errors);
-        // The norm is one f64 sum in parameter order (whole, on this thread); the scaling and
-        // Adam are elementwise and run as two parameter ranges, fused in one pass per range.
+        // The norm is the f64 sum in parameter order (certified from two halves, see
+        // `global_norm`); the scaling and Adam are elementwise and run as two parameter ranges,
+        // fused in one pass per range.
         let grad_norm = global_norm(&self.grads);
         let scale = clip_coefficient(grad_norm, settings.max_grad_norm);
         self.adam.lr = settings.lr;
