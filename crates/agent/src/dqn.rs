@@ -218,6 +218,17 @@ impl<Q: QNetwork> Dqn<Q> {
 
     /// One DQN gradient step. Call only when [`Dqn::can_update`].
     pub fn update<R: Rng>(&mut self, replay: &ReplayBuffer, rng: &mut R) -> UpdateStats {
+        self.update_with(replay, rng, || {})
+    }
+
+    /// [`Dqn::update`], calling `after_forward` once the step's forward passes are done (the
+    /// pipelined collector helps with those first, then steps the environment).
+    pub fn update_with<R: Rng>(
+        &mut self,
+        replay: &ReplayBuffer,
+        rng: &mut R,
+        after_forward: impl FnOnce(),
+    ) -> UpdateStats {
         let (gamma, n_step) = (self.config.gamma, self.config.n_step);
         // 1. Sample a minibatch: uniform with replacement, or the most recent batch without replay.
         if self.config.replay.enabled {
@@ -225,16 +236,35 @@ impl<Q: QNetwork> Dqn<Q> {
         } else {
             replay.recent_into(n_step, gamma, &mut self.batch);
         }
-        // 2. Bootstrap value B(s') of each next observation, without gradient.
-        bootstrap_values(
-            &mut self.online,
-            self.target.as_mut(),
-            self.config.double_q,
-            &self.batch.next_obs,
-            &mut self.q_next_online,
-            &mut self.q_next_target,
-            &mut self.bootstrap,
-        );
+        // 2. Bootstrap value B(s') of each next observation, without gradient. With a target
+        // network and the plain max, its pass over s' runs beside the online pass over s.
+        let paired = match (self.target.as_mut(), self.config.double_q) {
+            (Some(target), false) => {
+                let n = self.bootstrap.len();
+                self.online.forward_pair(
+                    &self.batch.obs,
+                    n,
+                    target,
+                    &self.batch.next_obs,
+                    &mut self.q_next_target,
+                );
+                max_bootstraps(&self.q_next_target, &mut self.bootstrap);
+                true
+            }
+            _ => {
+                bootstrap_values(
+                    &mut self.online,
+                    self.target.as_mut(),
+                    self.config.double_q,
+                    &self.batch.next_obs,
+                    &mut self.q_next_online,
+                    &mut self.q_next_target,
+                    &mut self.bootstrap,
+                );
+                false
+            }
+        };
+        after_forward();
         // 3. TD target y = R + γᵐ · (1 − terminated) · B(s').
         td_targets(&self.batch, &self.bootstrap, &mut self.targets);
         // 4. Loss on Q(s, a) − y, backward, global-norm clip, Adam step.
@@ -243,13 +273,12 @@ impl<Q: QNetwork> Dqn<Q> {
             max_grad_norm: self.config.max_grad_norm as f32,
             lr: self.config.lr_at(self.env_steps) as f32,
         };
-        let step = self.online.td_step(
-            &self.batch.obs,
-            &self.batch.actions,
-            &self.targets,
-            &settings,
-            &mut self.td_errors,
-        );
+        let (obs, actions) = (&self.batch.obs, &self.batch.actions);
+        let step = if paired {
+            self.online.td_step_after_forward(obs, actions, &self.targets, &settings, &mut self.td_errors)
+        } else {
+            self.online.td_step(obs, actions, &self.targets, &settings, &mut self.td_errors)
+        };
         self.gradient_steps += 1;
         // 5. Sync the target: Polyak here, every gradient step (hard copies: `after_env_step`).
         if let (TargetConfig::Polyak { tau }, Some(target)) = (&self.config.target, self.target.as_mut()) {
@@ -413,9 +442,15 @@ fn bootstrap_values<Q: QNetwork>(
             *b = double_bootstrap(&q_online[i * a..(i + 1) * a], &q_eval[i * a..(i + 1) * a]);
         }
     } else {
-        for (i, b) in out.iter_mut().enumerate() {
-            *b = max_bootstrap(&q_eval[i * a..(i + 1) * a]);
-        }
+        max_bootstraps(q_eval, out);
+    }
+}
+
+/// `out[i] = max_a q[i, a]` for each row of `q` (`out.len()` rows).
+fn max_bootstraps(q: &[f32], out: &mut [f32]) {
+    let a = q.len() / out.len().max(1);
+    for (b, row) in out.iter_mut().zip(q.chunks_exact(a)) {
+        *b = max_bootstrap(row);
     }
 }
 

@@ -212,6 +212,40 @@ impl Mlp {
         }
     }
 
+    /// [`Mlp::forward_cached`] of two networks of the same widths, each on its own batch of
+    /// `batch` rows: layer by layer, one part per network ([`crate::parallel::split`]), each
+    /// layer's whole batch in one product. Why: the DQN update's online pass over `s` and its
+    /// target pass over `s'` are independent, so on two cores each core runs one network's
+    /// layer with no operand packed twice and its activations left in its own cache; every
+    /// row's values are those of `forward_cached` (rows are independent).
+    pub fn forward_cached_pair(first: PairedForward<'_>, second: PairedForward<'_>, batch: usize) {
+        assert_eq!(first.net.sizes, second.net.sizes, "forward pair: the networks' widths differ");
+        if batch == 1 {
+            first.net.forward_cached(first.obs, batch, first.acts);
+            second.net.forward_cached(second.obs, batch, second.acts);
+            return;
+        }
+        let nets = [first, second];
+        for net in &nets {
+            assert_eq!(net.obs.len(), batch * net.net.sizes[0], "forward pair: obs length");
+        }
+        let [first, second] = nets;
+        first.acts.ensure(&first.net.sizes, batch);
+        second.acts.ensure(&second.net.sizes, batch);
+        let n_layers = first.net.layers.len();
+        for i in 0..n_layers {
+            let relu = i + 1 < n_layers;
+            let parts =
+                [(first.net, first.obs, &mut *first.acts), (second.net, second.obs, &mut *second.acts)];
+            split(parts, |(net, obs, acts)| {
+                let l = &net.layers[i];
+                let (before, rest) = acts.outputs.split_at_mut(i);
+                let input: &[f32] = if i == 0 { obs } else { &before[i - 1][..batch * l.fan_in] };
+                net.layer_forward_rows(l, input, &mut rest[0][..batch * l.fan_out], relu);
+            });
+        }
+    }
+
     /// One observation (acting) through layer `l`: a matrix-vector product; sgemm's packing of
     /// W would cost more than the product itself.
     fn layer_forward_one(&self, l: &LayerLayout, input: &[f32], out: &mut [f32], relu: bool) {
@@ -257,9 +291,10 @@ impl Mlp {
 
     /// Backward pass after [`Mlp::forward_cached`] on the same `obs`: `acts.delta` holds
     /// d loss / d output (`batch × n_outputs`); writes d loss / d params into `grads`.
-    /// Per layer, two parts ([`crate::parallel::split`]): each takes half of the weight
-    /// gradient's rows (output units; every element's sum over the batch stays whole and in
-    /// order) with their bias gradients, and half of the batch rows of `δ_prev`.
+    /// Per layer, two parts ([`crate::parallel::split`]): the layer's weight and bias gradient
+    /// (one product, every element's sum over the batch whole and in order), and `δ_prev` (one
+    /// product): about the same work for a square hidden layer, and neither packs the other's
+    /// operands. The first layer has no `δ_prev`: its weight gradient is split by output units.
     pub fn backward(&self, obs: &[f32], batch: usize, acts: &mut Activations, grads: &mut [f32]) {
         assert_eq!(grads.len(), self.params.len(), "backward: grads length");
         let Activations { outputs, delta, delta_prev, .. } = acts;
@@ -268,26 +303,20 @@ impl Mlp {
             let d = &delta[..batch * l.fan_out];
             let (dw, db) =
                 grads[l.weight_offset..l.bias_offset + l.fan_out].split_at_mut(l.fan_in * l.fan_out);
-            let unit_mid = split_point(l.fan_out);
-            let (dw_lo, dw_hi) = dw.split_at_mut(unit_mid * l.fan_in);
-            let (db_lo, db_hi) = db.split_at_mut(unit_mid);
-            let weight_parts = [(0, dw_lo, db_lo), (unit_mid, dw_hi, db_hi)];
             if i == 0 {
-                split(weight_parts, |(first, dw, db)| self.weight_gradient_units(l, d, input, first, dw, db));
+                let unit_mid = split_point(l.fan_out);
+                let (dw_lo, dw_hi) = dw.split_at_mut(unit_mid * l.fan_in);
+                let (db_lo, db_hi) = db.split_at_mut(unit_mid);
+                split([(0, dw_lo, db_lo), (unit_mid, dw_hi, db_hi)], |(first, dw, db)| {
+                    self.weight_gradient_units(l, d, input, first, dw, db);
+                });
                 break;
             }
-            let row_mid = split_point(batch);
-            let (d_lo, d_hi) = d.split_at(row_mid * l.fan_out);
-            let (in_lo, in_hi) = input.split_at(row_mid * l.fan_in);
-            let (dp_lo, dp_hi) = delta_prev[..batch * l.fan_in].split_at_mut(row_mid * l.fan_in);
-            let [w_lo, w_hi] = weight_parts;
-            split(
-                [(w_lo, d_lo, in_lo, dp_lo), (w_hi, d_hi, in_hi, dp_hi)],
-                |((first, dw, db), d_rows, x, dp)| {
-                    self.weight_gradient_units(l, d, input, first, dw, db);
-                    self.delta_through(l, d_rows, dp, Some(x));
-                },
-            );
+            let dp = &mut delta_prev[..batch * l.fan_in];
+            split([BackwardPart::Weights(dw, db), BackwardPart::Delta(dp)], |part| match part {
+                BackwardPart::Weights(dw, db) => self.weight_gradient_units(l, d, input, 0, dw, db),
+                BackwardPart::Delta(dp) => self.delta_through(l, d, dp, Some(input)),
+            });
             std::mem::swap(delta, delta_prev);
         }
     }
@@ -381,6 +410,26 @@ pub fn polyak_update(target: &mut [f32], online: &[f32], tau: f32) {
             *t = tau * o + (1.0 - tau) * *t;
         }
     });
+}
+
+/// One network's side of [`Mlp::forward_cached_pair`]: the network, its (scaled) input rows,
+/// and where its layers' outputs go.
+#[derive(Debug)]
+pub struct PairedForward<'a> {
+    /// The network.
+    pub net: &'a Mlp,
+    /// `batch × sizes[0]` input rows.
+    pub obs: &'a [f32],
+    /// Its activations (the last layer's output is the result).
+    pub acts: &'a mut Activations,
+}
+
+/// One of a hidden layer's two backward parts ([`Mlp::backward`]).
+enum BackwardPart<'a> {
+    /// Its weight and bias gradient.
+    Weights(&'a mut [f32], &'a mut [f32]),
+    /// The gradient at its input, through the previous layer's ReLU.
+    Delta(&'a mut [f32]),
 }
 
 /// Per-layer outputs and backward scratch for batches up to a capacity.
@@ -509,9 +558,30 @@ impl MlpQNetwork {
         let batch = actions.len();
         assert_eq!(targets.len(), batch, "targets length");
         assert_eq!(td_errors.len(), batch, "td_errors length");
+        {
+            let obs = scale_input(obs, &self.input_scale, &mut self.scaled);
+            self.mlp.forward_cached(obs, batch, &mut self.acts);
+        }
+        self.loss_and_gradient_after_forward(obs, actions, targets, loss, td_errors)
+    }
+
+    /// [`MlpQNetwork::loss_and_gradient`] after its forward pass on `obs` was already run (by
+    /// [`QNetwork::forward_pair`]).
+    fn loss_and_gradient_after_forward(
+        &mut self,
+        obs: &[f32],
+        actions: &[usize],
+        targets: &[f32],
+        loss: crate::loss::Loss,
+        td_errors: &mut [f32],
+    ) -> (f32, f32, &[f32]) {
+        let batch = actions.len();
+        assert_eq!(targets.len(), batch, "targets length");
+        assert_eq!(td_errors.len(), batch, "td_errors length");
         let n_actions = self.n_actions();
-        let obs = scale_input(obs, &self.input_scale, &mut self.scaled);
-        self.mlp.forward_cached(obs, batch, &mut self.acts);
+        // The forward pass left the scaled rows in `scaled` (or used `obs` itself).
+        let obs: &[f32] = if self.input_scale.is_empty() { obs } else { &self.scaled };
+        assert_eq!(obs.len(), batch * self.obs_dim(), "obs length");
         let inv_batch = 1.0 / batch as f32;
         let mut loss_sum = 0.0f64;
         let mut q_sum = 0.0f64;
@@ -606,7 +676,47 @@ impl QNetwork for MlpQNetwork {
         settings: &TdSettings,
         td_errors: &mut [f32],
     ) -> TdStepStats {
-        let (loss, mean_q, _) = self.loss_and_gradient(obs, actions, targets, settings.loss, td_errors);
+        {
+            let obs = scale_input(obs, &self.input_scale, &mut self.scaled);
+            self.mlp.forward_cached(obs, actions.len(), &mut self.acts);
+        }
+        self.td_step_after_forward(obs, actions, targets, settings, td_errors)
+    }
+
+    fn forward_pair(
+        &mut self,
+        obs: &[f32],
+        batch: usize,
+        other: &mut Self,
+        other_obs: &[f32],
+        other_q: &mut [f32],
+    ) {
+        let n = batch * other.n_actions();
+        assert_eq!(other_q.len(), n, "forward pair: output length");
+        let mine = PairedForward {
+            net: &self.mlp,
+            obs: scale_input(obs, &self.input_scale, &mut self.scaled),
+            acts: &mut self.acts,
+        };
+        let theirs = PairedForward {
+            net: &other.mlp,
+            obs: scale_input(other_obs, &other.input_scale, &mut other.scaled),
+            acts: &mut other.acts,
+        };
+        Mlp::forward_cached_pair(mine, theirs, batch);
+        other_q.copy_from_slice(&other.acts.output()[..n]);
+    }
+
+    fn td_step_after_forward(
+        &mut self,
+        obs: &[f32],
+        actions: &[usize],
+        targets: &[f32],
+        settings: &TdSettings,
+        td_errors: &mut [f32],
+    ) -> TdStepStats {
+        let (loss, mean_q, _) =
+            self.loss_and_gradient_after_forward(obs, actions, targets, settings.loss, td_errors);
         // The norm is the f64 sum in parameter order (certified from two halves, see
         // `global_norm`); the scaling and Adam are elementwise and run as two parameter ranges,
         // fused in one pass per range.
@@ -855,5 +965,77 @@ mod tests {
         }
         a.copy_from(&b);
         assert_eq!(a.mlp().params(), b.mlp().params());
+    }
+    /// The DQN update's paired forward ([`QNetwork::forward_pair`], then
+    /// [`QNetwork::td_step_after_forward`]) gives the bytes of the unpaired one (the target's
+    /// forward, then `td_step`), alone and with a helper thread taking parts: at the published
+    /// widths and batch, and at odd ones (uneven tiles, input scaling).
+    #[test]
+    fn the_paired_forward_is_the_unpaired_one_bit_for_bit() {
+        for (obs_dim, hidden, n_actions, batch, scaled) in
+            [(21, vec![256, 256], 9, 256, true), (5, vec![37, 12], 3, 29, false)]
+        {
+            let spec = MlpSpec {
+                obs_dim,
+                hidden,
+                n_actions,
+                lr: 1e-3,
+                adam_eps: 1e-8,
+                batch_capacity: batch,
+                input_scale: if scaled {
+                    (0..obs_dim).map(|i| 1.0 + i as f32 * 0.5).collect()
+                } else {
+                    vec![]
+                },
+            };
+            let mut rng = ChaCha8Rng::seed_from_u64(5);
+            let mut draw = |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-2.0..2.0)).collect() };
+            let (obs, next_obs, targets) = (draw(batch * obs_dim), draw(batch * obs_dim), draw(batch));
+            let actions: Vec<usize> = (0..batch).map(|b| (b * 7) % n_actions).collect();
+            let settings = TdSettings { loss: Loss::Huber, max_grad_norm: 0.5, lr: 1e-3 };
+            let (online, target) = (MlpQNetwork::new(&spec, 1), MlpQNetwork::new(&spec, 2));
+            // Three steps, so the later ones start from parameters the earlier ones changed.
+            let unpaired = {
+                let (mut online, mut target) = (online.clone(), target.clone());
+                let mut out = Vec::new();
+                for _ in 0..3 {
+                    let (mut q, mut td) = (vec![0.0; batch * n_actions], vec![0.0; batch]);
+                    target.forward(&next_obs, batch, &mut q);
+                    let stats = online.td_step(&obs, &actions, &targets, &settings, &mut td);
+                    out.push((q, td, stats, online.mlp().params().to_vec()));
+                }
+                out
+            };
+            let paired = |online: &mut MlpQNetwork, target: &mut MlpQNetwork| {
+                let mut out = Vec::new();
+                for _ in 0..3 {
+                    let (mut q, mut td) = (vec![0.0; batch * n_actions], vec![0.0; batch]);
+                    online.forward_pair(&obs, batch, target, &next_obs, &mut q);
+                    let stats = online.td_step_after_forward(&obs, &actions, &targets, &settings, &mut td);
+                    out.push((q, td, stats, online.mlp().params().to_vec()));
+                }
+                out
+            };
+            let bits = |runs: &[(Vec<f32>, Vec<f32>, TdStepStats, Vec<f32>)]| -> Vec<Vec<u32>> {
+                runs.iter()
+                    .flat_map(|(q, td, st, p)| {
+                        let stats = vec![st.loss.to_bits(), st.mean_q.to_bits(), st.grad_norm.to_bits()];
+                        [q, td, p]
+                            .map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>())
+                            .into_iter()
+                            .chain([stats])
+                    })
+                    .collect()
+            };
+            let want = bits(&unpaired);
+            assert_eq!(bits(&paired(&mut online.clone(), &mut target.clone())), want, "batch {batch}, alone");
+            let crew = crate::parallel::Crew::new();
+            let got = std::thread::scope(|scope| {
+                let _release = crew.release_on_drop();
+                scope.spawn(|| crew.help());
+                crew.lead(|| paired(&mut online.clone(), &mut target.clone()))
+            });
+            assert_eq!(bits(&got), want, "batch {batch}, with a helper");
+        }
     }
 }

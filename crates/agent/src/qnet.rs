@@ -64,6 +64,36 @@ pub trait QNetwork {
         settings: &TdSettings,
         td_errors: &mut [f32],
     ) -> TdStepStats;
+    /// [`QNetwork::td_step`]'s forward pass over `obs` and `other.forward(other_obs, batch,
+    /// other_q)`, side by side when the backend can (the DQN update's online pass over `s` and
+    /// its bootstrap pass over `s'`); [`QNetwork::td_step_after_forward`] then finishes the step
+    /// on the same `obs`. The same values as `other.forward`, then `td_step`. The default runs
+    /// `other.forward` only and leaves the forward pass to `td_step_after_forward`.
+    fn forward_pair(
+        &mut self,
+        obs: &[f32],
+        batch: usize,
+        other: &mut Self,
+        other_obs: &[f32],
+        other_q: &mut [f32],
+    ) where
+        Self: Sized,
+    {
+        let _ = obs;
+        other.forward(other_obs, batch, other_q);
+    }
+    /// [`QNetwork::td_step`] after [`QNetwork::forward_pair`] on the same `obs` (the default:
+    /// `td_step` itself, forward pass included).
+    fn td_step_after_forward(
+        &mut self,
+        obs: &[f32],
+        actions: &[usize],
+        targets: &[f32],
+        settings: &TdSettings,
+        td_errors: &mut [f32],
+    ) -> TdStepStats {
+        self.td_step(obs, actions, targets, settings, td_errors)
+    }
     /// Copies `other`'s parameters (not its optimizer state).
     fn copy_from(&mut self, other: &Self);
     /// `self ← τ·other + (1 − τ)·self`, parameter-wise.

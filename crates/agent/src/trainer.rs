@@ -500,7 +500,8 @@ impl<Q: QNetwork> Trainer<Q> {
         Ok(self.progress())
     }
 
-    /// The round's `gradient_steps` updates, each reported to `on_event`.
+    /// The round's `gradient_steps` updates, each reported to `on_event`; `after_forward` is
+    /// called once the first update's forward passes are done.
     fn train_round<F: FnMut(TrainEvent<'_>)>(
         dqn: &mut Dqn<Q>,
         replay: &ReplayBuffer,
@@ -508,9 +509,11 @@ impl<Q: QNetwork> Trainer<Q> {
         gradient_steps: u32,
         env_steps: u64,
         on_event: &mut F,
+        after_forward: impl FnOnce(),
     ) {
+        let mut after_forward = Some(after_forward);
         for _ in 0..gradient_steps {
-            let stats = dqn.update(replay, replay_rng);
+            let stats = dqn.update_with(replay, replay_rng, || after_forward.take().map_or((), |f| f()));
             on_event(TrainEvent::Update {
                 stats,
                 td_errors: dqn.last_td_errors(),
@@ -525,8 +528,10 @@ impl<Q: QNetwork> Trainer<Q> {
     /// `train_freq`), a collector thread (one for the whole call) collects the round's steps with
     /// a copy of the online network taken at the round's start, while this thread runs the
     /// previous round's updates (reporting them); then the collected transitions enter replay in
-    /// order, the target follows its env-step period, and the episode ends are reported. Once
-    /// its steps are done, the collector helps with the rest of the update (`crew`, led by this
+    /// order, the target follows its env-step period, and the episode ends are reported. The
+    /// collector first helps with the update's forward passes (the online pass over `s` and
+    /// the target's over `s'` run side by side, one per core), then collects its steps while
+    /// this thread runs the backward pass, then helps with what is left (`crew`, led by this
     /// thread). Every value depends only on the config, the seed and the environment, never on
     /// which thread finished first or ran which part.
     fn run_pipelined<E, F>(
@@ -576,11 +581,25 @@ impl<Q: QNetwork> Trainer<Q> {
                 round += 1;
                 let round_end = ((*env_steps / train_freq + 1) * train_freq).min(limit);
                 acting.lock().expect("collector alive").copy_from(dqn.online());
-                *handoff.order.lock().expect("collector alive") =
-                    Some(RoundOrder { end: round_end, episodes: *episodes, env_steps: *env_steps });
+                let trains = std::mem::take(pending_update) && gradient_steps > 0;
+                *handoff.order.lock().expect("collector alive") = Some(RoundOrder {
+                    end: round_end,
+                    episodes: *episodes,
+                    env_steps: *env_steps,
+                    help_first: trains,
+                });
                 handoff.posted.store(round, Ordering::Release);
-                if std::mem::take(pending_update) {
-                    Self::train_round(dqn, replay, replay_rng, gradient_steps, *env_steps, &mut on_event);
+                if trains {
+                    let forward_done = || handoff.forward_done.store(round, Ordering::Release);
+                    Self::train_round(
+                        dqn,
+                        replay,
+                        replay_rng,
+                        gradient_steps,
+                        *env_steps,
+                        &mut on_event,
+                        forward_done,
+                    );
                 }
                 let returned = || handoff.returned.load(Ordering::Acquire) >= round;
                 Backoff::until(|| returned() || worker.is_finished());
@@ -618,6 +637,7 @@ impl<Q: QNetwork> Trainer<Q> {
                 gradient_steps,
                 self.env_steps,
                 &mut on_event,
+                || {},
             );
         }
         Ok(self.progress())
@@ -760,6 +780,8 @@ struct RoundOrder {
     end: u64,
     episodes: u64,
     env_steps: u64,
+    /// The loop runs an update beside this round: help with its forward passes before stepping.
+    help_first: bool,
 }
 
 /// A round's transitions, an environment error, or the collector's panic.
@@ -776,6 +798,8 @@ struct Handoff {
     posted: AtomicU64,
     /// Rounds whose result the collector has stored.
     returned: AtomicU64,
+    /// Rounds whose first update has finished its forward passes.
+    forward_done: AtomicU64,
     /// The loop is done (or failed): the collector returns.
     quit: AtomicBool,
 }
@@ -820,6 +844,15 @@ impl<Q: QNetwork> Collection<'_, Q> {
                 handoff.order.lock().ok().and_then(|mut o| o.take()).expect("a posted round has an order");
             self.episodes = order.episodes;
             self.env_steps = order.env_steps;
+            if order.help_first {
+                // The update's forward passes first (one network per core, see
+                // `Mlp::forward_cached_pair`), then this round's steps while the learner runs
+                // the backward pass; it helps with the rest once they are done.
+                crew.help_until(|| {
+                    handoff.forward_done.load(Ordering::Acquire) >= round
+                        || handoff.quit.load(Ordering::Acquire)
+                });
+            }
             let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                 self.run(env, conditions, order.end).map(|()| std::mem::take(&mut self.steps))
             }));

@@ -137,11 +137,20 @@ fn trained_state(config: &DqnConfig, helpers: usize) -> Vec<u8> {
 
 #[test]
 fn trainer_bytes_do_not_depend_on_update_helpers() {
-    for collector in [Collector::Sequential, Collector::Pipelined] {
-        let config = config(collector, TargetConfig::Polyak { tau: 0.05 }, true);
-        let want = trained_state(&config, 0);
-        for helpers in [1, 2] {
-            assert!(trained_state(&config, helpers) == want, "{collector:?} with {helpers} helper(s)");
+    // Hard target, plain max: the paired forward (and the collector helping with it first);
+    // Polyak and double Q: the unpaired one.
+    for (target, double_q) in
+        [(TargetConfig::Hard { period: 50 }, false), (TargetConfig::Polyak { tau: 0.05 }, true)]
+    {
+        for collector in [Collector::Sequential, Collector::Pipelined] {
+            let config = config(collector, target.clone(), double_q);
+            let want = trained_state(&config, 0);
+            for helpers in [1, 2] {
+                assert!(
+                    trained_state(&config, helpers) == want,
+                    "{collector:?} {target:?} with {helpers} helper(s)"
+                );
+            }
         }
     }
 }
