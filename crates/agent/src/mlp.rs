@@ -972,6 +972,8 @@ mod tests {
     /// widths and batch, and at odd ones (uneven tiles, input scaling).
     #[test]
     fn the_paired_forward_is_the_unpaired_one_bit_for_bit() {
+        /// The target's Q-values, the TD errors, the statistics and the parameters after a step.
+        type StepOutcome = (Vec<f32>, Vec<f32>, TdStepStats, Vec<f32>);
         for (obs_dim, hidden, n_actions, batch, scaled) in
             [(21, vec![256, 256], 9, 256, true), (5, vec![37, 12], 3, 29, false)]
         {
@@ -1016,7 +1018,7 @@ mod tests {
                 }
                 out
             };
-            let bits = |runs: &[(Vec<f32>, Vec<f32>, TdStepStats, Vec<f32>)]| -> Vec<Vec<u32>> {
+            let bits = |runs: &[StepOutcome]| -> Vec<Vec<u32>> {
                 runs.iter()
                     .flat_map(|(q, td, st, p)| {
                         let stats = vec![st.loss.to_bits(), st.mean_q.to_bits(), st.grad_norm.to_bits()];
