@@ -39,6 +39,10 @@ pub struct LayerLayout {
 
 /// `C ← A·B + β·C` for row-major-or-strided `A` (m×k), `B` (k×n), `C` (m×n), bounds-checked.
 #[allow(clippy::too_many_arguments)]
+/// matrixmultiply's sgemm k-block (its `S_KC` default): a product with at most this many terms
+/// per element is summed in one pass of the kernel and added to C once.
+const SGEMM_K_BLOCK: usize = 256;
+
 fn gemm(
     (m, k, n): (usize, usize, usize),
     a: &[f32],
@@ -267,21 +271,39 @@ impl Mlp {
     fn layer_forward_rows(&self, l: &LayerLayout, input: &[f32], out: &mut [f32], relu: bool) {
         let rows = out.len() / l.fan_out;
         let bias = &self.params[l.bias_offset..l.bias_offset + l.fan_out];
+        let weight = &self.params[l.weight_offset..l.bias_offset];
+        // out[b, o] = bias[o] + Σ_i input[b, i] · W[o, i]: B = Wᵀ as the strided view (1, fan_in).
+        let product = |beta: f32, out: &mut [f32]| {
+            gemm(
+                (rows, l.fan_in, l.fan_out),
+                input,
+                (l.fan_in, 1),
+                weight,
+                (1, l.fan_in),
+                beta,
+                out,
+                (l.fan_out, 1),
+            );
+        };
+        if l.fan_in <= SGEMM_K_BLOCK {
+            // One k-block: sgemm rounds `Σ + bias` once whether the bias is in C (β = 1) or
+            // added after (β = 0, C not read), so the bias joins the ReLU pass instead of a
+            // pass of its own: the same values, one write of the output fewer.
+            product(0.0, out);
+            for row in out.chunks_exact_mut(l.fan_out) {
+                for (x, &b) in row.iter_mut().zip(bias) {
+                    let y = *x + b;
+                    *x = if relu { y.max(0.0) } else { y };
+                }
+            }
+            return;
+        }
+        // Wider inputs take several k-blocks, each added to C in turn: the bias must be in C
+        // from the start for the values to stay the ones this network has always computed.
         for row in out.chunks_exact_mut(l.fan_out) {
             row.copy_from_slice(bias);
         }
-        let weight = &self.params[l.weight_offset..l.bias_offset];
-        // out[b, o] += Σ_i input[b, i] · W[o, i]: B = Wᵀ as the strided view (1, fan_in).
-        gemm(
-            (rows, l.fan_in, l.fan_out),
-            input,
-            (l.fan_in, 1),
-            weight,
-            (1, l.fan_in),
-            1.0,
-            out,
-            (l.fan_out, 1),
-        );
+        product(1.0, out);
         if relu {
             for x in out.iter_mut() {
                 *x = x.max(0.0);
@@ -1038,6 +1060,45 @@ mod tests {
                 crew.lead(|| paired(&mut online.clone(), &mut target.clone()))
             });
             assert_eq!(bits(&got), want, "batch {batch}, with a helper");
+        }
+    }
+    /// The bias added after the product (fan-in within one sgemm k-block) gives the bytes of
+    /// the bias placed in C first, as every layer computed it before: for hidden and output
+    /// layers, the published widths and odd ones.
+    #[test]
+    fn the_bias_after_the_product_is_the_bias_in_c() {
+        for (obs_dim, hidden, n_actions, rows) in [(21, vec![256, 256], 9, 256), (23, vec![255, 7], 1, 37)] {
+            let net = Mlp::new(obs_dim, &hidden, n_actions, 3);
+            let mut rng = ChaCha8Rng::seed_from_u64(8);
+            let mut x: Vec<f32> = (0..rows * obs_dim).map(|_| rng.random_range(-3.0..3.0)).collect();
+            for (i, l) in net.layers().iter().enumerate() {
+                let relu = i + 1 < net.layers().len();
+                let mut fused = vec![f32::NAN; rows * l.fan_out]; // β = 0 must not read C
+                net.layer_forward_rows(l, &x, &mut fused, relu);
+                let mut in_c: Vec<f32> = net.params[l.bias_offset..l.bias_offset + l.fan_out]
+                    .iter()
+                    .copied()
+                    .cycle()
+                    .take(rows * l.fan_out)
+                    .collect();
+                let weight = &net.params[l.weight_offset..l.bias_offset];
+                gemm(
+                    (rows, l.fan_in, l.fan_out),
+                    &x,
+                    (l.fan_in, 1),
+                    weight,
+                    (1, l.fan_in),
+                    1.0,
+                    &mut in_c,
+                    (l.fan_out, 1),
+                );
+                if relu {
+                    in_c.iter_mut().for_each(|v| *v = v.max(0.0));
+                }
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&fused), bits(&in_c), "layer {i} of {hidden:?}");
+                x = fused;
+            }
         }
     }
 }
