@@ -37,12 +37,12 @@ pub struct LayerLayout {
     pub bias_offset: usize,
 }
 
-/// `C ← A·B + β·C` for row-major-or-strided `A` (m×k), `B` (k×n), `C` (m×n), bounds-checked.
-#[allow(clippy::too_many_arguments)]
 /// matrixmultiply's sgemm k-block (its `S_KC` default): a product with at most this many terms
 /// per element is summed in one pass of the kernel and added to C once.
 const SGEMM_K_BLOCK: usize = 256;
 
+/// `C ← A·B + β·C` for row-major-or-strided `A` (m×k), `B` (k×n), `C` (m×n), bounds-checked.
+#[allow(clippy::too_many_arguments)]
 fn gemm(
     (m, k, n): (usize, usize, usize),
     a: &[f32],
