@@ -15,15 +15,27 @@ fn git(root: &Path, args: &[&str]) -> Option<String> {
 }
 
 fn main() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    // Read when the script runs (not when it was compiled): the checkout being built.
+    let manifest_dir =
+        std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into());
+    let root = Path::new(&manifest_dir).join("../..");
     // Only paths that exist: cargo re-runs a build script on every build for a missing one.
+    let mut watching = false;
     for watched in
         ["crates", "models", "configs", "Cargo.toml", "Cargo.lock", ".git/HEAD", ".git/packed-refs"]
     {
         let path = root.join(watched);
         if path.exists() {
             println!("cargo:rerun-if-changed={}", path.display());
+            watching = true;
         }
+    }
+    if !watching {
+        // Nothing to watch (the workspace is not where it should be): a path that does not
+        // exist makes cargo re-run this on every build, so an `unknown` never outlives the
+        // state that caused it (without any rerun line, cargo would keep it until a source
+        // file of this crate changes; a sweep's runs once recorded `unknown` that way).
+        println!("cargo:rerun-if-changed={}", root.join(".git/HEAD").display());
     }
     if let Ok(head) = std::fs::read_to_string(root.join(".git/HEAD"))
         && let Some(r) = head.trim().strip_prefix("ref: ")

@@ -66,7 +66,7 @@ pub enum BenchCommand {
         /// planar-box against physics + its update ÷ train_freq (`bench train --config` adds
         /// SB3); empty (`--continuous-configs ''`) for none.
         #[arg(long, value_delimiter = ',', default_value = "configs/td3.toml,configs/sac.toml")]
-        continuous_configs: Vec<std::path::PathBuf>,
+        continuous_configs: Vec<String>, // not PathBuf: clap refuses an empty path, and '' means none
         /// Environment steps of each actor-critic training measurement (after learning_starts + 500).
         #[arg(long, default_value_t = 2000)]
         continuous_train_steps: u64,
@@ -207,8 +207,8 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Env { actions, repeats, envs } => bench_env(actions, repeats.max(1), envs.max(1)),
         BenchCommand::Agent { iters, train_steps, config, continuous_configs, continuous_train_steps } => {
-            let continuous: Vec<_> =
-                continuous_configs.into_iter().filter(|p| !p.as_os_str().is_empty()).collect();
+            let continuous: Vec<std::path::PathBuf> =
+                continuous_configs.into_iter().filter(|p| !p.is_empty()).map(Into::into).collect();
             bench_agent(iters.max(10), train_steps, &config, &continuous, continuous_train_steps.max(100))
         }
         BenchCommand::Train {
