@@ -92,6 +92,49 @@ impl Minibatch {
     pub fn is_empty(&self) -> bool {
         self.actions.is_empty()
     }
+
+    /// The rows before `mid` and from `mid` on, each as mutable slices (`obs_dim` wide rows).
+    fn split_rows(&mut self, mid: usize, obs_dim: usize) -> [MinibatchRows<'_>; 2] {
+        let (obs_lo, obs_hi) = self.obs.split_at_mut(mid * obs_dim);
+        let (next_lo, next_hi) = self.next_obs.split_at_mut(mid * obs_dim);
+        let (actions_lo, actions_hi) = self.actions.split_at_mut(mid);
+        let (rewards_lo, rewards_hi) = self.rewards.split_at_mut(mid);
+        let (terminated_lo, terminated_hi) = self.terminated.split_at_mut(mid);
+        let (discounts_lo, discounts_hi) = self.discounts.split_at_mut(mid);
+        let (indices_lo, indices_hi) = self.indices.split_at(mid);
+        [
+            MinibatchRows {
+                obs: obs_lo,
+                next_obs: next_lo,
+                actions: actions_lo,
+                rewards: rewards_lo,
+                terminated: terminated_lo,
+                discounts: discounts_lo,
+                indices: indices_lo,
+            },
+            MinibatchRows {
+                obs: obs_hi,
+                next_obs: next_hi,
+                actions: actions_hi,
+                rewards: rewards_hi,
+                terminated: terminated_hi,
+                discounts: discounts_hi,
+                indices: indices_hi,
+            },
+        ]
+    }
+}
+
+/// A range of a [`Minibatch`]'s rows, whose buffer indices are already drawn: one part of
+/// [`ReplayBuffer::fill_rows`]'s split.
+struct MinibatchRows<'a> {
+    obs: &'a mut [f32],
+    next_obs: &'a mut [f32],
+    actions: &'a mut [usize],
+    rewards: &'a mut [f32],
+    terminated: &'a mut [f32],
+    discounts: &'a mut [f32],
+    indices: &'a [usize],
 }
 
 /// The arrays of a buffer in chronological order (oldest first), for trainer-state files.
@@ -272,11 +315,11 @@ impl ReplayBuffer {
     }
 
     /// Fills row `r` of `out` with the `n`-step transition starting at buffer index `i`.
-    fn fill_row(&self, out: &mut Minibatch, r: usize, i: usize, n: u32, gamma: f64) {
+    fn fill_row(&self, out: &mut MinibatchRows<'_>, r: usize, n: u32, gamma: f64) {
         let d = self.obs_dim;
+        let i = out.indices[r];
         out.obs[r * d..(r + 1) * d].copy_from_slice(self.row(i));
         out.actions[r] = self.actions[i] as usize;
-        out.indices[r] = i;
         let newest = self.newest();
         let mut idx = i;
         let mut ret = 0.0f64;
@@ -303,11 +346,23 @@ impl ReplayBuffer {
     /// Uniform sample with replacement of `out.len()` rows (as SB3), `n`-step returns with `gamma`.
     pub fn sample_into<R: Rng>(&self, rng: &mut R, n_step: u32, gamma: f64, out: &mut Minibatch) {
         assert!(self.len > 0, "sampling an empty replay buffer");
-        for r in 0..out.len() {
+        for i in &mut out.indices {
             // Every index in 0..len is a stored transition (when full, len = capacity).
-            let i = rng.random_range(0..self.len);
-            self.fill_row(out, r, i, n_step, gamma);
+            *i = rng.random_range(0..self.len);
         }
+        self.fill_rows(out, n_step, gamma);
+    }
+
+    /// Fills every row of `out` from its drawn buffer index, as two row ranges
+    /// ([`crate::parallel::split`]; rows are independent): random reads of the buffer, ≈ 20 µs
+    /// at batch 256 that would otherwise run on one core while the other waits.
+    fn fill_rows(&self, out: &mut Minibatch, n_step: u32, gamma: f64) {
+        let mid = crate::parallel::split_point(out.len());
+        crate::parallel::split(out.split_rows(mid, self.obs_dim), |mut rows| {
+            for r in 0..rows.indices.len() {
+                self.fill_row(&mut rows, r, n_step, gamma);
+            }
+        });
     }
 
     /// The most recent `out.len()` transitions, oldest first (`replay = off`). Requires that
@@ -315,10 +370,10 @@ impl ReplayBuffer {
     pub fn recent_into(&self, n_step: u32, gamma: f64, out: &mut Minibatch) {
         let b = out.len();
         assert!(self.len >= b, "recent_into: only {} of {b} transitions stored", self.len);
-        for r in 0..b {
-            let i = (self.head + self.capacity - b + r) % self.capacity;
-            self.fill_row(out, r, i, n_step, gamma);
+        for (r, i) in out.indices.iter_mut().enumerate() {
+            *i = (self.head + self.capacity - b + r) % self.capacity;
         }
+        self.fill_rows(out, n_step, gamma);
     }
 
     /// Buffer indices in chronological order.
@@ -515,7 +570,8 @@ mod tests {
         ep(&mut buf, 20.0, 2, false, false);
         let mut b = Minibatch::new(1, 1);
         let mut at = |i: usize, n: u32| {
-            buf.fill_row(&mut b, 0, i, n, g);
+            b.indices[0] = i;
+            buf.fill_rows(&mut b, n, g);
             (b.rewards[0], b.discounts[0], b.terminated[0], b.next_obs[0])
         };
         // From A's first step, 3-step: 1 + .5 + .25, terminated, no bootstrap.
