@@ -140,14 +140,10 @@ pub fn global_norm(grads: &[f32]) -> f32 {
     if grads.is_empty() {
         return ordered_norm(grads); // −0.0, as the ordered sum's fold starts there
     }
-    let mid = crate::parallel::split_point(grads.len());
-    let (lo, hi) = grads.split_at(mid);
-    let mut halves = [0.0f64; 2];
-    let (first, second) = halves.split_at_mut(1);
-    crate::parallel::split([(lo, &mut first[0]), (hi, &mut second[0])], |(g, sum)| {
-        *sum = unordered_square_sum(g);
-    });
-    certified_norm(halves[0] + halves[1], grads.len()).unwrap_or_else(|| ordered_norm(grads))
+    let (lo, hi) = grads.split_at(crate::parallel::split_point(grads.len()));
+    let (mut lo_sum, mut hi_sum) = (0.0f64, 0.0f64);
+    crate::parallel::split([(lo, &mut lo_sum), (hi, &mut hi_sum)], |(g, sum)| *sum = unordered_square_sum(g));
+    certified_norm(lo_sum + hi_sum, grads.len()).unwrap_or_else(|| ordered_norm(grads))
 }
 
 /// The definition of [`global_norm`]: squares summed in f64 in parameter order.
@@ -290,7 +286,7 @@ mod tests {
     fn the_fast_norm_is_the_ordered_norm_bit_for_bit() {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-        let (mut cases, mut uncertified) = (0, 0);
+        let (mut cases, mut uncertified, mut orders_differ) = (0, 0, 0);
         for size in [1usize, 2, 7, 8, 9, 100, 1000, 73_737, 140_000] {
             for _ in 0..if size > 10_000 { 60 } else { 400 } {
                 // Magnitudes spread over up to 40 decades, so the sum's order matters in f64.
@@ -303,11 +299,15 @@ mod tests {
                     .collect();
                 let halves = unordered_square_sum(&g[..size / 2]) + unordered_square_sum(&g[size / 2..]);
                 uncertified += usize::from(certified_norm(halves, size).is_none());
+                let ordered: f64 = g.iter().map(|&x| f64::from(x) * f64::from(x)).sum();
+                orders_differ += usize::from(halves.to_bits() != ordered.to_bits());
                 assert_eq!(global_norm(&g).to_bits(), ordered_norm(&g).to_bits(), "size {size}");
                 cases += 1;
             }
         }
         assert!(uncertified * 100 < cases, "{uncertified} of {cases} fell back to the ordered sum");
+        // The certificate did work: the two f64 sums themselves differed in many cases.
+        assert!(orders_differ * 4 > cases, "only {orders_differ} of {cases} sums differed by order");
     }
 
     #[test]

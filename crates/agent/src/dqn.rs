@@ -248,7 +248,7 @@ impl<Q: QNetwork> Dqn<Q> {
                     &self.batch.next_obs,
                     &mut self.q_next_target,
                 );
-                max_bootstraps(&self.q_next_target, &mut self.bootstrap);
+                max_bootstraps(&self.q_next_target, self.online.n_actions(), &mut self.bootstrap);
                 true
             }
             _ => {
@@ -442,14 +442,13 @@ fn bootstrap_values<Q: QNetwork>(
             *b = double_bootstrap(&q_online[i * a..(i + 1) * a], &q_eval[i * a..(i + 1) * a]);
         }
     } else {
-        max_bootstraps(q_eval, out);
+        max_bootstraps(q_eval, a, out);
     }
 }
 
-/// `out[i] = max_a q[i, a]` for each row of `q` (`out.len()` rows).
-fn max_bootstraps(q: &[f32], out: &mut [f32]) {
-    let a = q.len() / out.len().max(1);
-    for (b, row) in out.iter_mut().zip(q.chunks_exact(a)) {
+/// `out[i] = max_a q[i, a]` for each row of `q` (`n_actions` wide).
+fn max_bootstraps(q: &[f32], n_actions: usize, out: &mut [f32]) {
+    for (b, row) in out.iter_mut().zip(q.chunks_exact(n_actions)) {
         *b = max_bootstrap(row);
     }
 }

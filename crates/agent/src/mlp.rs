@@ -229,11 +229,8 @@ impl Mlp {
             second.net.forward_cached(second.obs, batch, second.acts);
             return;
         }
-        let nets = [first, second];
-        for net in &nets {
-            assert_eq!(net.obs.len(), batch * net.net.sizes[0], "forward pair: obs length");
-        }
-        let [first, second] = nets;
+        assert_eq!(first.obs.len(), batch * first.net.sizes[0], "forward pair: first obs length");
+        assert_eq!(second.obs.len(), batch * second.net.sizes[0], "forward pair: second obs length");
         first.acts.ensure(&first.net.sizes, batch);
         second.acts.ensure(&second.net.sizes, batch);
         let n_layers = first.net.layers.len();
@@ -577,14 +574,15 @@ impl MlpQNetwork {
         loss: crate::loss::Loss,
         td_errors: &mut [f32],
     ) -> (f32, f32, &[f32]) {
-        let batch = actions.len();
-        assert_eq!(targets.len(), batch, "targets length");
-        assert_eq!(td_errors.len(), batch, "td_errors length");
-        {
-            let obs = scale_input(obs, &self.input_scale, &mut self.scaled);
-            self.mlp.forward_cached(obs, batch, &mut self.acts);
-        }
+        self.training_forward(obs, actions.len());
         self.loss_and_gradient_after_forward(obs, actions, targets, loss, td_errors)
+    }
+
+    /// The forward pass a TD step backpropagates through: `obs` scaled (into `scaled`), every
+    /// layer's output kept in `acts`.
+    fn training_forward(&mut self, obs: &[f32], batch: usize) {
+        let obs = scale_input(obs, &self.input_scale, &mut self.scaled);
+        self.mlp.forward_cached(obs, batch, &mut self.acts);
     }
 
     /// [`MlpQNetwork::loss_and_gradient`] after its forward pass on `obs` was already run (by
@@ -698,10 +696,7 @@ impl QNetwork for MlpQNetwork {
         settings: &TdSettings,
         td_errors: &mut [f32],
     ) -> TdStepStats {
-        {
-            let obs = scale_input(obs, &self.input_scale, &mut self.scaled);
-            self.mlp.forward_cached(obs, actions.len(), &mut self.acts);
-        }
+        self.training_forward(obs, actions.len());
         self.td_step_after_forward(obs, actions, targets, settings, td_errors)
     }
 
