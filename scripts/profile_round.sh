@@ -2,11 +2,14 @@
 # Where a pipelined training round's time goes (issue 14's end-of-stop profile): applies
 # scripts/profile-crew.patch (timers in agent::parallel's Crew and around the loop's wait for its
 # collector; not part of the product), builds, runs `bench train` on the default config
-# without SB3, prints µs per 4-step round, and takes the patch back out (also on failure).
+# without SB3, prints µs per 4-step round, and takes the patch back out and rebuilds (also on
+# failure).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 git apply scripts/profile-crew.patch
-trap 'git apply -R scripts/profile-crew.patch' EXIT
+# Out again, and the binary rebuilt without the timers (it would otherwise stay instrumented,
+# and its runs would record a `+dirty` commit).
+trap 'git apply -R scripts/profile-crew.patch && cargo build --release -p cli --quiet' EXIT
 cargo build --release -p cli --quiet
 steps=20000
 out=$(target/release/pushbench bench train --no-python --steps "$steps" 2>&1)
