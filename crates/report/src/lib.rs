@@ -5,7 +5,8 @@
 //! collect(dirs) -> Vec<RunRecord>      one record per run / sweep cell, never dropped
 //! build(records, baseline) -> Report   IQM table per panel × variant × condition
 //! Report::write(out)                   table.md, table.csv, table.json,
-//!                                      learning_curves.svg, td_quantiles.svg
+//!                                      learning_curves.svg, td_quantiles.svg,
+//!                                      heatmap.svg
 //! ```
 //!
 //! Policy decisions:

@@ -321,7 +321,13 @@ impl Report {
         crate::svg::td_quantiles(self)
     }
 
-    /// Writes `table.md`, `table.csv`, `learning_curves.svg`, `td_quantiles.svg` and, last,
+    /// The success heatmap, variants × conditions (`heatmap.svg`).
+    pub fn heatmap_svg(&self) -> String {
+        crate::svg::heatmap(self)
+    }
+
+    /// Writes `table.md`, `table.csv`, `learning_curves.svg`, `td_quantiles.svg`, `heatmap.svg`
+    /// and, last,
     /// `table.json` into `out_dir` (created if missing). Each file is written under a
     /// temporary name and renamed into place.
     pub fn write(&self, out_dir: &Path) -> Result<(), ReportError> {
@@ -331,6 +337,7 @@ impl Report {
         write(&out_dir.join("table.csv"), &self.csv())?;
         write(&out_dir.join("learning_curves.svg"), &self.learning_curves_svg())?;
         write(&out_dir.join("td_quantiles.svg"), &self.td_quantiles_svg())?;
+        write(&out_dir.join("heatmap.svg"), &self.heatmap_svg())?;
         write(&out_dir.join("table.json"), &self.json())
     }
 }

@@ -10,7 +10,7 @@
 
 use std::fmt::Write as _;
 
-use crate::table::{PanelTable, Report};
+use crate::table::{AGGREGATE_CONDITION, PanelTable, Report};
 
 /// Tableau 10; variant `i` of [`Report::variants`] gets colour `i mod 10`.
 const PALETTE: [&str; 10] = [
@@ -377,6 +377,164 @@ pub(crate) fn td_quantiles(r: &Report) -> String {
     }
     s.push_str("</svg>\n");
     s
+}
+
+/// Success per variant and condition as a heatmap, one grid per panel: rows are variants,
+/// columns the panel's conditions and "all conditions", each cell the success IQM over seeds
+/// (colour and value) with its 95% bootstrap interval beneath. A variant with no row for a
+/// condition gets a grey cell marked "–". The figure people look at before they read a table.
+pub(crate) fn heatmap(r: &Report) -> String {
+    const TITLE: &str = "Success per condition (IQM over seeds, 95% bootstrap interval)";
+    const SMALL: f64 = 10.0;
+    let (cell_h, head_h, facet_gap, top, legend_h) = (36.0, 22.0, 30.0, 40.0, 50.0);
+    let columns = |p: &PanelTable| -> Vec<String> {
+        p.conditions.iter().cloned().chain(std::iter::once(AGGREGATE_CONDITION.to_string())).collect()
+    };
+    let longest_label = r
+        .panels
+        .iter()
+        .flat_map(|p| &p.variants)
+        .map(|v| text_width(r.display_name(v), FONT, false))
+        .fold(0.0, f64::max);
+    let l = (10.0 + longest_label + 10.0).max(80.0).ceil();
+    // A column holds its header and the widest interval text, with 6 px each side.
+    let col_w = r
+        .panels
+        .iter()
+        .flat_map(columns)
+        .map(|c| text_width(&c, SMALL, true))
+        .fold(text_width("[0.00, 0.00]", SMALL, false), f64::max)
+        .max(text_width("0.00", FONT, true))
+        + 12.0;
+    let widest = r.panels.iter().map(|p| columns(p).len()).max().unwrap_or(0) as f64;
+    let facet_title = |p: &PanelTable| format!("panel {}", p.panel);
+    let longest_title = r.panels.iter().map(|p| text_width(&facet_title(p), FONT, true)).fold(0.0, f64::max);
+    let w = (l + widest * col_w + 20.0)
+        .max(text_width(TITLE, TITLE_FONT, false) + 40.0)
+        .max(10.0 + longest_title + 10.0)
+        .max(l + 260.0)
+        .ceil();
+    let body: f64 =
+        r.panels.iter().map(|p| facet_gap + head_h + cell_h * p.variants.len() as f64).sum::<f64>();
+    let h = top + body.max(40.0) + legend_h;
+    let mut s = String::new();
+    header(&mut s, w, h, TITLE);
+    let mut y = top;
+    if r.panels.is_empty() {
+        let _ = writeln!(
+            s,
+            "<text x=\"{:.2}\" y=\"{:.2}\" text-anchor=\"middle\" fill=\"#888888\">no complete run: nothing to plot</text>",
+            w / 2.0,
+            y + 24.0
+        );
+        y += 40.0;
+    }
+    for p in &r.panels {
+        let cols = columns(p);
+        let _ = writeln!(
+            s,
+            "<text x=\"10\" y=\"{:.2}\" font-weight=\"bold\">{}</text>",
+            y + 18.0,
+            esc(&facet_title(p))
+        );
+        y += facet_gap;
+        for (ci, c) in cols.iter().enumerate() {
+            let cx = l + (ci as f64 + 0.5) * col_w;
+            let _ = writeln!(
+                s,
+                "<text x=\"{cx:.2}\" y=\"{:.2}\" text-anchor=\"middle\" font-size=\"10\" font-weight=\"bold\">{}</text>",
+                y + 14.0,
+                esc(c)
+            );
+        }
+        y += head_h;
+        for v in &p.variants {
+            let _ = writeln!(
+                s,
+                "<text x=\"{:.2}\" y=\"{:.2}\" text-anchor=\"end\">{}</text>",
+                l - 10.0,
+                y + cell_h / 2.0 + 4.0,
+                esc(r.display_name(v))
+            );
+            for (ci, c) in cols.iter().enumerate() {
+                let x = l + ci as f64 * col_w;
+                let cx = x + col_w / 2.0;
+                let row = p.rows.iter().find(|row| &row.variant == v && &row.condition == c);
+                match row {
+                    Some(row) => {
+                        let e = row.success_iqm;
+                        let (fill, ink) = success_colour(e.value);
+                        let _ = writeln!(
+                            s,
+                            "<rect x=\"{x:.2}\" y=\"{y:.2}\" width=\"{col_w:.2}\" height=\"{cell_h:.2}\" fill=\"{fill}\" stroke=\"#ffffff\"/>"
+                        );
+                        let _ = writeln!(
+                            s,
+                            "<text x=\"{cx:.2}\" y=\"{:.2}\" text-anchor=\"middle\" font-weight=\"bold\" fill=\"{ink}\">{:.2}</text>",
+                            y + 16.0,
+                            e.value
+                        );
+                        let _ = writeln!(
+                            s,
+                            "<text x=\"{cx:.2}\" y=\"{:.2}\" text-anchor=\"middle\" font-size=\"10\" fill=\"{ink}\">[{:.2}, {:.2}]</text>",
+                            y + 30.0,
+                            e.ci95[0],
+                            e.ci95[1]
+                        );
+                    }
+                    None => {
+                        let _ = writeln!(
+                            s,
+                            "<rect x=\"{x:.2}\" y=\"{y:.2}\" width=\"{col_w:.2}\" height=\"{cell_h:.2}\" fill=\"#eeeeee\" stroke=\"#ffffff\"/>"
+                        );
+                        let _ = writeln!(
+                            s,
+                            "<text x=\"{cx:.2}\" y=\"{:.2}\" text-anchor=\"middle\" fill=\"#888888\">–</text>",
+                            y + 22.0
+                        );
+                    }
+                }
+            }
+            y += cell_h;
+        }
+    }
+    // Colour scale: 0 to 1 in ten steps.
+    let (sx, sy, sw) = (l, y + 18.0, 200.0);
+    for i in 0..10 {
+        let (fill, _) = success_colour((i as f64 + 0.5) / 10.0);
+        let _ = writeln!(
+            s,
+            "<rect x=\"{:.2}\" y=\"{sy:.2}\" width=\"{:.2}\" height=\"10\" fill=\"{fill}\"/>",
+            sx + i as f64 * sw / 10.0,
+            sw / 10.0
+        );
+    }
+    let _ =
+        writeln!(s, "<text x=\"{:.2}\" y=\"{:.2}\" text-anchor=\"end\">success 0</text>", sx - 6.0, sy + 9.0);
+    let _ = writeln!(s, "<text x=\"{:.2}\" y=\"{:.2}\">1</text>", sx + sw + 6.0, sy + 9.0);
+    s += "</svg>\n";
+    s
+}
+
+/// A cell's fill for success `v` in [0, 1] (light yellow at 0 through green to dark blue at 1, a
+/// sequential ramp readable in greyscale) and the text colour that stays legible on it.
+fn success_colour(v: f64) -> (String, &'static str) {
+    const STOPS: [(f64, [f64; 3]); 4] = [
+        (0.0, [255.0, 255.0, 204.0]),
+        (0.5, [161.0, 218.0, 180.0]),
+        (0.8, [65.0, 182.0, 196.0]),
+        (1.0, [37.0, 52.0, 148.0]),
+    ];
+    let v = if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.0 };
+    let k = STOPS.windows(2).position(|w| v <= w[1].0).unwrap_or(STOPS.len() - 2);
+    let ((a, ca), (b, cb)) = (STOPS[k], STOPS[k + 1]);
+    let t = if b > a { (v - a) / (b - a) } else { 0.0 };
+    let rgb: Vec<u8> = (0..3).map(|i| (ca[i] + t * (cb[i] - ca[i])).round() as u8).collect();
+    let luminance = 0.299 * rgb[0] as f64 + 0.587 * rgb[1] as f64 + 0.114 * rgb[2] as f64;
+    (
+        format!("#{:02x}{:02x}{:02x}", rgb[0], rgb[1], rgb[2]),
+        if luminance < 128.0 { "#ffffff" } else { "#000000" },
+    )
 }
 
 #[cfg(test)]

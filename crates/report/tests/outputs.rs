@@ -248,6 +248,37 @@ fn svg_texts_fit_the_canvas_and_do_not_overlap() {
     for v in variants {
         assert_eq!(td.texts.iter().filter(|(s, _)| s == v).count(), 2, "row label {v:?} once per facet");
     }
+
+    let heat_svg = std::fs::read_to_string(out.join("heatmap.svg")).unwrap();
+    let heat = layout(&heat_svg, &fonts);
+    assert_texts_fit("heatmap.svg", &heat);
+    // Every row of table.json is a cell: its IQM and its interval, as the table has them (to the
+    // two decimals the cell shows; table.json's values are themselves rounded).
+    let table: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("table.json")).unwrap()).unwrap();
+    let rows = table["panels"][0]["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), variants.len() * 3, "two conditions and the aggregate per variant");
+    for row in rows {
+        let e = &row["success_iqm"];
+        let near = |text: &str, want: &serde_json::Value| {
+            text.parse::<f64>().is_ok_and(|x| (x - want.as_f64().unwrap()).abs() <= 0.005 + 1e-9)
+        };
+        let interval = |text: &str| {
+            let inner = text.strip_prefix('[').and_then(|t| t.strip_suffix(']'));
+            inner
+                .and_then(|t| t.split_once(", "))
+                .is_some_and(|(a, b)| near(a, &e["ci95"][0]) && near(b, &e["ci95"][1]))
+        };
+        assert!(heat.texts.iter().any(|(s, _)| near(s, &e["value"])), "no cell for {row}");
+        assert!(heat.texts.iter().any(|(s, _)| interval(s)), "no interval for {row}");
+    }
+    for v in variants {
+        assert_eq!(heat.texts.iter().filter(|(s, _)| s == v).count(), 1, "row label {v:?} once");
+    }
+    // The colour follows the value: the fills of the lowest and the highest cell differ.
+    let fills: std::collections::BTreeSet<&str> =
+        heat_svg.split("fill=\"#").skip(1).map(|f| &f[..6]).filter(|f| *f != "ffffff").collect();
+    assert!(fills.len() > 3, "cells are not coloured by value: {fills:?}");
 }
 
 #[test]
@@ -261,4 +292,5 @@ fn svgs_of_an_empty_report_fit_too() {
     assert!(report.panels.is_empty());
     assert_texts_fit("learning_curves.svg", &layout(&report.learning_curves_svg(), &fonts));
     assert_texts_fit("td_quantiles.svg", &layout(&report.td_quantiles_svg(), &fonts));
+    assert_texts_fit("heatmap.svg", &layout(&report.heatmap_svg(), &fonts));
 }
