@@ -116,6 +116,17 @@ def test_guide_and_readme_have_runnable_blocks():
         assert any(env is not None for *_, env in blocks(path)), f"{name} has no runnable block"
 
 
+def test_every_python_block_is_runnable():
+    """Every Python block of README.md and docs/ runs; none is illustration only."""
+    unmarked = [
+        f"{doc.relative_to(REPO)}:{line}"
+        for doc in DOCS
+        for line, lang, _, env in blocks(doc)
+        if lang in ("python", "py") and env is None
+    ]
+    assert not unmarked, "Python blocks without a <!-- runnable --> marker:\n  " + "\n  ".join(unmarked)
+
+
 def markdown_files():
     files = subprocess.run(
         ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard", "*.md"],
