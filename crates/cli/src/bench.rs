@@ -229,7 +229,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                 physics_actions: physics_actions.max(100),
                 sb3_steps: sb3_steps.max(100),
                 train_freq,
-                torch_threads: torch_threads.map_or_else(crate::gemm_threads::cores, |t| t as usize),
+                torch_threads: torch_threads.map_or_else(runs::gemm_threads::cores, |t| t as usize),
             };
             match runs::AgentConfig::from_toml_file(&config)? {
                 runs::AgentConfig::Dqn(_) => bench_train(&config, &window, python),
@@ -368,11 +368,11 @@ fn bench_agent(
     let obs = task::obs::OBS_DIM;
     let n_actions = ActionSet::Planar9.len();
     let gflops = sgemm_gflops(256, 50);
-    let threads = crate::gemm_threads::in_effect();
+    let threads = runs::gemm_threads::in_effect();
     println!(
         "pushbench bench agent — {threads} thread(s) for matrix products ({}; `{}=1` for one), sgemm {gflops:.1} GFLOP/s (256³, measured now)",
-        crate::gemm_threads::VAR,
-        crate::gemm_threads::VAR
+        runs::gemm_threads::VAR,
+        runs::gemm_threads::VAR
     );
     println!("| measurement | value | floor | ratio |");
     println!("| --- | --- | --- | --- |");
@@ -522,7 +522,7 @@ fn measure_floor(config: &std::path::Path, iters: usize, physics_actions: usize)
     };
     let episodes = record_on(set, physics_actions)?;
     let physics_us = raw_physics_seconds(&episodes, physics_actions)? * 1e6;
-    Ok(Floor { gemm_threads: crate::gemm_threads::in_effect(), physics_us, update_us })
+    Ok(Floor { gemm_threads: runs::gemm_threads::in_effect(), physics_us, update_us })
 }
 
 /// Runs `bench floor` in a child process with one product thread.
@@ -532,7 +532,7 @@ fn floor_in_child(config: &std::path::Path, iters: usize, physics_actions: usize
         .args(["bench", "floor", "--config"])
         .arg(config)
         .args(["--iters", &iters.to_string(), "--physics-actions", &physics_actions.to_string()])
-        .env(crate::gemm_threads::VAR, "1")
+        .env(runs::gemm_threads::VAR, "1")
         .output()
         .with_context(|| format!("running {} bench floor", exe.display()))?;
     if !out.status.success() {
@@ -610,7 +610,7 @@ fn sb3_rates(
 
 fn bench_train(config: &std::path::Path, window: &Window, python: Option<&std::path::Path>) -> Result<()> {
     let Window { steps, iters, physics_actions, sb3_steps, train_freq, torch_threads } = *window;
-    let threads = crate::gemm_threads::in_effect();
+    let threads = runs::gemm_threads::in_effect();
     let before = floor_in_child(config, iters, physics_actions)?;
     let (cfg, sps) = training_sps(config, train_freq, |c| c.learning_starts + 500 + steps)?;
     let after = floor_in_child(config, iters, physics_actions)?;
@@ -629,7 +629,7 @@ fn bench_train(config: &std::path::Path, window: &Window, python: Option<&std::p
         cfg.gradient_steps,
         cfg.learning_starts + 500,
         before.gemm_threads,
-        crate::gemm_threads::cores(),
+        runs::gemm_threads::cores(),
     );
     println!("| measurement | env steps/s | µs per env step | ratio |");
     println!("| --- | --- | --- | --- |");
@@ -723,7 +723,7 @@ fn bench_train_continuous(
         cfg.validate().with_context(|| format!("{} with --train-freq {f}", config.display()))?;
     }
     let algorithm = cfg.algorithm.name().to_uppercase();
-    let threads = crate::gemm_threads::in_effect();
+    let threads = runs::gemm_threads::in_effect();
     let before = floor_in_child(config, iters, physics_actions)?;
     let sps = continuous_training_sps(&cfg, steps)?;
     let after = floor_in_child(config, iters, physics_actions)?;
@@ -769,7 +769,7 @@ fn bench_train_continuous(
         mechanisms.policy_delay,
         cfg.learning_starts + 500,
         before.gemm_threads,
-        crate::gemm_threads::cores(),
+        runs::gemm_threads::cores(),
     );
     println!("| measurement | env steps/s | µs per env step | ratio |");
     println!("| --- | --- | --- | --- |");

@@ -4,7 +4,6 @@
 mod auditcmd;
 mod bench;
 mod evalcmd;
-mod gemm_threads;
 mod progress;
 mod reportcmd;
 mod rollout;
@@ -17,6 +16,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
+use runs::gemm_threads::{self, Workload};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -93,6 +93,20 @@ enum Command {
     Bench(bench::BenchCommand),
 }
 
+/// What `command` does, for the thread policy (`runs::gemm_threads`, its one home).
+fn workload(command: &Command) -> Workload {
+    match command {
+        Command::Train(args) => Workload::Training { threads: args.threads },
+        // The demo trains as `pushbench train` does; `bench train` measures training that way.
+        Command::Demo(_) | Command::Bench(bench::BenchCommand::Train { .. }) => {
+            Workload::Training { threads: None }
+        }
+        Command::Bench(_) => Workload::ProductBenchmark,
+        Command::Sweep(args) => Workload::SweepCells { jobs: args.jobs },
+        _ => Workload::Other,
+    }
+}
+
 fn main() -> ExitCode {
     // `pushbench audit … | head`: a closed pipe ends the process quietly, as for any Unix tool,
     // instead of a panic in println!.
@@ -102,7 +116,7 @@ fn main() -> ExitCode {
     }
     let cli = Cli::parse();
     // SAFETY: still single-threaded (nothing has spawned a thread yet).
-    unsafe { gemm_threads::configure(gemm_threads::wanted(&cli.command)) };
+    unsafe { gemm_threads::configure(gemm_threads::threads_for(workload(&cli.command))) };
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         // A closed pipe (`pushbench rollout | head`) is the reader's choice, not a failure.

@@ -1,17 +1,43 @@
 //! How many threads the Q-network's matrix products use (matrixmultiply's `threading` feature).
 //!
-//! Why here: matrixmultiply reads `MATMUL_NUM_THREADS` once, at the first product, so the
-//! binary decides before any work starts. Training gets every core (one process, the update is
-//! most of a step); a local sweep gives each of its `--jobs` cells an equal share; everything
-//! else (evaluation parallelises over episodes instead, and its products are one observation
-//! wide) gets one. A value the user exported always wins. The count never changes results: the
+//! The thread policy's one home. matrixmultiply reads `MATMUL_NUM_THREADS` once, at the first
+//! product, so a front end names its [`Workload`] and calls [`configure`] before any work
+//! starts. Training gets one product thread: a second does not speed the [256, 256] update up on
+//! 2 cores (it waits about as long as it saves), and the pipelined collector runs the
+//! environment on the other core. A local sweep gives each of its `--jobs` cells an equal share
+//! of the cores; a benchmark of the products themselves gets every core; everything else
+//! (evaluation parallelises over episodes instead, and its products are one observation wide)
+//! gets one. A value the user exported always wins. The count never changes results: the
 //! library splits the rows of each product over threads, so every sum keeps its order.
-//!
-//! Which command gets which count is the front end's choice (the binary's `gemm_threads.rs`);
-//! the rules and the setting are here.
 
 /// The environment variable matrixmultiply reads.
 pub const VAR: &str = "MATMUL_NUM_THREADS";
+
+/// What a process is about to do, as far as its matrix products are concerned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Workload {
+    /// One training run (`pushbench train`, the demo, `bench train`); `threads` is an explicit
+    /// request (`--threads`).
+    Training { threads: Option<usize> },
+    /// A local sweep running `jobs` cells at once (default: one per core); its cells inherit
+    /// the setting.
+    SweepCells { jobs: Option<usize> },
+    /// A benchmark of the products themselves (`bench agent`, `bench env`).
+    ProductBenchmark,
+    /// Anything else: evaluation, rollouts, reports.
+    Other,
+}
+
+/// The product threads `workload` gets (at least one).
+pub fn threads_for(workload: Workload) -> usize {
+    match workload {
+        Workload::Training { threads } => threads.unwrap_or(1),
+        Workload::SweepCells { jobs } => per_sweep_cell(jobs),
+        Workload::ProductBenchmark => cores(),
+        Workload::Other => 1,
+    }
+    .max(1)
+}
 
 /// Cores this process may use.
 pub fn cores() -> usize {
@@ -38,4 +64,21 @@ pub unsafe fn configure(threads: usize) {
 /// The products' thread count in effect (what matrixmultiply will read).
 pub fn in_effect() -> usize {
     std::env::var(VAR).ok().and_then(|v| v.parse().ok()).unwrap_or(1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn training_gets_one_thread_unless_asked_and_never_zero() {
+        assert_eq!(threads_for(Workload::Training { threads: None }), 1);
+        assert_eq!(threads_for(Workload::Training { threads: Some(3) }), 3);
+        assert_eq!(threads_for(Workload::Training { threads: Some(0) }), 1);
+        assert_eq!(threads_for(Workload::Other), 1);
+        assert_eq!(threads_for(Workload::ProductBenchmark), cores());
+        assert_eq!(threads_for(Workload::SweepCells { jobs: Some(cores()) }), 1);
+        assert_eq!(threads_for(Workload::SweepCells { jobs: Some(1) }), cores());
+        assert_eq!(threads_for(Workload::SweepCells { jobs: Some(0) }), cores());
+    }
 }
