@@ -92,10 +92,12 @@ impl Report {
         let mut s = String::from("# pushbench report\n\n");
         let _ = writeln!(
             s,
-            "Success: interquartile mean (IQM) over seeds of each run's success rate, with a 95% \
-             percentile bootstrap interval over runs ({} resamples, ChaCha8, base seed {:#x}); the \
+            "Success: interquartile mean (IQM) over seeds of each run's success rate, as rliable \
+             computes it (`metrics.aggregate_iqm`, i.e. `scipy.stats.trim_mean(scores, 0.25)`: the \
+             lowest and highest ⌊n/4⌋ scores dropped, the mean of the rest), with a 95% percentile \
+             bootstrap interval over runs ({} resamples, ChaCha8, base seed {:#x}); the \
              \"{AGGREGATE_CONDITION}\" row takes the IQM over every (run, condition) score with a \
-             bootstrap stratified by condition. Return, collisions, spikes, mean episode length (actions), |δ| \
+             bootstrap of runs stratified by condition (rliable's `StratifiedBootstrap`). Return, collisions, spikes, mean episode length (actions), |δ| \
              quantiles and value bias are means over seeds; \"{ABSENT}\" means no run had that value (a policy without \
              Q-values). P(improvement) is P(variant > baseline) over all pairs of runs, ties count \
              ½, averaged over conditions, with a 95% bootstrap interval. Only complete runs are in \
@@ -115,7 +117,7 @@ impl Report {
             };
             let _ = writeln!(
                 s,
-                "| variant | condition | n seeds | success IQM [95% CI] | return | collisions/ep | \
+                "| variant | condition | n seeds | success IQM (rliable) [95% CI] | return | collisions/ep | \
                  spikes/ep | length | \\|δ\\| p50 | \\|δ\\| p95 | \\|δ\\| p99 | value bias | {} |",
                 markdown_cell(&poi_head)
             );

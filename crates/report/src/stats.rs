@@ -1,21 +1,25 @@
-//! Aggregate statistics over runs, after rliable (Agarwal et al., 2021, "Deep Reinforcement
-//! Learning at the Edge of the Statistical Precipice").
+//! Aggregate statistics over runs, as rliable computes them (Agarwal et al., 2021, "Deep
+//! Reinforcement Learning at the Edge of the Statistical Precipice"; rliable 1.2.0), so a
+//! published number is the number a reader gets from rliable on the same scores
+//! (`tests/golden/`, checked against rliable itself).
 //!
-//! - [`iqm`]: interquartile mean, the mean of the middle 50% of the scores. The bottom and
-//!   top 25% are trimmed with *fractional* weights when `n` is not a multiple of 4: sorted
-//!   score `i` (0-based) covers `[i, i + 1)` and gets weight `|[i, i + 1) ∩ [n/4, 3n/4]|`,
-//!   weights summing to `n/2`. (For `n % 4 == 0` this equals `scipy.stats.trim_mean(x, 0.25)`,
-//!   which rliable calls; for other `n` scipy trims whole scores only.)
+//! - [`iqm`]: interquartile mean, rliable's `metrics.aggregate_iqm`, which is
+//!   `scipy.stats.trim_mean(scores, 0.25)` over all scores: sort, drop `⌊n/4⌋` scores at each
+//!   end (scipy's cut `int(0.25·n)`), take the mean of the rest. Whole scores only: for `n < 4`
+//!   nothing is dropped.
 //! - [`probability_of_improvement`]: `P(X > Y)`, the Mann–Whitney U over `n·m`: mean over all
 //!   pairs `(x, y)` of `[x > y] + ½[x = y]`; over several conditions, the mean of the
 //!   per-condition values.
 //! - Percentile bootstrap intervals, [`BOOTSTRAP_RESAMPLES`] resamples, ChaCha8 seeded:
 //!   [`stratified_bootstrap_iqm`] resamples runs with replacement *within each condition*
 //!   independently and takes the IQM over all (run, condition) scores (rliable's
-//!   `StratifiedBootstrap`; with one condition it is the plain bootstrap over runs);
-//!   [`bootstrap_poi`] resamples the runs of X and of Y independently within each condition.
-//!   Interval ends are the 2.5% and 97.5% percentiles of the resampled statistic, with linear
-//!   interpolation between order statistics (`numpy.percentile`'s default).
+//!   `StratifiedBootstrap` with `task_bootstrap=False`; with one condition it is the plain
+//!   bootstrap over runs); [`bootstrap_poi`] resamples the runs of X and of Y independently
+//!   within each condition (rliable's `StratifiedIndependentBootstrap`). Interval ends are the
+//!   2.5% and 97.5% percentiles of the resampled statistic, with linear interpolation between
+//!   order statistics (`numpy.percentile`'s default, which arch's `method='percentile'` uses).
+//!   Only the random stream differs from rliable's (numpy's global Mersenne Twister there), so
+//!   intervals agree within Monte Carlo error, not to the bit.
 //! - Per evaluation row (used by the `eval` crate): [`wilson`] intervals of a success rate,
 //!   [`bootstrap_mean`] of a return, [`quantiles`] of TD errors ([`quantile_sorted`], the same
 //!   interpolation).
@@ -30,7 +34,12 @@ pub const CONFIDENCE: f64 = 0.95;
 const LOWER_Q: f64 = 0.025;
 const UPPER_Q: f64 = 0.975;
 
-/// Interquartile mean with fractional trimming; `None` for no scores.
+/// What [`iqm`] is, in one line (the report's `bootstrap.iqm` and its legend say it).
+pub const IQM_DEFINITION: &str = "rliable's metrics.aggregate_iqm = scipy.stats.trim_mean(scores, 0.25): \
+     drop int(n/4) sorted scores at each end, mean of the rest";
+
+/// Interquartile mean, `scipy.stats.trim_mean(scores, 0.25)` (rliable's `aggregate_iqm`);
+/// `None` for no scores.
 pub fn iqm(scores: &[f64]) -> Option<f64> {
     if scores.is_empty() {
         return None;
@@ -41,16 +50,10 @@ pub fn iqm(scores: &[f64]) -> Option<f64> {
 }
 
 fn iqm_sorted(v: &[f64]) -> f64 {
-    let n = v.len() as f64;
-    let (lo, hi) = (0.25 * n, 0.75 * n);
-    let mut sum = 0.0;
-    for (i, x) in v.iter().enumerate() {
-        let w = ((i + 1) as f64).min(hi) - (i as f64).max(lo);
-        if w > 0.0 {
-            sum += w * x;
-        }
-    }
-    sum / (hi - lo)
+    // scipy: lowercut = int(proportiontocut * nobs); 0.25·n is exact, so this is ⌊n/4⌋.
+    let cut = v.len() / 4;
+    let kept = &v[cut..v.len() - cut];
+    kept.iter().sum::<f64>() / kept.len() as f64
 }
 
 /// Arithmetic mean; `None` for no values.
@@ -227,23 +230,31 @@ mod tests {
     }
 
     #[test]
-    fn iqm_hand_computed() {
-        // n = 8: trim 2 each side, mean(3, 4, 5, 6).
+    fn iqm_is_scipy_trim_mean_quarter() {
+        // Values of scipy.stats.trim_mean(x, 0.25), worked by hand: sort, drop int(n/4) each end.
+        // n = 8: drop 2 each side, mean(3, 4, 5, 6).
         let v: Vec<f64> = (1..=8).map(f64::from).collect();
         assert!(close(iqm(&v).unwrap(), 4.5));
         // Order does not matter.
         assert!(close(iqm(&[8.0, 1.0, 7.0, 2.0, 6.0, 3.0, 5.0, 4.0]).unwrap(), 4.5));
-        // n = 4: mean of the middle two.
+        // n = 4 (scipy's docstring example, [1, 2, 3, 5] → 2.5): mean of the middle two.
+        assert!(close(iqm(&[1.0, 2.0, 3.0, 5.0]).unwrap(), 2.5));
         assert!(close(iqm(&[1.0, 2.0, 3.0, 40.0]).unwrap(), 2.5));
-        // n = 5: weights 0, .75, 1, .75, 0 over 2.5: (.75·1 + 2 + .75·4) / 2.5 = 2.3.
-        assert!(close(iqm(&[8.0, 0.0, 4.0, 1.0, 2.0]).unwrap(), 2.3));
+        // n = 5: drop 1 each side, mean(1, 2, 4); fractional weights would give 2.3.
+        assert!(close(iqm(&[8.0, 0.0, 4.0, 1.0, 2.0]).unwrap(), 7.0 / 3.0));
         // n = 8 with outliers: (0.2 + 0.3 + 0.4 + 0.5) / 4.
         assert!(close(iqm(&[-100.0, 0.0, 0.2, 0.3, 0.4, 0.5, 0.9, 100.0]).unwrap(), 0.35));
-        // n = 1, 2: the value, the mean.
+        // n = 1, 2, 3: nothing dropped, the mean.
         assert!(close(iqm(&[0.7]).unwrap(), 0.7));
         assert!(close(iqm(&[0.2, 0.6]).unwrap(), 0.4));
-        // n = 6: lo 1.5, hi 4.5: weights 0, .5, 1, 1, .5, 0 over 3.
-        assert!(close(iqm(&[0.0, 1.0, 2.0, 3.0, 4.0, 5.0]).unwrap(), (0.5 + 2.0 + 3.0 + 2.0) / 3.0));
+        assert!(close(iqm(&[0.0, 0.3, 0.9]).unwrap(), 0.4));
+        // n = 6, 7: drop 1 each side.
+        assert!(close(iqm(&[0.0, 1.0, 2.0, 3.0, 4.0, 5.0]).unwrap(), 2.5));
+        assert!(close(iqm(&[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 20.0]).unwrap(), 3.0));
+        // n = 10 (one run on 10 conditions): drop 2 each side, the middle 6.
+        let v: Vec<f64> = (0..10).map(f64::from).collect();
+        assert!(close(iqm(&v).unwrap(), 4.5));
+        assert!(close(iqm(&[0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 1.0]).unwrap(), 5.0 / 6.0));
         assert_eq!(iqm(&[]), None);
     }
 

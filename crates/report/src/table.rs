@@ -502,7 +502,7 @@ pub fn build(records: &[RunRecord], baseline: Option<&str>) -> Result<Report, Re
             method: "percentile; stratified over conditions in aggregate rows".into(),
             rng: "ChaCha8".into(),
             base_seed: BOOTSTRAP_BASE_SEED,
-            iqm: "mean of the middle 50% of scores, fractional weights at the quartiles".into(),
+            iqm: stats::IQM_DEFINITION.into(),
         },
         variants,
         panels,

@@ -327,15 +327,18 @@ fn aggregate_and_condition_rows_use_iqm_with_bootstrap() {
     }
     let rep = build(&collect(&[p.to_path_buf()]).unwrap(), None).unwrap();
     let nominal = row(&rep, "dqn", "nominal");
-    // n = 5, sorted 0.1 0.4 0.5 0.6 0.9: (.75·.4 + .5 + .75·.6) / 2.5 = 0.5.
+    // scipy.stats.trim_mean(·, 0.25). n = 5, sorted 0.1 0.4 0.5 0.6 0.9: drop one each end,
+    // mean(.4, .5, .6) = 0.5.
     assert!((nominal.success_iqm.value - 0.5).abs() < 1e-12);
     let ci = nominal.success_iqm.ci95;
     assert!(ci[0] < 0.5 && 0.5 < ci[1] && ci[0] >= 0.1 && ci[1] <= 0.9, "{ci:?}");
+    // Sorted 0 .2 .3 .7 .8: mean(.2, .3, .7) = 0.4 (fractional weights at the quartiles would
+    // give 0.39).
+    assert!((row(&rep, "dqn", TWO[1]).success_iqm.value - 0.4).abs() < 1e-12);
     let agg = rep.panels[0].rows.iter().find(|r| r.aggregate).unwrap();
     assert_eq!(agg.condition, AGGREGATE_CONDITION);
     let flat: Vec<f64> = scores.iter().flat_map(|(a, b)| [*a, *b]).collect();
-    // n = 10: lo 2.5, hi 7.5; sorted 0 .1 .2 .3 .4 .5 .6 .7 .8 .9 →
-    // (.5·.2 + .3 + .4 + .5 + .6 + .5·.7) / 5 = 0.45.
+    // n = 10: drop two each end; sorted 0 .1 .2 .3 .4 .5 .6 .7 .8 .9 → mean(.2 … .7) = 0.45.
     assert!((agg.success_iqm.value - 0.45).abs() < 1e-12);
     assert_eq!(stats::iqm(&flat), Some(agg.success_iqm.value));
     let (pt, ci) = stats::stratified_bootstrap_iqm(
@@ -521,7 +524,7 @@ fn learning_curves_are_iqm_over_seeds() {
     let good = rep.curves.iter().find(|c| c.variant == "good").unwrap();
     assert_eq!(good.runs, 4);
     assert_eq!(good.points.iter().map(|p| p.step).collect::<Vec<_>>(), [1000, 2000, 3000]);
-    // Step 2000: 0, .2, .4, .6 → IQM .3; step 3000: all .3.
+    // Step 2000: 0, .2, .4, .6 → IQM mean(.2, .4) = .3; step 3000: all .3.
     assert!((good.points[1].success_iqm.value - 0.3).abs() < 1e-12);
     assert_eq!(good.points[2].success_iqm.ci95, [0.3, 0.3]);
     let ci = good.points[1].success_iqm.ci95;
