@@ -563,7 +563,8 @@ fn outputs_are_deterministic_and_svgs_are_xml() {
             std::fs::copy(e.path(), Path::new(&keep).join(e.file_name())).unwrap();
         }
     }
-    let files = ["table.md", "table.csv", "table.json", "learning_curves.svg", "td_quantiles.svg"];
+    let files =
+        ["table.md", "table.csv", "table.json", "heatmap.svg", "learning_curves.svg", "td_quantiles.svg"];
     for f in files {
         let (x, y) = (std::fs::read(a.join(f)).unwrap(), std::fs::read(b.join(f)).unwrap());
         assert!(!x.is_empty(), "{f} empty");
@@ -572,8 +573,11 @@ fn outputs_are_deterministic_and_svgs_are_xml() {
     let mut names: Vec<_> =
         std::fs::read_dir(&a).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
     names.sort();
-    assert_eq!(names, ["learning_curves.svg", "table.csv", "table.json", "table.md", "td_quantiles.svg"]);
-    for f in ["learning_curves.svg", "td_quantiles.svg"] {
+    assert_eq!(
+        names,
+        ["heatmap.svg", "learning_curves.svg", "table.csv", "table.json", "table.md", "td_quantiles.svg"]
+    );
+    for f in ["heatmap.svg", "learning_curves.svg", "td_quantiles.svg"] {
         let s = std::fs::read_to_string(a.join(f)).unwrap();
         assert_xml(&s);
     }
