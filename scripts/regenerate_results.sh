@@ -16,6 +16,7 @@ cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
 bin=${PUSHBENCH_BIN:-}
 if [ -z "$bin" ]; then
+  scripts/setup-mujoco.sh
   cargo build --release --quiet -p cli
   bin=target/release/pushbench
 fi
