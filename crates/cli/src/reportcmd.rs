@@ -10,7 +10,8 @@ pub struct ReportArgs {
     /// Run directories, cells, or folders holding them (a sweep's output folder).
     #[arg(required = true)]
     pub dirs: Vec<PathBuf>,
-    /// Output folder: table.md, table.csv, table.json, learning_curves.svg, td_quantiles.svg.
+    /// Output folder: table.md, table.csv, table.json, learning_curves.svg, td_quantiles.svg,
+    /// heatmap.svg.
     #[arg(long)]
     pub out: PathBuf,
     /// Variant that probability of improvement is measured against.
@@ -30,7 +31,7 @@ pub struct ReportArgs {
 /// Prints a built table and where it was written.
 pub fn print(table: &report::Report, out: &Path) {
     println!("{}", table.markdown());
-    println!("written: {}/table.{{md,csv,json}}, learning_curves.svg, td_quantiles.svg", out.display());
+    println!("written: {}/table.{{md,csv,json}}, learning_curves.svg, td_quantiles.svg, heatmap.svg", out.display());
 }
 
 pub fn run(args: &ReportArgs) -> Result<()> {
