@@ -320,6 +320,51 @@ pub fn episode(records: &[TransitionRecord], id: u64) -> Vec<&TransitionRecord> 
     recs
 }
 
+/// One episode of a log, in brief: what picking an episode to look at (the worst of a
+/// condition, say) needs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeSummary {
+    /// Episode id.
+    pub id: u64,
+    /// Episode seed.
+    pub seed: u64,
+    /// Condition name.
+    pub condition: String,
+    /// Transitions logged.
+    pub steps: usize,
+    /// Undiscounted return: the logged rewards summed in step order.
+    pub ret: f64,
+}
+
+/// Every episode of `records`, in order of first appearance.
+pub fn episodes(records: &[TransitionRecord]) -> Vec<EpisodeSummary> {
+    let mut order: Vec<u64> = Vec::new();
+    let mut by_id: std::collections::BTreeMap<u64, Vec<&TransitionRecord>> = std::collections::BTreeMap::new();
+    for r in records {
+        by_id
+            .entry(r.episode)
+            .or_insert_with(|| {
+                order.push(r.episode);
+                Vec::new()
+            })
+            .push(r);
+    }
+    order
+        .into_iter()
+        .map(|id| {
+            let mut recs = by_id.remove(&id).expect("every id was entered");
+            recs.sort_by_key(|r| r.step);
+            EpisodeSummary {
+                id,
+                seed: recs[0].seed,
+                condition: recs[0].condition.clone(),
+                steps: recs.len(),
+                ret: recs.iter().map(|r| r.reward).sum(),
+            }
+        })
+        .collect()
+}
+
 /// One record as pretty JSON, all fields, in declaration order.
 pub fn render_record(record: &TransitionRecord) -> String {
     serde_json::to_string_pretty(record).expect("a TransitionRecord always serializes")

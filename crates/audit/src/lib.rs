@@ -26,8 +26,8 @@ mod schema;
 mod writer;
 
 pub use analysis::{
-    Check, ConditionSummary, QUANTILE_LEVELS, Quantiles, Trap, VERIFY_TOLERANCE, VerifyFailure, VerifyReport,
-    agrees, episode, quantile, render_record, render_records, render_summary, render_traps, summary, traps,
+    Check, ConditionSummary, EpisodeSummary, QUANTILE_LEVELS, Quantiles, Trap, VERIFY_TOLERANCE, VerifyFailure, VerifyReport,
+    agrees, episode, episodes, quantile, render_record, render_records, render_summary, render_traps, summary, traps,
     verify, verify_with_tolerance, worst,
 };
 pub use error::AuditError;

@@ -76,21 +76,13 @@ impl EvalArgs {
     }
 }
 
-/// Films evaluation videos with the renderer (`video.rs`).
+/// Films evaluation videos with the renderer (`video.rs`): replays of the audit log just written.
 #[derive(Debug)]
 pub struct Videos;
 
 impl runs::VideoRecorder for Videos {
     fn record(&self, job: &runs::VideoJob<'_>) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
-        let files = crate::video::record_panel(
-            job.panel,
-            job.scene,
-            job.actions,
-            job.per_condition,
-            job.conditions,
-            job.policy,
-            &job.dir,
-        )?;
+        let files = crate::video::record_panel(job)?;
         if !files.is_empty() {
             eprintln!("videos: {} files in {}", files.len(), job.dir.display());
         }

@@ -3,7 +3,9 @@
 
 mod auditcmd;
 mod bench;
+mod contact;
 mod evalcmd;
+mod overlay;
 mod progress;
 mod reportcmd;
 mod rollout;
@@ -88,6 +90,16 @@ enum Command {
     ///   pushbench report sweeps/out/stabilizers/cells --out report/ --baseline replay-on_target-hard_double-off
     #[command(verbatim_doc_comment)]
     Report(reportcmd::ReportArgs),
+    /// Re-render one episode of an evaluation's audit log as an MP4 (or one frame as a PNG):
+    /// replayed from its seed, condition and logged actions, every step's obs_hash checked
+    /// against the log (a mismatch is refused, naming the step), with the text overlay and the
+    /// perceived-pose ghost.
+    ///
+    /// Examples:
+    ///   pushbench video runs/dqn-s0/eval/audit.mcap --episode 12
+    ///   pushbench video runs/dqn-s0/eval/audit.mcap --episode 12 --out last.png --frame last
+    #[command(verbatim_doc_comment)]
+    Video(video::VideoArgs),
     /// Measure speed against floors measured in the same run.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -148,6 +160,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Sweep(args) => sweep::run(&args, interrupt_flag()),
         Command::SweepCell(args) => sweep::run_cell(&args, interrupt_flag()),
         Command::Report(args) => reportcmd::run(&args),
+        Command::Video(args) => video::run(&args),
     }
 }
 

@@ -1,4 +1,5 @@
-//! `pushbench report DIR… --out report/`: the benchmark table from run directories alone.
+//! `pushbench report DIR… --out report/`: the benchmark table from run directories alone, and
+//! a contact sheet per table (`contact.rs`) where the runs kept their evaluation audit logs.
 
 use std::path::{Path, PathBuf};
 
@@ -26,6 +27,10 @@ pub struct ReportArgs {
     /// for a report published in the repository (results/), whose readers have no sweeps/out/.
     #[arg(long)]
     pub publish: bool,
+    /// Skip the contact sheets (one PNG per table: first and last frames of each variant's
+    /// worst episode per condition, replayed from the runs' evaluation audit logs).
+    #[arg(long)]
+    pub no_contact_sheets: bool,
 }
 
 /// Prints a built table and where it was written.
@@ -40,7 +45,14 @@ pub fn run(args: &ReportArgs) -> Result<()> {
         any_checkpoint: args.any_checkpoint,
         publish: args.publish,
     };
-    let table = runs::build_report_with(&args.dirs, &args.out, &opts)?;
+    let (mut table, collected) = runs::prepare_report(&args.dirs, &args.out, &opts)?;
+    if !args.no_contact_sheets {
+        std::fs::create_dir_all(&args.out)?;
+        for f in crate::contact::draw_sheets(&mut table, &collected, &args.out)? {
+            eprintln!("contact sheet: {}", f.display());
+        }
+    }
+    runs::write_report(&table, &args.out)?;
     print(&table, &args.out);
     Ok(())
 }

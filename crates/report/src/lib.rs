@@ -7,6 +7,8 @@
 //! Report::write(out)                   table.md, table.csv, table.json,
 //!                                      learning_curves.svg, td_quantiles.svg,
 //!                                      heatmap.svg
+//! contact::contact_sheet_plans(..)     which episode each sheet cell shows (the
+//!                                      front end that links the renderer draws them)
 //! ```
 //!
 //! Policy decisions:
@@ -25,6 +27,7 @@
 //!   for the same inputs and do not depend on the order directories were given in.
 
 mod collect;
+pub mod contact;
 mod publish;
 mod render;
 pub mod stats;

@@ -111,6 +111,14 @@ impl Report {
         for p in &self.panels {
             let _ = writeln!(s, "## Panel `{}` · `{}`\n", p.panel, p.panel_hash);
             let _ = writeln!(s, "Conditions: {}.\n", p.conditions.join(", "));
+            if let Some(file) = &p.contact_sheet {
+                let _ = writeln!(
+                    s,
+                    "Contact sheet: [{file}]({file}), the first and last frame of each variant's worst \
+                     episode (lowest return) under each condition, the perceived object pose drawn as a \
+                     blue ghost.\n"
+                );
+            }
             let poi_head = match &self.baseline {
                 Some(b) => format!("P(improvement vs {b}) [95% CI]"),
                 None => "P(improvement vs baseline)".into(),

@@ -146,6 +146,10 @@ pub struct PanelTable {
     pub rows: Vec<Row>,
     /// Remarks (e.g. why there is no probability of improvement).
     pub notes: Vec<String>,
+    /// The table's contact sheet (a PNG beside the table, [`crate::contact`]), when one was
+    /// drawn.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub contact_sheet: Option<String>,
 }
 
 /// A run not in the statistics.
@@ -470,6 +474,7 @@ pub fn build(records: &[RunRecord], baseline: Option<&str>) -> Result<Report, Re
             variants: vs.iter().map(|v| (*v).into()).collect(),
             rows,
             notes,
+            contact_sheet: None,
         });
     }
     panels.sort_by(|a, b| (&a.panel, &a.panel_hash).cmp(&(&b.panel, &b.panel_hash)));

@@ -60,11 +60,37 @@ pub enum RunsError {
         /// The set asked for.
         asked: String,
     },
-    /// Videos were asked of a continuous policy.
+    /// Videos were asked of an evaluation that writes no audit log (videos are replays of it).
+    #[error("eval: videos are replayed from the audit log; --videos needs it (drop --no-audit)")]
+    VideosNeedAudit,
+    /// An audit log cannot be replayed: a metadata field, the panel, the scene or the episode
+    /// it names is missing or differs.
+    #[error("replaying {}: {message}", audit.display())]
+    ReplayInput {
+        /// The audit log.
+        audit: PathBuf,
+        /// What is missing or differs (names the field or file).
+        message: String,
+    },
+    /// A replayed episode left the logged one: the video would not show the logged episode.
     #[error(
-        "eval: videos of continuous-action (planar-box) policies are not rendered yet; run without --videos"
+        "replaying episode {episode} of {}: at step {step} the replay's {field} is {replayed}, the log's {logged}; refusing to render an episode other than the one logged",
+        audit.display()
     )]
-    ContinuousVideos,
+    ReplayMismatch {
+        /// The audit log.
+        audit: PathBuf,
+        /// Episode id.
+        episode: u64,
+        /// Step of the first disagreement.
+        step: u32,
+        /// The field compared (`obs_hash`, `next_obs_hash`, `terminated`, …).
+        field: &'static str,
+        /// The log's value.
+        logged: String,
+        /// The replay's value.
+        replayed: String,
+    },
     /// MuJoCo refused (version check).
     #[error(transparent)]
     Sim(#[from] sim::SimError),

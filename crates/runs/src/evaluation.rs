@@ -107,20 +107,20 @@ impl std::fmt::Debug for EvalRequest<'_> {
     }
 }
 
-/// What a [`VideoRecorder`] is asked to film, after the metrics are written.
+/// What a [`VideoRecorder`] is asked to film, after the metrics and the audit log are written:
+/// episodes of that log, replayed from it (see [`crate::replay`]), so any policy, discrete or
+/// continuous, is filmed the same way and the video is the logged episode.
 pub struct VideoJob<'a> {
     /// The panel evaluated.
     pub panel: &'a Panel,
     /// MJCF scene.
     pub scene: &'a Path,
-    /// Action set.
-    pub actions: ActionSet,
+    /// The evaluation's audit log.
+    pub audit: &'a Path,
     /// First K seeds of each condition.
     pub per_condition: usize,
     /// Conditions to film (all when empty; every name is one of the panel's).
     pub conditions: &'a [String],
-    /// Builds the policy (episodes are deterministic: a replay is the evaluated episode).
-    pub policy: &'a dyn Fn() -> Box<dyn Policy + Send>,
     /// Folder for the videos.
     pub dir: PathBuf,
 }
@@ -574,8 +574,8 @@ fn run(
     if opts.videos > 0 && videos.is_none() {
         return Err(RunsError::NoVideoRecorder);
     }
-    if opts.videos > 0 && matches!(player, Player::Continuous(_)) {
-        return Err(RunsError::ContinuousVideos);
+    if opts.videos > 0 && !opts.audit {
+        return Err(RunsError::VideosNeedAudit);
     }
     // Every evaluation records the commit it was built from and the panel file, unless the
     // caller gave them, and which scene ran: part of every result's identity (the report
@@ -608,6 +608,7 @@ fn run(
     meta.insert("panel".into(), panel.name.clone());
     meta.insert("panel_hash".into(), panel.hash.clone());
     meta.insert("policy".into(), policy_name);
+    meta.insert(crate::replay::ACTION_SET_KEY.into(), actions.name().into());
     let audit_path = out.join("audit.mcap");
     let mut writer = if opts.audit { Some(audit::AuditWriter::create(&audit_path, &meta)?) } else { None };
     let (gamma, source) = match &player {
@@ -674,15 +675,14 @@ fn run(
     report.provenance = provenance;
     eval::output::write_report(out, &report)?;
     if opts.videos > 0
-        && let (Some(recorder), Player::PerEpisode(r)) = (videos, &player)
+        && let Some(recorder) = videos
     {
         let job = VideoJob {
             panel,
             scene: &opts.scene,
-            actions,
+            audit: &audit_path,
             per_condition: opts.videos,
             conditions: &opts.video_conditions,
-            policy: r.policy,
             dir: out.join("videos"),
         };
         recorder.record(&job).map_err(RunsError::Video)?;

@@ -23,6 +23,7 @@ mod evaluation;
 mod external;
 pub mod gemm_threads;
 mod progress;
+pub mod replay;
 mod sweep;
 mod train;
 mod train_continuous;
@@ -37,7 +38,8 @@ pub use external::{ExternalRun, record_external_run};
 pub use progress::{Finish, Progress, Silent, Unit};
 pub use sweep::{
     Cell, CellOptions, CellTiming, ReportOptions, Sweep, SweepOptions, SweepOutcome, SweepTiming,
-    TIMING_FILE, Variant, WorkSource, build_report, build_report_with, run_cell, run_sweep,
+    TIMING_FILE, Variant, WorkSource, build_report, build_report_with, prepare_report, run_cell, run_sweep,
+    write_report,
 };
 /// The discrete action set named `name`, for `what` (`train`, `eval`, …): an unknown name is
 /// the task's error, a continuous set ([`task::ActionSet::PlanarBox`]) a

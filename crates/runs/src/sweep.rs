@@ -861,18 +861,34 @@ pub fn build_report_with(
     out: &Path,
     opts: &ReportOptions,
 ) -> Result<report::Report, RunsError> {
-    let records = report::collect_with(dirs, report::CollectOptions { any_checkpoint: opts.any_checkpoint })?;
-    let records = if opts.publish {
-        report::publish_evidence(&records, out)
-            .map_err(|source| RunsError::ReportWrite { out: out.to_path_buf(), source: Box::new(source) })?
-    } else {
-        records
-    };
-    let table = report::build(&records, opts.baseline.as_deref())?;
-    table
-        .write(out)
-        .map_err(|source| RunsError::ReportWrite { out: out.to_path_buf(), source: Box::new(source) })?;
+    let (table, _) = prepare_report(dirs, out, opts)?;
+    write_report(&table, out)?;
     Ok(table)
+}
+
+/// The table of [`build_report_with`], not yet written, with the runs as collected (before
+/// publishing: their directories hold the audit logs a contact sheet is drawn from).
+pub fn prepare_report(
+    dirs: &[PathBuf],
+    out: &Path,
+    opts: &ReportOptions,
+) -> Result<(report::Report, Vec<report::RunRecord>), RunsError> {
+    let collected = report::collect_with(dirs, report::CollectOptions { any_checkpoint: opts.any_checkpoint })?;
+    let published;
+    let records = if opts.publish {
+        published = report::publish_evidence(&collected, out)
+            .map_err(|source| RunsError::ReportWrite { out: out.to_path_buf(), source: Box::new(source) })?;
+        &published
+    } else {
+        &collected
+    };
+    let table = report::build(records, opts.baseline.as_deref())?;
+    Ok((table, collected))
+}
+
+/// Writes a table of [`prepare_report`] into `out`.
+pub fn write_report(table: &report::Report, out: &Path) -> Result<(), RunsError> {
+    table.write(out).map_err(|source| RunsError::ReportWrite { out: out.to_path_buf(), source: Box::new(source) })
 }
 
 /// The scripted reference policy evaluated on the sweep's panel, as a run directory the report

@@ -25,7 +25,7 @@ use mujoco_rs::prelude::{MjData, MjModel};
 pub use error::SimError;
 pub use identity::{SHIPPED_SCENE_SHA256, SceneIdentity};
 #[cfg(feature = "render")]
-pub use render::FrameRenderer;
+pub use render::{FrameRenderer, GHOST_MARGIN, GHOST_RGBA, Ghost};
 pub use scene::SceneIds;
 
 /// The MuJoCo version every result of this build is computed with.
