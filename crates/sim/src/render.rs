@@ -18,7 +18,7 @@ use crate::{Sim, SimError};
 /// How much larger than the object the ghost is drawn, per half-size, m.
 pub const GHOST_MARGIN: f64 = 0.002;
 /// The ghost's colour (RGBA; translucent).
-pub const GHOST_RGBA: [f32; 4] = [0.15, 0.55, 1.0, 0.5];
+pub const GHOST_RGBA: [f32; 4] = [0.15, 0.55, 1.0, 0.4];
 
 /// A perceived object pose to draw as a translucent box: position (world, m) and yaw about
 /// world z (rad).
