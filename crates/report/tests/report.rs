@@ -781,3 +781,63 @@ fn published_evidence_rebuilds_the_same_table() {
     let curve = std::fs::read_to_string(out.join("runs/good/seed-0/metrics.jsonl")).unwrap();
     assert!(curve.lines().all(|l| l.contains("eval/success_rate")), "only the learning curve: {curve}");
 }
+
+/// An evaluation audit log for `dir` with one episode per (id, condition, seed, rewards), written
+/// by the audit crate's own writer.
+fn write_audit(dir: &Path, episodes: &[(u64, &str, u64, &[f64])]) {
+    let path = dir.join("eval/audit.mcap");
+    let mut w = audit::AuditWriter::create(&path, &Default::default()).unwrap();
+    for (id, condition, seed, rewards) in episodes {
+        for (step, r) in rewards.iter().enumerate() {
+            let rec: audit::TransitionRecord = serde_json::from_value(json!({
+                "run": "r", "episode": id, "step": step, "seed": seed, "condition": condition,
+                "source": format!("rollout: {condition}"), "obs_hash": "0000000000000000",
+                "next_obs_hash": "0000000000000000", "action_id": 0, "action_name": "hold", "action": null,
+                "reward": r, "terms": null, "terminated": step + 1 == rewards.len(), "truncated": false,
+                "gamma": null, "online_q": null, "q_all": null, "critic_q": null, "next_value": null,
+                "bootstrap_action": null, "bootstrap_next_action": null, "bootstrap_source": null,
+                "bootstrap": null, "target_y": null, "td_error": null, "epsilon": 0.0, "greedy_action": null
+            }))
+            .unwrap();
+            w.write_transition(&rec, audit::episode_log_time(*id, step as u32 + 1)).unwrap();
+        }
+    }
+    w.finish().unwrap();
+}
+
+#[test]
+fn contact_sheets_show_each_rows_worst_episode_from_the_runs_audit_logs() {
+    let tmp = Tmp::new("contact");
+    let out = sweep(tmp.path());
+    // good/seed-0 and good/seed-1 kept their logs; the worst nominal episode is in seed 1, the
+    // worst heavy one in seed 0; ties go to the first run, then the first episode.
+    write_audit(
+        &out.join("good/seed-0"),
+        &[(0, "nominal", 1000, &[0.5, 0.1]), (1, "nominal", 1001, &[-0.2]), (2, "heavy", 1000, &[-1.0, 0.0])],
+    );
+    write_audit(
+        &out.join("good/seed-1"),
+        &[(0, "nominal", 1000, &[-0.3, -0.1]), (1, "heavy", 1000, &[-1.0]), (2, "heavy", 1001, &[0.2])],
+    );
+    let records = collect(std::slice::from_ref(&out)).unwrap();
+    let r = build(&records, Some("base")).unwrap();
+    let plans = report::contact::contact_sheet_plans(&r, &records);
+    assert_eq!(plans.len(), 1);
+    let plan = &plans[0];
+    assert_eq!(plan.file, "contact_sheet.png");
+    assert!(plan.has_picks());
+    let pick = |variant: &str, cond: &str| plan.cell(variant, cond).unwrap().pick.clone();
+    let nominal = pick("good", "nominal").unwrap();
+    assert_eq!((nominal.run_seed, nominal.episode.id, nominal.episode.steps), (Some(1), 0, 2));
+    assert!((nominal.episode.ret - -0.4).abs() < 1e-12);
+    assert!(nominal.audit.ends_with("good/seed-1/eval/audit.mcap"));
+    let heavy = pick("good", "heavy").unwrap();
+    assert_eq!((heavy.run_seed, heavy.episode.id, heavy.episode.seed), (Some(0), 2, 1000));
+    // A variant none of whose runs kept a log: a cell that says why, not a guess.
+    let why = pick("base", "nominal").unwrap_err();
+    assert!(why.contains("no audit log"), "{why}");
+    // table.md links the sheet once it is drawn.
+    let mut r = r;
+    r.panels[0].contact_sheet = Some(plan.file.clone());
+    assert!(r.markdown().contains("[contact_sheet.png](contact_sheet.png)"));
+}
