@@ -132,7 +132,12 @@ fn probe(video: &std::path::Path) -> String {
         .arg(video)
         .output()
         .unwrap();
-    assert!(probe.status.success(), "ffprobe {}: {}", video.display(), String::from_utf8_lossy(&probe.stderr));
+    assert!(
+        probe.status.success(),
+        "ffprobe {}: {}",
+        video.display(),
+        String::from_utf8_lossy(&probe.stderr)
+    );
     String::from_utf8_lossy(&probe.stdout).trim().to_string()
 }
 
@@ -162,8 +167,19 @@ fn decode_png(path: &std::path::Path) -> (usize, usize, Vec<u8>) {
 }
 
 /// `pushbench video LOG --episode ID --out PNG FLAGS`, decoded.
-fn still(log: &std::path::Path, episode: u64, flags: &[&str], png: &std::path::Path) -> (usize, usize, Vec<u8>) {
-    let o = pushbench(&["video"]).arg(log).args(["--episode", &episode.to_string(), "--out"]).arg(png).args(flags).output().unwrap();
+fn still(
+    log: &std::path::Path,
+    episode: u64,
+    flags: &[&str],
+    png: &std::path::Path,
+) -> (usize, usize, Vec<u8>) {
+    let o = pushbench(&["video"])
+        .arg(log)
+        .args(["--episode", &episode.to_string(), "--out"])
+        .arg(png)
+        .args(flags)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     decode_png(png)
 }
@@ -171,7 +187,12 @@ fn still(log: &std::path::Path, episode: u64, flags: &[&str], png: &std::path::P
 /// Pixels (x, y) where two frames of the same size differ.
 fn differing(a: &[u8], b: &[u8], width: usize) -> Vec<(usize, usize)> {
     assert_eq!(a.len(), b.len());
-    a.chunks(3).zip(b.chunks(3)).enumerate().filter(|(_, (p, q))| p != q).map(|(i, _)| (i % width, i / width)).collect()
+    a.chunks(3)
+        .zip(b.chunks(3))
+        .enumerate()
+        .filter(|(_, (p, q))| p != q)
+        .map(|(i, _)| (i % width, i / width))
+        .collect()
 }
 
 fn centroid(px: &[(usize, usize)]) -> (f64, f64) {
@@ -188,14 +209,23 @@ fn video_rerenders_any_logged_episode_after_the_fact() {
     let eps = episodes(&log);
     let (id, _, _, steps) = eps.iter().find(|e| e.2 == "friction-x0.3").unwrap().clone();
     let out = log.parent().unwrap().join("again.mp4");
-    let o = pushbench(&["video"]).arg(&log).args(["--episode", &id.to_string(), "--out"]).arg(&out).output().unwrap();
+    let o = pushbench(&["video"])
+        .arg(&log)
+        .args(["--episode", &id.to_string(), "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // One frame at reset and one per logged transition.
     assert_eq!(probe(&out), format!("640,480,{}", steps + 1), "width,height,frames");
     // An episode the log does not have is refused, naming it.
     let o = pushbench(&["video"]).arg(&log).args(["--episode", "999999"]).output().unwrap();
     assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("no episode 999999"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("no episode 999999"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 }
 
 #[test]
@@ -249,7 +279,12 @@ fn the_ghost_coincides_with_the_block_at_nominal_and_moves_with_the_camera_shift
     let b = centroid(&block);
     let nominal = differing(&frame("nominal", true), &nominal_plain, 640);
     let shifted = differing(&frame("camera-shift-2cm", true), &shift_plain, 640);
-    assert!(nominal.len() > 200 && shifted.len() > 200, "ghost pixels: {} / {}", nominal.len(), shifted.len());
+    assert!(
+        nominal.len() > 200 && shifted.len() > 200,
+        "ghost pixels: {} / {}",
+        nominal.len(),
+        shifted.len()
+    );
     let (n, s) = (centroid(&nominal), centroid(&shifted));
     // At nominal the perceived pose is the true one: the ghost wraps the block (its centre
     // within a few pixels of the block's lit top face: the ghost's side faces show in
@@ -282,14 +317,27 @@ fn a_log_whose_hashes_do_not_replay_is_refused_naming_the_step() {
     }
     w.finish().unwrap();
     let out = log.with_file_name("tampered.mp4");
-    let o = pushbench(&["video"]).arg(&tampered).args(["--episode", &id.to_string(), "--out"]).arg(&out).output().unwrap();
+    let o = pushbench(&["video"])
+        .arg(&tampered)
+        .args(["--episode", &id.to_string(), "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "a tampered log was filmed");
-    assert!(err.contains(&format!("episode {id}")) && err.contains("at step 7") && err.contains("obs_hash"), "{err}");
+    assert!(
+        err.contains(&format!("episode {id}")) && err.contains("at step 7") && err.contains("obs_hash"),
+        "{err}"
+    );
     assert!(!out.exists(), "nothing is written for a refused episode");
     // The untouched episodes of the same copy still replay.
     let (other, ..) = episodes(&log)[0].clone();
-    let ok = pushbench(&["video"]).arg(&tampered).args(["--episode", &other.to_string(), "--out"]).arg(&out).output().unwrap();
+    let ok = pushbench(&["video"])
+        .arg(&tampered)
+        .args(["--episode", &other.to_string(), "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
     assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
 }
 
@@ -301,7 +349,8 @@ fn continuous_policies_get_videos() {
     let dir = tmp("td3");
     std::fs::create_dir_all(&dir).unwrap();
     // configs/td3.toml shrunk to seconds.
-    let mut table: toml::Table = std::fs::read_to_string(root().join("configs/td3.toml")).unwrap().parse().unwrap();
+    let mut table: toml::Table =
+        std::fs::read_to_string(root().join("configs/td3.toml")).unwrap().parse().unwrap();
     table.insert("total_timesteps".into(), 300.into());
     table.insert("learning_starts".into(), 100.into());
     table.insert("batch_size".into(), 32.into());
@@ -311,16 +360,34 @@ fn continuous_policies_get_videos() {
     let config = dir.join("td3-small.toml");
     std::fs::write(&config, toml::to_string(&table).unwrap()).unwrap();
     let run = dir.join("run");
-    let o = pushbench(&["train", "--config"]).arg(&config).args(["--seed", "0", "--out"]).arg(&run).output().unwrap();
+    let o = pushbench(&["train", "--config"])
+        .arg(&config)
+        .args(["--seed", "0", "--out"])
+        .arg(&run)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let eval = run.join("eval");
     let mut c = pushbench(&["eval", "--checkpoint"]);
-    c.arg(&run).args(["--panel", "panels/smoke.toml", "--videos", "1", "--video-conditions", "camera-shift-2cm", "--out"]).arg(&eval);
+    c.arg(&run)
+        .args([
+            "--panel",
+            "panels/smoke.toml",
+            "--videos",
+            "1",
+            "--video-conditions",
+            "camera-shift-2cm",
+            "--out",
+        ])
+        .arg(&eval);
     let o = c.output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let log = eval.join("audit.mcap");
     let f = audit::read_audit(&log).unwrap();
-    assert!(f.transitions.iter().all(|r| r.action.is_some() && r.critic_q.is_some()), "a continuous log with critics");
+    assert!(
+        f.transitions.iter().all(|r| r.action.is_some() && r.critic_q.is_some()),
+        "a continuous log with critics"
+    );
     let steps = episodes(&log).iter().find(|e| e.2 == "camera-shift-2cm" && e.1 == 1000).unwrap().3;
     assert_eq!(probe(&eval.join("videos/camera-shift-2cm-seed1000.mp4")), format!("640,480,{}", steps + 1));
 }
@@ -332,12 +399,26 @@ fn the_report_draws_a_contact_sheet_per_table_and_links_it() {
     }
     let dir = tmp("sheet");
     let run = dir.join("dqn");
-    let train = pushbench(&["train", "--config", "tests/fixtures/tiny-dqn.toml", "--seed", "3", "--total-timesteps", "600", "--out"])
+    let train = pushbench(&[
+        "train",
+        "--config",
+        "tests/fixtures/tiny-dqn.toml",
+        "--seed",
+        "3",
+        "--total-timesteps",
+        "600",
+        "--out",
+    ])
+    .arg(&run)
+    .output()
+    .unwrap();
+    assert!(train.status.success(), "{}", String::from_utf8_lossy(&train.stderr));
+    let eval = pushbench(&["eval", "--checkpoint"])
         .arg(&run)
+        .args(["--panel", "panels/smoke.toml", "--out"])
+        .arg(run.join("eval"))
         .output()
         .unwrap();
-    assert!(train.status.success(), "{}", String::from_utf8_lossy(&train.stderr));
-    let eval = pushbench(&["eval", "--checkpoint"]).arg(&run).args(["--panel", "panels/smoke.toml", "--out"]).arg(run.join("eval")).output().unwrap();
     assert!(eval.status.success(), "{}", String::from_utf8_lossy(&eval.stderr));
     let out = dir.join("report");
     let o = pushbench(&["report"]).arg(&run).arg("--out").arg(&out).output().unwrap();
@@ -357,6 +438,10 @@ fn the_report_draws_a_contact_sheet_per_table_and_links_it() {
     let bare = dir.join("bare");
     let o = pushbench(&["report"]).arg(copy.join("runs")).arg("--out").arg(&bare).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("no contact sheet"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("no contact sheet"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     assert!(!bare.join("contact_sheet.png").exists());
 }

@@ -339,7 +339,8 @@ pub struct EpisodeSummary {
 /// Every episode of `records`, in order of first appearance.
 pub fn episodes(records: &[TransitionRecord]) -> Vec<EpisodeSummary> {
     let mut order: Vec<u64> = Vec::new();
-    let mut by_id: std::collections::BTreeMap<u64, Vec<&TransitionRecord>> = std::collections::BTreeMap::new();
+    let mut by_id: std::collections::BTreeMap<u64, Vec<&TransitionRecord>> =
+        std::collections::BTreeMap::new();
     for r in records {
         by_id
             .entry(r.episode)

@@ -26,9 +26,9 @@ mod schema;
 mod writer;
 
 pub use analysis::{
-    Check, ConditionSummary, EpisodeSummary, QUANTILE_LEVELS, Quantiles, Trap, VERIFY_TOLERANCE, VerifyFailure, VerifyReport,
-    agrees, episode, episodes, quantile, render_record, render_records, render_summary, render_traps, summary, traps,
-    verify, verify_with_tolerance, worst,
+    Check, ConditionSummary, EpisodeSummary, QUANTILE_LEVELS, Quantiles, Trap, VERIFY_TOLERANCE,
+    VerifyFailure, VerifyReport, agrees, episode, episodes, quantile, render_record, render_records,
+    render_summary, render_traps, summary, traps, verify, verify_with_tolerance, worst,
 };
 pub use error::AuditError;
 pub use reader::{AuditFile, Completeness, DamagedRecord, read_audit};

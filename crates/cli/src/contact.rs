@@ -29,7 +29,11 @@ const BACKGROUND: [u8; 3] = [28, 28, 32];
 
 /// Draws the sheet of every table of `table` that has an episode to show into `out`, and
 /// records each file in its table (so table.md links it). Returns the files written.
-pub fn draw_sheets(table: &mut report::Report, records: &[report::RunRecord], out: &Path) -> Result<Vec<PathBuf>> {
+pub fn draw_sheets(
+    table: &mut report::Report,
+    records: &[report::RunRecord],
+    out: &Path,
+) -> Result<Vec<PathBuf>> {
     let plans = contact_sheet_plans(table, records);
     let mut written = Vec::new();
     for plan in &plans {
@@ -70,7 +74,8 @@ fn draw(plan: &SheetPlan) -> Result<Image> {
     }
     let scene = logs.values().find_map(|l| l.as_ref().ok().map(|l| l.scene().to_path_buf()));
     let scene = scene.unwrap_or_else(|| PathBuf::from(sim::DEFAULT_SCENE));
-    let mut studio = Studio::open(&scene, Style { width: TILE_W, height: TILE_H, overlay: false, ghost: true })?;
+    let mut studio =
+        Studio::open(&scene, Style { width: TILE_W, height: TILE_H, overlay: false, ghost: true })?;
     let font = Typeface::load()?;
     let lh = font.line_height(PX);
     let col_w = 2 * TILE_W + GAP;
@@ -86,28 +91,45 @@ fn draw(plan: &SheetPlan) -> Result<Image> {
         PX,
         &[
             Span::new(format!("panel {}  ", plan.panel), ORANGE),
-            Span::new("worst episode (lowest return) of each variant under each condition: first | last frame", WHITE),
+            Span::new(
+                "worst episode (lowest return) of each variant under each condition: first | last frame",
+                WHITE,
+            ),
         ],
     );
     for (vi, (variant, name)) in plan.variants.iter().enumerate() {
         let x0 = LABEL_W + vi * (col_w + VARIANT_GAP);
         font.draw(&mut img, x0 as f32, (GAP + lh) as f32, PX, &[Span::new(clip(name, col_w, PX), WHITE)]);
         font.draw(&mut img, x0 as f32, (GAP + 2 * lh) as f32, PX, &[Span::new("first", GREY)]);
-        font.draw(&mut img, (x0 + TILE_W + GAP) as f32, (GAP + 2 * lh) as f32, PX, &[Span::new("last", GREY)]);
+        font.draw(
+            &mut img,
+            (x0 + TILE_W + GAP) as f32,
+            (GAP + 2 * lh) as f32,
+            PX,
+            &[Span::new("last", GREY)],
+        );
         for (ci, condition) in plan.conditions.iter().enumerate() {
             let y0 = header_h + ci * row_h;
             if vi == 0 {
-                font.draw(&mut img, GAP as f32, (y0 + TILE_H / 2) as f32, PX, &[Span::new(clip(condition, LABEL_W, PX), ORANGE)]);
+                font.draw(
+                    &mut img,
+                    GAP as f32,
+                    (y0 + TILE_H / 2) as f32,
+                    PX,
+                    &[Span::new(clip(condition, LABEL_W, PX), ORANGE)],
+                );
             }
             let Some(cell) = plan.cell(variant, condition) else { continue };
             let frames = match &cell.pick {
                 Err(why) => Err(why.clone()),
                 Ok(pick) => match logs.get(&pick.audit).expect("opened above") {
                     Err(why) => Err(why.clone()),
-                    Ok(log) => log
-                        .episode(pick.episode.id)
-                        .map_err(|e| runs::error_chain(&e))
-                        .and_then(|ep| stills(&mut studio, &ep, &[Still::At(0), Still::Last]).map_err(|e| format!("{e:#}"))),
+                    Ok(log) => {
+                        log.episode(pick.episode.id).map_err(|e| runs::error_chain(&e)).and_then(|ep| {
+                            stills(&mut studio, &ep, &[Still::At(0), Still::Last])
+                                .map_err(|e| format!("{e:#}"))
+                        })
+                    }
                 },
             };
             match frames {
@@ -117,13 +139,26 @@ fn draw(plan: &SheetPlan) -> Result<Image> {
                     let pick = cell.pick.as_ref().expect("frames come from a pick");
                     let e = &pick.episode;
                     let run = pick.run_seed.map(|s| format!("run seed {s} · ")).unwrap_or_default();
-                    let caption = format!("{run}episode seed {} · return {:+.3} · {} steps", e.seed, e.ret, e.steps);
-                    font.draw(&mut img, x0 as f32, (y0 + TILE_H + GAP) as f32, PX, &[Span::new(caption, GREY)]);
+                    let caption =
+                        format!("{run}episode seed {} · return {:+.3} · {} steps", e.seed, e.ret, e.steps);
+                    font.draw(
+                        &mut img,
+                        x0 as f32,
+                        (y0 + TILE_H + GAP) as f32,
+                        PX,
+                        &[Span::new(caption, GREY)],
+                    );
                 }
                 Err(why) => {
                     eprintln!("note: contact sheet {}: {variant} under {condition}: {why}", plan.file);
                     for (i, line) in wrap(&why, col_w, PX).iter().take(TILE_H / lh).enumerate() {
-                        font.draw(&mut img, x0 as f32, (y0 + i * lh) as f32, PX, &[Span::new(line.clone(), DIM)]);
+                        font.draw(
+                            &mut img,
+                            x0 as f32,
+                            (y0 + i * lh) as f32,
+                            PX,
+                            &[Span::new(line.clone(), DIM)],
+                        );
                     }
                 }
             }
@@ -146,7 +181,11 @@ fn fits(width: usize, px: f32) -> usize {
 
 fn clip(s: &str, width: usize, px: f32) -> String {
     let n = fits(width, px);
-    if s.chars().count() <= n { s.to_string() } else { s.chars().take(n.saturating_sub(1)).chain(['~']).collect() }
+    if s.chars().count() <= n {
+        s.to_string()
+    } else {
+        s.chars().take(n.saturating_sub(1)).chain(['~']).collect()
+    }
 }
 
 fn wrap(s: &str, width: usize, px: f32) -> Vec<String> {

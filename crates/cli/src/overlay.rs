@@ -108,7 +108,8 @@ impl Typeface {
     /// Loads a TrueType font file.
     pub fn from_file(path: &Path) -> Result<Self> {
         let bytes = std::fs::read(path).with_context(|| format!("reading font {}", path.display()))?;
-        let font = FontVec::try_from_vec(bytes).with_context(|| format!("{} is not a TrueType font", path.display()))?;
+        let font = FontVec::try_from_vec(bytes)
+            .with_context(|| format!("{} is not a TrueType font", path.display()))?;
         Ok(Self { font })
     }
 

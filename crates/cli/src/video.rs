@@ -59,7 +59,8 @@ impl Studio {
     pub fn open(scene: &Path, style: Style) -> Result<Self> {
         let font = Typeface::load()?;
         let sim = sim::Sim::load(scene).with_context(|| format!("loading scene {}", scene.display()))?;
-        let renderer = sim::FrameRenderer::new(&sim, style.width, style.height).context("no offscreen GL context")?;
+        let renderer =
+            sim::FrameRenderer::new(&sim, style.width, style.height).context("no offscreen GL context")?;
         Ok(Self { renderer, font, style })
     }
 
@@ -105,7 +106,10 @@ fn overlay_lines(replay: &Replay<'_>) -> Vec<Vec<Span>> {
     let touching = task::obs::values(replay.obs(), &contact)[0] > 0.5;
     let mut lines = vec![vec![
         Span::new(format!("{}  ", ep.condition.name), ORANGE),
-        Span::new(format!("seed {}  episode {}  step {}/{}", ep.seed, ep.id, replay.index(), ep.steps()), WHITE),
+        Span::new(
+            format!("seed {}  episode {}  step {}/{}", ep.seed, ep.id, replay.index(), ep.steps()),
+            WHITE,
+        ),
     ]];
     let Some((rec, info)) = replay.last_step() else {
         lines.push(vec![Span::new("reset: no action yet", GREY)]);
@@ -114,7 +118,8 @@ fn overlay_lines(replay: &Replay<'_>) -> Vec<Vec<Span>> {
     let mut action = vec![Span::new(format!("action {}", rec.action_label_short()), WHITE)];
     match (&rec.critic_q, &rec.q_all, rec.online_q) {
         (Some(qs), _, _) => {
-            let parts: Vec<String> = qs.iter().enumerate().map(|(i, q)| format!("Q{} {}", i + 1, num(*q))).collect();
+            let parts: Vec<String> =
+                qs.iter().enumerate().map(|(i, q)| format!("Q{} {}", i + 1, num(*q))).collect();
             action.push(Span::new(format!("   {}", parts.join("  ")), CYAN));
         }
         (None, Some(all), q) => {
@@ -132,7 +137,8 @@ fn overlay_lines(replay: &Replay<'_>) -> Vec<Vec<Span>> {
     };
     lines.push(vec![Span::new(format!("reward {}", num(rec.reward)), WHITE), td]);
     let e = &info.events;
-    let tag = |on: bool, name: &str, color: [u8; 3]| Span::new(format!("{name}  "), if on { color } else { DIM });
+    let tag =
+        |on: bool, name: &str, color: [u8; 3]| Span::new(format!("{name}  "), if on { color } else { DIM });
     let mut events = vec![
         tag(touching, "contact", CYAN),
         tag(e.collision_onset, "collision", RED),
@@ -195,7 +201,11 @@ impl Mp4 {
     }
 
     fn frame(&mut self, img: &Image) -> Result<()> {
-        self.stdin.as_mut().expect("open until finish").write_all(&img.rgb).context("writing a frame to ffmpeg")?;
+        self.stdin
+            .as_mut()
+            .expect("open until finish")
+            .write_all(&img.rgb)
+            .context("writing a frame to ffmpeg")?;
         self.frames += 1;
         Ok(())
     }
@@ -204,7 +214,11 @@ impl Mp4 {
         drop(self.stdin.take());
         let out = self.child.wait_with_output()?;
         if !out.status.success() {
-            bail!("ffmpeg failed on {}: {}", self.path.display(), String::from_utf8_lossy(&out.stderr).trim());
+            bail!(
+                "ffmpeg failed on {}: {}",
+                self.path.display(),
+                String::from_utf8_lossy(&out.stderr).trim()
+            );
         }
         Ok(self.frames)
     }
@@ -305,17 +319,20 @@ pub fn record_panel(job: &runs::VideoJob<'_>) -> Result<Vec<PathBuf>> {
         panel: Some(job.panel.path.clone()),
         scene: Some(job.scene.to_path_buf()),
     })?;
-    let mut studio = match Studio::open(job.scene, Style::default()).and_then(|s| ffmpeg_present().map(|()| s)) {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("note: no evaluation videos: {e:#}");
-            return Ok(Vec::new());
-        }
-    };
+    let mut studio =
+        match Studio::open(job.scene, Style::default()).and_then(|s| ffmpeg_present().map(|()| s)) {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("note: no evaluation videos: {e:#}");
+                return Ok(Vec::new());
+            }
+        };
     std::fs::create_dir_all(&job.dir).with_context(|| format!("creating {}", job.dir.display()))?;
     let episodes = log.episodes();
     let mut written = Vec::new();
-    for cond in job.panel.conditions.iter().filter(|c| job.conditions.is_empty() || job.conditions.contains(&c.name)) {
+    for cond in
+        job.panel.conditions.iter().filter(|c| job.conditions.is_empty() || job.conditions.contains(&c.name))
+    {
         for &seed in job.panel.seeds.iter().take(job.per_condition) {
             let Some(summary) = episodes.iter().find(|e| e.condition == cond.name && e.seed == seed) else {
                 bail!("{} has no episode of seed {seed} under {}", job.audit.display(), cond.name);
@@ -376,17 +393,33 @@ pub fn run(args: &VideoArgs) -> Result<()> {
     })?;
     let episode = log.episode(args.episode)?;
     let out = args.out.clone().unwrap_or_else(|| {
-        args.audit.parent().unwrap_or(Path::new(".")).join("videos").join(format!("episode-{}.mp4", args.episode))
+        args.audit
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join("videos")
+            .join(format!("episode-{}.mp4", args.episode))
     });
     let style = Style { overlay: !args.no_overlay, ghost: !args.no_ghost, ..Style::default() };
     let mut studio = Studio::open(log.scene(), style)?;
     if out.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) {
         let img = stills(&mut studio, &episode, &[args.frame])?.remove(0);
         write_png(&img, &out)?;
-        println!("written: {} ({}x{}, episode {} state {:?})", out.display(), img.width, img.height, episode.id, args.frame);
+        println!(
+            "written: {} ({}x{}, episode {} state {:?})",
+            out.display(),
+            img.width,
+            img.height,
+            episode.id,
+            args.frame
+        );
     } else {
         let frames = film(&mut studio, &episode, &out)?;
-        println!("written: {} ({frames} frames, episode {} of {})", out.display(), episode.id, args.audit.display());
+        println!(
+            "written: {} ({frames} frames, episode {} of {})",
+            out.display(),
+            episode.id,
+            args.audit.display()
+        );
     }
     Ok(())
 }

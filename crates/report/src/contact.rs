@@ -89,15 +89,18 @@ pub fn contact_sheet_plans(report: &Report, records: &[RunRecord]) -> Vec<SheetP
         let mut cells = Vec::new();
         for variant in &table.variants {
             for condition in &table.conditions {
-                let Some(row) =
-                    table.rows.iter().find(|r| !r.aggregate && &r.variant == variant && &r.condition == condition)
+                let Some(row) = table
+                    .rows
+                    .iter()
+                    .find(|r| !r.aggregate && &r.variant == variant && &r.condition == condition)
                 else {
                     continue;
                 };
                 let mut best: Option<SheetPick> = None;
                 let mut why = Vec::new();
                 for seed in &row.run_seeds {
-                    let Some(rec) = records.iter().find(|r| &r.variant == variant && r.seed == Some(*seed)) else {
+                    let Some(rec) = records.iter().find(|r| &r.variant == variant && r.seed == Some(*seed))
+                    else {
                         why.push(format!("seed {seed}: run not found"));
                         continue;
                     };
@@ -113,12 +116,20 @@ pub fn contact_sheet_plans(report: &Report, records: &[RunRecord]) -> Vec<SheetP
                     for e in eps.iter().filter(|e| &e.condition == condition) {
                         let worse = best.as_ref().is_none_or(|b| e.ret.total_cmp(&b.episode.ret).is_lt());
                         if worse {
-                            best = Some(SheetPick { audit: path.clone(), run_seed: Some(*seed), episode: e.clone() });
+                            best = Some(SheetPick {
+                                audit: path.clone(),
+                                run_seed: Some(*seed),
+                                episode: e.clone(),
+                            });
                         }
                     }
                 }
                 let pick = best.ok_or_else(|| {
-                    if why.is_empty() { "no episode of this condition in the runs' audit logs".into() } else { why.join("; ") }
+                    if why.is_empty() {
+                        "no episode of this condition in the runs' audit logs".into()
+                    } else {
+                        why.join("; ")
+                    }
                 });
                 cells.push(SheetCell { variant: variant.clone(), condition: condition.clone(), pick });
             }
@@ -127,7 +138,11 @@ pub fn contact_sheet_plans(report: &Report, records: &[RunRecord]) -> Vec<SheetP
             panel: table.panel.clone(),
             panel_hash: table.panel_hash.clone(),
             file: contact_sheet_file(report, table),
-            variants: table.variants.iter().map(|v| (v.clone(), report.display_name(v).to_string())).collect(),
+            variants: table
+                .variants
+                .iter()
+                .map(|v| (v.clone(), report.display_name(v).to_string()))
+                .collect(),
             conditions: table.conditions.clone(),
             cells,
         });

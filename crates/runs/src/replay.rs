@@ -51,15 +51,17 @@ impl AuditLog {
         let bad = |message: String| RunsError::ReplayInput { audit: path.clone(), message };
         let file = audit::read_audit(&path)?;
         let meta = file.metadata;
-        let field = |key: &str| {
-            meta.get(key).cloned().ok_or_else(|| bad(format!("its metadata has no `{key}`")))
-        };
+        let field =
+            |key: &str| meta.get(key).cloned().ok_or_else(|| bad(format!("its metadata has no `{key}`")));
         let panel_path = match &src.panel {
             Some(p) => p.clone(),
             None => PathBuf::from(field("panel_path")?),
         };
         let panel = Panel::load(&panel_path).map_err(|e| {
-            bad(format!("cannot load its panel {} ({e}); pass the panel it was made with", panel_path.display()))
+            bad(format!(
+                "cannot load its panel {} ({e}); pass the panel it was made with",
+                panel_path.display()
+            ))
         })?;
         let logged_hash = field("panel_hash")?;
         if panel.hash != logged_hash {
@@ -86,8 +88,9 @@ impl AuditLog {
         }
         let actions = match meta.get(ACTION_SET_KEY) {
             Some(name) => ActionSet::from_name(name).map_err(|e| bad(format!("`{ACTION_SET_KEY}`: {e}")))?,
-            None => infer_action_set(&file.transitions)
-                .ok_or_else(|| bad(format!("its metadata has no `{ACTION_SET_KEY}` and its actions fit no set")))?,
+            None => infer_action_set(&file.transitions).ok_or_else(|| {
+                bad(format!("its metadata has no `{ACTION_SET_KEY}` and its actions fit no set"))
+            })?,
         };
         Ok(Self { path, transitions: file.transitions, metadata: meta, panel, scene, actions })
     }
@@ -126,22 +129,29 @@ impl AuditLog {
     /// condition must be one of the panel's.
     pub fn episode(&self, id: u64) -> Result<LoggedEpisode, RunsError> {
         let bad = |message: String| RunsError::ReplayInput { audit: self.path.clone(), message };
-        let records: Vec<TransitionRecord> = audit::episode(&self.transitions, id).into_iter().cloned().collect();
+        let records: Vec<TransitionRecord> =
+            audit::episode(&self.transitions, id).into_iter().cloned().collect();
         let first = records.first().ok_or_else(|| {
             let ids: Vec<u64> = self.episodes().iter().map(|e| e.id).collect();
             bad(format!("no episode {id} (it holds {} episodes: {})", ids.len(), id_ranges(&ids)))
         })?;
         for (i, r) in records.iter().enumerate() {
             if r.step as usize != i {
-                return Err(bad(format!("episode {id}: step {i} is missing (the log was cut short or edited)")));
+                return Err(bad(format!(
+                    "episode {id}: step {i} is missing (the log was cut short or edited)"
+                )));
             }
             if r.seed != first.seed || r.condition != first.condition {
                 return Err(bad(format!("episode {id}: step {i} names another seed or condition")));
             }
         }
-        let condition = self.panel.conditions.iter().find(|c| c.name == first.condition).cloned().ok_or_else(|| {
-            bad(format!("episode {id}: condition `{}` is not in panel {}", first.condition, self.panel.name))
-        })?;
+        let condition =
+            self.panel.conditions.iter().find(|c| c.name == first.condition).cloned().ok_or_else(|| {
+                bad(format!(
+                    "episode {id}: condition `{}` is not in panel {}",
+                    first.condition, self.panel.name
+                ))
+            })?;
         Ok(LoggedEpisode {
             audit: self.path.clone(),
             id,

@@ -873,7 +873,8 @@ pub fn prepare_report(
     out: &Path,
     opts: &ReportOptions,
 ) -> Result<(report::Report, Vec<report::RunRecord>), RunsError> {
-    let collected = report::collect_with(dirs, report::CollectOptions { any_checkpoint: opts.any_checkpoint })?;
+    let collected =
+        report::collect_with(dirs, report::CollectOptions { any_checkpoint: opts.any_checkpoint })?;
     let published;
     let records = if opts.publish {
         published = report::publish_evidence(&collected, out)
@@ -888,7 +889,9 @@ pub fn prepare_report(
 
 /// Writes a table of [`prepare_report`] into `out`.
 pub fn write_report(table: &report::Report, out: &Path) -> Result<(), RunsError> {
-    table.write(out).map_err(|source| RunsError::ReportWrite { out: out.to_path_buf(), source: Box::new(source) })
+    table
+        .write(out)
+        .map_err(|source| RunsError::ReportWrite { out: out.to_path_buf(), source: Box::new(source) })
 }
 
 /// The scripted reference policy evaluated on the sweep's panel, as a run directory the report

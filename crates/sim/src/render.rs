@@ -80,8 +80,16 @@ impl FrameRenderer {
             let size = self.object_half.map(|h| h + GHOST_MARGIN);
             // SAFETY: mjv_initGeom leaves matid and texid at -1 (no material, no texture) and a
             // box is neither a flex nor a skin, so the geom indexes nothing in the context.
-            unsafe { scene.try_create_geom(MjtGeom::mjGEOM_BOX, Some(size), Some(g.pos), Some(mat), Some(GHOST_RGBA)) }
-                .map_err(|e| SimError::Render(e.to_string()))?;
+            unsafe {
+                scene.try_create_geom(
+                    MjtGeom::mjGEOM_BOX,
+                    Some(size),
+                    Some(g.pos),
+                    Some(mat),
+                    Some(GHOST_RGBA),
+                )
+            }
+            .map_err(|e| SimError::Render(e.to_string()))?;
         }
         self.renderer.render().map_err(|e| SimError::Render(e.to_string()))?;
         self.renderer.rgb_flat().ok_or_else(|| SimError::Render("the renderer produced no RGB frame".into()))
