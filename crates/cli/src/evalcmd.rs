@@ -38,7 +38,9 @@ pub struct EvalArgs {
     #[arg(long)]
     pub no_audit: bool,
     /// Render an MP4 of the first K seeds of each video condition into OUT/videos/ (headless,
-    /// 320×240 from the overhead camera; needs ffmpeg, skipped with a note without a GL context).
+    /// 640×480 from the overhead camera, replayed from the audit log with the decision overlay
+    /// and the perceived-pose ghost; needs ffmpeg and the audit log, skipped with a note
+    /// without a GL context). Any other logged episode: `pushbench video`.
     #[arg(long, default_value_t = 0)]
     pub videos: usize,
     /// Conditions to film (comma-separated names; default: all).
