@@ -166,6 +166,13 @@ fn decode_png(path: &std::path::Path) -> (usize, usize, Vec<u8>) {
     (info.width as usize, info.height as usize, buf)
 }
 
+/// `pushbench video LOG --episode ID --out OUT FLAGS`.
+fn video(log: &std::path::Path, episode: u64, out: &std::path::Path, flags: &[&str]) -> std::process::Output {
+    let mut c = pushbench(&["video"]);
+    c.arg(log).args(["--episode", &episode.to_string(), "--out"]).arg(out).args(flags);
+    c.output().unwrap()
+}
+
 /// `pushbench video LOG --episode ID --out PNG FLAGS`, decoded.
 fn still(
     log: &std::path::Path,
@@ -173,13 +180,7 @@ fn still(
     flags: &[&str],
     png: &std::path::Path,
 ) -> (usize, usize, Vec<u8>) {
-    let o = pushbench(&["video"])
-        .arg(log)
-        .args(["--episode", &episode.to_string(), "--out"])
-        .arg(png)
-        .args(flags)
-        .output()
-        .unwrap();
+    let o = video(log, episode, png, flags);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     decode_png(png)
 }
@@ -209,12 +210,7 @@ fn video_rerenders_any_logged_episode_after_the_fact() {
     let eps = episodes(&log);
     let (id, _, _, steps) = eps.iter().find(|e| e.2 == "friction-x0.3").unwrap().clone();
     let out = log.parent().unwrap().join("again.mp4");
-    let o = pushbench(&["video"])
-        .arg(&log)
-        .args(["--episode", &id.to_string(), "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = video(&log, id, &out, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // One frame at reset and one per logged transition.
     assert_eq!(probe(&out), format!("640,480,{}", steps + 1), "width,height,frames");
@@ -317,12 +313,7 @@ fn a_log_whose_hashes_do_not_replay_is_refused_naming_the_step() {
     }
     w.finish().unwrap();
     let out = log.with_file_name("tampered.mp4");
-    let o = pushbench(&["video"])
-        .arg(&tampered)
-        .args(["--episode", &id.to_string(), "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = video(&tampered, id, &out, &[]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "a tampered log was filmed");
     assert!(
@@ -332,12 +323,7 @@ fn a_log_whose_hashes_do_not_replay_is_refused_naming_the_step() {
     assert!(!out.exists(), "nothing is written for a refused episode");
     // The untouched episodes of the same copy still replay.
     let (other, ..) = episodes(&log)[0].clone();
-    let ok = pushbench(&["video"])
-        .arg(&tampered)
-        .args(["--episode", &other.to_string(), "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
+    let ok = video(&tampered, other, &out, &[]);
     assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
 }
 
