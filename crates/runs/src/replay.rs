@@ -75,8 +75,12 @@ impl AuditLog {
             Some(p) => p.clone(),
             None => PathBuf::from(field("scene")?),
         };
-        let identity = sim::SceneIdentity::of(&scene)
-            .map_err(|e| bad(format!("cannot read its scene {} ({e})", scene.display())))?;
+        let identity = sim::SceneIdentity::of(&scene).map_err(|e| {
+            bad(format!(
+                "cannot read its scene {} ({e}); give the scene it ran on (--scene)",
+                scene.display()
+            ))
+        })?;
         if let Some(logged) = meta.get("scene_sha256")
             && *logged != identity.sha256
         {
