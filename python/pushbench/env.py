@@ -28,7 +28,7 @@ from gymnasium import spaces
 from . import _native
 
 RENDER_WIDTH, RENDER_HEIGHT = 320, 240
-"""Frame size of ``render()``: the size of the binary's evaluation videos."""
+"""Frame size of ``render()`` (the binary's videos are 640×480, with an overlay: ``pushbench video``)."""
 
 _OPTION_KEYS = ("condition", "init")
 
