@@ -36,7 +36,10 @@ pub struct ReportArgs {
 /// Prints a built table and where it was written.
 pub fn print(table: &report::Report, out: &Path) {
     println!("{}", table.markdown());
-    println!("written: {}/table.{{md,csv,json}}, learning_curves.svg, td_quantiles.svg, heatmap.svg", out.display());
+    println!(
+        "written: {}/table.{{md,csv,json}}, learning_curves.svg, td_quantiles.svg, heatmap.svg",
+        out.display()
+    );
 }
 
 pub fn run(args: &ReportArgs) -> Result<()> {
