@@ -150,7 +150,8 @@ class PushEnv(gymnasium.Env):
             reset; ``None`` is nominal. ``reset(options={"condition": …})`` overrides it for one
             episode.
         action_set: ``"planar-9"`` (default), ``"planar-5"`` or the continuous ``"planar-box"``.
-        scene: an MJCF path (default: the shipped ``models/push/scene.xml``).
+        scene: an MJCF path (default: the shipped ``models/push/scene.xml``, in the package as
+            ``pushbench/data/models/push/scene.xml``).
         render_mode: ``None`` or ``"rgb_array"`` (the overhead camera, 320 × 240, headless EGL).
 
     ``reset(seed=None, options=None)``: options may carry ``"condition"`` (a dict) and

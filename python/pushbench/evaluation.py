@@ -193,15 +193,17 @@ def evaluate(
             ``(n, k)`` critic values of those actions).
         name: what the policy is ("sb3 DQN, seed 0"): the ``policy`` of metrics.json and of
             its provenance, and the ``run`` of every audit record.
-        panel: a panel name (``"default"``, ``"smoke"``, ``"tune"``: ``panels/NAME.toml`` of
-            the repository the package was built from) or a path to a panel ``.toml``.
+        panel: a panel name (``"default"``, ``"smoke"``, ``"tune"``: the repository's
+            ``panels/NAME.toml``, shipped in the package as ``pushbench/data/panels/``) or a
+            path to a panel ``.toml``.
         out: output directory (metrics.json, metrics.md, metrics.csv, status.json, audit.mcap;
             results of an earlier pass are moved to ``out/previous/``).
         gamma: the discount the policy was trained with; required when it returns Q-values.
         batch_size: at most this many episodes live at once (the policy's largest batch).
         threads: threads stepping the episodes (default: every core; results do not depend
             on it).
-        scene: MJCF scene (default: the shipped ``models/push/scene.xml``).
+        scene: MJCF scene (default: the shipped ``models/push/scene.xml``, in the package as
+            ``pushbench/data/models/push/scene.xml``).
         action_set: ``"planar-9"``, ``"planar-5"`` or the continuous ``"planar-box"`` (see the
             module doc for what its values and B are).
 

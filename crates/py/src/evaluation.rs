@@ -14,7 +14,7 @@
 //! of range, a NaN Q-value) is a `ValueError` that names the episode.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use eval::batched::ContinuousBatchDecision;
@@ -25,48 +25,7 @@ use pyo3::prelude::*;
 use task::ActionSet;
 use task::obs::OBS_DIM;
 
-use crate::{guarded, task_err};
-
-/// The repository the extension was built from: where the shipped scene (`sim`'s default) and
-/// the panels (`panels/NAME.toml`) are found.
-fn repo_root() -> PathBuf {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    std::fs::canonicalize(&root).unwrap_or(root)
-}
-
-/// A panel given as a name (`default`, `smoke`: `panels/NAME.toml` of the repository) or a path
-/// (anything with a `/` or ending in `.toml`).
-fn panel_path(panel: &str) -> PyResult<PathBuf> {
-    if panel.contains(std::path::MAIN_SEPARATOR) || panel.ends_with(".toml") {
-        return Ok(PathBuf::from(panel));
-    }
-    let dir = repo_root().join("panels");
-    let path = dir.join(format!("{panel}.toml"));
-    if path.is_file() {
-        return Ok(path);
-    }
-    let mut known: Vec<String> = std::fs::read_dir(&dir)
-        .map(|entries| {
-            entries
-                .filter_map(|e| e.ok()?.file_name().to_str()?.strip_suffix(".toml").map(String::from))
-                .collect()
-        })
-        .unwrap_or_default();
-    known.sort();
-    Err(PyValueError::new_err(format!(
-        "panel '{panel}': no {} (known panels: {}; or give a path to a panel .toml)",
-        path.display(),
-        known.join(", ")
-    )))
-}
-
-/// The scene an evaluation or a run record names: the caller's, or the shipped one.
-fn scene_path(scene: Option<PathBuf>) -> PathBuf {
-    scene.unwrap_or_else(|| {
-        let path = sim::default_scene_path();
-        std::fs::canonicalize(&path).unwrap_or(path)
-    })
-}
+use crate::{data, guarded, task_err};
 
 /// A Python callable as an [`eval::BatchPolicy`].
 ///
@@ -204,11 +163,11 @@ pub(crate) fn evaluate(
             return Err(PyValueError::new_err(format!("gamma must be in [0, 1], got {g}")));
         }
         let opts = runs::EvalOptions {
-            panel: panel_path(panel)?,
+            panel: data::panel_path(py, panel)?,
             out,
             threads: threads
                 .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get)),
-            scene: scene_path(scene),
+            scene: data::scene_or_shipped(py, scene)?,
             audit: true,
             videos: 0,
             ..runs::EvalOptions::default()
@@ -288,6 +247,7 @@ fn runs_err(e: &runs::RunsError) -> PyErr {
 #[pyo3(signature = (dir, variant, seed, trainer, config_toml, curve, action_set, scene, training_conditions))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn record_run(
+    py: Python<'_>,
     dir: PathBuf,
     variant: String,
     seed: u64,
@@ -304,7 +264,7 @@ pub(crate) fn record_run(
             seed,
             trainer,
             action_set: ActionSet::from_name(action_set).map_err(task_err)?,
-            scene: scene_path(scene),
+            scene: data::scene_or_shipped(py, scene)?,
             config_toml,
             curve,
             training_conditions,
@@ -325,11 +285,4 @@ pub(crate) fn action_names(action_set: &str) -> PyResult<Vec<&'static str>> {
 #[pyfunction]
 pub(crate) fn action_dim(action_set: &str) -> PyResult<Option<usize>> {
     Ok(ActionSet::from_name(action_set).map_err(task_err)?.action_dim())
-}
-
-/// The panel file `pushbench.evaluate(panel=…)` reads for a name or a path.
-#[pyfunction]
-#[pyo3(name = "panel_path")]
-pub(crate) fn py_panel_path(panel: &str) -> PyResult<PathBuf> {
-    panel_path(panel)
 }

@@ -17,6 +17,7 @@
 //! - Physics runs with the GIL released (`Python::detach`); the vector env steps its N envs on
 //!   its own rayon pool, with one NumPy array in and one out per step.
 
+mod data;
 mod evaluation;
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
@@ -239,18 +240,14 @@ struct NativeEnv {
 #[pymethods]
 impl NativeEnv {
     /// `NativeEnv(action_set="planar-9", scene=None)`: `scene` is an MJCF path (default: the
-    /// shipped `models/push/scene.xml`).
+    /// package's `data/models/push/scene.xml`).
     #[new]
     #[pyo3(signature = (action_set = "planar-9", scene = None))]
     fn new(py: Python<'_>, action_set: &str, scene: Option<std::path::PathBuf>) -> PyResult<Self> {
         guarded("NativeEnv()", || {
             let actions = ActionSet::from_name(action_set).map_err(task_err)?;
-            let sim = py
-                .detach(|| match &scene {
-                    Some(path) => sim::Sim::load(path),
-                    None => sim::Sim::load_default(),
-                })
-                .map_err(sim_err_to_py)?;
+            let scene = data::scene_or_shipped(py, scene)?;
+            let sim = py.detach(|| sim::Sim::load(&scene)).map_err(sim_err_to_py)?;
             let env = PushEnv::with_scene(sim, actions).map_err(task_err)?;
             Ok(Self { env: Mutex::new(env), actions })
         })
@@ -422,7 +419,10 @@ impl NativeVecEnv {
                      vector of planar-box envs use gymnasium.vector.SyncVectorEnv over pushbench.PushEnv"
                 )));
             }
-            let envs = py.detach(|| task::VecEnv::new(num_envs, num_threads, actions)).map_err(task_err)?;
+            let scene = data::shipped_scene(py)?;
+            let envs = py
+                .detach(|| task::VecEnv::with_scene(num_envs, num_threads, actions, &scene))
+                .map_err(task_err)?;
             Ok(Self {
                 envs: Mutex::new(envs),
                 actions,
@@ -615,7 +615,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(evaluation::record_run, m)?)?;
     m.add_function(wrap_pyfunction!(evaluation::action_names, m)?)?;
     m.add_function(wrap_pyfunction!(evaluation::action_dim, m)?)?;
-    m.add_function(wrap_pyfunction!(evaluation::py_panel_path, m)?)?;
+    m.add_function(wrap_pyfunction!(data::py_panel_path, m)?)?;
+    m.add_function(wrap_pyfunction!(data::data_dir, m)?)?;
     m.add_function(wrap_pyfunction!(mujoco_version, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_test, m)?)?;
     m.add("SPEC_VERSION", task::SPEC_VERSION)?;

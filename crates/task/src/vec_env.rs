@@ -4,6 +4,8 @@
 //! nothing; results are collected by index, so they do not depend on the number of threads
 //! (a test compares 1 and 2 threads bit for bit).
 
+use std::path::Path;
+
 use gym::{Env, Step};
 use rayon::prelude::*;
 
@@ -19,8 +21,14 @@ pub struct VecEnv {
 impl VecEnv {
     /// `n` environments on the shipped scene, stepped by `threads` worker threads.
     pub fn new(n: usize, threads: usize, actions: ActionSet) -> Result<Self, TaskError> {
+        Self::with_scene(n, threads, actions, &sim::default_scene_path())
+    }
+
+    /// `n` environments on the MJCF scene `scene` (each loads its own model), stepped by
+    /// `threads` worker threads.
+    pub fn with_scene(n: usize, threads: usize, actions: ActionSet, scene: &Path) -> Result<Self, TaskError> {
         let envs = (0..n)
-            .map(|_| PushEnv::with_scene(sim::Sim::load_default()?, actions))
+            .map(|_| PushEnv::with_scene(sim::Sim::load(scene)?, actions))
             .collect::<Result<Vec<_>, TaskError>>()?;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads.max(1))
