@@ -15,11 +15,13 @@ What a user does, step by step:
 
 Cost: everything lives in $PUSHBENCH_VENV_CACHE/wheel-test (default ~/.cache/pushbench), and the
 copy keeps its path and the files' times, so cargo rebuilds only what changed; the first run
-compiles the extension from scratch. pip fetches the build requirements (maturin, mujoco) from
-the package index or its cache. PUSHBENCH_SKIP_WHEEL=1 skips these tests on purpose (listed by
+compiles the extension from scratch. The build requirements (maturin, mujoco and theirs) are
+fetched from the package index once per requirement list into wheel-test/build-requirements/,
+and pip's isolated build installs them from there. PUSHBENCH_SKIP_WHEEL=1 skips these tests on purpose (listed by
 `./dev test`).
 """
 
+import hashlib
 import json
 import os
 import pathlib
@@ -27,6 +29,7 @@ import shutil
 import subprocess
 import sys
 import tarfile
+import tomllib
 import zipfile
 
 import pytest
@@ -37,6 +40,8 @@ CACHE = pathlib.Path(os.environ.get("PUSHBENCH_VENV_CACHE", pathlib.Path.home() 
 ACTIONS = [3, 3, 1, 0, 8, 8, 2, 5, 6, 7, 4, 1, 1, 3, 0, 2, 2, 2, 5, 5]
 DATA = ["models/push/scene.xml", "models/push/gripper.urdf", "panels/default.toml", "panels/smoke.toml", "panels/tune.toml"]
 BUILD_TIMEOUT_S = 3600
+# A user's shell: nothing that points at a clone, a build or a library folder.
+USER_ENV = {"PATH": "/usr/local/bin:/usr/bin:/bin", "HOME": os.environ.get("HOME", "/"), "LANG": "C.UTF-8", "PYTHONDONTWRITEBYTECODE": "1"}
 
 
 def cannot_run(test, opt_out, why):
@@ -104,10 +109,29 @@ def source():
 
 
 @pytest.fixture(scope="module")
-def wheel(source):
+def build_requirements():
+    """pyproject's build requirements (maturin, mujoco==3.17.0) and the package's dependencies,
+    with what they need, as wheels in a local folder, fetched once per requirement list: pip's
+    build isolation and the sdist's install take them from there, so a run downloads nothing."""
+    pyproject = tomllib.loads((REPO / "pyproject.toml").read_text())
+    requires = pyproject["build-system"]["requires"] + pyproject["project"]["dependencies"]
+    key = hashlib.sha256(json.dumps([requires, sys.version]).encode()).hexdigest()[:16]
+    folder = CACHE / "build-requirements"
+    if not (folder / f".complete-{key}").is_file():
+        shutil.rmtree(folder, ignore_errors=True)
+        run([sys.executable, "-m", "pip", "download", "--quiet", "--only-binary=:all:", "-d", folder, *requires], timeout=BUILD_TIMEOUT_S)
+        (folder / f".complete-{key}").touch()
+    return folder
+
+
+@pytest.fixture(scope="module")
+def wheel(source, build_requirements):
     out = CACHE / "wheels"
     shutil.rmtree(out, ignore_errors=True)
-    run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-w", out, source], cwd=CACHE, env=build_env(), timeout=BUILD_TIMEOUT_S)
+    run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-index", "--find-links", build_requirements, "-w", out, source],
+        cwd=CACHE, env=build_env(), timeout=BUILD_TIMEOUT_S,
+    )
     (path,) = out.glob("pushbench-*.whl")
     return path
 
@@ -134,10 +158,32 @@ def test_the_wheel_carries_the_scene_and_the_panels_and_no_libmujoco(wheel):
     assert link.is_symlink() and link.resolve().name == "libmujoco.so.3.17.0"
 
 
-def test_the_installed_wheel_runs_where_no_clone_can_be_reached(wheel, source, pushbench_bin, tmp_path):
-    # What the clone says, computed before it is hidden.
+@pytest.fixture(scope="module")
+def clone_says(pushbench_bin, tmp_path_factory):
+    """What this checkout's binary says (computed before the checkout is hidden): a rollout,
+    and the scripted policy's metrics.json on the smoke panel."""
+    out = tmp_path_factory.mktemp("clone") / "eval"
     rollout = run([pushbench_bin, "rollout", "--seeds", "7", "--actions", ",".join(map(str, ACTIONS))]).stdout
-    run([pushbench_bin, "eval", "--policy", "scripted", "--panel", "panels/smoke.toml", "--out", tmp_path / "rust"], cwd=REPO)
+    run([pushbench_bin, "eval", "--policy", "scripted", "--panel", "panels/smoke.toml", "--out", out], cwd=REPO)
+    return [json.loads(line) for line in rollout.splitlines()], json.loads((out / "metrics.json").read_text())
+
+
+def hidden(cmd):
+    """`cmd` run with this checkout hidden (see mask_command); fails unless opted out when
+    this machine cannot hide it."""
+    mask = mask_command()
+    if mask is None:
+        cannot_run(
+            "test_wheel_standalone (hiding the checkout)",
+            "PUSHBENCH_SKIP_WHEEL_MASK",
+            "`unshare -m` is not allowed here, so the checkout cannot be hidden (the build copy is still moved away)",
+        )
+        mask = []
+    return [*mask, *cmd]
+
+
+def test_the_installed_wheel_runs_where_no_clone_can_be_reached(wheel, source, clone_says):
+    rollout, rust_metrics = clone_says
 
     base = pathlib.Path(sys.prefix).resolve()
     assert base != pathlib.Path(sys.base_prefix).resolve(), "the tests run in a venv (./dev venv's)"
@@ -158,25 +204,16 @@ def test_the_installed_wheel_runs_where_no_clone_can_be_reached(wheel, source, p
     inputs = {
         "seed": 7,
         "actions": ACTIONS,
-        "rollout": [json.loads(line) for line in rollout.splitlines()],
-        "rust_metrics": json.loads((tmp_path / "rust" / "metrics.json").read_text()),
+        "rollout": rollout,
+        "rust_metrics": rust_metrics,
         "out": str(smoke / "eval"),
         "unreachable": [str(REPO), str(source), str(away)],
     }
     (smoke / "inputs.json").write_text(json.dumps(inputs))
 
-    mask = mask_command()
-    if mask is None:
-        cannot_run(
-            "test_the_installed_wheel_runs_where_no_clone_can_be_reached (hiding the checkout)",
-            "PUSHBENCH_SKIP_WHEEL_MASK",
-            "`unshare -m` is not allowed here, so the checkout cannot be hidden (the build copy is still moved away)",
-        )
-        mask = []
-    env = {"PATH": "/usr/local/bin:/usr/bin:/bin", "HOME": os.environ.get("HOME", "/"), "LANG": "C.UTF-8", "PYTHONDONTWRITEBYTECODE": "1"}
     os.rename(source, away)  # the clone the wheel was built from is gone for the duration
     try:
-        done = run([*mask, venv / "bin" / "python", smoke / "wheel_smoke.py", smoke / "inputs.json"], cwd=smoke / "run", env=env, timeout=900)
+        done = run(hidden([venv / "bin" / "python", smoke / "wheel_smoke.py", smoke / "inputs.json"]), cwd=smoke / "run", env=USER_ENV, timeout=900)
     finally:
         os.rename(away, source)
     found = json.loads(done.stdout.strip().splitlines()[-1])
@@ -184,14 +221,20 @@ def test_the_installed_wheel_runs_where_no_clone_can_be_reached(wheel, source, p
     assert pathlib.Path(found["scene"]) == site / "pushbench" / "data" / "models" / "push" / "scene.xml"
     assert pathlib.Path(found["panel_path"]) == site / "pushbench" / "data" / "panels" / "smoke.toml"
     assert found["libmujoco"] == [str(site / "mujoco" / "libmujoco.so.3.17.0")]
-    assert found["scene_sha256"] == inputs["rust_metrics"]["provenance"]["scene_sha256"]
-    assert found["panel_hash"] == inputs["rust_metrics"]["panel_hash"]
+    assert found["scene_sha256"] == rust_metrics["provenance"]["scene_sha256"]
+    assert found["panel_hash"] == rust_metrics["panel_hash"]
 
 
-def test_the_sdist_holds_what_a_build_from_it_needs(source, tmp_path):
-    out = tmp_path / "sdist"
-    run([sys.executable, "-m", "maturin", "sdist", "-m", source / "pyproject.toml", "-o", out], env=build_env())
-    (sdist,) = out.glob("pushbench-*.tar.gz")
+@pytest.fixture(scope="module")
+def sdist(source):
+    out = CACHE / "sdist"
+    shutil.rmtree(out, ignore_errors=True)
+    run([sys.executable, "-m", "maturin", "sdist", "-o", out], cwd=source, env=build_env())
+    (path,) = out.glob("pushbench-*.tar.gz")
+    return path
+
+
+def test_the_sdist_holds_what_a_build_from_it_needs(sdist):
     with tarfile.open(sdist) as tar:
         members = {m.name.split("/", 1)[1]: m for m in tar.getmembers() if "/" in m.name}
         for rel in DATA:  # the linked data as files
@@ -200,4 +243,37 @@ def test_the_sdist_holds_what_a_build_from_it_needs(source, tmp_path):
             assert tar.extractfile(member).read() == (REPO / rel).read_bytes(), rel
         for needed in ("pyproject.toml", "python/pushbench_build.py", "scripts/setup-mujoco.sh", "Cargo.lock", "crates/py/build.rs"):
             assert needed in members, f"the sdist has no {needed}"
-        assert not [n for n in members if n.startswith((".mujoco/", "target/"))]
+        assert not [n for n in members if n.startswith((".mujoco/", "target/", ".cargo/"))]
+
+
+SDIST_SMOKE = """
+import json, sys
+import gymnasium, numpy as np
+import pushbench
+env = gymnasium.make("pushbench/Push-v1")
+env.reset(seed=7)
+env.step(0)
+metrics = pushbench.evaluate(lambda obs, ids: np.zeros(len(obs), np.int64), name="zeros", panel="smoke", out=sys.argv[1])
+print(json.dumps({"file": pushbench.__file__, "scene_sha256": metrics["provenance"]["scene_sha256"],
+                  "panel_hash": metrics["panel_hash"], "complete": metrics["complete"]}))
+"""
+
+
+def test_pip_installs_the_sdist_into_a_plain_venv(sdist, build_requirements, clone_says, tmp_path):
+    """`pip install pushbench-*.tar.gz` into a new venv with nothing but the package's own
+    dependencies, then a short run with the checkout hidden. Slower than the wheel: pip builds
+    in a fresh folder, so cargo compiles the workspace's crates again."""
+    _, rust_metrics = clone_says
+    venv = tmp_path / "venv"
+    run([sys.executable, "-m", "venv", venv])
+    run(
+        [venv / "bin" / "python", "-m", "pip", "install", "--quiet", "--no-index", "--find-links", build_requirements, sdist],
+        cwd=tmp_path, env=build_env(), timeout=BUILD_TIMEOUT_S,
+    )
+    (tmp_path / "run").mkdir()
+    done = run(hidden([venv / "bin" / "python", "-c", SDIST_SMOKE, tmp_path / "eval"]), cwd=tmp_path / "run", env=USER_ENV, timeout=600)
+    found = json.loads(done.stdout.strip().splitlines()[-1])
+    assert pathlib.Path(found["file"]).is_relative_to(venv)
+    assert found["complete"]
+    assert found["scene_sha256"] == rust_metrics["provenance"]["scene_sha256"]
+    assert found["panel_hash"] == rust_metrics["panel_hash"]
