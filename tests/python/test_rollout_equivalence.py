@@ -9,9 +9,8 @@ bit, and the MuJoCo state hash (FNV-1a of the state's f64 bytes) after every ste
 import json
 import subprocess
 
-import numpy as np
 import pushbench
-from task_layout import obs_from_fields
+from task_layout import assert_matches_rollout
 
 ACTIONS = [3, 3, 1, 0, 8, 8, 2, 5, 6, 7, 4, 1, 1, 3, 0, 2, 2, 2, 5, 5]
 
@@ -25,21 +24,7 @@ def rollout(binary, seed, actions, condition_file=None):
 
 
 def check_same(binary, seed, condition=None, condition_file=None):
-    lines = rollout(binary, seed, ACTIONS, condition_file)
-    env = pushbench.PushEnv(condition=condition)
-    obs, _ = env.reset(seed=seed)
-    assert obs.tobytes() == obs_from_fields(lines[0]["obs"]).tobytes()
-    assert f"{env.native.state_hash():016x}" == lines[0]["state_hash"]
-    for line, action in zip(lines[1:], ACTIONS):
-        obs, reward, terminated, truncated, info = env.step(action)
-        assert obs.tobytes() == obs_from_fields(line["obs"]).tobytes(), f"step {line['step']}"
-        assert np.float64(reward).tobytes() == np.float64(line["reward"]).tobytes()
-        for name, value in info["reward_terms"].items():
-            assert np.float64(value).tobytes() == np.float64(line["terms"][name]).tobytes(), name
-        assert info["events"] == line["events"]
-        assert (terminated, truncated, info["end_reason"]) == (line["terminated"], line["truncated"], line["end"])
-        assert f"{env.native.state_hash():016x}" == line["state_hash"]
-    assert len(lines) == len(ACTIONS) + 1
+    assert_matches_rollout(pushbench.PushEnv(condition=condition), seed, ACTIONS, rollout(binary, seed, ACTIONS, condition_file))
 
 
 def test_nominal_seeds_match_rollout_bit_for_bit(pushbench_bin):

@@ -241,9 +241,12 @@ def test_the_sdist_holds_what_a_build_from_it_needs(sdist):
             member = members[f"python/pushbench/data/{rel}"]
             assert member.isfile(), rel
             assert tar.extractfile(member).read() == (REPO / rel).read_bytes(), rel
-        for needed in ("pyproject.toml", "python/pushbench_build.py", "scripts/setup-mujoco.sh", "Cargo.lock", "crates/py/build.rs"):
+        for needed in (
+            "pyproject.toml", "python/pushbench_build.py", "scripts/setup-mujoco.sh", ".cargo/config.toml", "Cargo.lock",
+            "crates/py/build.rs",
+        ):
             assert needed in members, f"the sdist has no {needed}"
-        assert not [n for n in members if n.startswith((".mujoco/", "target/", ".cargo/"))]
+        assert not [n for n in members if n.startswith((".mujoco/", "target/", ".venv/"))]
 
 
 SDIST_SMOKE = """
@@ -262,7 +265,8 @@ print(json.dumps({"file": pushbench.__file__, "scene_sha256": metrics["provenanc
 def test_pip_installs_the_sdist_into_a_plain_venv(sdist, build_requirements, clone_says, tmp_path):
     """`pip install pushbench-*.tar.gz` into a new venv with nothing but the package's own
     dependencies, then a short run with the checkout hidden. Slower than the wheel: pip builds
-    in a fresh folder, so cargo compiles the workspace's crates again."""
+    in a fresh folder, so cargo compiles the workspace's own crates again (their dependencies
+    come from the shared target folder)."""
     _, rust_metrics = clone_says
     venv = tmp_path / "venv"
     run([sys.executable, "-m", "venv", venv])

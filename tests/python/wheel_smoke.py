@@ -19,7 +19,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import pushbench
 from scripted import ScriptedPolicy
-from task_layout import obs_from_fields
+from task_layout import assert_matches_rollout
 
 
 def under(path, folder):
@@ -54,17 +54,7 @@ def main():
     vec.step(np.array([1, 2]))
 
     # The rollout `pushbench rollout` printed in the clone, bit for bit.
-    lines, actions = inputs["rollout"], inputs["actions"]
-    env = pushbench.PushEnv()
-    obs, _ = env.reset(seed=inputs["seed"])
-    assert obs.tobytes() == obs_from_fields(lines[0]["obs"]).tobytes()
-    assert f"{env.native.state_hash():016x}" == lines[0]["state_hash"]
-    for line, action in zip(lines[1:], actions, strict=True):
-        obs, reward, terminated, truncated, info = env.step(action)
-        assert obs.tobytes() == obs_from_fields(line["obs"]).tobytes(), f"step {line['step']}"
-        assert np.float64(reward).tobytes() == np.float64(line["reward"]).tobytes(), f"step {line['step']}"
-        assert f"{env.native.state_hash():016x}" == line["state_hash"], f"step {line['step']}"
-        assert (terminated, truncated) == (line["terminated"], line["truncated"])
+    assert_matches_rollout(pushbench.PushEnv(), inputs["seed"], inputs["actions"], inputs["rollout"])
 
     # The smoke panel by name: the same metrics, scene hash and panel hash as the clone's binary.
     out = pathlib.Path(inputs["out"])
