@@ -184,6 +184,7 @@ def evaluate(
     threads: int | None = None,
     scene: str | os.PathLike | None = None,
     action_set: str = "planar-9",
+    overwrite: bool = False,
 ) -> dict:
     """Plays ``panel`` with ``policy`` and writes the evaluation directory ``out``.
 
@@ -197,7 +198,10 @@ def evaluate(
             ``panels/NAME.toml``, shipped in the package as ``pushbench/data/panels/``) or a
             path to a panel ``.toml``.
         out: output directory (metrics.json, metrics.md, metrics.csv, status.json, audit.mcap;
-            results of an earlier pass are moved to ``out/previous/``).
+            results of an earlier pass are moved to ``out/previous/``). A complete evaluation
+            of something else there (another ``name``, panel, scene or action set) is refused
+            unless ``overwrite``; over a complete evaluation of the same, the new pass is
+            written to ``out/.next/`` and replaces it only once complete.
         gamma: the discount the policy was trained with; required when it returns Q-values.
         batch_size: at most this many episodes live at once (the policy's largest batch).
         threads: threads stepping the episodes (default: every core; results do not depend
@@ -206,13 +210,17 @@ def evaluate(
             ``pushbench/data/models/push/scene.xml``).
         action_set: ``"planar-9"``, ``"planar-5"`` or the continuous ``"planar-box"`` (see the
             module doc for what its values and B are).
+        overwrite: replace a complete evaluation of something else in ``out`` (its files are
+            kept in ``out/previous/``).
 
     Returns:
         metrics.json as a dict.
 
     Raises:
         ValueError / TypeError naming the argument, or the episode whose decision was refused
-        (wrong shape, an action out of range, a non-finite Q-value, Q-values without gamma).
+        (wrong shape, an action out of range, a non-finite Q-value, Q-values without gamma);
+        ValueError naming what differs when ``out`` holds a complete evaluation of something
+        else and ``overwrite`` is false.
         An exception the policy raises propagates (with a note naming the batch). On any of
         these, or on KeyboardInterrupt, ``out/status.json`` says ``interrupted``.
     """
@@ -248,6 +256,7 @@ def evaluate(
         None if threads is None else int(threads),
         None if scene is None else pathlib.Path(scene),
         action_set,
+        bool(overwrite),
     )
     return json.loads((out / "metrics.json").read_text())
 

@@ -51,6 +51,13 @@ pub struct EvalArgs {
     /// planar-9 is refused, naming both.
     #[arg(long)]
     pub action_set: Option<String>,
+    /// Replace a complete evaluation of something else in OUT. Without it, an OUT holding a
+    /// complete evaluation of another policy, checkpoint (sha256), panel (hash), scene or action
+    /// set is refused, naming what differs. Re-evaluating the same one needs no flag: the new
+    /// pass is written to OUT/.next/ and replaces the old files (kept in OUT/previous/) only
+    /// once complete, so an interruption leaves the previous result whole.
+    #[arg(long)]
+    pub force: bool,
 }
 
 impl EvalArgs {
@@ -74,6 +81,7 @@ impl EvalArgs {
             videos: self.videos,
             video_conditions: self.video_conditions.clone(),
             action_set: self.action_set.clone(),
+            force: self.force,
         }
     }
 }

@@ -29,6 +29,14 @@ pub struct SweepArgs {
     /// else its first variant).
     #[arg(long)]
     pub baseline: Option<String>,
+    /// Retrain the cells that are not what the grid now asks for (another effective config,
+    /// action set, seed, panel or scene than the sweep file gives now, or a variant or seed no
+    /// longer in it). The old cells are kept, moved to OUT/stale-<UTC time>/cells/…, where
+    /// neither the sweep nor `pushbench report OUT` reads them. Without this flag such cells
+    /// make the sweep refuse before it starts, resumes or merges anything, naming each cell and
+    /// the keys that differ.
+    #[arg(long)]
+    pub rerun_stale: bool,
 }
 
 #[derive(Args, Debug)]
@@ -59,6 +67,7 @@ pub fn run(args: &SweepArgs, interrupted: &AtomicBool) -> Result<()> {
         sbatch_args: args.sbatch_args.clone(),
         baseline: args.baseline.clone(),
         exe: None,
+        rerun_stale: args.rerun_stale,
     };
     match runs::run_sweep(&opts, &mut crate::progress::Bars::default(), interrupted)? {
         runs::SweepOutcome::Submitted { job, cells } => println!(

@@ -131,11 +131,12 @@ impl BatchPolicy for PyBatchPolicy<'_> {
     }
 }
 
-/// `_native.evaluate(decide, name, panel, out, gamma, batch_size, threads, scene, action_set)`:
+/// `_native.evaluate(decide, name, panel, out, gamma, batch_size, threads, scene, action_set,
+/// overwrite)`:
 /// the panel played by `decide` (see [`PyBatchPolicy`]) into `out`, as `pushbench eval` writes
 /// it. Returns nothing: the Python side reads `out/metrics.json`.
 #[pyfunction]
-#[pyo3(signature = (decide, name, panel, out, gamma, batch_size, threads, scene, action_set))]
+#[pyo3(signature = (decide, name, panel, out, gamma, batch_size, threads, scene, action_set, overwrite=false))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn evaluate(
     py: Python<'_>,
@@ -148,6 +149,7 @@ pub(crate) fn evaluate(
     threads: Option<usize>,
     scene: Option<PathBuf>,
     action_set: &str,
+    overwrite: bool,
 ) -> PyResult<()> {
     guarded("evaluate", || {
         let actions = ActionSet::from_name(action_set).map_err(task_err)?;
@@ -170,6 +172,7 @@ pub(crate) fn evaluate(
             scene: data::scene_or_shipped(py, scene)?,
             audit: true,
             videos: 0,
+            force: overwrite,
             ..runs::EvalOptions::default()
         };
         let mut provenance = BTreeMap::new();
@@ -199,7 +202,7 @@ pub(crate) fn evaluate(
             Err(e) => Err(match policy.raised.take() {
                 Some(raised) => {
                     let note = format!(
-                        "pushbench.evaluate: {}; {} is marked interrupted",
+                        "pushbench.evaluate: {}; the pass is marked interrupted (a complete evaluation already in {} is left as it was)",
                         runs::error_chain(&e),
                         opts.out.display()
                     );
@@ -232,7 +235,11 @@ fn runs_err(e: &runs::RunsError) -> PyErr {
             ),
         ) => PyValueError::new_err(text),
         (
-            R::Scene { .. } | R::Task(_) | R::ContinuousActionSet { .. } | R::UnknownVideoCondition { .. },
+            R::Scene { .. }
+            | R::Task(_)
+            | R::ContinuousActionSet { .. }
+            | R::UnknownVideoCondition { .. }
+            | R::EvalWouldReplace { .. },
             _,
         ) => PyValueError::new_err(text),
         (R::Io { .. } | R::RunDir(_), _) => pyo3::exceptions::PyOSError::new_err(text),

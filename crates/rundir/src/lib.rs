@@ -49,6 +49,11 @@ pub const TRAINER_STATE_META_FILE: &str = "trainer_state.json";
 pub const EVAL_DIR: &str = "eval";
 /// The evaluation's metrics inside [`EVAL_DIR`].
 pub const EVAL_METRICS_FILE: &str = "metrics.json";
+/// In a sweep's output directory: what the grid asked for when the sweep last ran
+/// ([`SweepGrid`]).
+pub const GRID_FILE: &str = "grid.json";
+/// Format tag of [`GRID_FILE`].
+pub const GRID_FORMAT: &str = "pushbench-sweep-grid-v1";
 
 /// What can go wrong reading or writing a run directory; every variant names the file.
 #[derive(Debug, thiserror::Error)]
@@ -362,6 +367,97 @@ pub struct CellStatus {
     /// this one's: they train the same weights, so they ran once, here.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub same_as: Vec<String>,
+    /// What the cell was trained and evaluated as ([`Identity`]: its effective config, action
+    /// set, panel hash, scene hash); empty in cells made before it was recorded.
+    #[serde(default, skip_serializing_if = "Identity::is_empty")]
+    pub identity: Identity,
+}
+
+/// What a result is, as flat `key → value` text (a sweep cell: every key of its effective
+/// config, dotted, `lr`, `replay.capacity`, …, plus `action_set`, `panel_hash`, `scene_sha256`):
+/// two results are the same thing when their identities are equal, and [`differences`] names
+/// the keys where they are not.
+pub type Identity = std::collections::BTreeMap<String, String>;
+
+/// One key where two [`Identity`]s differ (`None`: the key is absent on that side).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Difference {
+    /// The key.
+    pub key: String,
+    /// Its value in the existing result.
+    pub have: Option<String>,
+    /// Its value in what is asked for now.
+    pub want: Option<String>,
+}
+
+impl Difference {
+    /// `KEY: HAVE in the HAVE_NAME, WANT in the WANT_NAME` (`lr: 0.00025 in the cell, 0.001 in
+    /// the grid`).
+    pub fn describe(&self, have_name: &str, want_name: &str) -> String {
+        let v = |x: &Option<String>| x.clone().unwrap_or_else(|| "absent".into());
+        format!("{}: {} in the {have_name}, {} in the {want_name}", self.key, v(&self.have), v(&self.want))
+    }
+}
+
+/// The keys where `have` and `want` differ, in key order.
+pub fn differences(have: &Identity, want: &Identity) -> Vec<Difference> {
+    let keys: std::collections::BTreeSet<&String> = have.keys().chain(want.keys()).collect();
+    keys.into_iter()
+        .filter(|k| have.get(*k) != want.get(*k))
+        .map(|k| Difference { key: k.clone(), have: have.get(k).cloned(), want: want.get(k).cloned() })
+        .collect()
+}
+
+/// `grid.json` in a sweep's output directory: what its grid asked for when the sweep last ran,
+/// so that a report of the directory can list the cells that are not that (stale cells).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepGrid {
+    /// Format tag ([`GRID_FORMAT`]).
+    pub format: String,
+    /// Sweep name.
+    pub sweep: String,
+    /// The sweep file, as given.
+    pub file: String,
+    /// Seeds, each run for every variant.
+    pub seeds: Vec<u64>,
+    /// Every variant the grid runs, with the identity its cells must have.
+    pub variants: Vec<GridVariant>,
+}
+
+/// One variant of a [`SweepGrid`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GridVariant {
+    /// Variant name.
+    pub name: String,
+    /// The identity each of its cells must have ([`CellStatus::identity`]).
+    pub identity: Identity,
+}
+
+impl SweepGrid {
+    /// Reads `out/grid.json`; `Ok(None)` when there is none.
+    pub fn read(out: &Path) -> Result<Option<Self>, RunDirError> {
+        read_json(&out.join(GRID_FILE))
+    }
+
+    /// Writes `out/grid.json`.
+    pub fn write(&self, out: &Path) -> Result<(), RunDirError> {
+        write_json(&out.join(GRID_FILE), self)
+    }
+
+    /// Why the cell `status` is not what this grid asks for (empty when it is): its variant or
+    /// seed is not in the grid, it records no identity, or the keys where it differs.
+    pub fn stale_reasons(&self, status: &CellStatus) -> Vec<String> {
+        let Some(v) = self.variants.iter().find(|v| v.name == status.variant) else {
+            return vec![format!("variant {} is not in the grid of sweep {}", status.variant, self.sweep)];
+        };
+        if !self.seeds.contains(&status.seed) {
+            return vec![format!("seed {} is not among the grid's seeds", status.seed)];
+        }
+        if status.identity.is_empty() {
+            return vec!["its cell.json records no identity (made before cells were checked against the grid): run the sweep again to check it".into()];
+        }
+        differences(&status.identity, &v.identity).iter().map(|d| d.describe("cell", "grid")).collect()
+    }
 }
 
 impl CellStatus {
@@ -588,10 +684,52 @@ mod tests {
             error: Some("boom".into()),
             label: Some("DQN".into()),
             same_as: vec!["v2".into()],
+            identity: [("lr".to_string(), "0.001".to_string())].into(),
         };
         write_cell(&d, &c).unwrap();
         let back = read_cell(&d).unwrap().unwrap();
         assert!(back.is(CellState::Failed) && back == c);
+    }
+
+    #[test]
+    fn a_cell_is_stale_where_its_identity_or_place_is_not_the_grid_s() {
+        let id = |pairs: &[(&str, &str)]| -> Identity {
+            pairs.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect()
+        };
+        let grid = SweepGrid {
+            format: GRID_FORMAT.into(),
+            sweep: "s".into(),
+            file: "s.toml".into(),
+            seeds: vec![0, 1],
+            variants: vec![GridVariant {
+                name: "v".into(),
+                identity: id(&[("lr", "0.001"), ("gamma", "0.99")]),
+            }],
+        };
+        let cell = |variant: &str, seed, identity| CellStatus {
+            sweep: "s".into(),
+            variant: variant.into(),
+            seed,
+            state: CellState::Complete.as_str().into(),
+            error: None,
+            label: None,
+            same_as: vec![],
+            identity,
+        };
+        assert!(grid.stale_reasons(&cell("v", 1, id(&[("gamma", "0.99"), ("lr", "0.001")]))).is_empty());
+        assert_eq!(
+            grid.stale_reasons(&cell("v", 0, id(&[("lr", "0.00025"), ("n_step", "3")]))),
+            [
+                "gamma: absent in the cell, 0.99 in the grid",
+                "lr: 0.00025 in the cell, 0.001 in the grid",
+                "n_step: 3 in the cell, absent in the grid"
+            ]
+        );
+        assert!(
+            grid.stale_reasons(&cell("w", 0, Identity::new()))[0].contains("variant w is not in the grid")
+        );
+        assert!(grid.stale_reasons(&cell("v", 7, Identity::new()))[0].contains("seed 7"));
+        assert!(grid.stale_reasons(&cell("v", 0, Identity::new()))[0].contains("records no identity"));
     }
 
     #[test]

@@ -274,6 +274,40 @@ pub enum RunsError {
         /// The sweep output directory.
         out: PathBuf,
     },
+    /// Cells on disk that are not what the grid now asks for (the sweep file changed since they
+    /// ran): nothing was started, resumed or merged.
+    #[error(
+        "{} cell(s) in {} are not what the grid now asks for; refusing to start, resume or merge anything:\n{}\nrestore the sweep file, or re-run with --rerun-stale to retrain them (the old cells are moved to {}/stale-<UTC time>/ and kept)",
+        cells.len(),
+        out.display(),
+        cells.iter().map(|c| format!("  {}: {}", c.dir.display(), c.reasons.join("; "))).collect::<Vec<_>>().join("\n"),
+        out.display()
+    )]
+    StaleCells {
+        /// The sweep output directory.
+        out: PathBuf,
+        /// The stale cells, with why.
+        cells: Vec<crate::sweep::StaleCell>,
+    },
+    /// A stale cell to move aside is held by another process (its `.lock`).
+    #[error("cell {} is being run by another process (it holds .lock); refusing to move it aside", dir.display())]
+    CellDirBusy {
+        /// The cell directory.
+        dir: PathBuf,
+    },
+    /// The output directory holds a complete evaluation of something else: it is not replaced
+    /// unless asked (`--force`, Python `overwrite=True`).
+    #[error(
+        "{} holds a complete evaluation of something else ({}); refusing to replace it: evaluate into another directory, or replace it on purpose (pushbench eval --force; Python: overwrite=True)",
+        out.display(),
+        differences.join("; ")
+    )]
+    EvalWouldReplace {
+        /// The evaluation directory.
+        out: PathBuf,
+        /// What differs (`checkpoint_sha256: sha256:… in the directory, sha256:… now`).
+        differences: Vec<String>,
+    },
     /// The local sweep stopped on request.
     #[error("sweep interrupted; finished cells are kept, re-run the same command to continue")]
     SweepInterrupted,

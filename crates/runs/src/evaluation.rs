@@ -8,6 +8,14 @@
 //!
 //! Videos need the renderer, which this crate does not link: a front end that records them
 //! passes a [`VideoRecorder`].
+//!
+//! Re-running into a directory: an evaluation never replaces a *different* complete one (another
+//! policy, checkpoint sha256, panel hash, scene or action set) unless asked
+//! ([`EvalOptions::force`]), so one wrong `--out` cannot erase a finished result. Over a complete
+//! evaluation (the same one, or a forced replacement) the new pass is written beside it, in
+//! `OUT/.next/`, and moved in only once complete, the old files going to `OUT/previous/`: an
+//! interruption leaves the previous result whole, never a mix. A directory without a complete
+//! evaluation is evaluated in place, as before.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -56,6 +64,9 @@ pub struct EvalOptions {
     /// learner on a set of the other kind (a DQN checkpoint on `planar-box`, a TD3 one on
     /// `planar-9`) or a DQN on a discrete set of another size is refused, naming both.
     pub action_set: Option<String>,
+    /// Replace a complete evaluation of something else in `out` (by default refused, naming
+    /// what differs; see the module docs).
+    pub force: bool,
 }
 
 impl Default for EvalOptions {
@@ -69,6 +80,7 @@ impl Default for EvalOptions {
             videos: 0,
             video_conditions: Vec::new(),
             action_set: None,
+            force: false,
         }
     }
 }
@@ -587,17 +599,40 @@ fn run(
     provenance.insert("scene".into(), scene_id.path);
     provenance.insert("scene_sha256".into(), scene_id.sha256);
     provenance.insert("task".into(), scene_id.task);
+    let identity = eval_identity(&policy_name, &provenance, &panel.hash, actions);
     std::fs::create_dir_all(out).map_err(io("creating", out))?;
-    // Results of an earlier pass are kept, but moved aside: a metrics file in `out` is always
-    // from the pass its status.json describes.
-    let previous = out.join("previous");
-    for name in ["metrics.json", "metrics.md", "metrics.csv", "audit.mcap"] {
-        let f = out.join(name);
-        if f.is_file() && !f.is_symlink() {
-            std::fs::create_dir_all(&previous).map_err(io("creating", &previous))?;
-            std::fs::rename(&f, previous.join(name)).map_err(io("moving aside", &f))?;
-        }
+    // Over a complete evaluation: refuse another one unless forced, and write the new pass
+    // beside it. Otherwise evaluate in place.
+    let staging = out.join(STAGING_DIR);
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging).map_err(io("removing an unfinished pass", &staging))?;
     }
+    let dir = match complete_identity(out)? {
+        Some(have) => {
+            let mut want = identity.clone();
+            // Evaluations from before scenes were recorded: nothing to compare.
+            if !have.contains_key("scene_sha256") {
+                want.remove("scene_sha256");
+            }
+            let differences = rundir::differences(&have, &want);
+            if !differences.is_empty() && !opts.force {
+                return Err(RunsError::EvalWouldReplace {
+                    out: out.clone(),
+                    differences: differences
+                        .iter()
+                        .map(|d| d.describe("directory", "new evaluation"))
+                        .collect(),
+                });
+            }
+            std::fs::create_dir_all(&staging).map_err(io("creating", &staging))?;
+            staging.clone()
+        }
+        None => {
+            move_aside(out, out)?;
+            out.clone()
+        }
+    };
+    let out = &dir;
     let episodes = panel.episodes() as u64;
     rundir::write_status(out, RunState::Running, 0, episodes)?;
     progress.begin(Unit::Episodes, episodes, 0);
@@ -688,5 +723,98 @@ fn run(
         recorder.record(&job).map_err(RunsError::Video)?;
     }
     rundir::write_status(out, RunState::Complete, episodes, episodes)?;
+    if dir == staging {
+        replace_with_staged(&opts.out, &staging)?;
+    }
     Ok(report)
+}
+
+/// Where a pass over a complete evaluation is written until it is complete.
+const STAGING_DIR: &str = ".next";
+
+/// The files of one pass, besides `status.json`.
+const PASS_FILES: [&str; 5] = ["metrics.json", "metrics.md", "metrics.csv", "audit.mcap", "videos"];
+
+/// What an evaluation is, for the refusal to replace another: the policy, its checkpoint's
+/// sha256 (when a checkpoint), the panel's hash, the scene's hash and the action set.
+fn eval_identity(
+    policy: &str,
+    provenance: &BTreeMap<String, String>,
+    panel_hash: &str,
+    actions: ActionSet,
+) -> rundir::Identity {
+    let mut id = rundir::Identity::new();
+    id.insert("policy".into(), policy.into());
+    id.insert("panel_hash".into(), panel_hash.into());
+    id.insert("action_set".into(), actions.name().into());
+    for key in ["checkpoint_sha256", "scene_sha256"] {
+        if let Some(v) = provenance.get(key) {
+            id.insert(key.into(), v.clone());
+        }
+    }
+    id
+}
+
+/// The identity of the complete evaluation in `out` ([`eval_identity`]'s keys, from its
+/// metrics.json); `None` when `out` holds none (no status, not complete, no metrics.json).
+fn complete_identity(out: &Path) -> Result<Option<rundir::Identity>, RunsError> {
+    if !rundir::is_complete(out) {
+        return Ok(None);
+    }
+    let Some(m) = rundir::read_json::<serde_json::Value>(&out.join(rundir::EVAL_METRICS_FILE))? else {
+        return Ok(None);
+    };
+    let text = |v: Option<&serde_json::Value>| v.and_then(|v| v.as_str()).map(String::from);
+    let provenance = m.get("provenance");
+    let mut id = rundir::Identity::new();
+    for (key, value) in [
+        ("policy", text(m.get("policy"))),
+        ("panel_hash", text(m.get("panel_hash"))),
+        ("action_set", text(m.get("action_set"))),
+        ("checkpoint_sha256", text(provenance.and_then(|p| p.get("checkpoint_sha256")))),
+        ("scene_sha256", text(provenance.and_then(|p| p.get("scene_sha256")))),
+    ] {
+        if let Some(v) = value {
+            id.insert(key.into(), v);
+        }
+    }
+    Ok(Some(id))
+}
+
+/// Moves the pass files in `from` to `out/previous/` (replacing what was there): results of an
+/// earlier pass are kept, and a file in `out` is always from the pass its status.json describes.
+fn move_aside(out: &Path, from: &Path) -> Result<(), RunsError> {
+    let previous = out.join("previous");
+    for name in PASS_FILES {
+        let f = from.join(name);
+        if f.is_symlink() || !f.exists() || (name != "videos" && !f.is_file()) {
+            continue;
+        }
+        std::fs::create_dir_all(&previous).map_err(io("creating", &previous))?;
+        let to = previous.join(name);
+        if to.is_dir() {
+            std::fs::remove_dir_all(&to).map_err(io("removing", &to))?;
+        }
+        std::fs::rename(&f, &to).map_err(io("moving aside", &f))?;
+    }
+    Ok(())
+}
+
+/// Replaces the evaluation in `out` with the complete one in `staging`: `out` is marked
+/// running first, so that a crash among the renames leaves it incomplete (re-run to evaluate
+/// again), never a mix marked complete; its old files go to `out/previous/`.
+fn replace_with_staged(out: &Path, staging: &Path) -> Result<(), RunsError> {
+    let total = rundir::read_status(staging)?.and_then(|s| s.total).unwrap_or(0);
+    rundir::write_status(out, RunState::Running, 0, total)?;
+    move_aside(out, out)?;
+    for name in PASS_FILES {
+        let f = staging.join(name);
+        if f.exists() {
+            std::fs::rename(&f, out.join(name)).map_err(io("moving into place", &f))?;
+        }
+    }
+    let from = staging.join(rundir::STATUS_FILE);
+    std::fs::rename(&from, out.join(rundir::STATUS_FILE)).map_err(io("moving into place", &from))?;
+    std::fs::remove_dir_all(staging).map_err(io("removing", staging))?;
+    Ok(())
 }

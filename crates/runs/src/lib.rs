@@ -37,7 +37,7 @@ pub use evaluation::{
 pub use external::{ExternalRun, record_external_run};
 pub use progress::{Finish, Progress, Silent, Unit};
 pub use sweep::{
-    Cell, CellOptions, CellTiming, ReportOptions, Sweep, SweepOptions, SweepOutcome, SweepTiming,
+    Cell, CellOptions, CellTiming, ReportOptions, StaleCell, Sweep, SweepOptions, SweepOutcome, SweepTiming,
     TIMING_FILE, Variant, WorkSource, build_report, build_report_with, prepare_report, run_cell, run_sweep,
     write_report,
 };

@@ -1,0 +1,286 @@
+//! Sweeps: ablation grids. A sweep is a list of independent cells (variant × seed);
+//! a cell is a pure function of its config and seed — train, then evaluate on the panel — and
+//! writes a self-describing run directory `OUT/cells/VARIANT/seed-N/` with a `cell.json`.
+//!
+//! Execution: locally, cells run as child processes (`pushbench sweep-cell`), as many at once
+//! as `--jobs`; a crash costs one cell, re-running skips finished cells and resumes interrupted
+//! ones. With `--slurm` the same cells are submitted as one job array (each array task runs the
+//! cell `SLURM_ARRAY_TASK_ID`); running the same command after the array finished merges.
+//! Merging is only reading the cells: the table comes from the report's code ([`build_report`]).
+//!
+//! Concurrency: the sweep holds `OUT/.sweep.lock` while it runs cells and each cell holds its
+//! own `.lock`, so two sweeps on one directory never run (or write) the same cell twice.
+
+mod local;
+mod merge;
+mod slurm;
+mod spec;
+mod stale;
+mod timing;
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use rundir::{CellState, CellStatus};
+
+pub use merge::{ReportOptions, build_report, build_report_with, prepare_report, write_report};
+pub use spec::{Cell, Sweep, Variant};
+pub use stale::StaleCell;
+pub use timing::{CellTiming, SweepTiming, TIMING_FILE, WorkSource};
+
+use crate::error::io;
+use crate::{Progress, RunsError};
+
+pub(super) fn read_status(dir: &Path) -> Option<CellStatus> {
+    rundir::read_cell(dir).ok().flatten()
+}
+
+pub(super) fn write_cell(
+    dir: &Path,
+    sweep: &Sweep,
+    c: &Cell,
+    state: CellState,
+    error: Option<String>,
+    identity: rundir::Identity,
+) -> Result<(), RunsError> {
+    let s = CellStatus {
+        sweep: sweep.name.clone(),
+        variant: c.variant.clone(),
+        seed: c.seed,
+        state: state.as_str().into(),
+        error,
+        label: sweep.labels.get(&c.variant).cloned(),
+        same_as: sweep.same_as.get(&c.variant).cloned().unwrap_or_default(),
+        identity,
+    };
+    Ok(rundir::write_cell(dir, &s)?)
+}
+
+/// A sweep to run, submit or merge (the defaults are the command line's).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct SweepOptions {
+    /// Sweep grid (TOML), e.g. sweeps/stabilizers.toml.
+    pub sweep: PathBuf,
+    /// Output directory: cells/VARIANT/seed-N/ and report/.
+    pub out: PathBuf,
+    /// Cells run at once locally (default: the number of cores).
+    pub jobs: Option<usize>,
+    /// Submit the unfinished cells to Slurm as one job array instead of running them here;
+    /// when every cell is finished, merge instead.
+    pub slurm: bool,
+    /// Extra arguments passed to sbatch, e.g. `--partition=gpu`.
+    pub sbatch_args: Vec<String>,
+    /// Baseline variant for probability of improvement (default: the sweep file's `baseline`,
+    /// else its first variant).
+    pub baseline: Option<String>,
+    /// The `pushbench` binary that runs a cell (`EXE sweep-cell SWEEP --out OUT --index I`),
+    /// locally or in a Slurm task (default: the running executable).
+    pub exe: Option<PathBuf>,
+    /// Retrain the cells that are not what the grid now asks for (see [`StaleCell`]), moving
+    /// the old ones to `OUT/stale-<UTC time>/cells/…` (kept, outside what is read); without it
+    /// such cells make the sweep refuse before anything starts.
+    pub rerun_stale: bool,
+}
+
+/// One cell to run in this process.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct CellOptions {
+    /// Sweep grid (TOML).
+    pub sweep: PathBuf,
+    /// The sweep's output directory.
+    pub out: PathBuf,
+    /// Cell index in grid order (default: `$SLURM_ARRAY_TASK_ID`).
+    pub index: Option<usize>,
+}
+
+/// What [`run_sweep`] did.
+#[derive(Debug)]
+pub enum SweepOutcome {
+    /// The unfinished cells were submitted as a Slurm job array; run again after it finished
+    /// to merge.
+    Submitted {
+        /// The job id sbatch printed.
+        job: String,
+        /// Cells submitted.
+        cells: usize,
+    },
+    /// The cells ran (or had run) and the table was written.
+    Merged {
+        /// The table.
+        report: Box<report::Report>,
+        /// Where it was written (`OUT/report`).
+        dir: PathBuf,
+        /// Cells that failed in this run (recorded in their cell.json; a re-run retries them).
+        failed: usize,
+        /// This run's wall time against its floor (`None` when every cell had already run);
+        /// also written to `OUT/timing.json`.
+        timing: Option<SweepTiming>,
+    },
+}
+
+/// Runs one cell in this process: train (or resume), evaluate, mark complete or failed.
+pub fn run_cell(
+    opts: &CellOptions,
+    progress: &mut dyn Progress,
+    cancel: &AtomicBool,
+) -> Result<(), RunsError> {
+    let sweep = Sweep::load(&opts.sweep)?;
+    let index = match opts.index {
+        Some(i) => i,
+        None => {
+            let v = std::env::var("SLURM_ARRAY_TASK_ID").map_err(|_| RunsError::NoCellIndex)?;
+            v.parse().map_err(|_| RunsError::BadSlurmTaskId { value: v })?
+        }
+    };
+    let cells = sweep.cells();
+    let cell = cells.get(index).ok_or(RunsError::CellIndexOutOfRange { index, cells: cells.len() })?;
+    let dir = Sweep::cell_dir(&opts.out, cell);
+    std::fs::create_dir_all(&dir).map_err(io("creating", &dir))?;
+    let lock_path = dir.join(".lock");
+    let lock = File::create(&lock_path).map_err(io("creating", &lock_path))?;
+    if lock.try_lock().is_err() {
+        return Err(RunsError::CellBusy { index, variant: cell.variant.clone(), seed: cell.seed });
+    }
+    // Finished or interrupted, a cell is reused or resumed only as what the grid asks for now
+    // (a Slurm task may start after the sweep file was edited).
+    let variant = sweep.variants.iter().find(|v| v.name == cell.variant).expect("variant of a cell");
+    let wanted = stale::GridContext::new(&sweep)?.wanted(variant)?;
+    let reasons = stale::reasons(&dir, cell.seed, &wanted);
+    if !reasons.is_empty() {
+        return Err(RunsError::StaleCells { out: opts.out.clone(), cells: vec![StaleCell { dir, reasons }] });
+    }
+    if read_status(&dir).is_some_and(|s| s.is(CellState::Complete)) {
+        progress.note(&format!("cell {index} ({} seed {}) is already complete", cell.variant, cell.seed));
+        return Ok(());
+    }
+    write_cell(&dir, &sweep, cell, CellState::Running, None, wanted.clone())?;
+    let mut run = || -> Result<(), RunsError> {
+        let config_path = dir.join("cell-config.toml");
+        rundir::write_atomic(&config_path, variant.config.to_toml_string()?.as_bytes())?;
+        if !rundir::is_complete(&dir) {
+            let opts = crate::TrainOptions {
+                eval_every: sweep.eval_every,
+                eval_seeds: sweep.eval_seeds,
+                checkpoint_every: sweep.checkpoint_every,
+                ..crate::TrainOptions::default()
+            };
+            let target = if dir.join(rundir::RUN_FILE).exists() {
+                crate::TrainTarget::Resume(dir.clone())
+            } else {
+                crate::TrainTarget::New(crate::NewRun {
+                    seed: cell.seed,
+                    action_set: Some(variant.action_set.name().to_string()),
+                    ..crate::NewRun::new(&config_path, &dir)
+                })
+            };
+            crate::train(&target, &opts, progress, cancel)?;
+        }
+        let opts = crate::EvalOptions {
+            threads: 1,
+            ..crate::EvalOptions::new(&sweep.panel, &dir.join(rundir::EVAL_DIR))
+        };
+        crate::evaluate(&crate::PolicySpec::Checkpoint(dir.clone()), &opts, None, progress, cancel)?;
+        Ok(())
+    };
+    match run() {
+        Ok(()) => write_cell(&dir, &sweep, cell, CellState::Complete, None, wanted),
+        Err(e) if cancel.load(Ordering::SeqCst) => {
+            // Leave it `running`-free for the next attempt: resumable, not failed.
+            let _ = std::fs::remove_file(dir.join(rundir::CELL_FILE));
+            Err(e)
+        }
+        Err(e) => {
+            write_cell(&dir, &sweep, cell, CellState::Failed, Some(crate::error_chain(&e)), wanted)?;
+            Err(e)
+        }
+    }
+}
+
+/// Runs (or submits, or merges) a sweep.
+pub fn run_sweep(
+    opts: &SweepOptions,
+    progress: &mut dyn Progress,
+    cancel: &AtomicBool,
+) -> Result<SweepOutcome, RunsError> {
+    let sweep = Sweep::load(&opts.sweep)?;
+    std::fs::create_dir_all(&opts.out).map_err(io("creating", &opts.out))?;
+    let lock_path = opts.out.join(".sweep.lock");
+    let lock = File::create(&lock_path).map_err(io("creating", &lock_path))?;
+    if lock.try_lock().is_err() {
+        return Err(RunsError::SweepBusy { out: opts.out.clone() });
+    }
+    // Before anything starts: every cell on disk must be what the grid asks for now.
+    let ctx = stale::GridContext::new(&sweep)?;
+    ctx.grid(&sweep, &opts.sweep)?.write(&opts.out)?;
+    let stale = stale::stale_cells(&sweep, &opts.out, &ctx)?;
+    if !stale.is_empty() {
+        if !opts.rerun_stale {
+            return Err(RunsError::StaleCells { out: opts.out.clone(), cells: stale });
+        }
+        let dest = stale::move_aside(&opts.out, &stale)?;
+        progress.note(&format!(
+            "sweep {}: moved {} stale cell(s) to {}; they are retrained as the grid asks",
+            sweep.name,
+            stale.len(),
+            dest.display()
+        ));
+    }
+    let cells = sweep.cells();
+    // Finished cells checked above whose cell.json predates identities record theirs now, so
+    // that a report of the directory can check them too.
+    for c in &cells {
+        let dir = Sweep::cell_dir(&opts.out, c);
+        if let Some(s) = read_status(&dir).filter(|s| s.is(CellState::Complete)) {
+            let variant = sweep.variants.iter().find(|v| v.name == c.variant).expect("variant of a cell");
+            let wanted = ctx.wanted(variant)?;
+            if s.identity != wanted {
+                rundir::write_cell(&dir, &CellStatus { identity: wanted, ..s })?;
+            }
+        }
+    }
+    let todo: Vec<&Cell> = cells
+        .iter()
+        .filter(|c| read_status(&Sweep::cell_dir(&opts.out, c)).is_none_or(|s| !s.is(CellState::Complete)))
+        .collect();
+    progress.note(&format!(
+        "sweep {}: {} variants × {} seeds = {} cells, {} finished, {} to run",
+        sweep.name,
+        sweep.variants.len(),
+        sweep.seeds.len(),
+        cells.len(),
+        cells.len() - todo.len(),
+        todo.len()
+    ));
+    for (kept, merged) in &sweep.same_as {
+        progress.note(&format!(
+            "sweep {}: {} trains the same weights as {kept} (same effective config): run once, as {kept}",
+            sweep.name,
+            merged.join(", ")
+        ));
+    }
+    if opts.slurm && !todo.is_empty() {
+        drop(lock);
+        return slurm::submit_slurm(&sweep, opts, &todo);
+    }
+    let (failed, timing) = if todo.is_empty() {
+        (0, None)
+    } else {
+        let (failed, timing) = local::run_local(&sweep, opts, &todo, progress, cancel)?;
+        let path = SweepTiming::file_in(&opts.out);
+        let json = serde_json::to_string_pretty(&timing).expect("timing serialises");
+        rundir::write_atomic(&path, format!("{json}\n").as_bytes())?;
+        progress.note(&format!("sweep {}: {} ({})", sweep.name, timing.summary(), path.display()));
+        (failed, Some(timing))
+    };
+    drop(lock);
+    let (report, dir) = merge::merge(&sweep, opts, progress)?;
+    Ok(SweepOutcome::Merged { report: Box::new(report), dir, failed, timing })
+}
+
+pub(super) fn executable(opts: &SweepOptions) -> Result<PathBuf, RunsError> {
+    match &opts.exe {
+        Some(e) => Ok(e.clone()),
+        None => std::env::current_exe().map_err(io("finding", Path::new("the running executable"))),
+    }
+}
