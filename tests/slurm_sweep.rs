@@ -32,8 +32,12 @@ fn table_rows(dir: &Path) -> Vec<String> {
 }
 
 fn sweep(out: &Path, extra: &[&str], slurm_conf: Option<&Path>) -> std::process::Output {
+    sweep_file(Path::new("sweeps/smoke.toml"), out, extra, slurm_conf)
+}
+
+fn sweep_file(file: &Path, out: &Path, extra: &[&str], slurm_conf: Option<&Path>) -> std::process::Output {
     let mut c = Command::new(env!("CARGO_BIN_EXE_pushbench"));
-    c.current_dir(root()).args(["sweep", "sweeps/smoke.toml", "--out"]).arg(out).args(extra);
+    c.current_dir(root()).arg("sweep").arg(file).arg("--out").arg(out).args(extra);
     if let Some(conf) = slurm_conf {
         c.env("SLURM_CONF", conf);
     }
@@ -94,6 +98,30 @@ fn slurm_job_array_gives_the_same_table_as_a_local_run() {
     assert!(o.status.success(), "merge: {}", String::from_utf8_lossy(&o.stderr));
     let job = std::fs::read_to_string(on_slurm.join("slurm/job.txt")).unwrap();
     assert!(!job.trim().is_empty());
+
+    // The grid edited after the array ran: merging refuses, naming the cell and the key, and
+    // submits nothing; a Slurm task of the edited grid refuses to reuse the cell too.
+    let edited = tmp.join("smoke-edited.toml");
+    let text = std::fs::read_to_string(root().join("sweeps/smoke.toml")).unwrap();
+    let text = text.replace("{ double_q = true }", "{ double_q = true, gamma = 0.95 }");
+    assert!(text.contains("gamma = 0.95"));
+    std::fs::write(&edited, text).unwrap();
+    let o = sweep_file(&edited, &on_slurm, &["--slurm"], Some(&conf));
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(!o.status.success(), "a stale cell was merged: {err}");
+    assert!(err.contains("double-on/seed-0") && err.contains("gamma: 0.98 in the cell, 0.95 in the grid"), "{err}");
+    assert_eq!(std::fs::read_to_string(on_slurm.join("slurm/job.txt")).unwrap(), job, "nothing submitted");
+    let o = Command::new(env!("CARGO_BIN_EXE_pushbench"))
+        .current_dir(root())
+        .arg("sweep-cell")
+        .arg(&edited)
+        .arg("--out")
+        .arg(&on_slurm)
+        .env("SLURM_ARRAY_TASK_ID", "2")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(!o.status.success() && err.contains("gamma: 0.98 in the cell, 0.95 in the grid"), "{err}");
 
     let local = tmp.join("local-sweep");
     let o = sweep(&local, &["--jobs", "2"], None);

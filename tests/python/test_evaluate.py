@@ -258,3 +258,56 @@ def test_a_real_sigint_during_the_evaluation_interrupts_it(tmp_path):
         signal.signal(signal.SIGINT, previous)
     assert status(tmp_path) == "interrupted"
     assert len(calls) in (4, 5)
+
+
+PASS_FILES = ("metrics.json", "metrics.md", "metrics.csv", "audit.mcap", "status.json")
+
+
+def pass_files(out):
+    return {name: (out / name).read_bytes() for name in PASS_FILES}
+
+
+def zeros(obs, ids):
+    return np.zeros(len(ids), np.int64)
+
+
+def test_an_evaluation_of_another_policy_into_the_same_directory_is_refused(tmp_path):
+    pushbench.evaluate(ScriptedPolicy(), name="A", panel="smoke", out=tmp_path)
+    first = pass_files(tmp_path)
+    with pytest.raises(ValueError, match=r"policy: A in the directory, B in the new evaluation.*overwrite=True"):
+        pushbench.evaluate(zeros, name="B", panel="smoke", out=tmp_path)
+    assert pass_files(tmp_path) == first  # untouched
+    # A different panel is a different evaluation too.
+    with pytest.raises(ValueError, match=r"panel_hash: "):
+        pushbench.evaluate(ScriptedPolicy(), name="A", panel="default", out=tmp_path)
+    assert pass_files(tmp_path) == first
+
+
+def test_overwrite_true_replaces_another_evaluation_keeping_the_old_files_aside(tmp_path):
+    pushbench.evaluate(ScriptedPolicy(), name="A", panel="smoke", out=tmp_path)
+    first = pass_files(tmp_path)
+    metrics = pushbench.evaluate(zeros, name="B", panel="smoke", out=tmp_path, overwrite=True)
+    assert metrics["policy"] == "B" and read_json(tmp_path / "metrics.json")["policy"] == "B"
+    assert status(tmp_path) == "complete"
+    assert (tmp_path / "previous" / "metrics.json").read_bytes() == first["metrics.json"]
+
+
+def test_an_interrupted_re_evaluation_leaves_the_previous_complete_result_whole(tmp_path):
+    pushbench.evaluate(ScriptedPolicy(), name="scripted", panel="smoke", out=tmp_path, batch_size=2)
+    first = pass_files(tmp_path)
+    scripted, calls = ScriptedPolicy(), []
+
+    def interrupted(obs, ids):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return scripted(obs, ids)
+
+    with pytest.raises(KeyboardInterrupt):
+        pushbench.evaluate(interrupted, name="scripted", panel="smoke", out=tmp_path, batch_size=2)
+    assert pass_files(tmp_path) == first  # not a mix of two passes
+    assert status(tmp_path / ".next") == "interrupted"
+    # Run again to completion: the same result (idempotent), the staged pass moved in.
+    pushbench.evaluate(ScriptedPolicy(), name="scripted", panel="smoke", out=tmp_path, batch_size=2)
+    assert pass_files(tmp_path)["metrics.json"] == first["metrics.json"]
+    assert not (tmp_path / ".next").exists()

@@ -3,6 +3,11 @@
 //! A directory with `run.json` or `cell.json` is a run; any other directory is searched for
 //! runs in its subdirectories, up to three levels down (a sweep output folder, a folder of
 //! sweeps, …). Problems with one run never stop the others: they become its [`RunStatus`].
+//!
+//! A sweep cell (`OUT/cells/VARIANT/seed-N`) of a sweep directory that holds `grid.json` is
+//! checked against it: a cell whose identity (effective config, action set, panel, scene) is not
+//! what the grid last asked for, or whose variant or seed the grid no longer has, is listed as
+//! stale (incomplete, naming the keys that differ), never tabulated under the grid's name.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -260,6 +265,16 @@ fn read_json<T: serde::de::DeserializeOwned>(dir: &Path, name: &str) -> Result<O
     })
 }
 
+/// The `grid.json` of the sweep directory holding the cell `dir` (`OUT/cells/VARIANT/seed-N`),
+/// if it is one and has one.
+fn sweep_grid(dir: &Path) -> Result<Option<rundir::SweepGrid>, String> {
+    let Some(cells) = dir.parent().and_then(Path::parent) else { return Ok(None) };
+    let Some(out) = cells.parent().filter(|_| cells.file_name().is_some_and(|n| n == "cells")) else {
+        return Ok(None);
+    };
+    read_json(out, rundir::GRID_FILE)
+}
+
 fn read_curve(path: &Path) -> Result<Vec<CurvePoint>, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut by_step = BTreeMap::new();
@@ -297,6 +312,20 @@ fn read_run(dir: &Path, opts: CollectOptions) -> RunRecord {
                 c.error.as_deref().filter(|e| !e.is_empty()).unwrap_or("no error message")
             )),
             s => p.incomplete.push(format!("{}: state {s}", rundir::CELL_FILE)),
+        }
+        match sweep_grid(dir) {
+            Ok(Some(grid)) => {
+                let reasons = grid.stale_reasons(c);
+                if !reasons.is_empty() {
+                    p.incomplete.push(format!(
+                        "stale: not what the grid of {} asks for ({}); re-run the sweep with --rerun-stale",
+                        rundir::GRID_FILE,
+                        reasons.join("; ")
+                    ));
+                }
+            }
+            Ok(None) => {}
+            Err(e) => p.failed.push(e),
         }
     }
 

@@ -54,3 +54,83 @@ fn a_policy_given_as_a_factory_writes_what_the_named_policy_writes() {
     assert!(matches!(e, runs::RunsError::NoVideoRecorder), "{e}");
     assert!(!tmp.join("videos/status.json").exists());
 }
+
+/// Raises the cancel flag once `after` episodes are done: a real interruption of the driver,
+/// at the point a Ctrl-C would land.
+struct CancelAfter<'a> {
+    after: u64,
+    cancel: &'a AtomicBool,
+}
+
+impl runs::Progress for CancelAfter<'_> {
+    fn set_position(&mut self, position: u64) {
+        if position >= self.after {
+            self.cancel.store(true, std::sync::atomic::Ordering::SeqCst);
+        }
+    }
+}
+
+fn pass_files(out: &Path) -> Vec<Vec<u8>> {
+    ["metrics.json", "metrics.md", "metrics.csv", "audit.mcap", "status.json"]
+        .iter()
+        .map(|f| std::fs::read(out.join(f)).unwrap_or_else(|e| panic!("{f}: {e}")))
+        .collect()
+}
+
+/// Re-evaluating the same checkpoint on the same panel is idempotent, and an interruption of
+/// that re-evaluation leaves the previous complete result whole (not a mix of two passes).
+#[test]
+fn an_interrupted_re_evaluation_of_the_same_checkpoint_leaves_the_previous_result_whole() {
+    let tmp = std::env::temp_dir().join(format!("runs-reeval-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    let run = tmp.join("run");
+    let never = AtomicBool::new(false);
+    let new = runs::NewRun {
+        total_timesteps: Some(1000),
+        ..runs::NewRun::new(&root().join("tests/fixtures/tiny-dqn.toml"), &run)
+    };
+    let train = runs::TrainOptions {
+        eval_every: 1000,
+        eval_seeds: 1,
+        checkpoint_every: 1000,
+        scene: root().join(sim::DEFAULT_SCENE),
+        ..runs::TrainOptions::default()
+    };
+    runs::train(&runs::TrainTarget::New(new), &train, &mut runs::Silent, &never).unwrap();
+    let out = run.join("eval");
+    let checkpoint = runs::PolicySpec::Checkpoint(run.clone());
+    runs::evaluate(&checkpoint, &options(&out), None, &mut runs::Silent, &never).unwrap();
+    let before = pass_files(&out);
+
+    let cancel = AtomicBool::new(false);
+    let e = runs::evaluate(&checkpoint, &options(&out), None, &mut CancelAfter { after: 3, cancel: &cancel }, &cancel)
+        .unwrap_err();
+    assert!(matches!(e, runs::RunsError::EvalIncomplete { .. }), "{e}");
+    assert!(cancel.load(std::sync::atomic::Ordering::SeqCst));
+    assert_eq!(pass_files(&out), before, "the previous complete result is whole");
+    assert!(rundir::is_complete(&out));
+    let staged = rundir::read_status(&out.join(".next")).unwrap().expect("the interrupted pass is beside it");
+    assert_eq!(staged.state, "interrupted");
+
+    // Run again, it completes and replaces the old files with the same bytes.
+    runs::evaluate(&checkpoint, &options(&out), None, &mut runs::Silent, &never).unwrap();
+    assert_eq!(pass_files(&out), before);
+    assert!(!out.join(".next").exists());
+    assert_eq!(std::fs::read(out.join("previous/metrics.json")).unwrap(), before[0]);
+
+    // Another policy into that directory is refused, naming what differs; forced, it replaces.
+    let e = runs::evaluate(&runs::PolicySpec::Scripted, &options(&out), None, &mut runs::Silent, &never)
+        .unwrap_err();
+    let text = runs::error_chain(&e);
+    assert!(
+        matches!(e, runs::RunsError::EvalWouldReplace { .. })
+            && text.contains("checkpoint_sha256: sha256:")
+            && text.contains("absent in the new evaluation"),
+        "{text}"
+    );
+    assert_eq!(pass_files(&out), before);
+    let forced = runs::EvalOptions { force: true, ..options(&out) };
+    let r = runs::evaluate(&runs::PolicySpec::Scripted, &forced, None, &mut runs::Silent, &never).unwrap();
+    assert_eq!(r.policy, "scripted");
+    assert_eq!(std::fs::read(out.join("previous/metrics.json")).unwrap(), before[0]);
+}

@@ -8,6 +8,14 @@
 //! cell `SLURM_ARRAY_TASK_ID`); running the same command after the array finished merges.
 //! Merging is only reading the cells: the table comes from the report's code ([`build_report`]).
 //!
+//! Re-running: a finished cell is reused, and an interrupted one resumed, only when it is what
+//! the grid now asks for (`stale.rs`); otherwise the sweep refuses before it starts, submits or
+//! merges anything, or with `rerun_stale` moves such cells aside and retrains them.
+//!
+//! Modules: `spec` (the sweep file and its grid), `stale` (cells against the grid), `local` (the
+//! pool of cell processes), `slurm` (the job array), `timing` (wall time against the CPU-time
+//! floor), `merge` (the table).
+//!
 //! Concurrency: the sweep holds `OUT/.sweep.lock` while it runs cells and each cell holds its
 //! own `.lock`, so two sweeps on one directory never run (or write) the same cell twice.
 
