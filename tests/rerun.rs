@@ -139,7 +139,9 @@ fn a_changed_panel_is_refused_naming_its_hash() {
     std::fs::copy(smoke(), &panel).unwrap();
     let f = write_sweep(&d, &tiny(), &panel, "{}", "[0]");
     ok(sweep(&f, &out, &[]));
-    let edited = std::fs::read_to_string(&panel).unwrap().replace("seeds = [1000, 1001, 1002]", "seeds = [1000, 1001]");
+    let edited = std::fs::read_to_string(&panel)
+        .unwrap()
+        .replace("seeds = [1000, 1001, 1002]", "seeds = [1000, 1001]");
     std::fs::write(&panel, edited).unwrap();
     assert_refused(&f, &out, &out.join("cells/base/seed-0"), &["panel_hash: "]);
 }
@@ -187,7 +189,11 @@ fn an_evaluation_of_another_policy_into_the_same_directory_is_refused_unless_for
     let o = eval(&out, &["--policy", "random"], &[]);
     assert!(!o.status.success(), "replaced silently: {}", text(&o));
     let t = text(&o);
-    assert!(t.contains("policy: scripted in the directory, random in the new evaluation") && t.contains("--force"), "{t}");
+    assert!(
+        t.contains("policy: scripted in the directory, random in the new evaluation")
+            && t.contains("--force"),
+        "{t}"
+    );
     assert_eq!(files(&out), first, "the refused evaluation touched nothing");
     // The same policy again is idempotent (the demo relies on it): same metrics.
     ok(eval(&out, &["--policy", "scripted"], &[]));
@@ -195,7 +201,8 @@ fn an_evaluation_of_another_policy_into_the_same_directory_is_refused_unless_for
     assert!(!out.join(".next").exists(), "the staged pass was moved in");
     // Forced, the other policy replaces it; the old files are kept in previous/.
     ok(eval(&out, &["--policy", "random"], &["--force"]));
-    let m: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
+    let m: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
     assert_eq!(m["policy"], "random");
     assert_eq!(std::fs::read(out.join("previous/metrics.json")).unwrap(), first[0]);
     assert!(rundir::is_complete(&out));

@@ -109,7 +109,10 @@ fn slurm_job_array_gives_the_same_table_as_a_local_run() {
     let o = sweep_file(&edited, &on_slurm, &["--slurm"], Some(&conf));
     let err = String::from_utf8_lossy(&o.stderr).to_string();
     assert!(!o.status.success(), "a stale cell was merged: {err}");
-    assert!(err.contains("double-on/seed-0") && err.contains("gamma: 0.98 in the cell, 0.95 in the grid"), "{err}");
+    assert!(
+        err.contains("double-on/seed-0") && err.contains("gamma: 0.98 in the cell, 0.95 in the grid"),
+        "{err}"
+    );
     assert_eq!(std::fs::read_to_string(on_slurm.join("slurm/job.txt")).unwrap(), job, "nothing submitted");
     let o = Command::new(env!("CARGO_BIN_EXE_pushbench"))
         .current_dir(root())

@@ -318,7 +318,7 @@ fn read_run(dir: &Path, opts: CollectOptions) -> RunRecord {
                 let reasons = grid.stale_reasons(c);
                 if !reasons.is_empty() {
                     p.incomplete.push(format!(
-                        "stale: not what the grid of {} asks for ({}); re-run the sweep with --rerun-stale",
+                        "stale: not what the sweep's grid ({}) asks for: {}; re-run the sweep with --rerun-stale",
                         rundir::GRID_FILE,
                         reasons.join("; ")
                     ));

@@ -1,11 +1,15 @@
 //! The eval driver's two entry points write the same run directory: a policy named by
 //! `PolicySpec` and the same policy handed over as a factory (what a Python caller does).
 
+mod support;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
 use gym::Policy;
+
+use support::CancelAfter;
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").canonicalize().unwrap()
@@ -55,21 +59,6 @@ fn a_policy_given_as_a_factory_writes_what_the_named_policy_writes() {
     assert!(!tmp.join("videos/status.json").exists());
 }
 
-/// Raises the cancel flag once `after` episodes are done: a real interruption of the driver,
-/// at the point a Ctrl-C would land.
-struct CancelAfter<'a> {
-    after: u64,
-    cancel: &'a AtomicBool,
-}
-
-impl runs::Progress for CancelAfter<'_> {
-    fn set_position(&mut self, position: u64) {
-        if position >= self.after {
-            self.cancel.store(true, std::sync::atomic::Ordering::SeqCst);
-        }
-    }
-}
-
 fn pass_files(out: &Path) -> Vec<Vec<u8>> {
     ["metrics.json", "metrics.md", "metrics.csv", "audit.mcap", "status.json"]
         .iter()
@@ -103,8 +92,14 @@ fn an_interrupted_re_evaluation_of_the_same_checkpoint_leaves_the_previous_resul
     let before = pass_files(&out);
 
     let cancel = AtomicBool::new(false);
-    let e = runs::evaluate(&checkpoint, &options(&out), None, &mut CancelAfter { after: 3, cancel: &cancel }, &cancel)
-        .unwrap_err();
+    let e = runs::evaluate(
+        &checkpoint,
+        &options(&out),
+        None,
+        &mut CancelAfter { after: 3, cancel: &cancel },
+        &cancel,
+    )
+    .unwrap_err();
     assert!(matches!(e, runs::RunsError::EvalIncomplete { .. }), "{e}");
     assert!(cancel.load(std::sync::atomic::Ordering::SeqCst));
     assert_eq!(pass_files(&out), before, "the previous complete result is whole");

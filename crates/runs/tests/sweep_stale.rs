@@ -2,25 +2,15 @@
 //! sweep file changes, the cell process (what a Slurm task or the local pool runs) refuses it,
 //! naming the key, and leaves it as it was.
 
+mod support;
+
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
+
+use support::CancelAfter;
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").canonicalize().unwrap()
-}
-
-/// Raises the cancel flag once training passes `after` steps: a real interruption of the cell.
-struct CancelAfter<'a> {
-    after: u64,
-    cancel: &'a AtomicBool,
-}
-
-impl runs::Progress for CancelAfter<'_> {
-    fn set_position(&mut self, position: u64) {
-        if position >= self.after {
-            self.cancel.store(true, Ordering::SeqCst);
-        }
-    }
 }
 
 fn write_sweep(dir: &Path, lr: &str) -> PathBuf {
@@ -28,8 +18,8 @@ fn write_sweep(dir: &Path, lr: &str) -> PathBuf {
     std::fs::write(
         &f,
         format!(
-            "name = \"resume\"\nbase_config = \"{}\"\npanel = \"{}\"\nseeds = [0]\ntotal_timesteps = 3000\n\
-             eval_every = 3000\neval_seeds = 1\ncheckpoint_every = 500\npatch = {{ lr = {lr} }}\n",
+            "name = \"resume\"\nbase_config = \"{}\"\npanel = \"{}\"\nseeds = [0]\ntotal_timesteps = 1500\n\
+             eval_every = 1500\neval_seeds = 1\ncheckpoint_every = 500\npatch = {{ lr = {lr} }}\n",
             root().join("tests/fixtures/tiny-dqn.toml").display(),
             root().join("panels/smoke.toml").display()
         ),
@@ -40,6 +30,9 @@ fn write_sweep(dir: &Path, lr: &str) -> PathBuf {
 
 #[test]
 fn an_interrupted_cell_resumes_only_into_the_config_it_started_with() {
+    // A cell trains on the default scene, a path relative to the repository (as the binary is
+    // run); this file's only test, so changing the directory affects no other.
+    std::env::set_current_dir(root()).unwrap();
     let dir = std::env::temp_dir().join(format!("runs-sweep-resume-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -47,7 +40,7 @@ fn an_interrupted_cell_resumes_only_into_the_config_it_started_with() {
     let sweep = write_sweep(&dir, "0.0005");
     let opts = runs::CellOptions { sweep: sweep.clone(), out: out.clone(), index: Some(0) };
     let cancel = AtomicBool::new(false);
-    let e = runs::run_cell(&opts, &mut CancelAfter { after: 1000, cancel: &cancel }, &cancel).unwrap_err();
+    let e = runs::run_cell(&opts, &mut CancelAfter { after: 700, cancel: &cancel }, &cancel).unwrap_err();
     let cell = out.join("cells/base/seed-0");
     assert!(cell.join("run.json").is_file() && !rundir::is_complete(&cell), "interrupted mid-training: {e}");
     let state = std::fs::read(cell.join("trainer_state.json")).unwrap();

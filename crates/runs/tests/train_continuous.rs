@@ -6,10 +6,14 @@
 //! The shipped configs are shrunk (600 steps, 16-unit layers, learning from step 100) so each
 //! run takes about a second; every mechanism still runs (updates, delayed actor, α).
 
+mod support;
+
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 
 use agent::continuous::ContinuousEnv;
+
+use support::CancelAfter;
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").canonicalize().unwrap()
@@ -161,20 +165,6 @@ fn the_same_config_and_seed_train_the_same_bytes_and_another_seed_does_not() {
         assert_eq!(bytes(&a, file), bytes(&b, file), "{file}");
     }
     assert_ne!(bytes(&a, "trainer_state.safetensors"), bytes(&c, "trainer_state.safetensors"));
-}
-
-/// Sets `cancel` once training passed `after` steps.
-struct CancelAfter<'a> {
-    after: u64,
-    cancel: &'a AtomicBool,
-}
-
-impl runs::Progress for CancelAfter<'_> {
-    fn set_position(&mut self, position: u64) {
-        if position >= self.after {
-            self.cancel.store(true, Ordering::SeqCst);
-        }
-    }
 }
 
 #[test]
