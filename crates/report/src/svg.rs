@@ -62,6 +62,18 @@ pub(crate) fn text_width(text: &str, size: f64, bold: bool) -> f64 {
     em * size * if bold { 1.12 } else { 1.0 }
 }
 
+/// The left margin of a figure with one row per variant: the longest row label (right-aligned
+/// 10 px before the plot) and 10 px of margin, at least 80 px.
+fn row_label_margin(r: &Report) -> f64 {
+    let longest = r
+        .panels
+        .iter()
+        .flat_map(|p| &p.variants)
+        .map(|v| text_width(r.display_name(v), FONT, false))
+        .fold(0.0, f64::max);
+    (10.0 + longest + 10.0).max(80.0).ceil()
+}
+
 /// Ticks `0, step, …` covering `[0, max]` with a 1-2-5 step; the last tick ≥ `max`.
 fn ticks(max: f64, target: usize) -> (Vec<f64>, f64) {
     let max = if max.is_finite() && max > 0.0 { max } else { 1.0 };
@@ -260,14 +272,8 @@ pub(crate) fn td_quantiles(r: &Report) -> String {
     let facet_title = |p: &PanelTable, cond: &str| format!("{cond} · panel {}", p.panel);
     // The left margin holds the longest row label (right-aligned 10 px before the axis) and 10 px
     // of margin; the canvas is wide enough for the plot, the title and every facet title.
-    let longest_label = r
-        .panels
-        .iter()
-        .flat_map(|p| &p.variants)
-        .map(|v| text_width(r.display_name(v), FONT, false))
-        .fold(0.0, f64::max);
     let (pw, right) = (580.0, 40.0);
-    let l = (10.0 + longest_label + 10.0).max(80.0).ceil();
+    let l = row_label_margin(r);
     let longest_title =
         facets.iter().map(|(p, c)| text_width(&facet_title(p, c), FONT, true)).fold(0.0, f64::max);
     let w = (l + pw + right)
@@ -390,13 +396,7 @@ pub(crate) fn heatmap(r: &Report) -> String {
     let columns = |p: &PanelTable| -> Vec<String> {
         p.conditions.iter().cloned().chain(std::iter::once(AGGREGATE_CONDITION.to_string())).collect()
     };
-    let longest_label = r
-        .panels
-        .iter()
-        .flat_map(|p| &p.variants)
-        .map(|v| text_width(r.display_name(v), FONT, false))
-        .fold(0.0, f64::max);
-    let l = (10.0 + longest_label + 10.0).max(80.0).ceil();
+    let l = row_label_margin(r);
     // A column holds its header and the widest interval text, with 6 px each side.
     let col_w = r
         .panels
