@@ -6,7 +6,8 @@
 //! needs neither MuJoCo nor a command line.
 //!
 //! Self-describing, written so that a crash never leaves a file that passes for complete: every
-//! file is written to `NAME.tmp` and renamed into place ([`write_atomic`]); `status.json` says
+//! file is written to a temporary file of its own, synced and renamed into place
+//! ([`write_atomic`]); `status.json` says
 //! `running`, `complete` or `interrupted`; a checkpoint's sidecar carries its sha256 and a
 //! checkpoint whose bytes do not match is refused ([`load_checkpoint`]).
 //!
@@ -14,6 +15,7 @@
 //! older or hand-written directories still read; writing always writes every field.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
@@ -140,16 +142,64 @@ fn io<'a>(action: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -
     move |source| RunDirError::Io { action, path: path.to_path_buf(), source }
 }
 
-/// Writes `bytes` to `path` atomically (temp file `NAME.EXT.tmp` in the same folder, fsync,
-/// rename): a reader sees the old file or the new one, never half of one.
+/// Writes `bytes` to `path` atomically and durably: a reader sees the old file or the new one,
+/// never half of one, and once this returns the new file survives a power loss.
+///
+/// The bytes go to a temporary file of a name no other writer uses ([`temp_path`]: the
+/// process id and a per-process counter, created with `O_EXCL`) in the same folder; the file
+/// is synced, renamed over `path`, and the folder is synced so the rename itself is on disk.
+/// So two writers of one file (threads or processes) each publish their own whole content, the
+/// last rename winning; and a temporary file left by a crash is never renamed over `path` (a
+/// writer that finds its name taken takes the next one). On an error the temporary file is
+/// removed and `path` is untouched.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunDirError> {
+    static ATTEMPTS: AtomicU64 = AtomicU64::new(0);
+    write_atomic_counting(path, bytes, &ATTEMPTS)
+}
+
+/// [`write_atomic`] numbering its temporary names from `attempts` (tests give their own).
+fn write_atomic_counting(path: &Path, bytes: &[u8], attempts: &AtomicU64) -> Result<(), RunDirError> {
     use std::io::Write;
-    let tmp = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
-    let mut f = std::fs::File::create(&tmp).map_err(io("creating", &tmp))?;
-    f.write_all(bytes).map_err(io("writing", &tmp))?;
-    f.sync_all().map_err(io("syncing", &tmp))?;
-    std::fs::rename(&tmp, path).map_err(io("renaming into place", &tmp))?;
-    Ok(())
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let (tmp, mut f) = create_temp(path, attempts)?;
+    let written = (|| {
+        f.write_all(bytes).map_err(io("writing the temporary file for", path))?;
+        f.sync_all().map_err(io("syncing the temporary file for", path))?;
+        drop(f);
+        std::fs::rename(&tmp, path).map_err(io("renaming into place", path))
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written?;
+    // The rename is an entry of the folder: it is durable once the folder is synced.
+    std::fs::File::open(dir)
+        .and_then(|d| d.sync_all())
+        .map_err(io("syncing the folder of", path))
+}
+
+/// The temporary name of the `n`-th [`write_atomic`] attempt of process `pid` on `path`:
+/// `.NAME.PID.N.tmp` beside it (hidden, so a folder listing shows only published files).
+pub fn temp_path(path: &Path, pid: u32, n: u64) -> PathBuf {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    path.with_file_name(format!(".{name}.{pid}.{n}.tmp"))
+}
+
+/// Creates a fresh temporary file for `path`, skipping names already taken (a crashed
+/// writer's leftover whose process id this process now has, or another live writer's).
+fn create_temp(path: &Path, attempts: &AtomicU64) -> Result<(PathBuf, std::fs::File), RunDirError> {
+    let pid = std::process::id();
+    loop {
+        let tmp = temp_path(path, pid, attempts.fetch_add(1, Ordering::Relaxed));
+        match std::fs::OpenOptions::new().write(true).create_new(true).open(&tmp) {
+            Ok(f) => return Ok((tmp, f)),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(io("creating a temporary file for", path)(e)),
+        }
+    }
 }
 
 /// `value` as pretty JSON, written with [`write_atomic`] (the layout every JSON file of a run
@@ -756,6 +806,151 @@ mod tests {
         assert_eq!(back, m);
         let e = back.check_format(&d).unwrap_err().to_string();
         assert!(e.contains("run.json") && e.contains("pushbench-run-v0"), "{e}");
-        assert!(!d.join("run.json.tmp").exists(), "the temporary file is renamed away");
+        assert_eq!(leftovers(&d), Vec::<String>::new(), "the temporary file is renamed away");
+    }
+
+    /// Names in `dir` that are not published files (temporary files).
+    fn leftovers(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with(".tmp"))
+            .collect();
+        v.sort();
+        v
+    }
+
+    /// Writer `w`'s content: `len(w)` bytes all equal to `b'a' + w`, so a file holding parts of
+    /// two writes, or a short one, has mixed bytes or the wrong length.
+    fn content(w: u8) -> Vec<u8> {
+        vec![b'a' + w; 200_000 + 37_111 * usize::from(w)]
+    }
+
+    /// Panics unless `bytes` is exactly one writer's whole content.
+    fn assert_whole(bytes: &[u8], writers: u8) {
+        let w = bytes.first().map(|b| b.wrapping_sub(b'a')).expect("never an empty file");
+        assert!(w < writers, "unknown first byte {}", bytes[0]);
+        assert!(bytes == content(w).as_slice(), "{} bytes, not writer {w}'s whole content", bytes.len());
+    }
+
+    /// Sets its flag when dropped: the reader thread stops even when a writer's assert panics.
+    struct StopOnDrop<'a>(&'a std::sync::atomic::AtomicBool);
+
+    impl Drop for StopOnDrop<'_> {
+        fn drop(&mut self) {
+            self.0.store(true, Ordering::SeqCst);
+        }
+    }
+
+    /// Reads `path` over and over until `done`, checking each read; returns the reads made.
+    fn read_while(path: &Path, writers: u8, done: &std::sync::atomic::AtomicBool) -> u64 {
+        let mut reads = 0;
+        while !done.load(Ordering::SeqCst) {
+            if let Ok(bytes) = std::fs::read(path) {
+                assert_whole(&bytes, writers);
+                reads += 1;
+            }
+        }
+        reads
+    }
+
+    #[test]
+    fn threads_writing_one_file_never_interleave() {
+        let d = tmp("threads");
+        let path = d.join("status.json");
+        let writers = 4u8;
+        let done = std::sync::atomic::AtomicBool::new(false);
+        std::thread::scope(|s| {
+            let reader = s.spawn(|| read_while(&path, writers, &done));
+            let stop = StopOnDrop(&done);
+            let handles: Vec<_> = (0..writers)
+                .map(|w| {
+                    let path = &path;
+                    s.spawn(move || {
+                        for _ in 0..40 {
+                            write_atomic(path, &content(w)).unwrap();
+                        }
+                    })
+                })
+                .collect();
+            for h in handles {
+                h.join().unwrap();
+            }
+            drop(stop);
+            assert!(reader.join().unwrap() > 0, "the reader saw the file while it was being written");
+        });
+        assert_whole(&std::fs::read(&path).unwrap(), writers);
+        assert_eq!(leftovers(&d), Vec::<String>::new(), "every temporary file was renamed away");
+    }
+
+    /// Set in the child processes of [`processes_writing_one_file_never_interleave`]: the
+    /// writer's number and the file.
+    const CHILD_WRITER: &str = "RUNDIR_TEST_CHILD_WRITER";
+    const CHILD_FILE: &str = "RUNDIR_TEST_CHILD_FILE";
+
+    #[test]
+    fn processes_writing_one_file_never_interleave() {
+        if let (Ok(w), Ok(file)) = (std::env::var(CHILD_WRITER), std::env::var(CHILD_FILE)) {
+            // A child: this test binary run again, writing as writer `w`.
+            let w: u8 = w.parse().unwrap();
+            for _ in 0..40 {
+                write_atomic(Path::new(&file), &content(w)).unwrap();
+            }
+            return;
+        }
+        let d = tmp("processes");
+        let path = d.join("metrics.json");
+        let writers = 3u8;
+        let exe = std::env::current_exe().unwrap();
+        let children: Vec<_> = (0..writers)
+            .map(|w| {
+                std::process::Command::new(&exe)
+                    .args(["--exact", "tests::processes_writing_one_file_never_interleave", "--test-threads=1"])
+                    .env(CHILD_WRITER, w.to_string())
+                    .env(CHILD_FILE, &path)
+                    .stdout(std::process::Stdio::null())
+                    .spawn()
+                    .unwrap()
+            })
+            .collect();
+        let done = std::sync::atomic::AtomicBool::new(false);
+        std::thread::scope(|s| {
+            let reader = s.spawn(|| read_while(&path, writers, &done));
+            let stop = StopOnDrop(&done);
+            let ok = children.into_iter().map(|mut c| c.wait().unwrap().success()).collect::<Vec<_>>();
+            drop(stop);
+            reader.join().unwrap();
+            assert!(ok.iter().all(|&ok| ok), "a writer process failed: {ok:?}");
+        });
+        assert_whole(&std::fs::read(&path).unwrap(), writers);
+        assert_eq!(leftovers(&d), Vec::<String>::new(), "every temporary file was renamed away");
+    }
+
+    #[test]
+    fn a_crashed_writers_temporary_file_never_replaces_the_published_one() {
+        let d = tmp("crash");
+        let path = d.join("status.json");
+        write_atomic(&path, b"published").unwrap();
+        // Writers that died between writing and renaming, under this process's id (a crashed
+        // process whose id was reused): their half-written temporary files stay behind.
+        let pid = std::process::id();
+        for n in 0..3 {
+            std::fs::write(temp_path(&path, pid, n), b"half of a new").unwrap();
+        }
+        assert_eq!(std::fs::read(&path).unwrap(), b"published", "a crash before the rename changes nothing");
+        // A new writer counting from 0 meets their names, skips them, and publishes whole.
+        let attempts = AtomicU64::new(0);
+        write_atomic_counting(&path, b"the new content", &attempts).unwrap();
+        assert_eq!(attempts.load(Ordering::SeqCst), 4, "names 0, 1 and 2 were taken; it used 3");
+        assert_eq!(std::fs::read(&path).unwrap(), b"the new content");
+        for n in 0..3 {
+            let left = std::fs::read(temp_path(&path, pid, n)).unwrap();
+            assert_eq!(left, b"half of a new", "a leftover is neither published nor overwritten");
+        }
+        assert_eq!(leftovers(&d).len(), 3);
+        // A failed write (the folder is gone) leaves the published file as it was.
+        let gone = d.join("gone").join("status.json");
+        let e = write_atomic(&gone, b"x").unwrap_err().to_string();
+        assert!(e.contains("creating a temporary file for") && e.contains("gone/status.json"), "{e}");
     }
 }
