@@ -237,10 +237,10 @@ pub fn load_greedy_policy(bytes: &[u8]) -> Result<GreedyPolicy<MlpQNetwork>, Age
     Ok(GreedyPolicy::new(net))
 }
 
-/// Writes `bytes` to `path` (creating nothing else), with the path in the error.
+/// Writes `bytes` to `path` with `rundir::write_atomic` (a temporary file beside it, synced,
+/// renamed into place): a save cut short leaves the previous file, never half of a new one.
 pub fn write_file(path: impl AsRef<Path>, bytes: &[u8]) -> Result<(), AgentError> {
-    let path = path.as_ref();
-    std::fs::write(path, bytes).map_err(|source| AgentError::Io { path: path.display().to_string(), source })
+    Ok(rundir::write_atomic(path.as_ref(), bytes)?)
 }
 
 /// Reads `path`, with the path in the error.

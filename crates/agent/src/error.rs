@@ -47,6 +47,9 @@ pub enum AgentError {
         #[source]
         source: std::io::Error,
     },
+    /// A file could not be written in place (`rundir::write_atomic`; names the file).
+    #[error(transparent)]
+    Write(#[from] rundir::RunDirError),
     /// A safetensors file could not be parsed or written.
     #[error("safetensors: {0}")]
     SafeTensors(String),

@@ -32,6 +32,9 @@ pub enum EvalError {
         /// The I/O error.
         source: std::io::Error,
     },
+    /// An output file could not be written in place (`rundir::write_atomic`; names the file).
+    #[error(transparent)]
+    Write(#[from] rundir::RunDirError),
     /// The audit sink refused a record.
     #[error("audit log: {0}")]
     Audit(String),

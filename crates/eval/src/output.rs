@@ -121,10 +121,7 @@ pub fn csv(r: &EvalReport) -> String {
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<(), EvalError> {
-    let tmp = path.with_extension("tmp");
-    let io = |source| EvalError::Output { path: path.into(), source };
-    std::fs::write(&tmp, bytes).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    Ok(rundir::write_atomic(path, bytes)?)
 }
 
 /// Writes `metrics.json`, `metrics.md` and `metrics.csv` into `dir` (created if missing).

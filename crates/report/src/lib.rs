@@ -144,6 +144,9 @@ pub enum ReportError {
         /// The cause.
         source: std::io::Error,
     },
+    /// An output file could not be written in place (`rundir::write_atomic`; names the file).
+    #[error(transparent)]
+    WriteInPlace(#[from] rundir::RunDirError),
 }
 
 fn join_paths(p: &[PathBuf]) -> String {

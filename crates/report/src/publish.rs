@@ -43,7 +43,7 @@ pub fn publish_evidence(records: &[RunRecord], out: &Path) -> Result<Vec<RunReco
         for name in VERBATIM {
             let from = r.dir.join(name);
             if from.is_file() {
-                std::fs::copy(&from, dest.join(name)).map_err(write_err(&dest.join(name)))?;
+                copy(&from, &dest.join(name))?;
             }
         }
         // The learning curve: the `eval/` lines of metrics.jsonl (training losses stay behind).
@@ -52,7 +52,7 @@ pub fn publish_evidence(records: &[RunRecord], out: &Path) -> Result<Vec<RunReco
             let curve: String =
                 text.lines().filter(|l| l.contains("\"eval/")).map(|l| format!("{l}\n")).collect();
             let to = dest.join(rundir::METRICS_FILE);
-            std::fs::write(&to, curve).map_err(write_err(&to))?;
+            rundir::write_atomic(&to, curve.as_bytes())?;
         }
         // The final checkpoint's sidecar: sha256, step, config, versions (not the weights).
         let latest_rel = format!("{}/{}", rundir::CHECKPOINTS_DIR, rundir::LATEST_FILE);
@@ -62,12 +62,18 @@ pub fn publish_evidence(records: &[RunRecord], out: &Path) -> Result<Vec<RunReco
             if from.is_file() {
                 let dir = dest.join(rundir::CHECKPOINTS_DIR);
                 std::fs::create_dir_all(&dir).map_err(write_err(&dir))?;
-                std::fs::copy(&from, dir.join(&sidecar)).map_err(write_err(&dir.join(&sidecar)))?;
-                std::fs::copy(r.dir.join(&latest_rel), dest.join(&latest_rel))
-                    .map_err(write_err(&dest.join(&latest_rel)))?;
+                copy(&from, &dir.join(&sidecar))?;
+                copy(&r.dir.join(&latest_rel), &dest.join(&latest_rel))?;
             }
         }
         published.push(RunRecord { dir: rel, ..r.clone() });
     }
     Ok(published)
+}
+
+/// Copies `from` to `to` with `rundir::write_atomic`: a copy cut short never passes for the
+/// evidence it copies.
+fn copy(from: &Path, to: &Path) -> Result<(), ReportError> {
+    let bytes = std::fs::read(from).map_err(|source| ReportError::Io { path: from.to_path_buf(), source })?;
+    Ok(rundir::write_atomic(to, &bytes)?)
 }

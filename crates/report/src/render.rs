@@ -337,9 +337,8 @@ impl Report {
     }
 
     /// Writes `table.md`, `table.csv`, `learning_curves.svg`, `td_quantiles.svg`, `heatmap.svg`
-    /// and, last,
-    /// `table.json` into `out_dir` (created if missing). Each file is written under a
-    /// temporary name and renamed into place.
+    /// and, last, `table.json` into `out_dir` (created if missing). Each file is written with
+    /// `rundir::write_atomic` (a temporary file, synced, renamed into place).
     pub fn write(&self, out_dir: &Path) -> Result<(), ReportError> {
         std::fs::create_dir_all(out_dir)
             .map_err(|source| ReportError::Write { path: out_dir.into(), source })?;
@@ -353,9 +352,5 @@ impl Report {
 }
 
 fn write(path: &Path, text: &str) -> Result<(), ReportError> {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = path.with_file_name(format!("{name}.tmp"));
-    let err = |source| ReportError::Write { path: path.into(), source };
-    std::fs::write(&tmp, text).map_err(err)?;
-    std::fs::rename(&tmp, path).map_err(err)
+    Ok(rundir::write_atomic(path, text.as_bytes())?)
 }
