@@ -1,8 +1,8 @@
 //! The pushbench audit log.
 //!
 //! Every number in a pushbench table must trace back to the transitions that produced it. The
-//! audit log is an MCAP file (uncompressed, chunked; readable by Foxglove and the `mcap` CLI)
-//! with
+//! audit log is an MCAP file (chunked, chunks zstd-compressed; readable by Foxglove, the `mcap`
+//! CLI and the official readers, which all know MCAP's standard compressions) with
 //!
 //! * channel `/transitions` (schema `pushbench.Transition`, `jsonschema`, JSON messages): one
 //!   [`TransitionRecord`] per transition (training: sampled replay batches; evaluation: every
@@ -40,4 +40,4 @@ pub use schema::{
     SCHEMA_ENCODING, TRANSITIONS_SCHEMA_NAME, TRANSITIONS_TOPIC, WORLD_FRAME, scene_from_message,
     scene_json_schema, scene_message, transition_json_schema,
 };
-pub use writer::{AuditWriter, CHUNK_SIZE, EPISODE_SPACING_NS, STEP_NS, WriteStats, episode_log_time};
+pub use writer::{AuditWriter, CHUNK_SIZE, ChunkCompression, EPISODE_SPACING_NS, STEP_NS, WriteStats, episode_log_time};

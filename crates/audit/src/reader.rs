@@ -17,6 +17,9 @@ use crate::schema::{METADATA_NAME, SCENE_TOPIC, TRANSITIONS_TOPIC, scene_from_me
 /// Largest top-level record the reader accepts (also bounded by the file size). A corrupt length
 /// field beyond this stops the read instead of allocating.
 const RECORD_LENGTH_LIMIT: u64 = 256 * 1024 * 1024;
+/// Largest uncompressed size a chunk may claim. Decompression allocates what the chunk header
+/// says, so a damaged size field beyond this marks the chunk damaged instead of allocating it.
+const CHUNK_UNCOMPRESSED_LIMIT: u64 = RECORD_LENGTH_LIMIT;
 
 /// What the reader could read, and what it could not.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
@@ -220,7 +223,21 @@ impl State<'_> {
                 // its end, and a chunk is the unit that is either intact or lost.
                 let mut channels = Vec::new();
                 let mut messages = Vec::new();
-                let reader = match mcap::read::ChunkReader::new(header, &data) {
+                let plain = match decompress_chunk(&header, &data) {
+                    Ok(plain) => plain,
+                    Err(error) => {
+                        self.damaged(mcap::records::op::CHUNK, offset, length, error);
+                        return Ok(());
+                    }
+                };
+                // The stored form of the chunk: mcap's reader then checks its CRC and frames
+                // its records without decompressing anything.
+                let stored = mcap::records::ChunkHeader {
+                    compression: String::new(),
+                    compressed_size: plain.len() as u64,
+                    ..header
+                };
+                let reader = match mcap::read::ChunkReader::new(stored, &plain) {
                     Ok(r) => r,
                     Err(e) => {
                         self.damaged(mcap::records::op::CHUNK, offset, length, e.to_string());
@@ -442,6 +459,41 @@ pub fn read_audit(path: impl AsRef<Path>) -> Result<AuditFile, AuditError> {
     }
     c.lost_note = (!notes.is_empty()).then(|| notes.join("; "));
     Ok(state.out)
+}
+
+/// The records of a chunk, uncompressed: borrowed when stored as is, decompressed into a buffer
+/// of exactly the declared size for zstd (and lz4, with the `lz4` feature). `Err` says why the
+/// chunk is damaged: a size beyond [`CHUNK_UNCOMPRESSED_LIMIT`], a frame that does not decode
+/// or decodes to another size, a compression this build does not read.
+fn decompress_chunk<'d>(
+    header: &mcap::records::ChunkHeader,
+    data: &'d [u8],
+) -> Result<std::borrow::Cow<'d, [u8]>, String> {
+    use std::borrow::Cow;
+    if header.uncompressed_size > CHUNK_UNCOMPRESSED_LIMIT {
+        return Err(format!(
+            "chunk claims {} bytes uncompressed, more than the {CHUNK_UNCOMPRESSED_LIMIT} a chunk may hold",
+            header.uncompressed_size
+        ));
+    }
+    let size = header.uncompressed_size as usize;
+    let plain = match header.compression.as_str() {
+        "" => return Ok(Cow::Borrowed(data)),
+        "zstd" => zstd::bulk::decompress(data, size).map_err(|e| format!("zstd chunk does not decode: {e}"))?,
+        #[cfg(feature = "lz4")]
+        "lz4" => {
+            let mut out = Vec::with_capacity(size);
+            let decoder = lz4::Decoder::new(data).map_err(|e| format!("lz4 chunk does not decode: {e}"))?;
+            std::io::Read::read_to_end(&mut std::io::Read::take(decoder, size as u64 + 1), &mut out)
+                .map_err(|e| format!("lz4 chunk does not decode: {e}"))?;
+            out
+        }
+        other => return Err(format!("chunk compression '{other}' is not one this build reads (zstd, or none)")),
+    };
+    if plain.len() != size {
+        return Err(format!("chunk decompresses to {} bytes but its header says {size}", plain.len()));
+    }
+    Ok(Cow::Owned(plain))
 }
 
 fn corrupt_bytes(c: &Completeness) -> u64 {

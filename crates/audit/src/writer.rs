@@ -16,8 +16,9 @@ use crate::schema::{
     TRANSITIONS_SCHEMA_NAME, TRANSITIONS_TOPIC, scene_json_schema, scene_message, transition_json_schema,
 };
 
-/// Target (uncompressed = stored) chunk size: a chunk is closed and flushed to the OS as soon as
-/// its messages exceed this many bytes, so a crash loses at most about this much.
+/// Target chunk size before compression: a chunk is closed (compressed, written) and flushed to
+/// the OS as soon as its messages exceed this many bytes, so a crash loses at most about this
+/// much of the log's content.
 pub const CHUNK_SIZE: u64 = 256 * 1024;
 
 /// Log-time spacing between consecutive episodes in [`episode_log_time`]: 5 s.
@@ -47,11 +48,48 @@ pub struct WriteStats {
 
 type Inner = Writer<NoSeek<BufWriter<File>>>;
 
-/// Writes an audit log: an uncompressed, chunked MCAP with channels `/transitions` and
-/// `/scene` and a `pushbench` metadata record.
+/// How the chunks of a log are compressed. Readers see it per chunk (the MCAP chunk record's
+/// `compression` field, Foxglove's standard names `"zstd"`, `"lz4"`, `""`), so a reader reads
+/// logs of every kind, the uncompressed ones written before compression too.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ChunkCompression {
+    /// Stored as is (every log before compression was added).
+    None,
+    /// Zstandard at its default level, on one thread (the bytes then depend on nothing but the
+    /// content). What [`AuditWriter::create`] writes.
+    #[default]
+    Zstd,
+    /// LZ4 frames (with the crate's `lz4` feature).
+    #[cfg(feature = "lz4")]
+    Lz4,
+}
+
+impl ChunkCompression {
+    /// The MCAP chunk `compression` name.
+    pub fn name(self) -> &'static str {
+        match self {
+            ChunkCompression::None => "",
+            ChunkCompression::Zstd => "zstd",
+            #[cfg(feature = "lz4")]
+            ChunkCompression::Lz4 => "lz4",
+        }
+    }
+
+    fn mcap(self) -> Option<mcap::Compression> {
+        match self {
+            ChunkCompression::None => None,
+            ChunkCompression::Zstd => Some(mcap::Compression::Zstd),
+            #[cfg(feature = "lz4")]
+            ChunkCompression::Lz4 => Some(mcap::Compression::Lz4),
+        }
+    }
+}
+
+/// Writes an audit log: a chunked MCAP, zstd-compressed chunks ([`ChunkCompression`]), with
+/// channels `/transitions` and `/scene` and a `pushbench` metadata record.
 ///
 /// The file keeps its final name from the start: each chunk is written whole (the writer
-/// buffers the chunk in memory, then writes it and its message indexes and flushes), so a
+/// buffers the chunk in memory, then compresses and writes it and its message indexes and flushes), so a
 /// crash leaves a file that [`crate::read_audit`] reads up to the last complete chunk.
 /// [`AuditWriter::finish`] writes the summary and footer; dropping an unfinished writer
 /// finishes it too (errors ignored), so an interrupted run just drops it.
@@ -86,11 +124,22 @@ impl AuditWriter {
     /// checkpoint hash, commit, ...). All of this precedes the first chunk, so even a file cut
     /// right after creation identifies itself.
     pub fn create(path: impl AsRef<Path>, metadata: &BTreeMap<String, String>) -> Result<Self, AuditError> {
+        Self::create_with(path, metadata, ChunkCompression::default())
+    }
+
+    /// [`AuditWriter::create`] with the chunks compressed as `compression` says.
+    pub fn create_with(
+        path: impl AsRef<Path>,
+        metadata: &BTreeMap<String, String>,
+        compression: ChunkCompression,
+    ) -> Result<Self, AuditError> {
         let path = path.as_ref().to_path_buf();
         let mcap_err = |source| AuditError::Mcap { path: path.clone(), source };
         let file = File::create(&path).map_err(|source| AuditError::Io { path: path.clone(), source })?;
         let options = WriteOptions::new()
-            .compression(None)
+            .compression(compression.mcap())
+            // One thread: zstd's multi-threaded frames would depend on the thread count.
+            .compression_threads(0)
             .chunk_size(None)
             .disable_seeking(true)
             .library(format!("pushbench-audit/{} ({})", env!("CARGO_PKG_VERSION"), mcap::LIBRARY_IDENTIFIER));

@@ -5,15 +5,20 @@ mod common;
 use std::collections::BTreeSet;
 
 use audit::{
-    AuditWriter, CHUNK_SIZE, SCENE_SCHEMA_NAME, TRANSITIONS_SCHEMA_NAME, TransitionRecord, episode_log_time,
+    AuditWriter, CHUNK_SIZE, ChunkCompression, SCENE_SCHEMA_NAME, TRANSITIONS_SCHEMA_NAME, TransitionRecord, episode_log_time,
     read_audit,
 };
 use common::*;
 
 /// Writes `n` transitions (valued, with every 5th scripted) and one scene frame per transition.
 fn write_file(name: &str, n: u64) -> (std::path::PathBuf, Vec<TransitionRecord>) {
+    write_file_with(name, n, ChunkCompression::default())
+}
+
+/// [`write_file`] with chunks compressed as `compression` says.
+fn write_file_with(name: &str, n: u64, compression: ChunkCompression) -> (std::path::PathBuf, Vec<TransitionRecord>) {
     let path = temp_path(name);
-    let mut w = AuditWriter::create(&path, &metadata()).unwrap();
+    let mut w = AuditWriter::create_with(&path, &metadata(), compression).unwrap();
     let mut recs = Vec::new();
     for i in 0..n {
         let r = if i % 5 == 4 { scripted_record(i) } else { valued_record(i) };
@@ -95,10 +100,12 @@ fn mcap_own_reader_sees_channels_schemas_and_messages() {
     assert_eq!(summary.metadata_indexes[0].name, "pushbench");
     let meta = mcap::read::metadata(&bytes, &summary.metadata_indexes[0]).unwrap();
     assert_eq!(meta.metadata, metadata());
-    // Every chunk is uncompressed and near the target size.
+    // Every chunk is zstd-compressed under MCAP's standard name (what Foxglove and the official
+    // readers decode), near the target size before compression, and smaller after.
     for idx in &summary.chunk_indexes {
-        assert_eq!(idx.compression, "");
+        assert_eq!(idx.compression, "zstd");
         assert!(idx.uncompressed_size <= CHUNK_SIZE + 4096, "{}", idx.uncompressed_size);
+        assert!(idx.compressed_size < idx.uncompressed_size, "{} -> {}", idx.uncompressed_size, idx.compressed_size);
     }
 
     // All messages stream out of mcap's MessageStream, in order, as the JSON written.
@@ -229,3 +236,37 @@ fn episode_log_time_spaces_episodes() {
     assert_eq!(episode_log_time(2, 3), 10_000_000_000 + 120_000_000);
     assert_eq!(episode_log_time(u64::MAX, 1), u64::MAX);
 }
+
+#[test]
+fn an_uncompressed_log_as_written_before_compression_still_reads() {
+    let n = 500;
+    let (path, recs) = write_file_with("uncompressed", n, ChunkCompression::None);
+    let bytes = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("file has a summary");
+    assert!(summary.chunk_indexes.len() >= 2);
+    for idx in &summary.chunk_indexes {
+        assert_eq!(idx.compression, "", "stored as the logs before compression were");
+        assert_eq!(idx.compressed_size, idx.uncompressed_size);
+    }
+    let file = read_audit(&path).unwrap();
+    assert!(file.completeness.complete, "{}", file.completeness);
+    assert_eq!(file.transitions, recs);
+    assert_eq!(file.scenes, (0..n).map(scene).collect::<Vec<_>>());
+    // The same content compressed: the same records, in fewer bytes.
+    let (zpath, _) = write_file_with("compressed", n, ChunkCompression::Zstd);
+    let z = read_audit(&zpath).unwrap();
+    assert!(z.completeness.complete, "{}", z.completeness);
+    assert_eq!((z.transitions, z.scenes), (file.transitions, file.scenes));
+    let (plain, packed) = (bytes.len() as u64, std::fs::metadata(&zpath).unwrap().len());
+    assert!(packed * 2 < plain, "zstd chunks: {packed} bytes against {plain} stored");
+}
+
+#[test]
+fn the_same_records_give_the_same_compressed_bytes() {
+    // One compression thread: the bytes depend on the content alone (the evaluation's audit
+    // log is the same for any thread count).
+    let (a, _) = write_file("same-a", 300);
+    let (b, _) = write_file("same-b", 300);
+    assert_eq!(std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
+}
+
