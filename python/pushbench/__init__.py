@@ -16,13 +16,15 @@ sequence give the same bytes from Python as from ``pushbench rollout``.
 ``pushbench.evaluate(policy, name=…, panel="default", out=DIR)`` scores a Python policy on a
 panel through the same Rust evaluator as ``pushbench eval`` (one batched call per round, with
 optional Q-values); ``pushbench.record_run(DIR, variant=…, seed=…, trainer=…)`` writes the run
-directory around it, so ``pushbench report`` gives it a row.
+directory around it, so ``pushbench report`` gives it a row. ``pushbench.load_policy(path)``
+loads a pushbench DQN checkpoint (a published one included) as such a policy.
 """
 
 import gymnasium
 
 from . import _native
 from .env import PushEnv, observation_space
+from .checkpoint import CheckpointPolicy, load_policy
 from .evaluation import evaluate, record_run
 from .vector import PushVecEnv
 
@@ -32,8 +34,8 @@ MUJOCO_VERSION = _native.MUJOCO_VERSION
 ENV_ID = "pushbench/Push-v1"
 
 __all__ = [
-    "ENV_ID", "MUJOCO_VERSION", "SPEC_VERSION", "PushEnv", "PushVecEnv", "evaluate", "observation_space",
-    "record_run",
+    "ENV_ID", "MUJOCO_VERSION", "SPEC_VERSION", "CheckpointPolicy", "PushEnv", "PushVecEnv", "evaluate",
+    "load_policy", "observation_space", "record_run",
 ]
 
 

@@ -17,6 +17,7 @@
 //! - Physics runs with the GIL released (`Python::detach`); the vector env steps its N envs on
 //!   its own rayon pool, with one NumPy array in and one out per step.
 
+mod checkpoint;
 mod data;
 mod evaluation;
 
@@ -613,6 +614,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(bench_rust_steps, m)?)?;
     m.add_function(wrap_pyfunction!(evaluation::evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(evaluation::record_run, m)?)?;
+    m.add_class::<checkpoint::NativeCheckpoint>()?;
     m.add_function(wrap_pyfunction!(evaluation::action_names, m)?)?;
     m.add_function(wrap_pyfunction!(evaluation::action_dim, m)?)?;
     m.add_function(wrap_pyfunction!(data::py_panel_path, m)?)?;

@@ -1,0 +1,62 @@
+"""``pushbench.load_policy``: a pushbench DQN checkpoint as a policy, loaded and run by the same
+Rust code as ``pushbench eval`` (no torch).
+
+``load_policy(path)`` takes a ``.safetensors`` checkpoint (with its ``.json`` sidecar) or a run
+directory (its latest checkpoint, e.g. a published ``results/collector/runs/collector-pipelined/
+seed-0``), refuses a file whose sha256 is not the sidecar's, and returns a
+:class:`CheckpointPolicy`: ``policy(obs, episode_ids)`` gives the greedy actions ``pushbench
+eval`` plays and the online network's Q(s, ·), the contract of ``pushbench.evaluate``::
+
+    policy = pushbench.load_policy("results/collector/runs/collector-pipelined/seed-0")
+    pushbench.evaluate(policy, name="published DQN, seed 0", panel="my_panel.toml", out="eval",
+                       gamma=policy.gamma, action_set=policy.action_set)
+
+Scored this way the success, returns and Q-values are ``pushbench eval``'s; the TD errors
+bootstrap from the policy's own Q (``bootstrap_source`` "policy"), where ``pushbench eval``
+uses the checkpoint's target network.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+
+import numpy as np
+
+from . import _native
+
+__all__ = ["CheckpointPolicy", "load_policy"]
+
+
+class CheckpointPolicy:
+    """A verified DQN checkpoint as ``policy(obs, episode_ids) -> (actions, q_values)``."""
+
+    def __init__(self, native: "_native.NativeCheckpoint"):
+        self._native = native
+
+    def __call__(self, obs: np.ndarray, episode_ids: np.ndarray | None = None):
+        obs = np.ascontiguousarray(obs, dtype=np.float32)
+        if obs.ndim == 1:
+            actions, q = self._native(obs.reshape(1, -1))
+            return actions[0], q[0]
+        return self._native(obs)
+
+    path = property(lambda self: pathlib.Path(self._native.path), doc="the checkpoint file read")
+    sha256 = property(lambda self: self._native.sha256, doc="its sha256, as its sidecar says")
+    step = property(lambda self: self._native.step, doc="environment steps it was trained for")
+    seed = property(lambda self: self._native.seed, doc="the seed of the run that trained it")
+    action_set = property(lambda self: self._native.action_set, doc="the action set it acts in")
+    gamma = property(lambda self: self._native.gamma, doc="the discount it was trained with")
+
+    def __repr__(self) -> str:
+        return f"CheckpointPolicy({str(self.path)!r}, step={self.step}, {self.sha256})"
+
+
+def load_policy(path: str | os.PathLike) -> CheckpointPolicy:
+    """Loads a DQN checkpoint (a ``.safetensors`` file or a run directory) as a policy.
+
+    Raises:
+        ValueError naming the file: no sidecar, sha256 mismatch (a corrupt or truncated file),
+        not a DQN checkpoint (DDPG/TD3/SAC: score those with ``pushbench eval``).
+    """
+    return CheckpointPolicy(_native.NativeCheckpoint(pathlib.Path(path)))
