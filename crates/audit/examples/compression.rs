@@ -65,7 +65,10 @@ fn main() {
         let back = read_audit(&out).unwrap();
         let read_s = t0.elapsed().as_secs_f64();
         assert!(back.completeness.complete, "{}", back.completeness);
-        assert!(back.transitions == log.transitions && back.scenes == log.scenes, "{c:?} reads back the same");
+        assert!(
+            back.transitions == log.transitions && back.scenes == log.scenes,
+            "{c:?} reads back the same"
+        );
         let bytes = std::fs::metadata(&out).unwrap().len();
         if c == ChunkCompression::None {
             plain = bytes;

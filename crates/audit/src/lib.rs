@@ -40,4 +40,6 @@ pub use schema::{
     SCHEMA_ENCODING, TRANSITIONS_SCHEMA_NAME, TRANSITIONS_TOPIC, WORLD_FRAME, scene_from_message,
     scene_json_schema, scene_message, transition_json_schema,
 };
-pub use writer::{AuditWriter, CHUNK_SIZE, ChunkCompression, EPISODE_SPACING_NS, STEP_NS, WriteStats, episode_log_time};
+pub use writer::{
+    AuditWriter, CHUNK_SIZE, ChunkCompression, EPISODE_SPACING_NS, STEP_NS, WriteStats, episode_log_time,
+};

@@ -479,7 +479,9 @@ fn decompress_chunk<'d>(
     let size = header.uncompressed_size as usize;
     let plain = match header.compression.as_str() {
         "" => return Ok(Cow::Borrowed(data)),
-        "zstd" => zstd::bulk::decompress(data, size).map_err(|e| format!("zstd chunk does not decode: {e}"))?,
+        "zstd" => {
+            zstd::bulk::decompress(data, size).map_err(|e| format!("zstd chunk does not decode: {e}"))?
+        }
         #[cfg(feature = "lz4")]
         "lz4" => {
             let mut out = Vec::with_capacity(size);
@@ -488,7 +490,9 @@ fn decompress_chunk<'d>(
                 .map_err(|e| format!("lz4 chunk does not decode: {e}"))?;
             out
         }
-        other => return Err(format!("chunk compression '{other}' is not one this build reads (zstd, or none)")),
+        other => {
+            return Err(format!("chunk compression '{other}' is not one this build reads (zstd, or none)"));
+        }
     };
     if plain.len() != size {
         return Err(format!("chunk decompresses to {} bytes but its header says {size}", plain.len()));

@@ -5,8 +5,8 @@ mod common;
 use std::collections::BTreeSet;
 
 use audit::{
-    AuditWriter, CHUNK_SIZE, ChunkCompression, SCENE_SCHEMA_NAME, TRANSITIONS_SCHEMA_NAME, TransitionRecord, episode_log_time,
-    read_audit,
+    AuditWriter, CHUNK_SIZE, ChunkCompression, SCENE_SCHEMA_NAME, TRANSITIONS_SCHEMA_NAME, TransitionRecord,
+    episode_log_time, read_audit,
 };
 use common::*;
 
@@ -16,7 +16,11 @@ fn write_file(name: &str, n: u64) -> (std::path::PathBuf, Vec<TransitionRecord>)
 }
 
 /// [`write_file`] with chunks compressed as `compression` says.
-fn write_file_with(name: &str, n: u64, compression: ChunkCompression) -> (std::path::PathBuf, Vec<TransitionRecord>) {
+fn write_file_with(
+    name: &str,
+    n: u64,
+    compression: ChunkCompression,
+) -> (std::path::PathBuf, Vec<TransitionRecord>) {
     let path = temp_path(name);
     let mut w = AuditWriter::create_with(&path, &metadata(), compression).unwrap();
     let mut recs = Vec::new();
@@ -105,7 +109,12 @@ fn mcap_own_reader_sees_channels_schemas_and_messages() {
     for idx in &summary.chunk_indexes {
         assert_eq!(idx.compression, "zstd");
         assert!(idx.uncompressed_size <= CHUNK_SIZE + 4096, "{}", idx.uncompressed_size);
-        assert!(idx.compressed_size < idx.uncompressed_size, "{} -> {}", idx.uncompressed_size, idx.compressed_size);
+        assert!(
+            idx.compressed_size < idx.uncompressed_size,
+            "{} -> {}",
+            idx.uncompressed_size,
+            idx.compressed_size
+        );
     }
 
     // All messages stream out of mcap's MessageStream, in order, as the JSON written.
@@ -269,4 +278,3 @@ fn the_same_records_give_the_same_compressed_bytes() {
     let (b, _) = write_file("same-b", 300);
     assert_eq!(std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
 }
-

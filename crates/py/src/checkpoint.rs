@@ -47,8 +47,10 @@ impl NativeCheckpoint {
     #[new]
     fn new(path: PathBuf) -> PyResult<Self> {
         guarded("load_policy", || {
-            let ck = rundir::load_checkpoint(&path).map_err(|e| PyValueError::new_err(runs::error_chain(&e)))?;
-            let learner = runs::AgentConfig::from_toml_str(&ck.meta.config_toml).map_err(|e| bad(&ck.path, e))?;
+            let ck =
+                rundir::load_checkpoint(&path).map_err(|e| PyValueError::new_err(runs::error_chain(&e)))?;
+            let learner =
+                runs::AgentConfig::from_toml_str(&ck.meta.config_toml).map_err(|e| bad(&ck.path, e))?;
             if let runs::AgentConfig::Continuous(_) = learner {
                 return Err(bad(
                     &ck.path,
@@ -57,7 +59,8 @@ impl NativeCheckpoint {
             }
             let greedy = agent::checkpoint::load_greedy_policy(&ck.bytes).map_err(|e| bad(&ck.path, e))?;
             let values = runs::DqnValues::from_bytes(&ck.bytes).map_err(|e| bad(&ck.path, e))?;
-            let n_actions = agent::checkpoint::checkpoint_info(&ck.bytes).map_err(|e| bad(&ck.path, e))?.n_actions;
+            let n_actions =
+                agent::checkpoint::checkpoint_info(&ck.bytes).map_err(|e| bad(&ck.path, e))?.n_actions;
             Ok(Self {
                 gamma: values.gamma(),
                 greedy,
@@ -87,7 +90,9 @@ impl NativeCheckpoint {
                 task::obs::OBS_DIM
             )));
         }
-        let flat = obs.as_slice().map_err(|_| PyValueError::new_err("observations must be a C-contiguous float32 array"))?;
+        let flat = obs
+            .as_slice()
+            .map_err(|_| PyValueError::new_err("observations must be a C-contiguous float32 array"))?;
         let actions: Vec<i64> = flat.chunks(dim).map(|row| self.greedy.act(row) as i64).collect();
         let q = self.values.q_values(flat, n);
         Ok((PyArray1::from_vec(py, actions), PyArray1::from_vec(py, q).reshape([n, self.n_actions])?))

@@ -176,9 +176,7 @@ fn write_atomic_counting(path: &Path, bytes: &[u8], attempts: &AtomicU64) -> Res
     }
     written?;
     // The rename is an entry of the folder: it is durable once the folder is synced.
-    std::fs::File::open(dir)
-        .and_then(|d| d.sync_all())
-        .map_err(io("syncing the folder of", path))
+    std::fs::File::open(dir).and_then(|d| d.sync_all()).map_err(io("syncing the folder of", path))
 }
 
 /// The temporary name of the `n`-th [`write_atomic`] attempt of process `pid` on `path`:
@@ -905,7 +903,11 @@ mod tests {
         let children: Vec<_> = (0..writers)
             .map(|w| {
                 std::process::Command::new(&exe)
-                    .args(["--exact", "tests::processes_writing_one_file_never_interleave", "--test-threads=1"])
+                    .args([
+                        "--exact",
+                        "tests::processes_writing_one_file_never_interleave",
+                        "--test-threads=1",
+                    ])
                     .env(CHILD_WRITER, w.to_string())
                     .env(CHILD_FILE, &path)
                     .stdout(std::process::Stdio::null())
