@@ -223,6 +223,8 @@ pub fn load_checkpoint(
     let r = TensorReader::open(bytes)?;
     let mut dqn = Dqn::new(config, obs_dim, n_actions, 0)?;
     read_network_tensors(&r, &mut dqn)?;
+    // Evaluation scores the mean network of a noisy learner (and bootstraps with it).
+    dqn.use_mean_weights();
     Ok(dqn)
 }
 

@@ -62,6 +62,38 @@ pub struct DqnConfig {
     /// Double DQN: the online net picks argmax_a Q(s', a), the target net values it.
     #[serde(default)]
     pub double_q: bool,
+    /// Output head: `q` (one linear output per action) or `dueling` (Wang et al. 2016: the last
+    /// layer outputs V and one advantage per action, Q = V + A − mean A). Absent = `q`.
+    #[serde(default, skip_serializing_if = "HeadKind::is_q")]
+    pub head: HeadKind,
+    /// How the network represents a value: `scalar` (one number per action), `c51`
+    /// (Bellemare et al. 2017: a categorical distribution on `atoms` fixed points in
+    /// [`v_min`, `v_max`], trained on the projected Bellman target) or `hl_gauss` (Farebrother et
+    /// al. 2024: a histogram on `bins` bins in [`v_min`, `v_max`], trained by cross-entropy on a
+    /// Gaussian of width `sigma` around the scalar target). The greedy action, every Q in the
+    /// audit and the TD error are the distribution's mean. Absent = `scalar`.
+    #[serde(default, skip_serializing_if = "ValueKind::is_scalar")]
+    pub value: ValueKind,
+    /// `value = "c51"`: number of atoms (≥ 2; default 51).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub atoms: Option<usize>,
+    /// `value = "hl_gauss"`: number of bins (≥ 2; default 51).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bins: Option<usize>,
+    /// Distributional values: the support's lower end (required, < `v_max`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub v_min: Option<f64>,
+    /// Distributional values: the support's upper end (required, > `v_min`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub v_max: Option<f64>,
+    /// `value = "hl_gauss"`: the target Gaussian's standard deviation, in value units (≥ 0;
+    /// default 0.75 bin widths, the paper's ratio).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma: Option<f64>,
+    /// LayerNorm (learnable gain and bias) after each hidden linear layer, before its ReLU
+    /// (Ball et al. 2023; PQN). Absent = off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub layer_norm: bool,
     /// Fixed per-feature multipliers applied to every observation at the network's input
     /// (a non-trainable first layer, part of the checkpoint through this config); empty = none.
     /// Length must equal the observation length; each value finite and > 0.
@@ -124,6 +156,108 @@ pub struct ReplayConfig {
     /// Transitions kept (ignored when disabled; the FIFO holds `batch_size`).
     #[serde(default = "default_capacity")]
     pub capacity: usize,
+    /// How minibatches are drawn: `uniform` (with replacement, SB3) or `prioritized` (Schaul et
+    /// al. 2016, proportional: P(i) ∝ p_i^α with p_i = |δ_i| + ε after each update, new
+    /// transitions at the largest priority so far, importance weights (N·P(i))^−β over their
+    /// batch maximum). Absent = `uniform`.
+    #[serde(default, skip_serializing_if = "ReplayKind::is_uniform")]
+    pub kind: ReplayKind,
+    /// Prioritized: the priority exponent α ≥ 0 (default 0.5, Rainbow's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alpha: Option<f64>,
+    /// Prioritized: β at step 0, in [0, 1] (default 0.4, Rainbow's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beta_start: Option<f64>,
+    /// Prioritized: β at `total_timesteps`, linear in environment steps, in [0, 1] (default 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beta_end: Option<f64>,
+    /// Prioritized: ε added to |δ| so no transition's priority is 0 (> 0; default 1e-6).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub priority_eps: Option<f64>,
+}
+
+/// How the replay draws minibatches (`[replay] kind`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ReplayKind {
+    /// Uniform with replacement.
+    #[default]
+    Uniform,
+    /// Proportional prioritized replay.
+    Prioritized,
+}
+
+impl ReplayKind {
+    /// `true` for the default.
+    pub fn is_uniform(&self) -> bool {
+        *self == ReplayKind::Uniform
+    }
+}
+
+/// The output head (`head`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HeadKind {
+    /// One linear output (or distribution) per action.
+    #[default]
+    Q,
+    /// V + A − mean A.
+    Dueling,
+}
+
+impl HeadKind {
+    /// `true` for the default.
+    pub fn is_q(&self) -> bool {
+        *self == HeadKind::Q
+    }
+}
+
+/// The value representation (`value`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ValueKind {
+    /// One number per action, regressed with `loss`.
+    #[default]
+    Scalar,
+    /// C51's categorical distribution and projected target.
+    C51,
+    /// HL-Gauss histogram, cross-entropy on a Gaussian around the scalar target.
+    HlGauss,
+}
+
+impl ValueKind {
+    /// `true` for the default.
+    pub fn is_scalar(&self) -> bool {
+        *self == ValueKind::Scalar
+    }
+}
+
+/// The prioritized replay's settings with their defaults filled in ([`DqnConfig::prioritized`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PrioritySettings {
+    /// α.
+    pub alpha: f64,
+    /// β at step 0.
+    pub beta_start: f64,
+    /// β at `total_timesteps`.
+    pub beta_end: f64,
+    /// ε of p = |δ| + ε.
+    pub priority_eps: f64,
+}
+
+/// A distributional value's support with its defaults filled in ([`DqnConfig::support`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SupportSettings {
+    /// C51 or HL-Gauss.
+    pub kind: ValueKind,
+    /// Atoms (C51) or bins (HL-Gauss).
+    pub points: usize,
+    /// Lower end.
+    pub v_min: f64,
+    /// Upper end.
+    pub v_max: f64,
+    /// HL-Gauss σ (0 for C51).
+    pub sigma: f64,
 }
 
 /// How the bootstrap network follows the online network.
@@ -148,18 +282,22 @@ pub enum TargetConfig {
 }
 
 /// Linear ε schedule: ε goes from `start` to `end` over the first `fraction · total_timesteps`
-/// environment steps, then stays at `end` (SB3 `exploration_*`).
+/// environment steps, then stays at `end` (SB3 `exploration_*`). Or `kind = "noisy"`: noisy
+/// nets (Fortunato et al. 2018, factorised Gaussian, `sigma0`) explore instead, ε is 0, and a
+/// schedule key beside it is an error.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "RawExploration", into = "RawExploration")]
 pub struct ExplorationConfig {
+    /// `epsilon` (the schedule) or `noisy`.
+    pub kind: ExplorationKind,
+    /// `kind = "noisy"`: σ₀ of the factorised noise, σ = σ₀/√fan_in (≥ 0; default 0.5, the
+    /// paper's).
+    pub sigma0: f64,
     /// ε at step 0, in [0, 1].
-    #[serde(default = "default_eps_start")]
     pub start: f64,
     /// Final ε, in [0, 1].
-    #[serde(default = "default_eps_end")]
     pub end: f64,
     /// Fraction of `total_timesteps` over which ε decays, in [0, 1].
-    #[serde(default = "default_eps_fraction")]
     pub fraction: f64,
 }
 
@@ -221,9 +359,24 @@ fn default_eps_fraction() -> f64 {
     0.2
 }
 
+impl ReplayConfig {
+    /// Uniform replay of `capacity` transitions, or none (`enabled = false`).
+    pub fn uniform(enabled: bool, capacity: usize) -> Self {
+        Self { enabled, capacity, ..Self::default() }
+    }
+}
+
 impl Default for ReplayConfig {
     fn default() -> Self {
-        Self { enabled: true, capacity: default_capacity() }
+        Self {
+            enabled: true,
+            capacity: default_capacity(),
+            kind: ReplayKind::Uniform,
+            alpha: None,
+            beta_start: None,
+            beta_end: None,
+            priority_eps: None,
+        }
     }
 }
 
@@ -233,9 +386,103 @@ impl Default for TargetConfig {
     }
 }
 
+impl ExplorationConfig {
+    /// ε-greedy, decaying linearly from `start` to `end` over `fraction` of the run.
+    pub fn epsilon(start: f64, end: f64, fraction: f64) -> Self {
+        Self { start, end, fraction, ..Self::default() }
+    }
+}
+
 impl Default for ExplorationConfig {
     fn default() -> Self {
-        Self { start: default_eps_start(), end: default_eps_end(), fraction: default_eps_fraction() }
+        Self {
+            kind: ExplorationKind::Epsilon,
+            sigma0: default_sigma0(),
+            start: default_eps_start(),
+            end: default_eps_end(),
+            fraction: default_eps_fraction(),
+        }
+    }
+}
+
+/// How the agent explores (`[exploration] kind`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ExplorationKind {
+    /// ε-greedy on the linear schedule.
+    #[default]
+    Epsilon,
+    /// Noisy linear layers; greedy on the noisy network while training, on the mean weights in
+    /// evaluation.
+    Noisy,
+}
+
+fn default_sigma0() -> f64 {
+    0.5
+}
+
+/// `[exploration]` as written: the schedule keys are optional so that a schedule beside
+/// `kind = "noisy"` can be refused, and the written form keeps the schedule keys of an ε
+/// config exactly as before noisy nets existed.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawExploration {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    kind: Option<ExplorationKind>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    sigma0: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    start: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    end: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    fraction: Option<f64>,
+}
+
+impl TryFrom<RawExploration> for ExplorationConfig {
+    type Error = String;
+    fn try_from(raw: RawExploration) -> Result<Self, String> {
+        let kind = raw.kind.unwrap_or_default();
+        let defaults = ExplorationConfig::default();
+        match kind {
+            ExplorationKind::Noisy => {
+                if raw.start.is_some() || raw.end.is_some() || raw.fraction.is_some() {
+                    return Err("`exploration.kind = \"noisy\"` replaces the ε schedule: remove \
+                                `exploration.start`, `exploration.end` and `exploration.fraction`"
+                        .into());
+                }
+                Ok(Self { kind, sigma0: raw.sigma0.unwrap_or(defaults.sigma0), ..defaults })
+            }
+            ExplorationKind::Epsilon => {
+                if raw.sigma0.is_some() {
+                    return Err("`exploration.sigma0` needs `exploration.kind = \"noisy\"`".into());
+                }
+                Ok(Self {
+                    kind,
+                    sigma0: defaults.sigma0,
+                    start: raw.start.unwrap_or(defaults.start),
+                    end: raw.end.unwrap_or(defaults.end),
+                    fraction: raw.fraction.unwrap_or(defaults.fraction),
+                })
+            }
+        }
+    }
+}
+
+impl From<ExplorationConfig> for RawExploration {
+    fn from(c: ExplorationConfig) -> Self {
+        match c.kind {
+            ExplorationKind::Noisy => {
+                Self { kind: Some(c.kind), sigma0: Some(c.sigma0), start: None, end: None, fraction: None }
+            }
+            ExplorationKind::Epsilon => Self {
+                kind: None,
+                sigma0: None,
+                start: Some(c.start),
+                end: Some(c.end),
+                fraction: Some(c.fraction),
+            },
+        }
     }
 }
 
@@ -256,12 +503,38 @@ impl Default for DqnConfig {
             gradient_steps: default_gradient_steps(),
             n_step: default_n_step(),
             double_q: false,
+            head: HeadKind::Q,
+            value: ValueKind::Scalar,
+            atoms: None,
+            bins: None,
+            v_min: None,
+            v_max: None,
+            sigma: None,
+            layer_norm: false,
             obs_scale: Vec::new(),
             replay: ReplayConfig::default(),
             target: TargetConfig::default(),
             exploration: ExplorationConfig::default(),
             collector: Collector::Sequential,
             training_conditions: None,
+        }
+    }
+}
+
+/// Rainbow's prioritized-replay values (Hessel et al. 2018, Table 1: ω = 0.5, β 0.4 → 1).
+const DEFAULT_PRIORITY: PrioritySettings =
+    PrioritySettings { alpha: 0.5, beta_start: 0.4, beta_end: 1.0, priority_eps: 1e-6 };
+
+/// C51's 51 atoms, also HL-Gauss's default bin count.
+const DEFAULT_SUPPORT_POINTS: usize = 51;
+
+impl ValueKind {
+    /// The TOML spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            ValueKind::Scalar => "scalar",
+            ValueKind::C51 => "c51",
+            ValueKind::HlGauss => "hl_gauss",
         }
     }
 }
@@ -333,7 +606,10 @@ impl DqnConfig {
                 check(tau > 0.0 && tau <= 1.0, "target.tau", "must be in (0, 1]")?;
             }
         }
+        self.validate_replay()?;
+        self.validate_value()?;
         let e = &self.exploration;
+        check(e.sigma0.is_finite() && e.sigma0 >= 0.0, "exploration.sigma0", "must be finite and >= 0")?;
         check(in_unit_interval(e.start), "exploration.start", "must be in [0, 1]")?;
         check(in_unit_interval(e.end), "exploration.end", "must be in [0, 1]")?;
         check(in_unit_interval(e.fraction), "exploration.fraction", "must be in [0, 1]")?;
@@ -343,8 +619,122 @@ impl DqnConfig {
         Ok(())
     }
 
-    /// ε after `env_step` environment steps of the linear schedule.
+    fn validate_replay(&self) -> Result<(), AgentError> {
+        let r = &self.replay;
+        let set = [
+            ("alpha", r.alpha),
+            ("beta_start", r.beta_start),
+            ("beta_end", r.beta_end),
+            ("priority_eps", r.priority_eps),
+        ];
+        if r.kind == ReplayKind::Uniform {
+            if let Some((key, _)) = set.iter().find(|(_, v)| v.is_some()) {
+                return Err(AgentError::config(
+                    &format!("replay.{key}"),
+                    "is a prioritized-replay setting: add `kind = \"prioritized\"` to [replay] or remove it",
+                ));
+            }
+            return Ok(());
+        }
+        check(r.enabled, "replay.kind", "prioritized replay needs `replay.enabled = true`")?;
+        let p = self.prioritized().unwrap_or(DEFAULT_PRIORITY);
+        check(p.alpha.is_finite() && p.alpha >= 0.0, "replay.alpha", "must be finite and >= 0")?;
+        check(in_unit_interval(p.beta_start), "replay.beta_start", "must be in [0, 1]")?;
+        check(in_unit_interval(p.beta_end), "replay.beta_end", "must be in [0, 1]")?;
+        check(
+            p.priority_eps.is_finite() && p.priority_eps > 0.0,
+            "replay.priority_eps",
+            "must be finite and > 0",
+        )
+    }
+
+    fn validate_value(&self) -> Result<(), AgentError> {
+        let keys = [
+            ("atoms", self.atoms.is_some(), self.value == ValueKind::C51),
+            ("bins", self.bins.is_some(), self.value == ValueKind::HlGauss),
+            ("sigma", self.sigma.is_some(), self.value == ValueKind::HlGauss),
+            ("v_min", self.v_min.is_some(), self.value != ValueKind::Scalar),
+            ("v_max", self.v_max.is_some(), self.value != ValueKind::Scalar),
+        ];
+        for (key, given, allowed) in keys {
+            if given && !allowed {
+                return Err(AgentError::config(
+                    key,
+                    &format!("does not apply to `value = \"{}\"`", self.value.name()),
+                ));
+            }
+        }
+        let Some(s) = self.support() else { return Ok(()) };
+        let points = if s.kind == ValueKind::C51 { "atoms" } else { "bins" };
+        check(s.points >= 2, points, "must be >= 2")?;
+        let (Some(lo), Some(hi)) = (self.v_min, self.v_max) else {
+            let missing = if self.v_min.is_none() { "v_min" } else { "v_max" };
+            return Err(AgentError::config(
+                missing,
+                "is required with a distributional `value`: the support must cover the task's returns",
+            ));
+        };
+        check(lo.is_finite() && hi.is_finite() && lo < hi, "v_min", "must be finite and < v_max")?;
+        check(s.sigma.is_finite() && s.sigma >= 0.0, "sigma", "must be finite and >= 0")
+    }
+
+    /// The prioritized replay's settings, defaults filled in; `None` for uniform replay.
+    pub fn prioritized(&self) -> Option<PrioritySettings> {
+        let r = &self.replay;
+        (r.kind == ReplayKind::Prioritized).then(|| PrioritySettings {
+            alpha: r.alpha.unwrap_or(DEFAULT_PRIORITY.alpha),
+            beta_start: r.beta_start.unwrap_or(DEFAULT_PRIORITY.beta_start),
+            beta_end: r.beta_end.unwrap_or(DEFAULT_PRIORITY.beta_end),
+            priority_eps: r.priority_eps.unwrap_or(DEFAULT_PRIORITY.priority_eps),
+        })
+    }
+
+    /// β of the importance weights after `env_step` steps: linear from `beta_start` to
+    /// `beta_end` over `total_timesteps`; `None` for uniform replay.
+    pub fn beta_at(&self, env_step: u64) -> Option<f64> {
+        let p = self.prioritized()?;
+        let progress = (env_step as f64 / self.total_timesteps as f64).min(1.0);
+        Some(p.beta_start + (p.beta_end - p.beta_start) * progress)
+    }
+
+    /// A distributional value's support, defaults filled in; `None` for scalar values. An
+    /// absent `v_min`/`v_max` reads as 0 here ([`DqnConfig::validate`] refuses it).
+    pub fn support(&self) -> Option<SupportSettings> {
+        let (lo, hi) = (self.v_min.unwrap_or(0.0), self.v_max.unwrap_or(0.0));
+        match self.value {
+            ValueKind::Scalar => None,
+            ValueKind::C51 => Some(SupportSettings {
+                kind: ValueKind::C51,
+                points: self.atoms.unwrap_or(DEFAULT_SUPPORT_POINTS),
+                v_min: lo,
+                v_max: hi,
+                sigma: 0.0,
+            }),
+            ValueKind::HlGauss => {
+                let points = self.bins.unwrap_or(DEFAULT_SUPPORT_POINTS);
+                let width = (hi - lo) / points.max(1) as f64;
+                Some(SupportSettings {
+                    kind: ValueKind::HlGauss,
+                    points,
+                    v_min: lo,
+                    v_max: hi,
+                    sigma: self.sigma.unwrap_or(0.75 * width),
+                })
+            }
+        }
+    }
+
+    /// σ₀ of noisy exploration; `None` with ε-greedy.
+    pub fn noisy_sigma0(&self) -> Option<f64> {
+        (self.exploration.kind == ExplorationKind::Noisy).then_some(self.exploration.sigma0)
+    }
+
+    /// ε after `env_step` environment steps of the linear schedule (0 with noisy nets: the
+    /// noise explores, and the action is the noisy network's greedy one).
     pub fn epsilon_at(&self, env_step: u64) -> f64 {
+        if self.exploration.kind == ExplorationKind::Noisy {
+            return 0.0;
+        }
         let e = &self.exploration;
         let horizon = e.fraction * self.total_timesteps as f64;
         if horizon <= 0.0 {

@@ -16,10 +16,13 @@
 
 use crate::bellman::{double_bootstrap, max_bootstrap};
 use crate::config::{DqnConfig, TargetConfig};
+use crate::distributional::Support;
 use crate::error::AgentError;
-use crate::mlp::{MlpQNetwork, MlpSpec};
-use crate::qnet::{QNetwork, TdSettings, argmax};
+use crate::mlp::{MlpQNetwork, MlpSpec, TrunkOptions};
+use crate::prioritized::PrioritizedReplay;
+use crate::qnet::{QNetwork, TdBatch, TdSettings, argmax};
 use crate::replay::{Minibatch, ReplayBuffer};
+use crate::seeding::derive_seed;
 use rand::Rng;
 
 /// What one gradient step measured.
@@ -50,6 +53,27 @@ pub struct Dqn<Q: QNetwork = MlpQNetwork> {
     gradient_steps: u64,
     /// Environment steps taken so far (from [`Dqn::after_env_step`]): the learning-rate clock.
     env_steps: u64,
+    /// Prioritized replay's sampler beside the trainer's buffer, and the batch's importance
+    /// weights (`None`: uniform replay).
+    prioritized: Option<PrioritizedReplay>,
+    importance_weights: Vec<f32>,
+    priorities: Vec<f32>,
+    /// Distributional values: the support, the bootstrap's actions and the batch's target
+    /// probabilities (`batch × K`).
+    support: Option<Support>,
+    target_probs: Vec<f32>,
+    /// Noisy nets: the seed every gradient step's noise derives from ([`noise_seed`]).
+    noise_seed: Option<u64>,
+}
+
+/// Stream tag of noisy nets' noise, derived from the learner's initialisation seed.
+pub const STREAM_NOISE: u64 = 7;
+
+/// The noise seed of network `which` (0 online, 1 target) at gradient step `step` (0: before
+/// the first update): one function of the run's seed and the step, so a resumed run draws the
+/// same noise.
+pub fn noise_seed(base: u64, step: u64, which: u64) -> u64 {
+    derive_seed(base, step.wrapping_mul(2).wrapping_add(which))
 }
 
 /// The last update's minibatch and what the learner computed from it (see [`Dqn::last_update`]).
@@ -70,6 +94,10 @@ pub struct UpdateView<'a> {
     pub targets: &'a [f32],
     /// `y − Q(s, a)` per row.
     pub td_errors: &'a [f32],
+    /// Prioritized replay: each row's importance weight (divided by the batch's largest).
+    pub importance_weights: Option<&'a [f32]>,
+    /// Prioritized replay: the priority `|δ| + ε` this update gave each row.
+    pub priorities: Option<&'a [f32]>,
     /// Whether B used the online argmax.
     pub double_q: bool,
     /// Number of actions.
@@ -101,6 +129,12 @@ pub fn mlp_spec(config: &DqnConfig, obs_dim: usize, n_actions: usize) -> MlpSpec
         adam_eps: config.adam_eps as f32,
         batch_capacity: config.batch_size,
         input_scale: config.obs_scale.clone(),
+        trunk: TrunkOptions {
+            layer_norm: config.layer_norm,
+            noisy_sigma0: config.noisy_sigma0().map(|s| s as f32),
+        },
+        head: config.head,
+        support: config.support().map(|s| Support::new(&s)),
     }
 }
 
@@ -128,7 +162,12 @@ impl Dqn<MlpQNetwork> {
         }
         let online = MlpQNetwork::new(&mlp_spec(config, obs_dim, n_actions), init_seed);
         let target = online.clone();
-        Ok(Self::from_networks(config, online, target))
+        let mut dqn = Self::from_networks(config, online, target);
+        if config.noisy_sigma0().is_some() {
+            dqn.noise_seed = Some(derive_seed(init_seed, STREAM_NOISE));
+            dqn.resample_acting_noise();
+        }
+        Ok(dqn)
     }
 }
 
@@ -148,8 +187,44 @@ impl<Q: QNetwork> Dqn<Q> {
             td_errors: vec![0.0; b],
             gradient_steps: 0,
             env_steps: 0,
+            prioritized: config.prioritized().map(|p| {
+                PrioritizedReplay::new(config.buffer_capacity(), p.alpha, p.priority_eps)
+                    .expect("validated config: alpha ≥ 0, priority_eps > 0, capacity ≥ 1")
+            }),
+            importance_weights: vec![1.0; b],
+            priorities: vec![0.0; b],
+            target_probs: vec![0.0; b * online.distribution().map_or(0, |(s, _)| s.len())],
+            support: online.distribution().map(|(s, _)| s.clone()),
+            noise_seed: None,
             online,
             target,
+        }
+    }
+
+    /// The online network's noise for acting after `gradient_steps` updates: the noise the last
+    /// update trained with (step 0: its own draw). No-op without noisy nets.
+    fn resample_acting_noise(&mut self) {
+        if let Some(base) = self.noise_seed {
+            self.online.resample_noise(noise_seed(base, self.gradient_steps, 0));
+        }
+    }
+
+    /// Prioritized replay's sampler (`None` with uniform replay).
+    pub fn prioritized(&self) -> Option<&PrioritizedReplay> {
+        self.prioritized.as_ref()
+    }
+
+    /// Replaces the prioritized sampler (a resumed run's, restored beside its buffer).
+    pub fn set_prioritized(&mut self, per: PrioritizedReplay) {
+        self.prioritized = Some(per);
+    }
+
+    /// Both networks with zero noise, so they act and bootstrap with the mean weights (greedy
+    /// evaluation of a noisy learner). No-op without noisy nets.
+    pub fn use_mean_weights(&mut self) {
+        self.online.use_mean_weights();
+        if let Some(t) = self.target.as_mut() {
+            t.use_mean_weights();
         }
     }
 
@@ -185,6 +260,7 @@ impl<Q: QNetwork> Dqn<Q> {
 
     pub(crate) fn set_gradient_steps(&mut self, n: u64) {
         self.gradient_steps = n;
+        self.resample_acting_noise();
     }
 
     /// Everything the last [`Dqn::update`] computed, row by row, for audit records.
@@ -199,6 +275,8 @@ impl<Q: QNetwork> Dqn<Q> {
             bootstrap: &self.bootstrap,
             targets: &self.targets,
             td_errors: &self.td_errors,
+            importance_weights: self.prioritized.as_ref().map(|_| &self.importance_weights[..n]),
+            priorities: self.prioritized.as_ref().map(|_| &self.priorities[..n]),
             double_q: self.config.double_q && self.target.is_some(),
             n_actions: a,
             bootstrap_source: if self.target.is_some() { "target" } else { "online" },
@@ -230,8 +308,21 @@ impl<Q: QNetwork> Dqn<Q> {
         after_forward: impl FnOnce(),
     ) -> UpdateStats {
         let (gamma, n_step) = (self.config.gamma, self.config.n_step);
-        // 1. Sample a minibatch: uniform with replacement, or the most recent batch without replay.
-        if self.config.replay.enabled {
+        // 0. Noisy nets: this step's noise for both networks, from the run's seed and the step.
+        if let Some(base) = self.noise_seed {
+            let step = self.gradient_steps + 1;
+            self.online.resample_noise(noise_seed(base, step, 0));
+            if let Some(t) = self.target.as_mut() {
+                t.resample_noise(noise_seed(base, step, 1));
+            }
+        }
+        // 1. Sample a minibatch: by priority, uniform with replacement, or the most recent batch
+        // without replay.
+        if let Some(per) = self.prioritized.as_mut() {
+            per.sync(replay);
+            let beta = self.config.beta_at(self.env_steps).expect("prioritized replay has a β");
+            per.sample_into(replay, rng, n_step, gamma, beta, &mut self.batch, &mut self.importance_weights);
+        } else if self.config.replay.enabled {
             replay.sample_into(rng, n_step, gamma, &mut self.batch);
         } else {
             replay.recent_into(n_step, gamma, &mut self.batch);
@@ -265,21 +356,40 @@ impl<Q: QNetwork> Dqn<Q> {
             }
         };
         after_forward();
-        // 3. TD target y = R + γᵐ · (1 − terminated) · B(s').
+        // 3. TD target y = R + γᵐ · (1 − terminated) · B(s') (on the mean for distributional
+        // values), and their target distributions.
         td_targets(&self.batch, &self.bootstrap, &mut self.targets);
-        // 4. Loss on Q(s, a) − y, backward, global-norm clip, Adam step.
+        self.distributional_targets();
+        // 4. Loss on Q(s, a) − y (or the cross-entropy to the target distribution), weighted,
+        // backward, global-norm clip, Adam step.
         let settings = TdSettings {
             loss: self.config.loss,
             max_grad_norm: self.config.max_grad_norm as f32,
             lr: self.config.lr_at(self.env_steps) as f32,
         };
-        let (obs, actions) = (&self.batch.obs, &self.batch.actions);
+        let td = TdBatch {
+            obs: &self.batch.obs,
+            actions: &self.batch.actions,
+            targets: &self.targets,
+            weights: self.prioritized.as_ref().map(|_| &self.importance_weights[..]),
+            target_probs: self.support.as_ref().map(|_| &self.target_probs[..]),
+        };
         let step = if paired {
-            self.online.td_step_after_forward(obs, actions, &self.targets, &settings, &mut self.td_errors)
+            self.online.td_step_after_forward(&td, &settings, &mut self.td_errors)
         } else {
-            self.online.td_step(obs, actions, &self.targets, &settings, &mut self.td_errors)
+            self.online.td_step(&td, &settings, &mut self.td_errors)
         };
         self.gradient_steps += 1;
+        // New priorities |δ| + ε; a row whose δ is not finite keeps its priority.
+        if let Some(per) = self.prioritized.as_mut() {
+            let rows = self.batch.indices.iter().zip(&self.td_errors).zip(self.priorities.iter_mut());
+            for ((&i, &delta), p) in rows {
+                if delta.is_finite() {
+                    per.update_priorities(&[i], &[delta]).expect("an index of the sampled batch, a finite δ");
+                }
+                *p = (f64::from(delta.abs()) + per.priority_eps()) as f32;
+            }
+        }
         // 5. Sync the target: Polyak here, every gradient step (hard copies: `after_env_step`).
         if let (TargetConfig::Polyak { tau }, Some(target)) = (&self.config.target, self.target.as_mut()) {
             target.polyak_from(&self.online, *tau as f32);
@@ -289,6 +399,32 @@ impl<Q: QNetwork> Dqn<Q> {
             mean_q: step.mean_q,
             grad_norm: step.grad_norm,
             gradient_step: self.gradient_steps,
+        }
+    }
+
+    /// The target distribution of every row after the bootstrap and `targets`: C51 projects
+    /// `R + γ' z` of the bootstrap network's distribution at the bootstrap action; HL-Gauss
+    /// spreads a Gaussian around the scalar target. No-op for scalar values.
+    fn distributional_targets(&mut self) {
+        let Some(support) = &self.support else {
+            return;
+        };
+        let (a, k) = (self.online.n_actions(), support.len());
+        if support.kind == crate::config::ValueKind::HlGauss {
+            for (y, m) in self.targets.iter().zip(self.target_probs.chunks_exact_mut(k)) {
+                support.hl_gauss_target(*y, m);
+            }
+            return;
+        }
+        let double_q = self.config.double_q && self.target.is_some();
+        let eval = self.target.as_ref().unwrap_or(&self.online);
+        let (_, next_probs) = eval.distribution().expect("a distributional network");
+        for (i, m) in self.target_probs.chunks_exact_mut(k).enumerate() {
+            let chooser = if double_q { &self.q_next_online } else { &self.q_next_target };
+            let a_star = argmax(&chooser[i * a..(i + 1) * a]);
+            let next = &next_probs[(i * a + a_star) * k..(i * a + a_star + 1) * k];
+            let discount = if self.batch.terminated[i] != 0.0 { 0.0 } else { self.batch.discounts[i] };
+            support.project(next, self.batch.rewards[i], discount, m);
         }
     }
 
@@ -489,8 +625,11 @@ impl<Q: QNetwork> GreedyPolicy<Q> {
 
 impl<Q: QNetwork + Clone> Dqn<Q> {
     /// A greedy policy over a copy of the online network.
+    /// Noisy nets act with the mean weights here: greedy evaluation is of the mean network.
     pub fn greedy_policy(&self) -> GreedyPolicy<Q> {
-        GreedyPolicy::new(self.online.clone())
+        let mut net = self.online.clone();
+        net.use_mean_weights();
+        GreedyPolicy::new(net)
     }
 }
 

@@ -101,6 +101,16 @@ pub enum AgentError {
     /// the previous one did not end the episode: the replay buffer would store a wrong next state.
     #[error("replay: transition does not continue the previous one (obs differs from its next_obs)")]
     ReplayDiscontinuity,
+    /// A priority update for prioritized replay names a transition outside the buffer or holds
+    /// a TD error that is not a finite number (it would corrupt the sum tree); nothing is
+    /// changed.
+    #[error("prioritized replay: priority update row {row}: {reason}")]
+    PriorityUpdate {
+        /// The row of the update (position in the indices / TD errors given).
+        row: usize,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// The environment returned an error.
     #[error("environment: {0}")]
     Env(#[source] Box<dyn std::error::Error + Send + Sync>),

@@ -19,8 +19,10 @@
 
 use crate::adam::{Adam, clip_coefficient, global_norm};
 use crate::error::AgentError;
+use crate::head::{HeadBuffers, HeadSpec};
+use crate::layers::{NoiseFactors, layer_norm_backward_row, layer_norm_row};
 use crate::parallel::{split, split_point};
-use crate::qnet::{NamedTensor, QNetwork, TdSettings, TdStepStats};
+use crate::qnet::{NamedTensor, QNetwork, TdBatch, TdSettings, TdStepStats};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -100,12 +102,34 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
     ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
 }
 
+/// What sits beside the linear layers ([`crate::layers`]); all off is the plain MLP, bit for bit.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TrunkOptions {
+    /// LayerNorm (with gain and bias) after every hidden linear layer, before its ReLU.
+    pub layer_norm: bool,
+    /// Noisy nets: σ₀ of factorised Gaussian noise on every linear layer (σ starts at
+    /// σ₀/√fan_in); `None`: plain linear layers.
+    pub noisy_sigma0: Option<f32>,
+}
+
 /// Parameters and shape of an MLP `obs_dim → hidden… → n_outputs`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mlp {
     sizes: Vec<usize>,
     layers: Vec<LayerLayout>,
     params: Vec<f32>,
+    options: TrunkOptions,
+    /// Length of the linear layers' `[W, b]` blocks (the plain MLP's whole vector). After them:
+    /// each hidden layer's LayerNorm gain and bias, then (noisy) each layer's σ blocks, laid out
+    /// as its `[W, b]` blocks at `sigma_offset + weight_offset`.
+    linear_len: usize,
+    /// Offset of hidden layer `l`'s LayerNorm gain (its bias follows), when LayerNorm is on.
+    norm_offsets: Vec<usize>,
+    sigma_offset: usize,
+    /// Noisy nets: each layer's current noise, and `μ + σ ⊙ ε` for every `[W, b]` (what the
+    /// passes read); empty without noise.
+    noise: Vec<NoiseFactors>,
+    effective: Vec<f32>,
 }
 
 impl Mlp {
@@ -137,7 +161,141 @@ impl Mlp {
                 *p = rng.random_range(-bound..bound);
             }
         }
-        Self { sizes, layers, params }
+        let linear_len = params.len();
+        Self {
+            sizes,
+            layers,
+            params,
+            options: TrunkOptions::default(),
+            linear_len,
+            norm_offsets: Vec::new(),
+            sigma_offset: linear_len,
+            noise: Vec::new(),
+            effective: Vec::new(),
+        }
+    }
+
+    /// [`Mlp::new`] (the same draws for the linear layers) with `options`' parameters appended:
+    /// LayerNorm gains 1 and biases 0, noisy σ = σ₀/√fan_in for weights and biases (Fortunato
+    /// et al.'s factorised initialisation). The noise starts at zero: the mean weights.
+    pub fn with_options(
+        obs_dim: usize,
+        hidden: &[usize],
+        n_outputs: usize,
+        seed: u64,
+        options: TrunkOptions,
+    ) -> Self {
+        let mut mlp = Self::new(obs_dim, hidden, n_outputs, seed);
+        mlp.options = options;
+        if options.layer_norm {
+            for l in &mlp.layers[..mlp.layers.len() - 1] {
+                mlp.norm_offsets.push(mlp.params.len());
+                mlp.params.extend(std::iter::repeat_n(1.0, l.fan_out));
+                mlp.params.extend(std::iter::repeat_n(0.0, l.fan_out));
+            }
+        }
+        mlp.sigma_offset = mlp.params.len();
+        if let Some(sigma0) = options.noisy_sigma0 {
+            let mut sigma = vec![0.0f32; mlp.linear_len];
+            for l in &mlp.layers {
+                let s = sigma0 / (l.fan_in.max(1) as f32).sqrt();
+                sigma[l.weight_offset..l.bias_offset + l.fan_out].fill(s);
+                mlp.noise.push(NoiseFactors::zero(l.fan_in, l.fan_out));
+            }
+            mlp.params.extend_from_slice(&sigma);
+            mlp.effective = mlp.params[..mlp.linear_len].to_vec();
+        }
+        mlp
+    }
+
+    /// The options the network was built with.
+    pub fn options(&self) -> TrunkOptions {
+        self.options
+    }
+
+    /// The `[W, b]` blocks the passes use: `μ + σ ⊙ ε` with noisy layers, the parameters
+    /// themselves otherwise.
+    fn linear_params(&self) -> &[f32] {
+        if self.noise.is_empty() { &self.params[..self.linear_len] } else { &self.effective }
+    }
+
+    /// Draws new noise for every noisy layer from ChaCha8(`seed`), layer by layer (no-op
+    /// without noise).
+    pub fn resample_noise(&mut self, seed: u64) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for f in &mut self.noise {
+            f.resample(&mut rng);
+        }
+        self.refresh_effective();
+    }
+
+    /// Sets every noisy layer's noise to zero: the passes use the mean weights μ.
+    pub fn use_mean_weights(&mut self) {
+        for f in &mut self.noise {
+            f.input.fill(0.0);
+            f.output.fill(0.0);
+        }
+        self.refresh_effective();
+    }
+
+    /// Recomputes the effective weights after the parameters or the noise changed.
+    pub fn refresh_effective(&mut self) {
+        let (linear, sigma) = (&self.params[..self.linear_len], &self.params[self.sigma_offset..]);
+        for (l, f) in self.layers.iter().zip(&self.noise) {
+            let r = l.weight_offset..l.bias_offset + l.fan_out;
+            f.apply(&linear[r.clone()], &sigma[r.clone()], &mut self.effective[r]);
+        }
+    }
+
+    /// Copies `other`'s parameters and noise (same shape and options).
+    fn copy_state_from(&mut self, other: &Self) {
+        let mid = split_point(other.params.len());
+        let (to_lo, to_hi) = self.params.split_at_mut(mid);
+        let (from_lo, from_hi) = other.params.split_at(mid);
+        split([(to_lo, from_lo), (to_hi, from_hi)], |(to, from)| to.copy_from_slice(from));
+        if !self.noise.is_empty() {
+            self.noise.clone_from(&other.noise);
+            self.effective.copy_from_slice(&other.effective);
+        }
+    }
+
+    /// LayerNorm and ReLU over the rows of hidden layer `i`'s linear output (in place), keeping
+    /// `x̂` and `1/σ` per row for the backward pass; ReLU only without LayerNorm.
+    fn finish_hidden(&self, i: usize, out: &mut [f32], norm: &mut NormCache) {
+        let Some(&g) = self.norm_offsets.get(i) else {
+            return;
+        };
+        let width = self.layers[i].fan_out;
+        let (gain, bias) = (&self.params[g..g + width], &self.params[g + width..g + 2 * width]);
+        let rows = out.len() / width;
+        let (normed, inv_std) = norm.rows(i, rows, width);
+        for ((z, h), s) in
+            out.chunks_exact_mut(width).zip(normed.chunks_exact_mut(width)).zip(inv_std.iter_mut())
+        {
+            layer_norm_row(z, gain, bias, h, s, true);
+        }
+    }
+
+    /// Through hidden layer `i`'s LayerNorm backward, rows of `d` (∂L/∂ its output, ReLU mask
+    /// applied) in place; adds its gain and bias gradients into `grads` when given.
+    fn norm_backward(&self, i: usize, d: &mut [f32], norm: &NormCache, mut grads: Option<&mut [f32]>) {
+        let Some(&g) = self.norm_offsets.get(i) else {
+            return;
+        };
+        let width = self.layers[i].fan_out;
+        let gain = &self.params[g..g + width];
+        if let Some(grads) = grads.as_deref_mut() {
+            grads[g..g + 2 * width].fill(0.0);
+        }
+        let (normed, inv_std) = (&norm.normed[i], &norm.inv_std[i]);
+        for (b, row) in d.chunks_exact_mut(width).enumerate() {
+            let h = &normed[b * width..(b + 1) * width];
+            let param_grads = grads.as_deref_mut().map(|gr| {
+                let (gg, gb) = gr[g..g + 2 * width].split_at_mut(width);
+                (gg, gb)
+            });
+            layer_norm_backward_row(row, gain, h, inv_std[b], param_grads);
+        }
     }
 
     /// Layer widths `[obs_dim, hidden…, n_outputs]`.
@@ -173,6 +331,20 @@ impl Mlp {
             out.push((format!("{name}/weight"), vec![l.fan_out, l.fan_in], l.weight_offset..l.bias_offset));
             out.push((format!("{name}/bias"), vec![l.fan_out], l.bias_offset..l.bias_offset + l.fan_out));
         }
+        for (i, &g) in self.norm_offsets.iter().enumerate() {
+            let w = self.layers[i].fan_out;
+            let name = self.layer_name(i);
+            out.push((format!("{name}/ln_gain"), vec![w], g..g + w));
+            out.push((format!("{name}/ln_bias"), vec![w], g + w..g + 2 * w));
+        }
+        if !self.noise.is_empty() {
+            for (i, l) in self.layers.iter().enumerate() {
+                let (name, s) = (self.layer_name(i), self.sigma_offset);
+                let (w, b) = (s + l.weight_offset, s + l.bias_offset);
+                out.push((format!("{name}/weight_sigma"), vec![l.fan_out, l.fan_in], w..b));
+                out.push((format!("{name}/bias_sigma"), vec![l.fan_out], b..b + l.fan_out));
+            }
+        }
         out
     }
 
@@ -204,15 +376,17 @@ impl Mlp {
             let (before, rest) = acts.outputs.split_at_mut(i);
             let input: &[f32] = if i == 0 { obs } else { &before[i - 1][..batch * l.fan_in] };
             let out = &mut rest[0][..batch * l.fan_out];
-            let relu = i + 1 < n_layers;
+            // With LayerNorm, the hidden layer's ReLU comes after it (`finish_hidden`).
+            let relu = i + 1 < n_layers && !self.options.layer_norm;
             if batch == 1 {
                 self.layer_forward_one(l, input, out, relu);
-                continue;
+            } else {
+                let mid = split_point(batch);
+                let (in_lo, in_hi) = input.split_at(mid * l.fan_in);
+                let (out_lo, out_hi) = out.split_at_mut(mid * l.fan_out);
+                split([(in_lo, out_lo), (in_hi, out_hi)], |(x, y)| self.layer_forward_rows(l, x, y, relu));
             }
-            let mid = split_point(batch);
-            let (in_lo, in_hi) = input.split_at(mid * l.fan_in);
-            let (out_lo, out_hi) = out.split_at_mut(mid * l.fan_out);
-            split([(in_lo, out_lo), (in_hi, out_hi)], |(x, y)| self.layer_forward_rows(l, x, y, relu));
+            self.finish_hidden(i, out, &mut acts.norm);
         }
     }
 
@@ -235,14 +409,16 @@ impl Mlp {
         second.acts.ensure(&second.net.sizes, batch);
         let n_layers = first.net.layers.len();
         for i in 0..n_layers {
-            let relu = i + 1 < n_layers;
             let parts =
                 [(first.net, first.obs, &mut *first.acts), (second.net, second.obs, &mut *second.acts)];
             split(parts, |(net, obs, acts)| {
                 let l = &net.layers[i];
+                let relu = i + 1 < n_layers && !net.options.layer_norm;
                 let (before, rest) = acts.outputs.split_at_mut(i);
                 let input: &[f32] = if i == 0 { obs } else { &before[i - 1][..batch * l.fan_in] };
-                net.layer_forward_rows(l, input, &mut rest[0][..batch * l.fan_out], relu);
+                let out = &mut rest[0][..batch * l.fan_out];
+                net.layer_forward_rows(l, input, out, relu);
+                net.finish_hidden(i, out, &mut acts.norm);
             });
         }
     }
@@ -250,8 +426,9 @@ impl Mlp {
     /// One observation (acting) through layer `l`: a matrix-vector product; sgemm's packing of
     /// W would cost more than the product itself.
     fn layer_forward_one(&self, l: &LayerLayout, input: &[f32], out: &mut [f32], relu: bool) {
-        out.copy_from_slice(&self.params[l.bias_offset..l.bias_offset + l.fan_out]);
-        let weight = &self.params[l.weight_offset..l.bias_offset];
+        let params = self.linear_params();
+        out.copy_from_slice(&params[l.bias_offset..l.bias_offset + l.fan_out]);
+        let weight = &params[l.weight_offset..l.bias_offset];
         for (o, w_row) in out.iter_mut().zip(weight.chunks_exact(l.fan_in)) {
             *o += dot(w_row, input);
         }
@@ -267,8 +444,9 @@ impl Mlp {
     /// row's values do not depend on where the batch was split.
     fn layer_forward_rows(&self, l: &LayerLayout, input: &[f32], out: &mut [f32], relu: bool) {
         let rows = out.len() / l.fan_out;
-        let bias = &self.params[l.bias_offset..l.bias_offset + l.fan_out];
-        let weight = &self.params[l.weight_offset..l.bias_offset];
+        let params = self.linear_params();
+        let bias = &params[l.bias_offset..l.bias_offset + l.fan_out];
+        let weight = &params[l.weight_offset..l.bias_offset];
         // out[b, o] = bias[o] + Σ_i input[b, i] · W[o, i]: B = Wᵀ as the strided view (1, fan_in).
         let product = |beta: f32, out: &mut [f32]| {
             gemm(
@@ -316,9 +494,10 @@ impl Mlp {
     /// operands. The first layer has no `δ_prev`: its weight gradient is split by output units.
     pub fn backward(&self, obs: &[f32], batch: usize, acts: &mut Activations, grads: &mut [f32]) {
         assert_eq!(grads.len(), self.params.len(), "backward: grads length");
-        let Activations { outputs, delta, delta_prev, .. } = acts;
+        let Activations { outputs, delta, delta_prev, norm, .. } = acts;
         for (i, l) in self.layers.iter().enumerate().rev() {
             let input: &[f32] = if i == 0 { obs } else { &outputs[i - 1][..batch * l.fan_in] };
+            self.norm_backward(i, &mut delta[..batch * l.fan_out], norm, Some(&mut *grads));
             let d = &delta[..batch * l.fan_out];
             let (dw, db) =
                 grads[l.weight_offset..l.bias_offset + l.fan_out].split_at_mut(l.fan_in * l.fan_out);
@@ -337,6 +516,14 @@ impl Mlp {
                 BackwardPart::Delta(dp) => self.delta_through(l, d, dp, Some(input)),
             });
             std::mem::swap(delta, delta_prev);
+        }
+        // Noisy layers: ∂σ = ∂(effective weight) ⊙ ε; ∂μ is the gradient just formed.
+        if !self.noise.is_empty() {
+            let (linear, rest) = grads.split_at_mut(self.sigma_offset);
+            for (l, f) in self.layers.iter().zip(&self.noise) {
+                let r = l.weight_offset..l.bias_offset + l.fan_out;
+                f.sigma_gradient(&linear[r.clone()], &mut rest[r]);
+            }
         }
     }
 
@@ -378,7 +565,7 @@ impl Mlp {
     /// for [`Mlp::backward`] and [`Mlp::input_gradient`]. Rows are independent.
     fn delta_through(&self, l: &LayerLayout, d: &[f32], dp: &mut [f32], relu_input: Option<&[f32]>) {
         let rows = d.len() / l.fan_out;
-        let weight = &self.params[l.weight_offset..l.bias_offset];
+        let weight = &self.linear_params()[l.weight_offset..l.bias_offset];
         gemm((rows, l.fan_out, l.fan_in), d, (l.fan_out, 1), weight, (l.fan_in, 1), 0.0, dp, (l.fan_in, 1));
         if let Some(input) = relu_input {
             // Unconditional store (a select, not a branch) so the mask vectorises; the same
@@ -401,8 +588,9 @@ impl Mlp {
     /// `δW` product per layer. Consumes the output gradient (the scratch buffers are reused).
     pub fn input_gradient(&self, batch: usize, acts: &mut Activations, input_grad: &mut [f32]) {
         assert_eq!(input_grad.len(), batch * self.sizes[0], "input_gradient: output length");
-        let Activations { outputs, delta, delta_prev, .. } = acts;
+        let Activations { outputs, delta, delta_prev, norm, .. } = acts;
         for (i, l) in self.layers.iter().enumerate().rev() {
+            self.norm_backward(i, &mut delta[..batch * l.fan_out], norm, None);
             let d = &delta[..batch * l.fan_out];
             if i == 0 {
                 // The network's input has no ReLU in front of it.
@@ -458,6 +646,29 @@ pub struct Activations {
     outputs: Vec<Vec<f32>>,
     delta: Vec<f32>,
     delta_prev: Vec<f32>,
+    norm: NormCache,
+}
+
+/// What LayerNorm's backward pass needs per hidden layer: `x̂` and `1/σ` of every row (grown
+/// to the largest batch once; empty without LayerNorm).
+#[derive(Debug, Clone, Default, PartialEq)]
+struct NormCache {
+    normed: Vec<Vec<f32>>,
+    inv_std: Vec<Vec<f32>>,
+}
+
+impl NormCache {
+    fn rows(&mut self, layer: usize, rows: usize, width: usize) -> (&mut [f32], &mut [f32]) {
+        if self.normed.len() <= layer {
+            self.normed.resize(layer + 1, Vec::new());
+            self.inv_std.resize(layer + 1, Vec::new());
+        }
+        if self.normed[layer].len() < rows * width {
+            self.normed[layer].resize(rows * width, 0.0);
+            self.inv_std[layer].resize(rows, 0.0);
+        }
+        (&mut self.normed[layer][..rows * width], &mut self.inv_std[layer][..rows])
+    }
 }
 
 impl Activations {
@@ -508,6 +719,30 @@ pub struct MlpSpec {
     pub batch_capacity: usize,
     /// Fixed per-feature input multipliers (empty: none).
     pub input_scale: Vec<f32>,
+    /// LayerNorm and noisy layers.
+    pub trunk: TrunkOptions,
+    /// The output head: `q` or `dueling`.
+    pub head: crate::config::HeadKind,
+    /// The values' support (C51, HL-Gauss); `None`: scalar values.
+    pub support: Option<crate::distributional::Support>,
+}
+
+impl MlpSpec {
+    /// The plain network: ReLU MLP, one scalar Q per action, no LayerNorm or noise.
+    pub fn plain(obs_dim: usize, hidden: Vec<usize>, n_actions: usize, batch_capacity: usize) -> Self {
+        Self {
+            obs_dim,
+            hidden,
+            n_actions,
+            lr: 1e-3,
+            adam_eps: 1e-8,
+            batch_capacity,
+            input_scale: Vec::new(),
+            trunk: TrunkOptions::default(),
+            head: crate::config::HeadKind::Q,
+            support: None,
+        }
+    }
 }
 
 /// An [`Mlp`] with its Adam state and preallocated buffers: the CPU [`QNetwork`].
@@ -520,6 +755,9 @@ pub struct MlpQNetwork {
     /// Fixed input multipliers (empty: identity) and the buffer holding scaled inputs.
     input_scale: Vec<f32>,
     scaled: Vec<f32>,
+    /// The head over the MLP's output and its buffers (unused by the plain head).
+    head: HeadSpec,
+    head_bufs: HeadBuffers,
 }
 
 /// `obs` with `scale` applied per feature (into `buf`), or `obs` itself when there is no scale.
@@ -535,7 +773,8 @@ fn scale_input<'a>(obs: &'a [f32], scale: &[f32], buf: &'a mut Vec<f32>) -> &'a 
 impl MlpQNetwork {
     /// A freshly initialised network (see [`Mlp::new`] for the init).
     pub fn new(spec: &MlpSpec, seed: u64) -> Self {
-        let mlp = Mlp::new(spec.obs_dim, &spec.hidden, spec.n_actions, seed);
+        let head = HeadSpec { kind: spec.head, n_actions: spec.n_actions, support: spec.support.clone() };
+        let mlp = Mlp::with_options(spec.obs_dim, &spec.hidden, head.raw_width(), seed, spec.trunk);
         let n = mlp.params().len();
         let acts = Activations::new(mlp.sizes(), spec.batch_capacity.max(1));
         Self {
@@ -545,7 +784,31 @@ impl MlpQNetwork {
             mlp,
             input_scale: spec.input_scale.clone(),
             scaled: Vec::new(),
+            head,
+            head_bufs: HeadBuffers::default(),
         }
+    }
+
+    /// The output head.
+    pub fn head(&self) -> &HeadSpec {
+        &self.head
+    }
+
+    /// The MLP's parameters changed: refresh what is derived from them (noisy layers' effective
+    /// weights).
+    fn parameters_changed(&mut self) {
+        self.mlp.refresh_effective();
+    }
+
+    /// Q-values of the last forward pass over `batch` rows (the MLP's output for the plain
+    /// head, after the head's forward pass otherwise).
+    fn q_after_forward(&mut self, batch: usize) -> &[f32] {
+        let n = batch * self.head.n_actions;
+        if self.head.is_plain() {
+            return &self.acts.output()[..n];
+        }
+        self.head.forward(self.acts.output(), batch, &mut self.head_bufs);
+        &self.head_bufs.q[..n]
     }
 
     /// The underlying MLP.
@@ -574,8 +837,18 @@ impl MlpQNetwork {
         loss: crate::loss::Loss,
         td_errors: &mut [f32],
     ) -> (f32, f32, &[f32]) {
-        self.training_forward(obs, actions.len());
-        self.loss_and_gradient_after_forward(obs, actions, targets, loss, td_errors)
+        self.batch_loss_and_gradient(&TdBatch::scalar(obs, actions, targets), loss, td_errors)
+    }
+
+    /// [`MlpQNetwork::loss_and_gradient`] of any [`TdBatch`] (weights, target probabilities).
+    pub fn batch_loss_and_gradient(
+        &mut self,
+        batch: &TdBatch<'_>,
+        loss: crate::loss::Loss,
+        td_errors: &mut [f32],
+    ) -> (f32, f32, &[f32]) {
+        self.training_forward(batch.obs, batch.actions.len());
+        self.loss_and_gradient_after_forward(batch, loss, td_errors)
     }
 
     /// The forward pass a TD step backpropagates through: `obs` scaled (into `scaled`), every
@@ -589,12 +862,11 @@ impl MlpQNetwork {
     /// [`QNetwork::forward_pair`]).
     fn loss_and_gradient_after_forward(
         &mut self,
-        obs: &[f32],
-        actions: &[usize],
-        targets: &[f32],
+        td: &TdBatch<'_>,
         loss: crate::loss::Loss,
         td_errors: &mut [f32],
     ) -> (f32, f32, &[f32]) {
+        let (obs, actions, targets) = (td.obs, td.actions, td.targets);
         let batch = actions.len();
         assert_eq!(targets.len(), batch, "targets length");
         assert_eq!(td_errors.len(), batch, "td_errors length");
@@ -602,6 +874,16 @@ impl MlpQNetwork {
         // The forward pass left the scaled rows in `scaled` (or used `obs` itself).
         let obs: &[f32] = if self.input_scale.is_empty() { obs } else { &self.scaled };
         assert_eq!(obs.len(), batch * self.obs_dim(), "obs length");
+        if let Some(w) = td.weights {
+            assert_eq!(w.len(), batch, "weights length");
+        }
+        if !self.head.is_plain() {
+            self.head.forward(self.acts.output(), batch, &mut self.head_bufs);
+            let d_raw = &mut self.acts.delta[..batch * self.head.raw_width()];
+            let (loss_sum, q_sum) = self.head.td_loss(&mut self.head_bufs, td, loss, td_errors, d_raw);
+            self.mlp.backward(obs, batch, &mut self.acts, &mut self.grads);
+            return ((loss_sum / batch as f64) as f32, (q_sum / batch as f64) as f32, &self.grads);
+        }
         let inv_batch = 1.0 / batch as f32;
         let mut loss_sum = 0.0f64;
         let mut q_sum = 0.0f64;
@@ -614,9 +896,18 @@ impl MlpQNetwork {
             let q_sa = q[b * n_actions + a];
             let x = q_sa - y;
             *err = -x; // TD error δ = y − Q(s, a)
-            loss_sum += loss.value(f64::from(x));
             q_sum += f64::from(q_sa);
-            d[b * n_actions + a] = loss.derivative(x) * inv_batch;
+            // Unweighted, the plain head's values and bytes of before importance weights.
+            match td.weights {
+                None => {
+                    loss_sum += loss.value(f64::from(x));
+                    d[b * n_actions + a] = loss.derivative(x) * inv_batch;
+                }
+                Some(w) => {
+                    loss_sum += f64::from(w[b]) * loss.value(f64::from(x));
+                    d[b * n_actions + a] = w[b] * loss.derivative(x) * inv_batch;
+                }
+            }
         }
         self.mlp.backward(obs, batch, &mut self.acts, &mut self.grads);
         let mean_loss = (loss_sum / batch as f64) as f32;
@@ -677,7 +968,7 @@ impl QNetwork for MlpQNetwork {
     }
 
     fn n_actions(&self) -> usize {
-        self.mlp.sizes[self.mlp.sizes.len() - 1]
+        self.head.n_actions
     }
 
     fn forward(&mut self, obs: &[f32], batch: usize, q: &mut [f32]) {
@@ -685,19 +976,12 @@ impl QNetwork for MlpQNetwork {
         assert_eq!(q.len(), n, "forward: output length");
         let obs = scale_input(obs, &self.input_scale, &mut self.scaled);
         self.mlp.forward_cached(obs, batch, &mut self.acts);
-        q.copy_from_slice(&self.acts.output()[..n]);
+        q.copy_from_slice(self.q_after_forward(batch));
     }
 
-    fn td_step(
-        &mut self,
-        obs: &[f32],
-        actions: &[usize],
-        targets: &[f32],
-        settings: &TdSettings,
-        td_errors: &mut [f32],
-    ) -> TdStepStats {
-        self.training_forward(obs, actions.len());
-        self.td_step_after_forward(obs, actions, targets, settings, td_errors)
+    fn td_step(&mut self, batch: &TdBatch<'_>, settings: &TdSettings, td_errors: &mut [f32]) -> TdStepStats {
+        self.training_forward(batch.obs, batch.actions.len());
+        self.td_step_after_forward(batch, settings, td_errors)
     }
 
     fn forward_pair(
@@ -721,19 +1005,16 @@ impl QNetwork for MlpQNetwork {
             acts: &mut other.acts,
         };
         Mlp::forward_cached_pair(mine, theirs, batch);
-        other_q.copy_from_slice(&other.acts.output()[..n]);
+        other_q.copy_from_slice(other.q_after_forward(batch));
     }
 
     fn td_step_after_forward(
         &mut self,
-        obs: &[f32],
-        actions: &[usize],
-        targets: &[f32],
+        batch: &TdBatch<'_>,
         settings: &TdSettings,
         td_errors: &mut [f32],
     ) -> TdStepStats {
-        let (loss, mean_q, _) =
-            self.loss_and_gradient_after_forward(obs, actions, targets, settings.loss, td_errors);
+        let (loss, mean_q, _) = self.loss_and_gradient_after_forward(batch, settings.loss, td_errors);
         // The norm is the f64 sum in parameter order (certified from two halves, see
         // `global_norm`); the scaling and Adam are elementwise and run as two parameter ranges,
         // fused in one pass per range.
@@ -741,25 +1022,36 @@ impl QNetwork for MlpQNetwork {
         let scale = clip_coefficient(grad_norm, settings.max_grad_norm);
         self.adam.lr = settings.lr;
         self.adam.step_split(&mut self.mlp.params, &mut self.grads, scale);
+        self.parameters_changed();
         TdStepStats { loss, mean_q, grad_norm }
     }
 
     fn last_td_q_values(&self) -> Option<&[f32]> {
         // After td_step the cached forward pass is the batch's, taken before the Adam step.
-        Some(self.acts.output())
+        Some(if self.head.is_plain() { self.acts.output() } else { &self.head_bufs.q })
+    }
+
+    fn distribution(&self) -> Option<(&crate::distributional::Support, &[f32])> {
+        self.head.support.as_ref().map(|s| (s, self.head_bufs.probs.as_slice()))
+    }
+
+    fn resample_noise(&mut self, seed: u64) {
+        self.mlp.resample_noise(seed);
+    }
+
+    fn use_mean_weights(&mut self) {
+        self.mlp.use_mean_weights();
     }
 
     fn copy_from(&mut self, other: &Self) {
         // Two halves ([`crate::parallel::split`]): the pipelined loop copies the whole network
-        // for its collector every round.
-        let mid = split_point(other.mlp.params.len());
-        let (to_lo, to_hi) = self.mlp.params.split_at_mut(mid);
-        let (from_lo, from_hi) = other.mlp.params.split_at(mid);
-        split([(to_lo, from_lo), (to_hi, from_hi)], |(to, from)| to.copy_from_slice(from));
+        // for its collector every round (its noise too, so the collector acts as the learner).
+        self.mlp.copy_state_from(&other.mlp);
     }
 
     fn polyak_from(&mut self, other: &Self, tau: f32) {
         polyak_update(&mut self.mlp.params, &other.mlp.params, tau);
+        self.parameters_changed();
     }
 
     fn parameters(&self) -> Vec<NamedTensor> {
@@ -770,6 +1062,7 @@ impl QNetwork for MlpQNetwork {
         self.check_tensors(tensors, "")?;
         let flat = gather(tensors, self.mlp.params.len());
         self.mlp.params.copy_from_slice(&flat);
+        self.parameters_changed();
         Ok(())
     }
 
@@ -842,6 +1135,9 @@ mod tests {
             adam_eps: 1e-8,
             batch_capacity: 4,
             input_scale: vec![],
+            trunk: TrunkOptions::default(),
+            head: crate::config::HeadKind::Q,
+            support: None,
         };
         let net = MlpQNetwork::new(&spec, 11);
         let mut rng = ChaCha8Rng::seed_from_u64(3);
@@ -943,6 +1239,9 @@ mod tests {
                 adam_eps: 1e-8,
                 batch_capacity: 1,
                 input_scale: vec![],
+                trunk: TrunkOptions::default(),
+                head: crate::config::HeadKind::Q,
+                support: None,
             },
             11,
         );
@@ -973,6 +1272,9 @@ mod tests {
             adam_eps: 1e-8,
             batch_capacity: 4,
             input_scale: vec![],
+            trunk: TrunkOptions::default(),
+            head: crate::config::HeadKind::Q,
+            support: None,
         };
         let b = MlpQNetwork::new(&spec, 99);
         let a0 = a.mlp().params().to_vec();
@@ -1006,6 +1308,9 @@ mod tests {
                 } else {
                     vec![]
                 },
+                trunk: TrunkOptions::default(),
+                head: crate::config::HeadKind::Q,
+                support: None,
             };
             let mut rng = ChaCha8Rng::seed_from_u64(5);
             let mut draw = |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-2.0..2.0)).collect() };
@@ -1020,7 +1325,8 @@ mod tests {
                 for _ in 0..3 {
                     let (mut q, mut td) = (vec![0.0; batch * n_actions], vec![0.0; batch]);
                     target.forward(&next_obs, batch, &mut q);
-                    let stats = online.td_step(&obs, &actions, &targets, &settings, &mut td);
+                    let stats =
+                        online.td_step(&TdBatch::scalar(&obs, &actions, &targets), &settings, &mut td);
                     out.push((q, td, stats, online.mlp().params().to_vec()));
                 }
                 out
@@ -1030,7 +1336,11 @@ mod tests {
                 for _ in 0..3 {
                     let (mut q, mut td) = (vec![0.0; batch * n_actions], vec![0.0; batch]);
                     online.forward_pair(&obs, batch, target, &next_obs, &mut q);
-                    let stats = online.td_step_after_forward(&obs, &actions, &targets, &settings, &mut td);
+                    let stats = online.td_step_after_forward(
+                        &TdBatch::scalar(&obs, &actions, &targets),
+                        &settings,
+                        &mut td,
+                    );
                     out.push((q, td, stats, online.mlp().params().to_vec()));
                 }
                 out
@@ -1095,5 +1405,160 @@ mod tests {
                 x = fused;
             }
         }
+    }
+
+    /// f64 reference of a network with LayerNorm, noisy layers (at their current noise), a
+    /// dueling C51 head and importance weights: the weighted mean cross-entropy of a batch.
+    fn reference_categorical_loss(net: &MlpQNetwork, params: &[f64], batch: &TdBatch<'_>) -> f64 {
+        let mlp = net.mlp();
+        let (head, n) = (net.head(), mlp.layers().len());
+        let support = head.support.as_ref().unwrap();
+        let (k, a_n) = (support.len(), head.n_actions);
+        let d = mlp.sizes()[0];
+        let mut total = 0.0;
+        for (b, &action) in batch.actions.iter().enumerate() {
+            let mut x: Vec<f64> = batch.obs[b * d..(b + 1) * d].iter().map(|&v| f64::from(v)).collect();
+            for (i, l) in mlp.layers().iter().enumerate() {
+                let f = &mlp.noise[i];
+                let sig = |off: usize| params[mlp.sigma_offset + off];
+                let mut z = vec![0.0; l.fan_out];
+                for (o, zo) in z.iter_mut().enumerate() {
+                    let eo = f64::from(f.output[o]);
+                    let mut acc = params[l.bias_offset + o] + sig(l.bias_offset + o) * eo;
+                    for (j, xj) in x.iter().enumerate() {
+                        let w = l.weight_offset + o * l.fan_in + j;
+                        acc += (params[w] + sig(w) * eo * f64::from(f.input[j])) * xj;
+                    }
+                    *zo = acc;
+                }
+                if i + 1 < n {
+                    let g = mlp.norm_offsets[i];
+                    let m = z.iter().sum::<f64>() / z.len() as f64;
+                    let v = z.iter().map(|t| (t - m).powi(2)).sum::<f64>() / z.len() as f64;
+                    let inv = 1.0 / (v + crate::layers::LAYER_NORM_EPS).sqrt();
+                    for (o, zo) in z.iter_mut().enumerate() {
+                        let u = params[g + o] * (*zo - m) * inv + params[g + l.fan_out + o];
+                        *zo = u.max(0.0);
+                    }
+                }
+                x = z;
+            }
+            // Dueling: V_j + A_{a,j} − mean_a A_{a,j}; softmax of the taken action's logits.
+            let logit = |a: usize, j: usize| {
+                let mean = (0..a_n).map(|c| x[k + c * k + j]).sum::<f64>() / a_n as f64;
+                x[j] + x[k + a * k + j] - mean
+            };
+            let logits: Vec<f64> = (0..k).map(|j| logit(action, j)).collect();
+            let max = logits.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let lse = max + logits.iter().map(|l| (l - max).exp()).sum::<f64>().ln();
+            let m = &batch.target_probs.unwrap()[b * k..(b + 1) * k];
+            let ce: f64 = logits.iter().zip(m).map(|(l, &mj)| -f64::from(mj) * (l - lse)).sum();
+            total += f64::from(batch.weights.unwrap()[b]) * ce;
+        }
+        total / batch.actions.len() as f64
+    }
+
+    #[test]
+    fn layer_norm_noisy_dueling_c51_gradient_matches_f64_finite_differences() {
+        use crate::config::{HeadKind, SupportSettings, ValueKind};
+        let support = crate::distributional::Support::new(&SupportSettings {
+            kind: ValueKind::C51,
+            points: 5,
+            v_min: -1.0,
+            v_max: 1.5,
+            sigma: 0.0,
+        });
+        let spec = MlpSpec {
+            trunk: TrunkOptions { layer_norm: true, noisy_sigma0: Some(0.5) },
+            head: HeadKind::Dueling,
+            support: Some(support),
+            ..MlpSpec::plain(4, vec![6, 5], 3, 3)
+        };
+        let mut net = MlpQNetwork::new(&spec, 21);
+        net.resample_noise(9);
+        // Gains and biases away from their 1 / 0 start, so their gradients are exercised.
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        for g in net.mlp.norm_offsets.clone() {
+            for p in &mut net.mlp.params_mut()[g..g + 12] {
+                *p += rng.random_range(-0.3..0.3);
+            }
+        }
+        net.parameters_changed();
+        let obs: Vec<f32> = (0..3 * 4).map(|_| rng.random_range(-2.0..2.0)).collect();
+        let (actions, targets) = ([2usize, 0, 1], [0.3f32, -0.2, 0.9]);
+        let target_probs = [0.0f32, 0.2, 0.5, 0.3, 0.0, 0.1, 0.1, 0.1, 0.2, 0.5, 1.0, 0.0, 0.0, 0.0, 0.0];
+        let weights = [0.25f32, 1.0, 0.5];
+        let batch = TdBatch {
+            obs: &obs,
+            actions: &actions,
+            targets: &targets,
+            weights: Some(&weights),
+            target_probs: Some(&target_probs),
+        };
+        let mut td = [0.0f32; 3];
+        let (value, _, grads) = net.batch_loss_and_gradient(&batch, Loss::Mse, &mut td);
+        let grads = grads.to_vec();
+        let params: Vec<f64> = net.mlp().params().iter().map(|&p| f64::from(p)).collect();
+        let base = reference_categorical_loss(&net, &params, &batch);
+        assert!((base - f64::from(value)).abs() < 1e-5, "loss {value} vs reference {base}");
+        let sigma_start = net.mlp.sigma_offset;
+        assert!(grads[sigma_start..].iter().any(|g| g.abs() > 1e-4), "σ gradients are formed");
+        let (h, mut worst) = (1e-6, 0.0f64);
+        for i in 0..params.len() {
+            let mut p = params.clone();
+            p[i] += h;
+            let up = reference_categorical_loss(&net, &p, &batch);
+            p[i] -= 2.0 * h;
+            let down = reference_categorical_loss(&net, &p, &batch);
+            let numeric = (up - down) / (2.0 * h);
+            worst = worst.max((numeric - f64::from(grads[i])).abs() / (1e-3 + numeric.abs()));
+        }
+        assert!(worst < 1e-3, "worst relative gradient error {worst}");
+    }
+
+    #[test]
+    fn noisy_layers_with_zero_sigma_are_linear_layers_bit_for_bit() {
+        let plain_spec = MlpSpec::plain(5, vec![7, 6], 3, 4);
+        let noisy_spec = MlpSpec {
+            trunk: TrunkOptions { layer_norm: false, noisy_sigma0: Some(0.0) },
+            ..plain_spec.clone()
+        };
+        let (mut plain, mut noisy) = (MlpQNetwork::new(&plain_spec, 11), MlpQNetwork::new(&noisy_spec, 11));
+        noisy.resample_noise(3);
+        assert!(noisy.mlp.noise.iter().all(|f| f.input.iter().all(|&e| e != 0.0)), "noise is drawn");
+        let (_, obs, actions, targets) = small_problem();
+        // No clip: the global norm would include the σ gradients. One step: after it σ has
+        // trained away from 0 (its gradient ∂W ⊙ ε is not 0).
+        let settings = TdSettings { loss: Loss::Huber, max_grad_norm: f32::INFINITY, lr: 1e-2 };
+        {
+            let (mut qp, mut qn) = (vec![0.0; 12], vec![0.0; 12]);
+            plain.forward(&obs, 4, &mut qp);
+            noisy.forward(&obs, 4, &mut qn);
+            assert_eq!(
+                qp.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                qn.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+            );
+            let (mut tp, mut tn) = ([0.0f32; 4], [0.0f32; 4]);
+            let batch = TdBatch::scalar(&obs, &actions, &targets);
+            plain.td_step(&batch, &settings, &mut tp);
+            noisy.td_step(&batch, &settings, &mut tn);
+            assert_eq!(tp, tn);
+            let n = plain.mlp().params().len();
+            assert_eq!(&noisy.mlp().params()[..n], plain.mlp().params(), "μ trains as the plain weights");
+            assert!(noisy.mlp().params()[n..].iter().any(|&s| s != 0.0), "σ trains");
+        }
+        // With σ > 0 the same noise changes the output: the noise is not a no-op.
+        let spec =
+            MlpSpec { trunk: TrunkOptions { layer_norm: false, noisy_sigma0: Some(0.5) }, ..plain_spec };
+        let mut loud = MlpQNetwork::new(&spec, 11);
+        let (mut q0, mut q1) = (vec![0.0; 12], vec![0.0; 12]);
+        let (_, obs, ..) = small_problem();
+        loud.forward(&obs, 4, &mut q0);
+        loud.resample_noise(3);
+        loud.forward(&obs, 4, &mut q1);
+        assert_ne!(q0, q1);
+        loud.use_mean_weights();
+        loud.forward(&obs, 4, &mut q1);
+        assert_eq!(q0, q1, "zero noise is the mean network");
     }
 }

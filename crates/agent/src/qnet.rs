@@ -18,6 +18,29 @@ pub struct NamedTensor {
     pub data: Vec<f32>,
 }
 
+/// One TD step's minibatch as the network trains on it.
+#[derive(Debug, Clone, Copy)]
+pub struct TdBatch<'a> {
+    /// `batch × obs_dim` observations.
+    pub obs: &'a [f32],
+    /// The actions taken.
+    pub actions: &'a [usize],
+    /// The scalar TD targets `y` (for distributional values, the target distribution's mean
+    /// before projection: the TD error is defined on the mean).
+    pub targets: &'a [f32],
+    /// Per-sample loss weights (prioritized replay's importance weights); `None`: all 1.
+    pub weights: Option<&'a [f32]>,
+    /// Distributional values: each row's target probabilities on the support (`batch × K`).
+    pub target_probs: Option<&'a [f32]>,
+}
+
+impl<'a> TdBatch<'a> {
+    /// An unweighted batch of scalar targets.
+    pub fn scalar(obs: &'a [f32], actions: &'a [usize], targets: &'a [f32]) -> Self {
+        Self { obs, actions, targets, weights: None, target_probs: None }
+    }
+}
+
 /// How the TD regression step computes its loss and clips the gradient.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TdSettings {
@@ -53,17 +76,11 @@ pub trait QNetwork {
     fn last_td_q_values(&self) -> Option<&[f32]> {
         None
     }
-    /// One gradient step of `loss(Q(obs_i, action_i) − target_i)` averaged over the batch:
-    /// forward, backward, clip, optimizer step. Writes the TD error `y − Q(s, a)` (before the step)
-    /// per row into `td_errors`.
-    fn td_step(
-        &mut self,
-        obs: &[f32],
-        actions: &[usize],
-        targets: &[f32],
-        settings: &TdSettings,
-        td_errors: &mut [f32],
-    ) -> TdStepStats;
+    /// One gradient step of the head's TD loss (scalar: `loss(Q(obs_i, action_i) − target_i)`;
+    /// distributional: cross-entropy to the target probabilities), weighted per sample and
+    /// averaged over the batch: forward, backward, clip, optimizer step. Writes the TD error
+    /// `y − Q(s, a)` (before the step) per row into `td_errors`.
+    fn td_step(&mut self, batch: &TdBatch<'_>, settings: &TdSettings, td_errors: &mut [f32]) -> TdStepStats;
     /// [`QNetwork::td_step`]'s forward pass over `obs` and `other.forward(other_obs, batch,
     /// other_q)`, side by side when the backend can (the DQN update's online pass over `s` and
     /// its bootstrap pass over `s'`); [`QNetwork::td_step_after_forward`] then finishes the step
@@ -86,14 +103,23 @@ pub trait QNetwork {
     /// `td_step` itself, forward pass included).
     fn td_step_after_forward(
         &mut self,
-        obs: &[f32],
-        actions: &[usize],
-        targets: &[f32],
+        batch: &TdBatch<'_>,
         settings: &TdSettings,
         td_errors: &mut [f32],
     ) -> TdStepStats {
-        self.td_step(obs, actions, targets, settings, td_errors)
+        self.td_step(batch, settings, td_errors)
     }
+    /// Distributional values: the support and the probabilities of the last forward pass
+    /// (`batch × n_actions × K`, action-major per row); `None` for scalar values.
+    fn distribution(&self) -> Option<(&crate::distributional::Support, &[f32])> {
+        None
+    }
+    /// Noisy nets: draws new noise from `seed` for every noisy layer (no-op without noise).
+    fn resample_noise(&mut self, seed: u64) {
+        let _ = seed;
+    }
+    /// Noisy nets: zero noise, so the passes use the mean weights (greedy evaluation).
+    fn use_mean_weights(&mut self) {}
     /// Copies `other`'s parameters (not its optimizer state).
     fn copy_from(&mut self, other: &Self);
     /// `self ← τ·other + (1 − τ)·self`, parameter-wise.

@@ -47,6 +47,8 @@ pub struct ReplayBuffer {
     tags: Vec<Tag>,
     head: usize,
     len: usize,
+    /// Transitions pushed since this buffer was made or restored ([`ReplayBuffer::pushed`]).
+    pushed: u64,
 }
 
 /// A sampled minibatch, row-major, with the n-step target's parts.
@@ -191,6 +193,7 @@ impl ReplayBuffer {
             tags: vec![[0; TAG_LEN]; capacity],
             head: 0,
             len: 0,
+            pushed: 0,
         }
     }
 
@@ -292,6 +295,7 @@ impl ReplayBuffer {
         }
         self.head = (self.head + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
+        self.pushed += 1;
         Ok(())
     }
 
@@ -356,7 +360,7 @@ impl ReplayBuffer {
     /// Fills every row of `out` from its drawn buffer index, as two row ranges
     /// ([`crate::parallel::split`]; rows are independent): random reads of the buffer, ≈ 20 µs
     /// at batch 256 that would otherwise run on one core while the other waits.
-    fn fill_rows(&self, out: &mut Minibatch, n_step: u32, gamma: f64) {
+    pub(crate) fn fill_rows(&self, out: &mut Minibatch, n_step: u32, gamma: f64) {
         let mid = crate::parallel::split_point(out.len());
         crate::parallel::split(out.split_rows(mid, self.obs_dim), |mut rows| {
             for r in 0..rows.indices.len() {
@@ -438,6 +442,7 @@ impl ReplayBuffer {
         let mut buf = Self::new(capacity, obs_dim);
         buf.len = len;
         buf.head = head;
+        buf.pushed = len as u64;
         buf.tail_next_obs.copy_from_slice(&snap.tail_next_obs);
         let order: Vec<usize> = buf.chronological().collect();
         let mut next_final = 0;
@@ -457,6 +462,15 @@ impl ReplayBuffer {
         }
         buf.final_obs = snap.final_obs.clone();
         Ok(buf)
+    }
+
+    /// Pushes since [`ReplayBuffer::new`], or since [`ReplayBuffer::from_snapshot`], which
+    /// counts the restored transitions as pushed (`len`): a monotone counter that tells a sampler
+    /// beside the buffer ([`crate::prioritized::PrioritizedReplay::sync`]) how many transitions
+    /// are new, which `head` and `len` cannot once the ring wraps. A sampler restored together
+    /// with the buffer restores its count relative to this one.
+    pub fn pushed(&self) -> u64 {
+        self.pushed
     }
 
     /// Index where the next transition will be written.

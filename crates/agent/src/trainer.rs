@@ -160,6 +160,10 @@ struct TrainerMeta {
     /// Pipelined collector only: the last round's gradient steps are still to run.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pending_update: bool,
+    /// Prioritized replay: the sampler's state besides its leaves (tensor
+    /// [`crate::prioritized::LEAF_TENSOR`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    prioritized: Option<crate::prioritized::PrioritizedMeta>,
 }
 
 fn env_err<E: std::error::Error + Send + Sync + 'static>(e: E) -> AgentError {
@@ -194,7 +198,9 @@ impl Trainer<MlpQNetwork> {
         }
         let config = DqnConfig::from_toml_str(&meta.config_toml)?;
         let (d, n_actions) = (meta.obs_dim, meta.n_actions);
-        let mut dqn = Dqn::new(&config, d, n_actions, 0)?;
+        // The initialisation seed of the run (its draws are overwritten by the saved tensors, but
+        // the noise of noisy nets derives from it).
+        let mut dqn = Dqn::new(&config, d, n_actions, derive_seed(meta.seed, STREAM_INIT))?;
         read_network_tensors(&r, &mut dqn)?;
         let (_, like) = dqn.online().optimizer_state();
         let moments = r.named_like("optim/", &like)?;
@@ -215,6 +221,19 @@ impl Trainer<MlpQNetwork> {
                 .or_else(|_| r.u32("replay/tags", 2 * len))?,
         };
         let replay = ReplayBuffer::from_snapshot(config.buffer_capacity(), d, meta.replay_head, &snap)?;
+        if let Some(p) = config.prioritized() {
+            let saved = meta.prioritized.ok_or_else(|| {
+                AgentError::Metadata("prioritized replay: the state has no sampler state".into())
+            })?;
+            let leaf_bits = r.u32(crate::prioritized::LEAF_TENSOR, 2 * len)?;
+            let state = crate::prioritized::PrioritizedState { meta: saved, leaf_bits };
+            dqn.set_prioritized(crate::prioritized::PrioritizedReplay::from_state(
+                p.alpha,
+                p.priority_eps,
+                &replay,
+                &state,
+            )?);
+        }
         let episode = match meta.episode {
             None => None,
             Some(e) => Some(EpisodeInProgress {
@@ -663,6 +682,10 @@ impl<Q: QNetwork> Trainer<Q> {
         if let Some(ep) = &self.episode {
             w.f32("episode/obs", vec![d], &ep.obs);
         }
+        let prioritized = self.dqn.prioritized().map(|per| per.state(&self.replay));
+        if let Some(state) = &prioritized {
+            w.u32(crate::prioritized::LEAF_TENSOR, vec![state.leaf_bits.len()], &state.leaf_bits);
+        }
         let meta = TrainerMeta {
             format: TRAINER_STATE_FORMAT.to_string(),
             config_toml: self.config.to_toml_string()?,
@@ -683,6 +706,7 @@ impl<Q: QNetwork> Trainer<Q> {
                 actions: e.actions.clone(),
             }),
             pending_update: self.pending_update,
+            prioritized: prioritized.map(|s| s.meta),
         };
         w.finish(serde_json::to_string(&meta).map_err(|e| AgentError::Metadata(e.to_string()))?)
     }

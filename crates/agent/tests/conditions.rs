@@ -69,8 +69,8 @@ fn config() -> DqnConfig {
         hidden: vec![16],
         learning_starts: 100,
         train_freq: 2,
-        replay: agent::ReplayConfig { enabled: true, capacity: 600 },
-        exploration: ExplorationConfig { start: 1.0, end: 0.1, fraction: 0.5 },
+        replay: agent::ReplayConfig::uniform(true, 600),
+        exploration: ExplorationConfig::epsilon(1.0, 0.1, 0.5),
         ..with
     }
 }

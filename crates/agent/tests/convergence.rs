@@ -18,7 +18,7 @@ fn fit_chain(collector: Collector) -> (f64, Vec<String>, u64) {
         learning_starts: 200,
         train_freq: 1,
         target: TargetConfig::Hard { period: 200 },
-        exploration: ExplorationConfig { start: 1.0, end: 0.2, fraction: 0.3 },
+        exploration: ExplorationConfig::epsilon(1.0, 0.2, 0.3),
         collector,
         ..DqnConfig::default()
     };

@@ -16,27 +16,24 @@ fn configs() -> Vec<DqnConfig> {
         learning_starts: 100,
         train_freq: 2,
         gradient_steps: 2,
-        exploration: ExplorationConfig { start: 1.0, end: 0.1, fraction: 0.5 },
+        exploration: ExplorationConfig::epsilon(1.0, 0.1, 0.5),
         ..DqnConfig::default()
     };
     vec![
         DqnConfig {
-            replay: agent::ReplayConfig {
-                enabled: true,
-                capacity: 700, // wraps around several times
-            },
+            replay: agent::ReplayConfig::uniform(true, 700), // wraps around several times
             target: TargetConfig::Hard { period: 150 },
             ..base.clone()
         },
         DqnConfig {
             double_q: true,
             n_step: 3,
-            replay: agent::ReplayConfig { enabled: true, capacity: 500 },
+            replay: agent::ReplayConfig::uniform(true, 500),
             target: TargetConfig::Polyak { tau: 0.05 },
             ..base.clone()
         },
         DqnConfig {
-            replay: agent::ReplayConfig { enabled: false, capacity: 1 },
+            replay: agent::ReplayConfig::uniform(false, 1),
             target: TargetConfig::None,
             ..base.clone()
         },
@@ -156,10 +153,8 @@ fn effective_config_merges_only_configs_that_train_the_same_weights() {
     assert_eq!(no_target_double.effective(), no_target.effective());
     assert_eq!(weights(&no_target_double), weights(&no_target));
 
-    let no_replay =
-        DqnConfig { replay: agent::ReplayConfig { enabled: false, capacity: 10 }, ..plain.clone() };
-    let no_replay_other =
-        DqnConfig { replay: agent::ReplayConfig { enabled: false, capacity: 99 }, ..plain.clone() };
+    let no_replay = DqnConfig { replay: agent::ReplayConfig::uniform(false, 10), ..plain.clone() };
+    let no_replay_other = DqnConfig { replay: agent::ReplayConfig::uniform(false, 99), ..plain.clone() };
     assert_eq!(no_replay.effective(), no_replay_other.effective());
     assert_eq!(weights(&no_replay), weights(&no_replay_other));
 

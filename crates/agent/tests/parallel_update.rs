@@ -25,7 +25,7 @@ fn config(collector: Collector, target: TargetConfig, double_q: bool) -> DqnConf
         max_grad_norm: 0.5, // small, so the clip's scaling runs
         double_q,
         target,
-        exploration: ExplorationConfig { start: 1.0, end: 0.1, fraction: 0.5 },
+        exploration: ExplorationConfig::epsilon(1.0, 0.1, 0.5),
         collector,
         ..DqnConfig::default()
     }

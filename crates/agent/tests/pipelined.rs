@@ -28,7 +28,7 @@ fn config(collector: Collector) -> DqnConfig {
         train_freq: 3,
         gradient_steps: 2,
         target: TargetConfig::Hard { period: 40 },
-        exploration: ExplorationConfig { start: 1.0, end: 0.1, fraction: 0.5 },
+        exploration: ExplorationConfig::epsilon(1.0, 0.1, 0.5),
         collector,
         ..DqnConfig::default()
     }
