@@ -913,11 +913,29 @@ mod tests {
             ("[target]\nkind = \"polyak\"\ntau = 0.0", "target.tau"),
             ("[target]\nkind = \"hard\"\nperiod = 0", "target.period"),
             ("[exploration]\nend = -0.1", "exploration.end"),
+            // The Rainbow and normalisation-era switches.
+            ("[replay]\nkind = \"prioritized\"\nalpha = -0.5", "replay.alpha"),
+            ("[replay]\nkind = \"prioritized\"\nbeta_start = 1.5", "replay.beta_start"),
+            ("[replay]\nkind = \"prioritized\"\nbeta_end = -0.1", "replay.beta_end"),
+            ("value = \"c51\"\natoms = 1\nv_min = 0.0\nv_max = 1.0", "atoms"),
+            ("value = \"hl_gauss\"\nbins = 1\nv_min = 0.0\nv_max = 1.0", "bins"),
+            ("value = \"c51\"\nv_min = 1.0\nv_max = 1.0", "v_min"),
+            ("value = \"hl_gauss\"\nv_min = 0.0\nv_max = 1.0\nsigma = -0.1", "sigma"),
+            ("[exploration]\nkind = \"noisy\"\nsigma0 = -1.0", "exploration.sigma0"),
         ] {
             match DqnConfig::from_toml_str(text) {
                 Err(AgentError::InvalidConfig { field: f, .. }) => assert_eq!(f, field, "{text}"),
                 other => panic!("{text:?}: expected an InvalidConfig error, got {other:?}"),
             }
+        }
+    }
+
+    #[test]
+    fn noisy_exploration_with_an_epsilon_schedule_is_an_error_naming_the_key() {
+        for key in ["start", "end", "fraction"] {
+            let text = format!("[exploration]\nkind = \"noisy\"\n{key} = 0.5");
+            let err = DqnConfig::from_toml_str(&text).unwrap_err().to_string();
+            assert!(err.contains(&format!("exploration.{key}")) || err.contains(key), "{text}: {err}");
         }
     }
 

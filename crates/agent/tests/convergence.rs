@@ -1,14 +1,23 @@
 //! DQN learns the closed-form Q* of a small deterministic chain, with either training loop.
 mod common;
 
+use agent::config::ValueKind;
 use agent::{Collector, DqnConfig, ExplorationConfig, Loss, QNetwork, TargetConfig, Trainer};
 use common::Chain;
 
 /// Trains the chain below with `collector`; returns the worst |Q − Q*|, the table of values
 /// and the number of episodes.
 fn fit_chain(collector: Collector) -> (f64, Vec<String>, u64) {
+    fit_chain_with(collector, |c| c)
+}
+
+/// [`fit_chain`] with the config changed by `adjust`.
+fn fit_chain_with(
+    collector: Collector,
+    adjust: impl FnOnce(DqnConfig) -> DqnConfig,
+) -> (f64, Vec<String>, u64) {
     let gamma = 0.9;
-    let config = DqnConfig {
+    let config = adjust(DqnConfig {
         total_timesteps: 8000,
         gamma,
         lr: 2e-3,
@@ -21,7 +30,7 @@ fn fit_chain(collector: Collector) -> (f64, Vec<String>, u64) {
         exploration: ExplorationConfig::epsilon(1.0, 0.2, 0.3),
         collector,
         ..DqnConfig::default()
-    };
+    });
     let mut env = Chain::new(5, 12);
     let mut trainer = Trainer::for_env(&config, &env, 7).unwrap();
     let mut episodes = 0;
@@ -65,5 +74,38 @@ fn dqn_converges_to_closed_form_q_star_on_a_chain() {
 fn pipelined_dqn_converges_to_q_star_on_a_chain() {
     let (worst, table, episodes) = fit_chain(Collector::Pipelined);
     assert!(episodes > 500, "{episodes} episodes");
+    assert!(worst < 0.05, "worst |Q − Q*| = {worst:.4}: {table:?}");
+}
+
+/// C51 (51 atoms on [−0.5, 1.5], Δz = 0.04) learns the chain's Q* as its distribution's mean:
+/// every one of the 8 means within **0.05** of Q* (a deterministic return, so the target
+/// distribution is the projection of a point mass: its mean is exact unless clipped).
+#[test]
+fn c51_mean_converges_to_q_star_on_a_chain() {
+    let (worst, table, episodes) = fit_chain_with(Collector::Sequential, |c| DqnConfig {
+        value: ValueKind::C51,
+        atoms: Some(51),
+        v_min: Some(-0.5),
+        v_max: Some(1.5),
+        ..c
+    });
+    assert!(episodes > 500, "{episodes} episodes");
+    eprintln!("chain, C51: worst |Q − Q*| = {worst:.2e}");
+    assert!(worst < 0.05, "worst |Q − Q*| = {worst:.4}: {table:?}");
+}
+
+/// HL-Gauss (40 bins on [−0.5, 1.5], σ = 0.75 bin widths) learns the chain's Q* as its
+/// histogram's mean: every one of the 8 means within **0.05** of Q*.
+#[test]
+fn hl_gauss_mean_converges_to_q_star_on_a_chain() {
+    let (worst, table, episodes) = fit_chain_with(Collector::Sequential, |c| DqnConfig {
+        value: ValueKind::HlGauss,
+        bins: Some(40),
+        v_min: Some(-0.5),
+        v_max: Some(1.5),
+        ..c
+    });
+    assert!(episodes > 500, "{episodes} episodes");
+    eprintln!("chain, HL-Gauss: worst |Q − Q*| = {worst:.2e}");
     assert!(worst < 0.05, "worst |Q − Q*| = {worst:.4}: {table:?}");
 }

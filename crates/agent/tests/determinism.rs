@@ -2,6 +2,7 @@
 //! to a straight one.
 mod common;
 
+use agent::config::ValueKind;
 use agent::{DqnConfig, ExplorationConfig, QNetwork, TargetConfig, Trainer};
 use common::Chain;
 
@@ -38,7 +39,20 @@ fn configs() -> Vec<DqnConfig> {
             ..base.clone()
         },
         // A decaying learning rate: its clock is the env-step count, which resume must restore.
-        DqnConfig { lr_end: Some(0.0), ..base },
+        DqnConfig { lr_end: Some(0.0), ..base.clone() },
+        // Rainbow's parts: prioritized replay (its sum tree and β clock resume with the run),
+        // dueling C51, noisy nets (noise seeded per gradient step), n-step double Q.
+        common::rainbow(&base),
+        // HL-Gauss and LayerNorm without a target network.
+        DqnConfig {
+            value: ValueKind::HlGauss,
+            bins: Some(21),
+            v_min: Some(-1.0),
+            v_max: Some(2.0),
+            layer_norm: true,
+            target: TargetConfig::None,
+            ..base
+        },
     ]
 }
 

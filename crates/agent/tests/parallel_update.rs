@@ -155,6 +155,27 @@ fn trainer_bytes_do_not_depend_on_update_helpers() {
     }
 }
 
+/// Rainbow's parts (noisy nets' per-step noise, prioritized sampling, dueling C51) on 1, 2 and
+/// 3 threads: the same trainer bytes, with either collector.
+#[test]
+fn rainbow_bytes_do_not_depend_on_the_thread_count() {
+    for collector in [Collector::Sequential, Collector::Pipelined] {
+        let config = common::rainbow(&config(collector, TargetConfig::Hard { period: 50 }, true));
+        let want = trained_state(&config, 0);
+        for helpers in [1, 2] {
+            assert!(
+                trained_state(&config, helpers) == want,
+                "rainbow {collector:?} with {helpers} helper(s)"
+            );
+        }
+        let other = DqnConfig {
+            exploration: ExplorationConfig { sigma0: 0.4, ..config.exploration.clone() },
+            ..config
+        };
+        assert!(trained_state(&other, 0) != want, "σ₀ reaches the trained bytes");
+    }
+}
+
 /// A chain that fails (an error, or a panic) at its `fail_at`-th step.
 struct Failing {
     chain: Chain,

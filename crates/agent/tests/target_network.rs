@@ -6,7 +6,13 @@ use common::TwoState;
 
 /// (max |Q| at init, max |Q| seen over training) for Tsitsiklis & Van Roy's w → 2w pair.
 fn run(target: TargetConfig, seed: u64) -> (f32, f32) {
+    run_with(target, false, seed)
+}
+
+/// [`run`] with LayerNorm after the hidden layer when `layer_norm`.
+fn run_with(target: TargetConfig, layer_norm: bool, seed: u64) -> (f32, f32) {
     let config = DqnConfig {
+        layer_norm,
         total_timesteps: 4000,
         gamma: 0.99,
         lr: 1e-3,
@@ -55,4 +61,22 @@ fn target_network_keeps_q_bounded_where_online_bootstrap_grows() {
     let grew = none_ratios.iter().filter(|&&r| r > 2.0).count();
     let mean = none_ratios.iter().sum::<f32>() / none_ratios.len() as f32;
     assert!(grew >= 5 && mean > 5.0, "online bootstrap ratios {none_ratios:?}");
+}
+
+/// PQN's claim (Gallici et al. 2024): LayerNorm makes TD without a target network stable. The
+/// same learner as above without a target network, with LayerNorm after its hidden layer: its
+/// max |Q| stays within 1.5× its initial size on every seed, where the plain learner grows (the
+/// test above, and asserted again here on the same seeds so the comparison can fail).
+#[test]
+fn layer_norm_keeps_q_bounded_without_a_target_network() {
+    let (mut plain, mut normed) = (Vec::new(), Vec::new());
+    for seed in 0..6 {
+        let (init, worst) = run_with(TargetConfig::None, true, seed);
+        normed.push(worst / init);
+        let (init, worst) = run_with(TargetConfig::None, false, seed);
+        plain.push(worst / init);
+    }
+    eprintln!("no target, max|Q| / initial: plain {plain:?}, LayerNorm {normed:?}");
+    assert!(normed.iter().all(|&r| r <= 1.5), "LayerNorm without a target grew: {normed:?}");
+    assert!(plain.iter().filter(|&&r| r > 2.0).count() >= 5, "the plain learner did not diverge: {plain:?}");
 }

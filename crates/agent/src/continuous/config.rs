@@ -164,6 +164,10 @@ pub struct ContinuousConfig {
     /// Hidden ReLU widths of each critic (input: observation then action).
     #[serde(default = "d_hidden")]
     pub critic_hidden: Vec<usize>,
+    /// LayerNorm after each of the critics' hidden layers (Ball et al. 2023). Written only
+    /// when on, so the configs of before the key keep their bytes.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub layer_norm: bool,
     /// Polyak rate of the target networks.
     #[serde(default = "d_tau")]
     pub tau: f64,
@@ -304,9 +308,19 @@ impl ContinuousConfig {
     /// Parses TOML (missing keys take their defaults) and validates it. A key of another
     /// algorithm's table is an [`AgentError::InvalidConfig`] naming it (`sac.alpha`).
     pub fn from_toml_str(text: &str) -> Result<Self, AgentError> {
-        let mut config: Self = toml::from_str(text).map_err(|e| AgentError::ConfigParse(e.to_string()))?;
         let table: toml::Table =
             text.parse().map_err(|e: toml::de::Error| AgentError::ConfigParse(e.to_string()))?;
+        // DQN's heads and value representations: named as such, not as unknown keys.
+        for key in ["head", "value", "atoms", "bins", "v_min", "v_max", "sigma"] {
+            if table.contains_key(key) {
+                return Err(AgentError::config(
+                    key,
+                    "is a DQN key: an actor-critic's critic has no dueling or distributional head \
+                     (of the new stabilizers only `layer_norm` applies to it)",
+                ));
+            }
+        }
+        let mut config: Self = toml::from_str(text).map_err(|e| AgentError::ConfigParse(e.to_string()))?;
         for other in SECTIONS.into_iter().filter(|&s| s != config.algorithm) {
             if let Some(section) = table.get(other.name()) {
                 let key = section.as_table().and_then(|t| t.keys().next().cloned());
@@ -513,6 +527,8 @@ mod tests {
             ("algorithm = \"sac\"\n[ddpg]", "ddpg"),
             ("algorithm = \"ppo\"", "ppo"),
             ("gamma = 0.9", "algorithm"),
+            ("algorithm = \"td3\"\nhead = \"dueling\"", "head"),
+            ("algorithm = \"sac\"\nvalue = \"c51\"", "value"),
         ] {
             let err = ContinuousConfig::from_toml_str(text).unwrap_err().to_string();
             assert!(err.contains(key), "error for {text:?} does not name `{key}`: {err}");

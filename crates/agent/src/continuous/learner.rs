@@ -168,7 +168,7 @@ impl ActorCritic {
         let n_critics = if mech.twin_critics { 2 } else { 1 };
         let critics: Vec<Critic> = (0..n_critics)
             .map(|i| {
-                Critic::new(
+                Critic::with_trunk(
                     obs_dim,
                     action_dim,
                     &config.critic_hidden,
@@ -177,6 +177,7 @@ impl ActorCritic {
                     b,
                     scale,
                     derive_seed(init_seed, 1 + i as u64),
+                    crate::mlp::TrunkOptions { layer_norm: config.layer_norm, noisy_sigma0: None },
                 )
             })
             .collect();

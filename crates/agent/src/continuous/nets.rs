@@ -91,8 +91,18 @@ pub struct Trainable {
 }
 
 impl Trainable {
-    fn new(n_in: usize, hidden: &[usize], n_out: usize, lr: f32, eps: f32, batch: usize, seed: u64) -> Self {
-        let mlp = Mlp::new(n_in, hidden, n_out, seed);
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        n_in: usize,
+        hidden: &[usize],
+        n_out: usize,
+        lr: f32,
+        eps: f32,
+        batch: usize,
+        seed: u64,
+        trunk: crate::mlp::TrunkOptions,
+    ) -> Self {
+        let mlp = Mlp::with_options(n_in, hidden, n_out, seed, trunk);
         let n = mlp.params().len();
         Self {
             acts: Activations::new(mlp.sizes(), batch.max(1)),
@@ -205,8 +215,25 @@ impl Critic {
         obs_scale: &[f32],
         seed: u64,
     ) -> Self {
+        let trunk = crate::mlp::TrunkOptions::default();
+        Self::with_trunk(obs_dim, action_dim, hidden, lr, adam_eps, batch_capacity, obs_scale, seed, trunk)
+    }
+
+    /// [`Critic::new`] with LayerNorm (`trunk.layer_norm`) after each hidden layer.
+    #[allow(clippy::too_many_arguments)]
+    pub fn with_trunk(
+        obs_dim: usize,
+        action_dim: usize,
+        hidden: &[usize],
+        lr: f32,
+        adam_eps: f32,
+        batch_capacity: usize,
+        obs_scale: &[f32],
+        seed: u64,
+        trunk: crate::mlp::TrunkOptions,
+    ) -> Self {
         Self {
-            net: Trainable::new(obs_dim + action_dim, hidden, 1, lr, adam_eps, batch_capacity, seed),
+            net: Trainable::new(obs_dim + action_dim, hidden, 1, lr, adam_eps, batch_capacity, seed, trunk),
             obs_dim,
             action_dim,
             obs_scale: obs_scale.to_vec(),
@@ -355,7 +382,16 @@ impl Actor {
             ActorKind::Gaussian { .. } => 2 * action_dim,
         };
         Self {
-            net: Trainable::new(obs_dim, hidden, n_out, lr, adam_eps, batch_capacity, seed),
+            net: Trainable::new(
+                obs_dim,
+                hidden,
+                n_out,
+                lr,
+                adam_eps,
+                batch_capacity,
+                seed,
+                crate::mlp::TrunkOptions::default(),
+            ),
             kind,
             obs_dim,
             action_dim,

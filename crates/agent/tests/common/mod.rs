@@ -1,6 +1,8 @@
 //! Small MDPs implemented as `gym::Env`s for the agent's integration tests.
 #![allow(dead_code)]
 
+use agent::config::{ExplorationKind, HeadKind, ReplayKind, ValueKind};
+use agent::{DqnConfig, ExplorationConfig, TargetConfig};
 use gym::{Env, Step};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -205,5 +207,26 @@ impl Env for TwoState {
         let truncated = self.t >= self.time_limit;
         self.done = truncated;
         Ok(Step { obs: vec![2.0], reward: 0.0, terminated: false, truncated, info: () })
+    }
+}
+
+/// `base` with all six of Rainbow's parts: prioritized replay, dueling C51 on [−1, 2] (these
+/// MDPs' returns lie in [0, 1]), noisy nets, 3-step double Q.
+pub fn rainbow(base: &DqnConfig) -> DqnConfig {
+    DqnConfig {
+        double_q: true,
+        n_step: 3,
+        head: HeadKind::Dueling,
+        value: ValueKind::C51,
+        atoms: Some(11),
+        v_min: Some(-1.0),
+        v_max: Some(2.0),
+        replay: agent::ReplayConfig {
+            kind: ReplayKind::Prioritized,
+            ..agent::ReplayConfig::uniform(true, 600)
+        },
+        exploration: ExplorationConfig { kind: ExplorationKind::Noisy, ..ExplorationConfig::default() },
+        target: TargetConfig::Hard { period: 150 },
+        ..base.clone()
     }
 }
