@@ -106,6 +106,13 @@ pub struct TransitionRecord {
     pub epsilon: f64,
     /// `argmax Q_online(s, ·)`.
     pub greedy_action: Option<u32>,
+    /// Prioritized replay: the priority `|δ| + ε` the update gave this sampled row (absent
+    /// otherwise; not written, so logs without prioritized replay keep their bytes).
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "json_f64_opt")]
+    pub priority: Option<f64>,
+    /// Prioritized replay: the row's importance weight `(N·P(i))^−β / max` in the update's loss.
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "json_f64_opt")]
+    pub importance_weight: Option<f64>,
 }
 
 impl TransitionRecord {

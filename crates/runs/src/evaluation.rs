@@ -333,6 +333,8 @@ fn record(
         td_error: v.map(|v| v.td_error),
         epsilon: 0.0,
         greedy_action: v.and_then(|v| v.greedy_action.map(|a| a as u32)),
+        priority: None,
+        importance_weight: None,
     }
 }
 

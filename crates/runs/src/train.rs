@@ -294,6 +294,8 @@ fn replay_records(
                 target_y: Some(target_y),
                 td_error: online_q.map(|q| target_y - q),
                 epsilon,
+                priority: view.priorities.map(|p| f64::from(p[i])),
+                importance_weight: view.importance_weights.map(|w| f64::from(w[i])),
             }
         })
         .collect()

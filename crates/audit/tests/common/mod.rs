@@ -81,6 +81,8 @@ pub fn valued_record(i: u64) -> TransitionRecord {
         td_error: Some(target_y - online_q),
         epsilon: 0.05,
         greedy_action: Some(greedy),
+        priority: None,
+        importance_weight: None,
     }
 }
 

@@ -416,6 +416,29 @@ mod tests {
                     assert_eq!(dqn(v).collector, agent::Collector::Sequential, "{path}: {}", v.name);
                 }
             }
+            if path.ends_with("rainbow.toml") {
+                // 17 distinct variants × 5 seeds; the `rainbow` cell is configs/rainbow.toml
+                // exactly, and each leave-one-out differs from it in its one part.
+                assert_eq!(sweep.seeds, [0, 1, 2, 3, 4]);
+                assert_eq!(sweep.variants.len(), 17, "{:?}", names(sweep));
+                assert!(sweep.same_as.is_empty(), "{:?}", sweep.same_as);
+                assert_eq!(sweep.baseline.as_deref(), Some("variant-dqn"));
+                let by_name = |n: &str| dqn(sweep.variants.iter().find(|v| v.name == n).unwrap()).clone();
+                let rainbow = agent::DqnConfig::from_toml_file(r.join("configs/rainbow.toml")).unwrap();
+                assert_eq!(by_name("variant-rainbow"), rainbow);
+                let dqn_base = agent::DqnConfig::from_toml_file(r.join("configs/dqn.toml")).unwrap();
+                assert_eq!(by_name("variant-dqn"), dqn_base);
+                let minus = |n: &str| by_name(&format!("variant-rainbow-no-{n}"));
+                assert_eq!(minus("per").replay, dqn_base.replay);
+                assert_eq!(minus("dueling").head, dqn_base.head);
+                assert_eq!(minus("nstep").n_step, dqn_base.n_step);
+                assert_eq!(minus("c51").value, dqn_base.value);
+                assert_eq!(minus("noisy").exploration, dqn_base.exploration);
+                assert_eq!(minus("double").double_q, dqn_base.double_q);
+                for n in &names(sweep) {
+                    assert!(sweep.labels.contains_key(*n), "{n} has no readable label");
+                }
+            }
             if path.ends_with("collector.toml") {
                 let kinds: Vec<_> = sweep.variants.iter().map(|v| dqn(v).collector).collect();
                 assert_eq!(kinds, [agent::Collector::Sequential, agent::Collector::Pipelined]);
