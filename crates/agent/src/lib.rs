@@ -30,7 +30,7 @@ pub mod seeding;
 pub mod trainer;
 
 pub use conditions::{Always, ConditionSchedule, DrawnCondition, TrainingCondition};
-pub use config::{Collector, DqnConfig, ExplorationConfig, ReplayConfig, TargetConfig};
+pub use config::{Collector, DqnConfig, ExplorationConfig, ReplayConfig, ReplayKind, TargetConfig};
 pub use continuous::{ActorCritic, ContinuousConfig, ContinuousEnv, ContinuousTrainer};
 pub use dqn::{Dqn, GreedyPolicy, TransitionAudit, TransitionBatch, UpdateStats, UpdateView};
 pub use error::AgentError;

@@ -20,6 +20,9 @@ pub enum AuditError {
     /// The file has no channel with this topic (in the part that could be read).
     #[error("{}: no channel `{channel}` in the readable part of the file", path.display())]
     MissingChannel { path: PathBuf, channel: String },
+    /// A record holds an optional field the log's schema does not declare.
+    #[error("{}: a record holds `{field}`, which this log's schema does not declare (create the writer with it in OptionalFields)", path.display())]
+    UndeclaredField { path: PathBuf, field: String },
     /// The MCAP writer failed.
     #[error("{}: MCAP write error: {source}", path.display())]
     Mcap {

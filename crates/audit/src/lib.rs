@@ -33,12 +33,13 @@ pub use analysis::{
 pub use error::AuditError;
 pub use reader::{AuditFile, Completeness, DamagedRecord, read_audit};
 pub use record::{
-    RewardTermsRecord, ScenePoses, TransitionRecord, f64_from_json, f64_to_json, obs_hash, source_kind,
+    OptionalFields, RewardTermsRecord, ScenePoses, TransitionRecord, f64_from_json, f64_to_json, obs_hash,
+    source_kind,
 };
 pub use schema::{
     GOAL_FRAME, GRIPPER_FRAME, MESSAGE_ENCODING, METADATA_NAME, OBJECT_FRAME, SCENE_SCHEMA_NAME, SCENE_TOPIC,
     SCHEMA_ENCODING, TRANSITIONS_SCHEMA_NAME, TRANSITIONS_TOPIC, WORLD_FRAME, scene_from_message,
-    scene_json_schema, scene_message, transition_json_schema,
+    scene_json_schema, scene_message, transition_json_schema, transition_json_schema_with,
 };
 pub use writer::{
     AuditWriter, CHUNK_SIZE, ChunkCompression, EPISODE_SPACING_NS, STEP_NS, WriteStats, episode_log_time,

@@ -113,6 +113,10 @@ pub struct TransitionRecord {
     /// Prioritized replay: the row's importance weight `(N·P(i))^−β / max` in the update's loss.
     #[serde(default, skip_serializing_if = "Option::is_none", with = "json_f64_opt")]
     pub importance_weight: Option<f64>,
+    /// Distributional values (C51, HL-Gauss): the standard deviation of the predicted return
+    /// distribution at the taken action, whose mean is `online_q` (absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "json_f64_opt")]
+    pub value_std: Option<f64>,
 }
 
 impl TransitionRecord {
@@ -134,7 +138,16 @@ impl TransitionRecord {
         source_kind(&self.source)
     }
 
-    /// The field names in declaration (and JSON) order.
+    /// The optional fields this record holds (each one a log must declare: [`OptionalFields`]).
+    pub fn optional_fields(&self) -> OptionalFields {
+        OptionalFields {
+            prioritized: self.priority.is_some() || self.importance_weight.is_some(),
+            value_spread: self.value_std.is_some(),
+        }
+    }
+
+    /// The field names every record has, in declaration (and JSON) order; the optional ones
+    /// ([`OptionalFields`]) follow them when present.
     pub const FIELD_NAMES: [&'static str; 28] = [
         "run",
         "episode",
@@ -165,6 +178,39 @@ impl TransitionRecord {
         "epsilon",
         "greedy_action",
     ];
+}
+
+/// The optional record fields a log declares in its schema. They are written only when set, so
+/// a log that declares none keeps the bytes (schema included) of logs written before they
+/// existed; a log's writer refuses a record holding a field its schema does not declare.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct OptionalFields {
+    /// `priority` and `importance_weight` (training audits of prioritized replay).
+    pub prioritized: bool,
+    /// `value_std` (evaluations of distributional values).
+    pub value_spread: bool,
+}
+
+impl OptionalFields {
+    /// No optional field.
+    pub const NONE: Self = Self { prioritized: false, value_spread: false };
+
+    /// Whether every field `other` holds is declared here.
+    pub fn covers(self, other: Self) -> bool {
+        (self.prioritized || !other.prioritized) && (self.value_spread || !other.value_spread)
+    }
+
+    /// The JSON names of the declared fields, in record order.
+    pub fn names(self) -> Vec<&'static str> {
+        let mut names = Vec::new();
+        if self.prioritized {
+            names.extend(["priority", "importance_weight"]);
+        }
+        if self.value_spread {
+            names.push("value_std");
+        }
+        names
+    }
 }
 
 /// The part of a `source` string before the first `:`, trimmed.

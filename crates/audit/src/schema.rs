@@ -3,7 +3,7 @@
 
 use serde_json::{Map, Value, json};
 
-use crate::record::{ScenePoses, f64_from_json, f64_to_json};
+use crate::record::{OptionalFields, ScenePoses, f64_from_json, f64_to_json};
 
 /// Topic of the transition channel.
 pub const TRANSITIONS_TOPIC: &str = "/transitions";
@@ -49,8 +49,15 @@ fn nullable_integer(description: &str) -> Value {
     })
 }
 
-/// The JSON Schema of [`crate::TransitionRecord`] (the `/transitions` channel's schema).
+/// The JSON Schema of [`crate::TransitionRecord`] without optional fields (the `/transitions`
+/// channel's schema of every log that declares none).
 pub fn transition_json_schema() -> Value {
+    transition_json_schema_with(OptionalFields::NONE)
+}
+
+/// The JSON Schema of [`crate::TransitionRecord`] with `optional`'s fields as optional
+/// (not required) properties.
+pub fn transition_json_schema_with(optional: OptionalFields) -> Value {
     let terms = json!({
         "type": ["object", "null"],
         "description": "Reward terms; reward is their sum. Null for a sampled replay transition.",
@@ -113,6 +120,23 @@ pub fn transition_json_schema() -> Value {
         "epsilon": number("Exploration rate when the action was chosen."),
         "greedy_action": nullable_integer("argmax Q_online(s, ·)."),
     });
+    let mut properties = properties;
+    let described = [
+        ("priority", "Prioritized replay: the priority |δ| + ε the update gave this sampled row."),
+        (
+            "importance_weight",
+            "Prioritized replay: the row's importance weight (N·P(i))^−β / max in the update's loss.",
+        ),
+        (
+            "value_std",
+            "Distributional values: the standard deviation of the predicted return at the taken action (its mean is online_q).",
+        ),
+    ];
+    for name in optional.names() {
+        let (_, text) =
+            described.iter().find(|(n, _)| *n == name).expect("every optional field is described");
+        properties[name] = number(text);
+    }
     let required: Vec<Value> = crate::TransitionRecord::FIELD_NAMES.iter().map(|&f| Value::from(f)).collect();
     json!({
         "$schema": "https://json-schema.org/draft/2020-12/schema",

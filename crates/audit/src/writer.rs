@@ -10,10 +10,11 @@ use mcap::write::NoSeek;
 use mcap::{WriteOptions, Writer};
 
 use crate::error::AuditError;
-use crate::record::{ScenePoses, TransitionRecord};
+use crate::record::{OptionalFields, ScenePoses, TransitionRecord};
 use crate::schema::{
     MESSAGE_ENCODING, METADATA_NAME, SCENE_SCHEMA_NAME, SCENE_TOPIC, SCHEMA_ENCODING,
-    TRANSITIONS_SCHEMA_NAME, TRANSITIONS_TOPIC, scene_json_schema, scene_message, transition_json_schema,
+    TRANSITIONS_SCHEMA_NAME, TRANSITIONS_TOPIC, scene_json_schema, scene_message,
+    transition_json_schema_with,
 };
 
 /// Target chunk size before compression: a chunk is closed (compressed, written) and flushed to
@@ -103,6 +104,7 @@ pub struct AuditWriter {
     scene_seq: u32,
     chunk_bytes: u64,
     stats: WriteStats,
+    optional: OptionalFields,
 }
 
 /// `mcap::Writer` has no `Debug`; this wrapper gives one.
@@ -133,6 +135,25 @@ impl AuditWriter {
         metadata: &BTreeMap<String, String>,
         compression: ChunkCompression,
     ) -> Result<Self, AuditError> {
+        Self::open(path, metadata, compression, OptionalFields::NONE)
+    }
+
+    /// [`AuditWriter::create`] for records that may hold `optional`'s fields: the schema
+    /// declares them ([`crate::transition_json_schema_with`]).
+    pub fn create_declaring(
+        path: impl AsRef<Path>,
+        metadata: &BTreeMap<String, String>,
+        optional: OptionalFields,
+    ) -> Result<Self, AuditError> {
+        Self::open(path, metadata, ChunkCompression::default(), optional)
+    }
+
+    fn open(
+        path: impl AsRef<Path>,
+        metadata: &BTreeMap<String, String>,
+        compression: ChunkCompression,
+        optional: OptionalFields,
+    ) -> Result<Self, AuditError> {
         let path = path.as_ref().to_path_buf();
         let mcap_err = |source| AuditError::Mcap { path: path.clone(), source };
         let file = File::create(&path).map_err(|source| AuditError::Io { path: path.clone(), source })?;
@@ -144,8 +165,8 @@ impl AuditWriter {
             .disable_seeking(true)
             .library(format!("pushbench-audit/{} ({})", env!("CARGO_PKG_VERSION"), mcap::LIBRARY_IDENTIFIER));
         let mut w = options.create(NoSeek::new(BufWriter::new(file))).map_err(mcap_err)?;
-        let transitions_schema =
-            serde_json::to_vec(&transition_json_schema()).expect("a serde_json::Value always serializes");
+        let transitions_schema = serde_json::to_vec(&transition_json_schema_with(optional))
+            .expect("a serde_json::Value always serializes");
         let scene_schema =
             serde_json::to_vec(&scene_json_schema()).expect("a serde_json::Value always serializes");
         let ts =
@@ -167,6 +188,7 @@ impl AuditWriter {
             scene_seq: 0,
             chunk_bytes: 0,
             stats: WriteStats::default(),
+            optional,
         })
     }
 
@@ -176,7 +198,14 @@ impl AuditWriter {
     }
 
     /// Writes one transition on `/transitions` at `log_time_ns` (see [`episode_log_time`]).
+    /// A record holding an optional field the writer was not created declaring is refused
+    /// ([`AuditError::UndeclaredField`]): its schema would reject it.
     pub fn write_transition(&mut self, rec: &TransitionRecord, log_time_ns: u64) -> Result<(), AuditError> {
+        let held = rec.optional_fields();
+        if !self.optional.covers(held) {
+            let field = held.names().into_iter().find(|f| !self.optional.names().contains(f)).unwrap_or("?");
+            return Err(AuditError::UndeclaredField { path: self.path.clone(), field: field.to_string() });
+        }
         let data = serde_json::to_vec(rec).expect("a TransitionRecord always serializes");
         let (channel, seq) = (self.transitions_channel, self.transitions_seq);
         self.write_message(channel, seq, log_time_ns, &data)?;

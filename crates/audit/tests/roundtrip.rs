@@ -278,3 +278,45 @@ fn the_same_records_give_the_same_compressed_bytes() {
     let (b, _) = write_file("same-b", 300);
     assert_eq!(std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
 }
+
+/// The optional fields: a log declaring them lists each as an optional property (its records
+/// then hold exactly the schema's properties), a log declaring none keeps the schema of logs
+/// written before they existed, and a writer refuses a record holding an undeclared one.
+#[test]
+fn optional_fields_are_declared_by_the_schema_that_holds_them() {
+    let all = audit::OptionalFields { prioritized: true, value_spread: true };
+    let schema = audit::transition_json_schema_with(all);
+    let props: Vec<&str> = schema["properties"].as_object().unwrap().keys().map(String::as_str).collect();
+    let mut rec = valued_record(3);
+    rec.priority = Some(0.25);
+    rec.importance_weight = Some(0.5);
+    rec.value_std = Some(0.125);
+    assert_eq!(rec.optional_fields(), all);
+    let value = serde_json::to_value(&rec).unwrap();
+    let keys: Vec<&str> = value.as_object().unwrap().keys().map(String::as_str).collect();
+    assert_eq!(props, keys);
+    let required = schema["required"].as_array().unwrap();
+    assert_eq!(required.len(), TransitionRecord::FIELD_NAMES.len(), "optional fields are not required");
+    assert_eq!(
+        audit::transition_json_schema_with(audit::OptionalFields::NONE),
+        audit::transition_json_schema()
+    );
+
+    // Declared: written and read back; undeclared: refused, naming the field.
+    let path = temp_path("optional");
+    let mut w = AuditWriter::create_declaring(&path, &metadata(), all).unwrap();
+    w.write_transition(&rec, 0).unwrap();
+    w.finish().unwrap();
+    assert_eq!(read_audit(&path).unwrap().transitions, vec![rec.clone()]);
+    let path = temp_path("undeclared");
+    let only_per = audit::OptionalFields { prioritized: true, value_spread: false };
+    let mut w = AuditWriter::create_declaring(&path, &metadata(), only_per).unwrap();
+    let err = w.write_transition(&rec, 0).unwrap_err();
+    assert!(
+        matches!(&err, audit::AuditError::UndeclaredField { field, .. } if field == "value_std"),
+        "{err}"
+    );
+    let mut plain = AuditWriter::create(temp_path("undeclared-plain"), &metadata()).unwrap();
+    let err = plain.write_transition(&rec, 0).unwrap_err();
+    assert!(err.to_string().contains("priority"), "{err}");
+}

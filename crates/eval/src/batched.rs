@@ -280,7 +280,7 @@ pub fn evaluate_batched(
                             (row[a], a)
                         })
                         .collect();
-                    attach_values(&mut l.transitions, &l.q_rows[..steps * n_actions], &b, batch.gamma);
+                    attach_values(&mut l.transitions, &l.q_rows[..steps * n_actions], None, &b, batch.gamma);
                 }
                 (true, Some(dim)) => {
                     let critic_values = policy_critic_values(&l.q_rows, &l.actions, steps, width, dim);

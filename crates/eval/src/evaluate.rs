@@ -34,6 +34,16 @@ pub trait ValueModel {
     fn bootstrap(&mut self, next_obs: &[f32], n: usize) -> Vec<(f64, usize)>;
     /// Which network supplied `B`: `"target"` or `"online"`.
     fn bootstrap_source(&self) -> &'static str;
+    /// Distributional values (C51, HL-Gauss): the standard deviation of each predicted return
+    /// distribution of the last [`ValueModel::q_values`] call, row-major `n × A` like it; `None`
+    /// (the default) for scalar values.
+    fn q_std(&mut self) -> Option<Vec<f64>> {
+        None
+    }
+    /// Whether [`ValueModel::q_std`] gives spreads (distributional values).
+    fn has_spread(&self) -> bool {
+        false
+    }
 }
 
 /// Builds one policy per worker thread.
@@ -167,6 +177,9 @@ pub struct TransitionValues {
     pub greedy_action: Option<usize>,
     /// `G_t`, the discounted return actually obtained from this step (bootstrapped at a truncation).
     pub realised_return: f64,
+    /// Distributional values: the standard deviation of the predicted return at the taken
+    /// action (its mean is `online_q`).
+    pub value_std: Option<f64>,
 }
 
 /// Poses after a transition, for the audit's scene channel.
@@ -283,6 +296,15 @@ pub struct ConditionMetrics {
     /// Mean of max_a Q_online(s_t, a); for a continuous learner `Q_1(s_t, π(s_t))`, its
     /// actor's maximiser; absent without values.
     pub mean_max_q: Option<f64>,
+    /// Distributional values: the mean over transitions of the predicted return's standard
+    /// deviation at the taken action (absent, and not written, otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub value_std: Option<f64>,
+    /// Distributional values: the fraction of transitions whose realised return `G_t` lies
+    /// within one predicted standard deviation of `Q_online(s_t, a_t)`, how calibrated the
+    /// spread is (absent, and not written, otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub return_within_std: Option<f64>,
     /// Actions taken, by action name (empty for a continuous action set).
     pub action_histogram: BTreeMap<String, u64>,
     /// Episode end reasons, by name.
@@ -409,8 +431,9 @@ impl Worker {
                 if let Some(v) = values {
                     let n = p.transitions.len();
                     let q = v.q_values(&p.obs, n);
+                    let q_std = v.q_std();
                     let b = v.bootstrap(&p.next_obs, n);
-                    attach_values(&mut p.transitions, &q, &b, v.gamma());
+                    attach_values(&mut p.transitions, &q, q_std.as_deref(), &b, v.gamma());
                 }
                 Ok((p.start, p.transitions, p.end))
             }
@@ -447,10 +470,17 @@ impl Worker {
 /// Fills every transition's values of one finished episode, the only place the evaluator's TD
 /// target and realised return are computed (the checkpoint path and the batched path share it).
 ///
-/// `q` is `Q_online(s_t, ·)` row-major (`n × A`), `b[t]` is `(B(s_{t+1}), the action B chose)`.
+/// `q` is `Q_online(s_t, ·)` row-major (`n × A`), `q_std` the spread of each of its predicted
+/// returns (distributional values only), `b[t]` is `(B(s_{t+1}), the action B chose)`.
 /// `y = r + γ·(1 − terminated)·B(s')`, `δ = y − Q_online(s, a)`, and `G_t` runs backwards from
 /// the episode's end: bootstrapped with `B` at a truncation, 0 after a termination.
-pub(crate) fn attach_values(out: &mut [EvalTransition], q: &[f64], b: &[(f64, usize)], gamma: f64) {
+pub(crate) fn attach_values(
+    out: &mut [EvalTransition],
+    q: &[f64],
+    q_std: Option<&[f64]>,
+    b: &[(f64, usize)],
+    gamma: f64,
+) {
     let n = out.len();
     if n == 0 {
         return;
@@ -461,10 +491,12 @@ pub(crate) fn attach_values(out: &mut [EvalTransition], q: &[f64], b: &[(f64, us
     for (t, tr) in out.iter_mut().enumerate() {
         let q_all = q[t * na..(t + 1) * na].to_vec();
         let online_q = tr.action.index().map_or(f64::NAN, |a| q_all[a]);
+        let value_std = q_std.and_then(|s| tr.action.index().map(|a| s[t * na + a]));
         let (next_value, bootstrap_action) = b[t];
         let greedy_action = argmax(&q_all);
         tr.values = Some(TransitionValues {
             q_all: Some(q_all),
+            value_std,
             critic_q: None,
             bootstrap_action: Some(bootstrap_action),
             bootstrap_next_action: None,
@@ -528,6 +560,7 @@ fn td_values(
         td_error: target_y - online_q,
         greedy_action: None,
         realised_return,
+        value_std: None,
     }
 }
 
@@ -731,6 +764,8 @@ pub(crate) struct Accumulator {
     td: Vec<f64>,
     bias: Vec<f64>,
     max_q: Vec<f64>,
+    value_std: Vec<f64>,
+    within_std: u64,
     has_values: bool,
     actions: BTreeMap<String, u64>,
     ends: BTreeMap<String, u64>,
@@ -759,6 +794,10 @@ impl Accumulator {
                 self.has_values = true;
                 self.td.push(v.td_error);
                 self.bias.push(v.online_q - v.realised_return);
+                if let Some(sd) = v.value_std {
+                    self.value_std.push(sd);
+                    self.within_std += u64::from((v.realised_return - v.online_q).abs() <= sd);
+                }
                 // A continuous learner's action is its actor's maximiser of Q_1.
                 self.max_q.push(match &v.q_all {
                     Some(q) => q.iter().copied().fold(f64::NEG_INFINITY, f64::max),
@@ -802,6 +841,9 @@ impl Accumulator {
             abs_td_error_quantiles: self.has_values.then(|| named(quantiles(&abs))),
             value_bias: self.has_values.then(|| avg(&self.bias)),
             mean_max_q: self.has_values.then(|| avg(&self.max_q)),
+            value_std: (!self.value_std.is_empty()).then(|| avg(&self.value_std)),
+            return_within_std: (!self.value_std.is_empty())
+                .then(|| self.within_std as f64 / self.value_std.len() as f64),
             action_histogram: self.actions,
             end_reasons: self.ends,
         }

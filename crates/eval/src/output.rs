@@ -34,14 +34,24 @@ pub fn markdown(r: &EvalReport) -> String {
         r.mujoco_version,
         if r.complete { "" } else { " · **INCOMPLETE**" }
     );
-    s.push_str(
-        "| condition | success [95% CI] | return [95% CI] | collisions/ep | spikes/ep | \\|δ\\| p50 | \\|δ\\| p95 | \\|δ\\| p99 | value bias | mean max-Q |\n",
+    // Distributional values add their spread's columns (a scalar-valued table keeps its bytes).
+    let spread = r.conditions.iter().any(|c| c.value_std.is_some());
+    let (spread_head, spread_rule) =
+        if spread { (" value std | G within std |", " --- | --- |") } else { ("", "") };
+    let _ = writeln!(
+        s,
+        "| condition | success [95% CI] | return [95% CI] | collisions/ep | spikes/ep | \\|δ\\| p50 | \\|δ\\| p95 | \\|δ\\| p99 | value bias | mean max-Q |{spread_head}",
     );
-    s.push_str("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+    let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |{spread_rule}");
     for c in &r.conditions {
+        let spread_cells = if spread {
+            format!(" {} | {} |", fmt_opt(c.value_std, 4), fmt_opt(c.return_within_std, 3))
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             s,
-            "| {} | {:.2} [{:.2}, {:.2}] | {:.3} [{:.3}, {:.3}] | {:.2} | {:.2} | {} | {} | {} | {} | {} |",
+            "| {} | {:.2} [{:.2}, {:.2}] | {:.3} [{:.3}, {:.3}] | {:.2} | {:.2} | {} | {} | {} | {} | {} |{spread_cells}",
             report::markdown_cell(&c.condition),
             c.success_rate,
             c.success_ci95[0],
@@ -89,6 +99,12 @@ pub fn csv(r: &EvalReport) -> String {
     header.extend(levels.iter().map(|l| format!("td_{l}")));
     header.extend(levels.iter().map(|l| format!("abs_td_{l}")));
     header.extend(["value_bias", "mean_max_q"].map(String::from));
+    // Distributional values' spread: its columns only when a condition has it, so the CSV of
+    // a scalar-valued policy keeps its bytes.
+    let spread = r.conditions.iter().any(|c| c.value_std.is_some());
+    if spread {
+        header.extend(["value_std", "return_within_std"].map(String::from));
+    }
     let mut s = report::csv_record(&header);
     let opt = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
     for c in &r.conditions {
@@ -115,6 +131,10 @@ pub fn csv(r: &EvalReport) -> String {
         row.extend(levels.iter().map(|l| opt(q(&c.abs_td_error_quantiles, l))));
         row.push(opt(c.value_bias));
         row.push(opt(c.mean_max_q));
+        if spread {
+            row.push(opt(c.value_std));
+            row.push(opt(c.return_within_std));
+        }
         s += &report::csv_record(&row);
     }
     s

@@ -160,6 +160,78 @@ fn td_errors_bootstrap_through_truncation_and_not_through_termination() {
     assert_eq!(r.gamma, Some(0.9));
 }
 
+/// [`Affine`] with distributional values: action `a`'s predicted return has std `s·(a + 1)`.
+struct Spread {
+    affine: Affine,
+    s: f64,
+    rows: usize,
+}
+
+impl ValueModel for Spread {
+    fn gamma(&self) -> f64 {
+        self.affine.gamma
+    }
+    fn q_values(&mut self, obs: &[f32], n: usize) -> Vec<f64> {
+        self.rows = n;
+        self.affine.q_values(obs, n)
+    }
+    fn bootstrap(&mut self, next: &[f32], n: usize) -> Vec<(f64, usize)> {
+        self.affine.bootstrap(next, n)
+    }
+    fn bootstrap_source(&self) -> &'static str {
+        "target"
+    }
+    fn q_std(&mut self) -> Option<Vec<f64>> {
+        Some((0..self.rows).flat_map(|_| (0..9).map(|a| self.s * (a + 1) as f64)).collect())
+    }
+    fn has_spread(&self) -> bool {
+        true
+    }
+}
+
+/// The spread columns: each transition carries the std of its taken action's predicted return,
+/// and the condition's `value_std` and `return_within_std` are their mean and the fraction of
+/// |G_t − Q(s_t, a_t)| ≤ std, recomputed here from the transitions; a scalar model has neither.
+#[test]
+fn distributional_spread_is_the_taken_actions_std_and_its_calibration() {
+    let p = panel(SMALL);
+    let make = || -> Box<dyn ValueModel + Send> {
+        Box::new(Spread { affine: Affine { c: 0.5, k: 0.01, gamma: 0.9 }, s: 0.02, rows: 0 })
+    };
+    let policy = || -> Box<dyn Policy + Send> { Box::new(RandomPolicy::new(ActionSet::Planar9)) };
+    let (r, episodes) = run(&p, 2, &policy, Some(&make));
+    for (index, c) in r.conditions.iter().enumerate() {
+        let (mut stds, mut within) = (Vec::new(), 0usize);
+        for ep in episodes.iter().filter(|e| e.condition == index) {
+            for t in &ep.transitions {
+                let v = t.values.as_ref().unwrap();
+                let sd = 0.02 * (t.action.index().unwrap() + 1) as f64;
+                assert_eq!(v.value_std, Some(sd));
+                stds.push(sd);
+                within += usize::from((v.realised_return - v.online_q).abs() <= sd);
+            }
+        }
+        let mean = stds.iter().sum::<f64>() / stds.len() as f64;
+        assert!((c.value_std.unwrap() - mean).abs() < 1e-12, "{}", c.condition);
+        assert_eq!(c.return_within_std, Some(within as f64 / stds.len() as f64));
+    }
+    assert!(r.conditions.iter().any(|c| c.return_within_std.unwrap() > 0.0), "some G within the spread");
+    let md = eval::output::markdown(&r);
+    assert!(md.contains("| value std | G within std |"), "{md}");
+    let csv = eval::output::csv(&r);
+    assert!(csv.lines().next().unwrap().ends_with(",value_std,return_within_std"), "{csv}");
+    // A scalar model: absent, and its outputs carry no spread column or key.
+    let scalar = || -> Box<dyn ValueModel + Send> { Box::new(Affine { c: 0.5, k: 0.01, gamma: 0.9 }) };
+    let (r, _) = run(&p, 2, &policy, Some(&scalar));
+    assert!(r.conditions.iter().all(|c| c.value_std.is_none() && c.return_within_std.is_none()));
+    let json = serde_json::to_string(&r).unwrap();
+    assert!(
+        !json.contains("value_std")
+            && !eval::output::csv(&r).contains("value_std")
+            && !eval::output::markdown(&r).contains("value std")
+    );
+}
+
 #[test]
 fn a_cancelled_evaluation_is_incomplete_not_passed_off_as_done() {
     let p = panel(SMALL);

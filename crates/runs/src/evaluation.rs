@@ -161,6 +161,8 @@ pub trait VideoRecorder {
 pub struct DqnValues {
     dqn: Dqn<MlpQNetwork>,
     buf: Vec<f32>,
+    /// `n × A` of the last `q_values` call (the network's buffers may be longer).
+    last_rows: usize,
 }
 
 impl DqnValues {
@@ -169,7 +171,7 @@ impl DqnValues {
         let info = agent::checkpoint::checkpoint_info(bytes)?;
         let config = info.config()?;
         let dqn = agent::checkpoint::load_checkpoint(bytes, &config, info.obs_dim, info.n_actions)?;
-        Ok(Self { dqn, buf: Vec::new() })
+        Ok(Self { dqn, buf: Vec::new(), last_rows: 0 })
     }
 }
 
@@ -181,6 +183,7 @@ impl ValueModel for DqnValues {
     fn q_values(&mut self, obs: &[f32], n: usize) -> Vec<f64> {
         let a = self.dqn.online().n_actions();
         self.buf.resize(n * a, 0.0);
+        self.last_rows = n * a;
         self.dqn.online_mut().forward(obs, n, &mut self.buf);
         self.buf.iter().map(|&v| f64::from(v)).collect()
     }
@@ -193,6 +196,17 @@ impl ValueModel for DqnValues {
 
     fn bootstrap_source(&self) -> &'static str {
         if self.dqn.target().is_some() { "target" } else { "online" }
+    }
+
+    fn has_spread(&self) -> bool {
+        self.dqn.online().distribution().is_some()
+    }
+
+    /// The spread of each predicted return of the last forward pass: its distribution's std.
+    fn q_std(&mut self) -> Option<Vec<f64>> {
+        let (support, probs) = self.dqn.online().distribution()?;
+        let probs = &probs[..self.last_rows * support.len()];
+        Some(probs.chunks_exact(support.len()).map(|p| f64::from(support.std(p))).collect())
     }
 }
 
@@ -335,6 +349,7 @@ fn record(
         greedy_action: v.and_then(|v| v.greedy_action.map(|a| a as u32)),
         priority: None,
         importance_weight: None,
+        value_std: v.and_then(|v| v.value_std),
     }
 }
 
@@ -647,24 +662,29 @@ fn run(
     meta.insert("policy".into(), policy_name);
     meta.insert(crate::replay::ACTION_SET_KEY.into(), actions.name().into());
     let audit_path = out.join("audit.mcap");
-    let mut writer = if opts.audit { Some(audit::AuditWriter::create(&audit_path, &meta)?) } else { None };
-    let (gamma, source) = match &player {
+    let (gamma, source, spread) = match &player {
         Player::PerEpisode(r) => match r.values {
             Some(f) => {
                 let v = f();
-                (Some(v.gamma()), Some(v.bootstrap_source().to_string()))
+                (Some(v.gamma()), Some(v.bootstrap_source().to_string()), v.has_spread())
             }
-            None => (None, None),
+            None => (None, None, false),
         },
         Player::Continuous(r) => match r.critics {
             Some(f) => {
                 let c = f();
-                (Some(c.gamma()), Some(c.bootstrap_source()))
+                (Some(c.gamma()), Some(c.bootstrap_source()), false)
             }
-            None => (None, None),
+            None => (None, None, false),
         },
         // Used only for transitions that carry values, i.e. when the policy returned Q.
-        Player::Batched(r) => (Some(r.batch.gamma), Some(eval::BATCH_BOOTSTRAP_SOURCE.to_string())),
+        Player::Batched(r) => (Some(r.batch.gamma), Some(eval::BATCH_BOOTSTRAP_SOURCE.to_string()), false),
+    };
+    let optional = audit::OptionalFields { prioritized: false, value_spread: spread };
+    let mut writer = if opts.audit {
+        Some(audit::AuditWriter::create_declaring(&audit_path, &meta, optional)?)
+    } else {
+        None
     };
     let mut on_episode = |ep: &eval::Episode, cond: &task::Condition| {
         let write = |w: &mut audit::AuditWriter| -> Result<(), audit::AuditError> {

@@ -296,6 +296,7 @@ fn replay_records(
                 epsilon,
                 priority: view.priorities.map(|p| f64::from(p[i])),
                 importance_weight: view.importance_weights.map(|w| f64::from(w[i])),
+                value_std: None,
             }
         })
         .collect()
@@ -579,7 +580,12 @@ impl TrainingRun for DqnRun {
                             meta.insert("mujoco_version".to_string(), sim::MUJOCO_VERSION.to_string());
                             meta.insert("run".to_string(), run_name.clone());
                             meta.insert("source".to_string(), "sampled replay minibatches".to_string());
-                            *audit_log = Some(audit::AuditWriter::create(&*audit_path, &meta)?);
+                            let optional = audit::OptionalFields {
+                                prioritized: config.replay.kind == agent::ReplayKind::Prioritized,
+                                value_spread: false,
+                            };
+                            *audit_log =
+                                Some(audit::AuditWriter::create_declaring(&*audit_path, &meta, optional)?);
                         }
                         let w = audit_log.as_mut().expect("opened above");
                         for r in &records {

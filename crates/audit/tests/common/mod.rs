@@ -83,6 +83,7 @@ pub fn valued_record(i: u64) -> TransitionRecord {
         greedy_action: Some(greedy),
         priority: None,
         importance_weight: None,
+        value_std: None,
     }
 }
 
