@@ -391,6 +391,26 @@ fn bench_agent(
             update_256 = t.us_per_update;
         }
     }
+    // One row per head, loss and layer on the same network and batch, each against its own
+    // FLOP floor (its output layer as wide as its head reads).
+    for (name, variant) in agent::bench::stabilizer_variants()? {
+        let t = agent::bench::time_updates_for(&variant, obs, n_actions, iters)?;
+        let floor = update_floor_us(t.flops_per_update, gflops);
+        println!(
+            "| DQN update, {name}, batch 256, {obs}→[256, 256] | {:.0} µs | {floor:.0} µs ({:.1} MFLOP) | {:.2} × FLOP floor |",
+            t.us_per_update,
+            t.flops_per_update as f64 / 1e6,
+            t.us_per_update / floor
+        );
+    }
+    // Prioritized replay's own work (sum-tree draw and priority update of a batch of 256 from
+    // a full 100k buffer) as a fraction of the plain [256, 256] update timed above.
+    let per = agent::bench::time_priority_work(100_000, 256, obs, iters.max(1) * 4)?;
+    println!(
+        "| prioritized replay: draw + priority update, batch 256, 100k buffer | {:.0} µs | {update_256:.0} µs ([256, 256] update) | {:.3} × the update |",
+        per.us_per_update,
+        per.us_per_update / update_256
+    );
     // The continuous learners' updates (agent::continuous): one gradient step, averaged over
     // whole policy-delay cycles; their training on planar-box is timed further down.
     for algorithm in [agent::continuous::Algorithm::Td3, agent::continuous::Algorithm::Sac] {
