@@ -153,6 +153,11 @@ fn new_seeds_run_and_the_old_cells_stay_valid() {
     let f = write_sweep(&d, &tiny(), &smoke(), "{}", "[0]");
     ok(sweep(&f, &out, &[]));
     let seed0 = out.join("cells/base/seed-0");
+    // The pool recorded the cell's CPU time from its reaped process; the table shows it.
+    let cpu = rundir::read_cell_cpu(&seed0).unwrap().expect("cpu.json");
+    assert!(cpu.cpu_s > 0.0 && cpu.processes == 1, "{cpu:?}");
+    let table = std::fs::read_to_string(out.join("report/table.md")).unwrap();
+    assert!(table.contains("| CPU s/run |"), "{table}");
     let (ck, cell_json) = (checkpoint(&seed0), std::fs::read(seed0.join("cell.json")).unwrap());
     write_sweep(&d, &tiny(), &smoke(), "{}", "[0, 1]");
     let t = ok(sweep(&f, &out, &[]));

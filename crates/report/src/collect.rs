@@ -85,6 +85,10 @@ pub struct ConditionEval {
     /// Mean of max_a Q(s, a); `None` without Q-values.
     #[serde(default)]
     pub mean_max_q: Option<f64>,
+    /// Distributional values: mean predicted standard deviation of the return at the taken
+    /// action; `None` otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub value_std: Option<f64>,
 }
 
 /// `eval/metrics.json` (the fields the report uses).
@@ -156,6 +160,9 @@ pub struct RunRecord {
     /// The checkpoint step its evaluation used (`provenance.checkpoint_step`), when it was a
     /// checkpoint.
     pub checkpoint_step: Option<u64>,
+    /// CPU seconds its processes took (a sweep cell's `cpu.json`), when it was measured.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cpu_s: Option<f64>,
 }
 
 /// How runs are read.
@@ -431,6 +438,13 @@ fn read_run(dir: &Path, opts: CollectOptions) -> RunRecord {
         Some(c) => (c.label.clone(), c.same_as.clone()),
         None => (None, Vec::new()),
     };
+    let cpu_s = match rundir::read_cell_cpu(dir) {
+        Ok(c) => c.map(|c| c.cpu_s),
+        Err(e) => {
+            p.failed.push(e.to_string());
+            None
+        }
+    };
     RunRecord {
         dir: dir.to_path_buf(),
         variant,
@@ -443,5 +457,6 @@ fn read_run(dir: &Path, opts: CollectOptions) -> RunRecord {
         label,
         same_as,
         checkpoint_step,
+        cpu_s,
     }
 }

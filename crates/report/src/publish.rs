@@ -14,9 +14,10 @@ use std::path::{Path, PathBuf};
 use crate::{ReportError, RunRecord};
 
 /// Files copied verbatim when they exist, relative to the run directory.
-const VERBATIM: [&str; 8] = [
+const VERBATIM: [&str; 9] = [
     rundir::RUN_FILE,
     rundir::CELL_FILE,
+    rundir::CELL_CPU_FILE,
     rundir::CONFIG_FILE,
     "cell-config.toml",
     rundir::STATUS_FILE,

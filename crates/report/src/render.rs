@@ -123,20 +123,55 @@ impl Report {
                 Some(b) => format!("P(improvement vs {b}) [95% CI]"),
                 None => "P(improvement vs baseline)".into(),
             };
+            // Columns only some tables have (a table without them keeps its bytes): the predicted
+            // return's spread (distributional values) and each run's CPU seconds (sweep cells).
+            let spread = p.rows.iter().any(|r| r.value_std.is_some());
+            let cpu = p.rows.iter().any(|r| r.cpu_s.is_some());
+            let extra_head = format!(
+                "{}{}",
+                if spread { " value std |" } else { "" },
+                if cpu { " CPU s/run |" } else { "" }
+            );
+            let extra_rule = " --- |".repeat(usize::from(spread) + usize::from(cpu));
+            if spread {
+                s.push_str(
+                    "Value std: mean over seeds of a distributional learner's predicted standard deviation \
+                     of the return at the taken action (its mean is Q).\n",
+                );
+            }
+            if cpu {
+                s.push_str(
+                    "CPU s/run: mean over seeds of the CPU seconds (user + system, every thread) the run's \
+                     processes took to train and evaluate it, from each process's rusage (`cpu.json`).\n",
+                );
+            }
+            if spread || cpu {
+                s.push('\n');
+            }
             let _ = writeln!(
                 s,
                 "| variant | condition | n seeds | success IQM (rliable) [95% CI] | return | collisions/ep | \
-                 spikes/ep | length | \\|δ\\| p50 | \\|δ\\| p95 | \\|δ\\| p99 | value bias | {} |",
+                 spikes/ep | length | \\|δ\\| p50 | \\|δ\\| p95 | \\|δ\\| p99 | value bias | {} |{extra_head}",
                 markdown_cell(&poi_head)
             );
-            s.push_str("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+            let _ = writeln!(
+                s,
+                "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |{extra_rule}"
+            );
             let has_base = self.baseline.is_some();
             for r in &p.rows {
                 let bold = |t: String| if r.aggregate { format!("**{t}**") } else { t };
                 let td = r.abs_td;
+                let mut extra = String::new();
+                if spread {
+                    let _ = write!(extra, " {} |", opt(r.value_std, 4));
+                }
+                if cpu {
+                    let _ = write!(extra, " {} |", opt(r.cpu_s, 0));
+                }
                 let _ = writeln!(
                     s,
-                    "| {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {} | {} | {} |",
+                    "| {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {} | {} | {} |{extra}",
                     markdown_cell(&self.row_name(r)),
                     bold(markdown_cell(&r.condition)),
                     markdown_cell(&seeds_cell(r)),
@@ -271,7 +306,18 @@ impl Report {
             "action_set",
             "trainer",
         ];
-        let mut s = csv_record(header);
+        // Columns only some reports have, at the end (a report without them keeps its bytes).
+        let rows = || self.panels.iter().flat_map(|p| &p.rows);
+        let spread = rows().any(|r| r.value_std.is_some());
+        let cpu = rows().any(|r| r.cpu_s.is_some());
+        let mut header: Vec<&str> = header.to_vec();
+        if spread {
+            header.push("value_std");
+        }
+        if cpu {
+            header.push("cpu_s");
+        }
+        let mut s = csv_record(&header);
         let o = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
         for p in &self.panels {
             for r in &p.rows {
@@ -310,6 +356,13 @@ impl Report {
                     r.action_set.clone().unwrap_or_default(),
                     r.trainer.clone().unwrap_or_default(),
                 ];
+                let mut row = row.to_vec();
+                if spread {
+                    row.push(o(r.value_std));
+                }
+                if cpu {
+                    row.push(o(r.cpu_s));
+                }
                 s += &csv_record(&row);
             }
         }

@@ -104,6 +104,14 @@ pub struct Row {
     pub abs_td: Option<TdQuantiles>,
     /// Mean over the runs that have it of the value bias; `None` when absent.
     pub value_bias: Option<f64>,
+    /// Distributional values: mean over the runs that have it of the predicted return's
+    /// standard deviation (`value_std`); `None` (and not written) otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub value_std: Option<f64>,
+    /// Mean over the runs that have it of the CPU seconds a run took (a sweep cell's
+    /// `cpu.json`: training and evaluation); `None` (and not written) when none was measured.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cpu_s: Option<f64>,
     /// Runs that had Q-values (|δ|, value bias).
     pub runs_with_values: usize,
     /// Against the baseline; `None` without a baseline, for the baseline itself, or when the
@@ -608,6 +616,8 @@ impl RowCtx<'_> {
             mean_length: stats::mean(&cells.iter().filter_map(|c| c.mean_length).collect::<Vec<_>>()),
             abs_td,
             value_bias: stats::mean(&biases),
+            value_std: stats::mean(&cells.iter().filter_map(|c| c.value_std).collect::<Vec<_>>()),
+            cpu_s: stats::mean(&self.runs.iter().filter_map(|(r, _)| r.cpu_s).collect::<Vec<_>>()),
             runs_with_values: with_values,
             poi,
             is_baseline,

@@ -841,3 +841,54 @@ fn contact_sheets_show_each_rows_worst_episode_from_the_runs_audit_logs() {
     r.panels[0].contact_sheet = Some(plan.file.clone());
     assert!(r.markdown().contains("[contact_sheet.png](contact_sheet.png)"));
 }
+
+/// The columns only some tables have: a distributional learner's predicted spread and a sweep
+/// cell's CPU seconds are the means over the row's runs, in every output, published with the
+/// evidence; a table without them has neither column nor key.
+#[test]
+fn spread_and_cpu_columns_are_means_over_runs_and_absent_without_them() {
+    let t = Tmp::new("spread-cpu");
+    let src = sweep(t.path());
+    // `good` is distributional (value_std 0.3 + 0.1·seed per condition) with measured CPU
+    // (100·(seed + 1) s); `base` is neither.
+    for i in 0..4u64 {
+        let dir = src.join(format!("good/seed-{i}"));
+        edit_json(&dir.join("eval/metrics.json"), |v| {
+            for c in v["conditions"].as_array_mut().unwrap() {
+                c["value_std"] = json!(0.3 + 0.1 * i as f64);
+            }
+        });
+        rundir::add_cell_cpu(&dir, 60.0 * (i + 1) as f64).unwrap();
+        rundir::add_cell_cpu(&dir, 40.0 * (i + 1) as f64).unwrap();
+    }
+    assert_eq!(
+        rundir::read_cell_cpu(&src.join("good/seed-1")).unwrap(),
+        Some(rundir::CellCpu { cpu_s: 200.0, processes: 2 })
+    );
+    let rep = build(&collect(std::slice::from_ref(&src)).unwrap(), Some("base")).unwrap();
+    let good = row(&rep, "good", "nominal");
+    assert!((good.value_std.unwrap() - 0.45).abs() < 1e-12, "{:?}", good.value_std);
+    assert!((good.cpu_s.unwrap() - 250.0).abs() < 1e-9, "{:?}", good.cpu_s);
+    let base = row(&rep, "base", "nominal");
+    assert_eq!((base.value_std, base.cpu_s), (None, None));
+    let md = rep.markdown();
+    assert!(md.contains("| value bias | P(improvement vs base) [95% CI] | value std | CPU s/run |"), "{md}");
+    let line = md.lines().find(|l| l.starts_with("| good | nominal |")).unwrap();
+    assert!(line.ends_with("| 0.4500 | 250 |"), "{line}");
+    let csv = rep.csv();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    assert_eq!(&header[header.len() - 2..], ["value_std", "cpu_s"]);
+    let published =
+        report::publish_evidence(&collect(std::slice::from_ref(&src)).unwrap(), &t.path().join("pub"))
+            .unwrap();
+    assert!(published.iter().all(|r| r.dir.starts_with("runs")));
+    assert!(t.path().join("pub/runs/good/seed-1/cpu.json").is_file(), "cpu.json is evidence");
+
+    // Without either: no column, no key.
+    let plain = Tmp::new("spread-cpu-none");
+    let rep = build(&collect(&[sweep(plain.path())]).unwrap(), Some("base")).unwrap();
+    assert!(!rep.markdown().contains("value std") && !rep.markdown().contains("CPU s/run"));
+    assert!(
+        !rep.csv().contains("cpu_s") && !rep.json().contains("value_std") && !rep.json().contains("cpu_s")
+    );
+}

@@ -33,6 +33,8 @@ pub const RUN_FILE: &str = "run.json";
 pub const STATUS_FILE: &str = "status.json";
 /// A sweep cell's marker ([`CellStatus`]).
 pub const CELL_FILE: &str = "cell.json";
+/// A sweep cell's CPU time (`CellCpu`), written by the pool that ran its processes.
+pub const CELL_CPU_FILE: &str = "cpu.json";
 /// The whole agent config of a run, as TOML.
 pub const CONFIG_FILE: &str = "config.toml";
 /// Training metrics, one JSON object per line (deterministic).
@@ -523,6 +525,32 @@ pub fn read_cell(dir: &Path) -> Result<Option<CellStatus>, RunDirError> {
 /// Writes `dir/cell.json`.
 pub fn write_cell(dir: &Path, status: &CellStatus) -> Result<(), RunDirError> {
     write_json(&dir.join(CELL_FILE), status)
+}
+
+/// `cpu.json`: the CPU time a sweep cell's processes took, summed over every process that
+/// trained or evaluated it (an interrupted cell resumed later counts both). Written by the local
+/// pool from each reaped process's rusage (user + system, every thread and reaped child); a cell
+/// run by Slurm, or by a pool that could not measure it, has none.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CellCpu {
+    /// User + system CPU seconds, summed over `processes`.
+    pub cpu_s: f64,
+    /// Processes counted.
+    pub processes: u32,
+}
+
+/// Reads `dir/cpu.json`; `Ok(None)` when there is none.
+pub fn read_cell_cpu(dir: &Path) -> Result<Option<CellCpu>, RunDirError> {
+    read_json(&dir.join(CELL_CPU_FILE))
+}
+
+/// Adds one reaped process's `cpu_s` to `dir/cpu.json` (created at the first).
+pub fn add_cell_cpu(dir: &Path, cpu_s: f64) -> Result<CellCpu, RunDirError> {
+    let mut c = read_cell_cpu(dir)?.unwrap_or(CellCpu { cpu_s: 0.0, processes: 0 });
+    c.cpu_s += cpu_s;
+    c.processes += 1;
+    write_json(&dir.join(CELL_CPU_FILE), &c)?;
+    Ok(c)
 }
 
 /// The sidecar written next to every checkpoint: what produced it, and its hash.

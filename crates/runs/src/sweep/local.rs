@@ -68,7 +68,15 @@ pub(super) fn run_local(
             let ok = reaped.status.success();
             let wall_s = started.elapsed().as_secs_f64();
             let (work_s, source) = match reaped.cpu_s {
-                Some(secs) => (secs, WorkSource::CpuTime),
+                Some(secs) => {
+                    // Its cell's own account, summed over the processes that ran it (a process
+                    // that died before making its directory has nothing to add to).
+                    let dir = Sweep::cell_dir(&opts.out, c);
+                    if dir.is_dir() {
+                        rundir::add_cell_cpu(&dir, secs)?;
+                    }
+                    (secs, WorkSource::CpuTime)
+                }
                 None => (wall_s * threads_per_cell as f64, WorkSource::WallTimesThreads),
             };
             timings.push(CellTiming {
