@@ -56,11 +56,10 @@ fn comparable(path: &Path) -> serde_json::Value {
     v
 }
 
-#[test]
-fn a_published_checkpoint_rescored_on_the_published_panel_gives_the_published_metrics() {
-    // The default DQN, seed 0 (`configs/dqn.toml`, the pipelined collector): 500 episodes.
-    let run = "results/collector/runs/collector-pipelined/seed-0";
-    let out = std::env::temp_dir().join(format!("pushbench-rescore-{}", std::process::id()));
+/// Re-scores `run` on the published panel into a scratch directory and compares.
+fn rescore(run: &str) {
+    let name = run.replace('/', "-");
+    let out = std::env::temp_dir().join(format!("pushbench-rescore-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let o = Command::new(env!("CARGO_BIN_EXE_pushbench"))
         .current_dir(root())
@@ -68,8 +67,20 @@ fn a_published_checkpoint_rescored_on_the_published_panel_gives_the_published_me
         .arg(&out)
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "{run}: {}", String::from_utf8_lossy(&o.stderr));
     let published = root().join(run).join("eval/metrics.json");
-    assert_eq!(comparable(&out.join("metrics.json")), comparable(&published));
+    assert_eq!(comparable(&out.join("metrics.json")), comparable(&published), "{run}");
     let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_published_checkpoint_rescored_on_the_published_panel_gives_the_published_metrics() {
+    // The default DQN, seed 0 (`configs/dqn.toml`, the pipelined collector): 500 episodes.
+    rescore("results/collector/runs/collector-pipelined/seed-0");
+}
+
+#[test]
+fn a_published_actor_critic_rescored_on_the_published_panel_gives_the_published_metrics() {
+    // TD3 on planar-box, seed 0: its actor acts, its critics give every value column.
+    rescore("results/learners/runs/learner-td3/seed-0");
 }
