@@ -27,32 +27,37 @@ pub const CHECKPOINT_FORMAT: &str = "pushbench-dqn-checkpoint-v1";
 
 /// Collects tensors and writes one safetensors file.
 #[derive(Debug, Default)]
-pub(crate) struct TensorWriter {
+pub struct TensorWriter {
     entries: Vec<(String, Dtype, Vec<usize>, Vec<u8>)>,
 }
 
 impl TensorWriter {
-    pub(crate) fn f32(&mut self, name: impl Into<String>, shape: Vec<usize>, data: &[f32]) {
+    /// An `f32` tensor.
+    pub fn f32(&mut self, name: impl Into<String>, shape: Vec<usize>, data: &[f32]) {
         let bytes = data.iter().flat_map(|v| v.to_le_bytes()).collect();
         self.entries.push((name.into(), Dtype::F32, shape, bytes));
     }
 
-    pub(crate) fn u32(&mut self, name: impl Into<String>, shape: Vec<usize>, data: &[u32]) {
+    /// A `u32` tensor.
+    pub fn u32(&mut self, name: impl Into<String>, shape: Vec<usize>, data: &[u32]) {
         let bytes = data.iter().flat_map(|v| v.to_le_bytes()).collect();
         self.entries.push((name.into(), Dtype::U32, shape, bytes));
     }
 
-    pub(crate) fn u8(&mut self, name: impl Into<String>, shape: Vec<usize>, data: &[u8]) {
+    /// A `u8` tensor.
+    pub fn u8(&mut self, name: impl Into<String>, shape: Vec<usize>, data: &[u8]) {
         self.entries.push((name.into(), Dtype::U8, shape, data.to_vec()));
     }
 
-    pub(crate) fn named(&mut self, prefix: &str, tensors: &[NamedTensor]) {
+    /// Each tensor under `prefix` + its name.
+    pub fn named(&mut self, prefix: &str, tensors: &[NamedTensor]) {
         for t in tensors {
             self.f32(format!("{prefix}{}", t.name), t.shape.clone(), &t.data);
         }
     }
 
-    pub(crate) fn finish(self, metadata_json: String) -> Result<Vec<u8>, AgentError> {
+    /// The file, with `metadata_json` as the `pushbench` metadata value.
+    pub fn finish(self, metadata_json: String) -> Result<Vec<u8>, AgentError> {
         let views = self
             .entries
             .iter()
@@ -67,13 +72,14 @@ impl TensorWriter {
 
 /// Reads typed tensors from a safetensors buffer with errors naming the tensor.
 #[derive(Debug)]
-pub(crate) struct TensorReader<'a> {
+pub struct TensorReader<'a> {
     file: SafeTensors<'a>,
     metadata: String,
 }
 
 impl<'a> TensorReader<'a> {
-    pub(crate) fn open(bytes: &'a [u8]) -> Result<Self, AgentError> {
+    /// Opens a file (it must have the `pushbench` metadata key).
+    pub fn open(bytes: &'a [u8]) -> Result<Self, AgentError> {
         let (_, header) = SafeTensors::read_metadata(bytes)?;
         let metadata = header
             .metadata()
@@ -84,7 +90,8 @@ impl<'a> TensorReader<'a> {
         Ok(Self { file: SafeTensors::deserialize(bytes)?, metadata })
     }
 
-    pub(crate) fn metadata(&self) -> &str {
+    /// The `pushbench` metadata value.
+    pub fn metadata(&self) -> &str {
         &self.metadata
     }
 
@@ -106,32 +113,30 @@ impl<'a> TensorReader<'a> {
     }
 
     /// An `f32` tensor of exactly `shape`.
-    pub(crate) fn f32(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>, AgentError> {
+    pub fn f32(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>, AgentError> {
         let v = self.view(name, Dtype::F32, Some(shape))?;
         Ok(v.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
     }
 
     /// An `f32` tensor `[rows, cols]` with any row count.
-    pub(crate) fn f32_rows(&self, name: &str, cols: usize) -> Result<Vec<f32>, AgentError> {
+    pub fn f32_rows(&self, name: &str, cols: usize) -> Result<Vec<f32>, AgentError> {
         let rows = self.file.tensor(name).map(|v| v.shape().first().copied().unwrap_or(0)).unwrap_or(0);
         self.f32(name, &[rows, cols])
     }
 
-    pub(crate) fn u32(&self, name: &str, len: usize) -> Result<Vec<u32>, AgentError> {
+    /// A `u32` tensor of `len` values.
+    pub fn u32(&self, name: &str, len: usize) -> Result<Vec<u32>, AgentError> {
         let v = self.view(name, Dtype::U32, Some(&[len]))?;
         Ok(v.data().chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
     }
 
-    pub(crate) fn u8(&self, name: &str, len: usize) -> Result<Vec<u8>, AgentError> {
+    /// A `u8` tensor of `len` values.
+    pub fn u8(&self, name: &str, len: usize) -> Result<Vec<u8>, AgentError> {
         Ok(self.view(name, Dtype::U8, Some(&[len]))?.data().to_vec())
     }
 
     /// Tensors named `prefix + t.name` with the shapes of `like`, in its order.
-    pub(crate) fn named_like(
-        &self,
-        prefix: &str,
-        like: &[NamedTensor],
-    ) -> Result<Vec<NamedTensor>, AgentError> {
+    pub fn named_like(&self, prefix: &str, like: &[NamedTensor]) -> Result<Vec<NamedTensor>, AgentError> {
         like.iter()
             .map(|t| {
                 Ok(NamedTensor {

@@ -630,7 +630,7 @@ impl DqnConfig {
         if r.kind == ReplayKind::Uniform {
             if let Some((key, _)) = set.iter().find(|(_, v)| v.is_some()) {
                 return Err(AgentError::config(
-                    &format!("replay.{key}"),
+                    format!("replay.{key}"),
                     "is a prioritized-replay setting: add `kind = \"prioritized\"` to [replay] or remove it",
                 ));
             }
@@ -660,7 +660,7 @@ impl DqnConfig {
             if given && !allowed {
                 return Err(AgentError::config(
                     key,
-                    &format!("does not apply to `value = \"{}\"`", self.value.name()),
+                    format!("does not apply to `value = \"{}\"`", self.value.name()),
                 ));
             }
         }

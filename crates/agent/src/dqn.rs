@@ -15,9 +15,11 @@
 //! - `target.kind = "none"`: targets bootstrap from the online net itself.
 
 use crate::bellman::{double_bootstrap, max_bootstrap};
+use crate::checkpoint::{TensorReader, TensorWriter, read_network_tensors, write_network_tensors};
 use crate::config::{DqnConfig, TargetConfig};
 use crate::distributional::Support;
 use crate::error::AgentError;
+use crate::learner::LearnerState;
 use crate::mlp::{MlpQNetwork, MlpSpec, TrunkOptions};
 use crate::prioritized::PrioritizedReplay;
 use crate::qnet::{QNetwork, TdBatch, TdSettings, argmax};
@@ -64,6 +66,8 @@ pub struct Dqn<Q: QNetwork = MlpQNetwork> {
     target_probs: Vec<f32>,
     /// Noisy nets: the seed every gradient step's noise derives from ([`noise_seed`]).
     noise_seed: Option<u64>,
+    /// Q-values of the last exploring action (scratch).
+    acting_q: Vec<f32>,
 }
 
 /// Stream tag of noisy nets' noise, derived from the learner's initialisation seed.
@@ -196,6 +200,7 @@ impl<Q: QNetwork> Dqn<Q> {
             target_probs: vec![0.0; b * online.distribution().map_or(0, |(s, _)| s.len())],
             support: online.distribution().map(|(s, _)| s.clone()),
             noise_seed: None,
+            acting_q: vec![0.0; a],
             online,
             target,
         }
@@ -643,6 +648,172 @@ impl<Q: QNetwork> gym::Policy for GreedyPolicy<Q> {
 
     fn name(&self) -> &str {
         "dqn"
+    }
+}
+
+/// What the pipelined collector acts with: a copy of the online network and the ε schedule.
+#[derive(Debug, Clone)]
+pub struct DqnActing<Q: QNetwork = MlpQNetwork> {
+    net: Q,
+    q: Vec<f32>,
+    config: DqnConfig,
+}
+
+/// ε-greedy on `net` after `env_steps` steps: uniform with probability ε, else the argmax.
+fn epsilon_greedy<Q: QNetwork>(
+    config: &DqnConfig,
+    env_steps: u64,
+    rng: &mut rand_chacha::ChaCha8Rng,
+    net: &mut Q,
+    q: &mut [f32],
+    obs: &[f32],
+) -> usize {
+    if rng.random::<f64>() < config.epsilon_at(env_steps) {
+        rng.random_range(0..q.len())
+    } else {
+        net.forward(obs, 1, q);
+        argmax(q)
+    }
+}
+
+impl crate::learner::LearnerConfig for DqnConfig {
+    type Learner = Dqn<MlpQNetwork>;
+    fn settings(&self) -> crate::learner::LoopSettings {
+        crate::learner::LoopSettings {
+            total_timesteps: self.total_timesteps,
+            learning_starts: self.learning_starts,
+            train_freq: self.train_freq,
+            gradient_steps: u64::from(self.gradient_steps),
+            collector: self.collector,
+        }
+    }
+    fn replay_capacity(&self) -> usize {
+        self.buffer_capacity()
+    }
+    fn preflight(&self, obs_dim: usize, _n_actions: usize) -> Result<(), AgentError> {
+        self.check_memory(obs_dim, crate::config::available_memory())
+    }
+    fn to_toml(&self) -> Result<String, AgentError> {
+        self.to_toml_string()
+    }
+    fn from_toml(text: &str) -> Result<Self, AgentError> {
+        Self::from_toml_str(text)
+    }
+}
+
+impl crate::learner::Learner for Dqn<MlpQNetwork> {
+    type Space = crate::learner::DiscreteActions;
+    type Config = DqnConfig;
+    type Acting = DqnActing;
+    type Stats = UpdateStats;
+    type View<'a> = UpdateView<'a>;
+    const STATE_FORMAT: &'static str = crate::trainer::TRAINER_STATE_FORMAT;
+
+    fn create(
+        config: &DqnConfig,
+        obs_dim: usize,
+        n_actions: usize,
+        init_seed: u64,
+    ) -> Result<Self, AgentError> {
+        Self::new(config, obs_dim, n_actions, init_seed)
+    }
+    fn config(&self) -> &DqnConfig {
+        &self.config
+    }
+    fn obs_dim(&self) -> usize {
+        self.online.obs_dim()
+    }
+    fn action_size(&self) -> usize {
+        self.online.n_actions()
+    }
+    fn explore(
+        &mut self,
+        env_steps: u64,
+        rng: &mut rand_chacha::ChaCha8Rng,
+        obs: &[f32],
+        out: &mut usize,
+    ) -> Result<(), AgentError> {
+        *out = epsilon_greedy(&self.config, env_steps, rng, &mut self.online, &mut self.acting_q, obs);
+        Ok(())
+    }
+    fn acting(&self) -> DqnActing {
+        DqnActing { net: self.online.clone(), q: self.acting_q.clone(), config: self.config.clone() }
+    }
+    fn sync_acting(&self, acting: &mut DqnActing) {
+        acting.net.copy_from(&self.online);
+    }
+    fn explore_acting(
+        acting: &mut DqnActing,
+        env_steps: u64,
+        rng: &mut rand_chacha::ChaCha8Rng,
+        obs: &[f32],
+        out: &mut usize,
+    ) -> Result<(), AgentError> {
+        *out = epsilon_greedy(&acting.config, env_steps, rng, &mut acting.net, &mut acting.q, obs);
+        Ok(())
+    }
+    fn after_env_step(&mut self, env_steps: u64) {
+        Dqn::after_env_step(self, env_steps);
+    }
+    fn can_update(&self, replay: &ReplayBuffer) -> bool {
+        Dqn::can_update(self, replay)
+    }
+    fn update<F: FnOnce()>(
+        &mut self,
+        replay: &ReplayBuffer,
+        rng: &mut rand_chacha::ChaCha8Rng,
+        after_forward: F,
+    ) -> UpdateStats {
+        self.update_with(replay, rng, after_forward)
+    }
+    fn last_td_errors(&self) -> &[f32] {
+        &self.td_errors
+    }
+    fn last_view(&self) -> UpdateView<'_> {
+        self.last_update()
+    }
+    fn gradient_steps(&self) -> u64 {
+        self.gradient_steps
+    }
+    fn checkpoint_bytes(&self) -> Result<Vec<u8>, AgentError> {
+        crate::checkpoint::checkpoint_bytes(self)
+    }
+    fn write_state(&self, replay: &ReplayBuffer, w: &mut TensorWriter) -> LearnerState {
+        write_network_tensors(w, self);
+        let (adam_step, moments) = self.online.optimizer_state();
+        w.named("optim/", &moments);
+        let prioritized = self.prioritized.as_ref().map(|per| per.state(replay));
+        if let Some(state) = &prioritized {
+            w.u32(crate::prioritized::LEAF_TENSOR, vec![state.leaf_bits.len()], &state.leaf_bits);
+        }
+        LearnerState {
+            gradient_steps: self.gradient_steps,
+            adam_step: Some(adam_step),
+            adam_steps: None,
+            prioritized: prioritized.map(|s| s.meta),
+        }
+    }
+    fn read_state(
+        &mut self,
+        r: &TensorReader<'_>,
+        state: LearnerState,
+        replay: &ReplayBuffer,
+    ) -> Result<(), AgentError> {
+        read_network_tensors(r, self)?;
+        let (_, like) = self.online.optimizer_state();
+        let moments = r.named_like("optim/", &like)?;
+        let adam_step = state.adam_step.ok_or_else(|| AgentError::Metadata("no `adam_step`".into()))?;
+        self.online.set_optimizer_state(adam_step, &moments)?;
+        self.set_gradient_steps(state.gradient_steps);
+        if let Some(p) = self.config.prioritized() {
+            let saved = state.prioritized.ok_or_else(|| {
+                AgentError::Metadata("prioritized replay: the state has no sampler state".into())
+            })?;
+            let leaf_bits = r.u32(crate::prioritized::LEAF_TENSOR, 2 * replay.len())?;
+            let per_state = crate::prioritized::PrioritizedState { meta: saved, leaf_bits };
+            self.set_prioritized(PrioritizedReplay::from_state(p.alpha, p.priority_eps, replay, &per_state)?);
+        }
+        Ok(())
     }
 }
 

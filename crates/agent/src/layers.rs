@@ -189,7 +189,8 @@ mod tests {
         assert_eq!(out, mean);
         let sigma = [0.5f32; 8];
         f.apply(&mean, &sigma, &mut out);
-        assert_eq!(out[1 * 3 + 2], mean[5] + 0.5 * (f.output[1] * f.input[2]));
+        // Row 1, column 2 of the 2 × 3 weight.
+        assert_eq!(out[3 + 2], mean[5] + 0.5 * (f.output[1] * f.input[2]));
         assert_eq!(out[6 + 1], mean[7] + 0.5 * f.output[1]);
     }
 }

@@ -4,7 +4,8 @@
 //! Why a crate of its own, depending only on `gym`: the learner is tested on small MDPs whose
 //! true Q is known, and the same code then trains push-v1; nothing here knows about MuJoCo.
 //!
-//! Entry points: [`DqnConfig`] (TOML), [`Trainer`] (the loop, resume), [`checkpoint`] (network
+//! Entry points: [`DqnConfig`] (TOML), [`Trainer`] (the one loop, resume, over any
+//! [`Learner`]), [`checkpoint`] (network
 //! files), [`GreedyPolicy`] (evaluation), [`Dqn::audit`] (per-transition TD detail) and
 //! [`bench`] (update timing and the GEMM floor).
 
@@ -20,6 +21,7 @@ pub mod dqn;
 pub mod error;
 pub mod head;
 pub mod layers;
+pub mod learner;
 pub mod loss;
 pub mod mlp;
 pub mod parallel;
@@ -34,6 +36,7 @@ pub use config::{Collector, DqnConfig, ExplorationConfig, ReplayConfig, TargetCo
 pub use continuous::{ActorCritic, ContinuousConfig, ContinuousEnv, ContinuousTrainer};
 pub use dqn::{Dqn, GreedyPolicy, TransitionAudit, TransitionBatch, UpdateStats, UpdateView};
 pub use error::AgentError;
+pub use learner::{ActionSpace, Learner, LearnerConfig, TrainEnv};
 pub use loss::Loss;
 pub use mlp::MlpQNetwork;
 pub use qnet::QNetwork;

@@ -91,7 +91,8 @@ impl SumTree {
     /// from the root. A mass at or past the total gives the last non-zero leaf, a negative (or
     /// NaN) mass the first; a leaf of priority 0 is never returned. `None` when the total is 0.
     pub fn find(&self, mass: f64) -> Option<usize> {
-        if !(self.total() > 0.0) {
+        // Not `> 0` (a NaN total included).
+        if self.total().partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
             return None;
         }
         let past_end = mass >= self.total();

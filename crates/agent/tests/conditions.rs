@@ -135,7 +135,7 @@ fn resume_keeps_each_episodes_condition_and_the_bytes() {
     let in_progress = first.progress().episodes;
     let saved = first.state_bytes().unwrap();
     let (mut e2, resumed_resets) = env(9);
-    let mut resumed = Trainer::from_state_bytes(&saved).unwrap();
+    let mut resumed = <Trainer>::from_state_bytes(&saved).unwrap();
     resumed.run_until_scheduled(&mut e2, &s, TOTAL, |_| {}).unwrap();
     assert_eq!(resumed.state_bytes().unwrap(), straight.state_bytes().unwrap(), "resume changed the bytes");
     assert_replay_tags_match(&resumed, &s);

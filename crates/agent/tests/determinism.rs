@@ -118,7 +118,7 @@ fn resume_from_saved_state_is_byte_identical() {
         let saved = first.state_bytes().unwrap();
         drop(first);
         let mut fresh_env = Chain::new(6, 9);
-        let mut resumed = Trainer::from_state_bytes(&saved).unwrap();
+        let mut resumed = <Trainer>::from_state_bytes(&saved).unwrap();
         assert_eq!(resumed.state_bytes().unwrap(), saved, "load → save is the identity");
         resumed.run_until(&mut fresh_env, &(), 2000, |_| {}).unwrap();
         // Save and resume a second time, through a file.
@@ -128,7 +128,7 @@ fn resume_from_saved_state_is_byte_identical() {
             config.n_step
         ));
         resumed.save_state(&path).unwrap();
-        let mut again = Trainer::load_state(&path).unwrap();
+        let mut again = <Trainer>::load_state(&path).unwrap();
         std::fs::remove_file(&path).unwrap();
         let progress = again.run_until(&mut Chain::new(6, 9), &(), u64::MAX, |_| {}).unwrap();
         assert!(progress.finished);
@@ -144,7 +144,7 @@ fn resume_on_a_different_env_is_an_error() {
     let mut env = Chain::new(6, 9);
     let mut t = Trainer::for_env(config, &env, 5).unwrap();
     run_into_an_episode(&mut t, &mut env, 1237);
-    let mut resumed = Trainer::from_state_bytes(&t.state_bytes().unwrap()).unwrap();
+    let mut resumed = <Trainer>::from_state_bytes(&t.state_bytes().unwrap()).unwrap();
     // Same sizes, but episodes end after 2 steps: the replayed episode cannot be reproduced.
     let err = resumed.run_until(&mut Chain::new(6, 2), &(), 2000, |_| {}).unwrap_err();
     assert!(matches!(err, agent::AgentError::EnvReplayMismatch { .. }), "{err}");

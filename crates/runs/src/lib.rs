@@ -26,7 +26,6 @@ mod progress;
 pub mod replay;
 mod sweep;
 mod train;
-mod train_continuous;
 
 pub use agent_config::AgentConfig;
 pub use error::{RunsError, error_chain};
@@ -52,8 +51,9 @@ pub fn discrete_action_set(name: &str, what: &'static str) -> Result<task::Actio
     Ok(set)
 }
 
-pub use train::{NewRun, TRAINER, TrainOptions, TrainTarget, greedy_eval, scene_record, train};
-pub use train_continuous::trainer_name as continuous_trainer_name;
+pub use train::{
+    NewRun, TRAINER, TrainOptions, TrainTarget, continuous_trainer_name, greedy_eval, scene_record, train,
+};
 
 /// The git commit this library was built from, `+dirty` if tracked files differed from it at
 /// build time (`unknown` outside a checkout): the provenance every run directory records. Set

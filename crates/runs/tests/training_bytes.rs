@@ -76,6 +76,8 @@ fn train_and_hash(name: &str, config_text: &str, audit: bool) -> BTreeMap<String
     let config = dir.join("config.toml");
     std::fs::write(&config, config_text).unwrap();
     let out = dir.join("run");
+    // Every field named; the update keeps this compiling when an option is added.
+    #[allow(clippy::needless_update)]
     let opts = runs::TrainOptions {
         eval_every: 1000,
         eval_seeds: 2,

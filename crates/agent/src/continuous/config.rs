@@ -481,6 +481,29 @@ impl ContinuousConfig {
         }
     }
 
+    /// Refuses a replay that cannot fit in `available` bytes ([`Self::peak_memory_bytes`]);
+    /// `None` (unknown) passes.
+    pub fn check_memory(
+        &self,
+        obs_dim: usize,
+        action_dim: usize,
+        available: Option<u64>,
+    ) -> Result<(), AgentError> {
+        let needed = self.peak_memory_bytes(obs_dim, action_dim);
+        match available {
+            Some(available) if needed.is_none_or(|n| n > available) => Err(AgentError::InsufficientMemory {
+                field: "replay.capacity".into(),
+                needed: needed.map_or_else(|| "more than 18 EB".into(), |n| format!("{n} B")),
+                available: format!("{available} B"),
+                detail: format!(
+                    "{} transitions of {obs_dim} f32 observations and {action_dim} f32 actions, held 3× at a save",
+                    self.replay.capacity
+                ),
+            }),
+            _ => Ok(()),
+        }
+    }
+
     /// Bytes the replay holds for `obs_dim`/`action_dim` (the shared buffer plus the action
     /// vectors), three times over at a save; `None` on overflow.
     pub fn peak_memory_bytes(&self, obs_dim: usize, action_dim: usize) -> Option<u64> {

@@ -301,19 +301,7 @@ impl ActorCritic {
         if out.len() != self.action_dim {
             return Err(AgentError::shape("explore_action out", self.action_dim, out.len()));
         }
-        match self.mech.policy {
-            PolicyKind::Deterministic { exploration_noise } => {
-                self.actor.mean_action(obs, 1, out);
-                for a in out.iter_mut() {
-                    *a = (*a + exploration_noise * standard_normal(rng)).clamp(-1.0, 1.0);
-                }
-            }
-            PolicyKind::Gaussian { .. } => {
-                let eps: Vec<f32> = (0..self.action_dim).map(|_| standard_normal(rng)).collect();
-                let mut lp = [0.0];
-                self.actor.sample(obs, 1, &eps, out, &mut lp);
-            }
-        }
+        explore_with(&mut self.actor, self.mech.policy, obs, rng, out);
         Ok(())
     }
 
@@ -638,6 +626,156 @@ impl ActorCritic {
             + actor_critics * (critic.forward_flops(b) + critic.input_gradient_flops(b))
             + actor.backward_flops(b);
         self.mech.policy_delay * per_update + actor_part
+    }
+}
+
+/// The collecting action of `actor` under `policy` for one checked observation (one home for
+/// the learner and its pipelined copy).
+fn explore_with<R: Rng>(actor: &mut Actor, policy: PolicyKind, obs: &[f32], rng: &mut R, out: &mut [f32]) {
+    match policy {
+        PolicyKind::Deterministic { exploration_noise } => {
+            actor.mean_action(obs, 1, out);
+            for a in out.iter_mut() {
+                *a = (*a + exploration_noise * standard_normal(rng)).clamp(-1.0, 1.0);
+            }
+        }
+        PolicyKind::Gaussian { .. } => {
+            let eps: Vec<f32> = (0..actor.action_dim()).map(|_| standard_normal(rng)).collect();
+            let mut lp = [0.0];
+            actor.sample(obs, 1, &eps, out, &mut lp);
+        }
+    }
+}
+
+/// What the pipelined collector acts with: a copy of the online actor.
+#[derive(Debug, Clone)]
+pub struct ContinuousActing {
+    actor: Actor,
+    policy: PolicyKind,
+}
+
+impl crate::learner::LearnerConfig for ContinuousConfig {
+    type Learner = ActorCritic;
+    fn settings(&self) -> crate::learner::LoopSettings {
+        crate::learner::LoopSettings {
+            total_timesteps: self.total_timesteps,
+            learning_starts: self.learning_starts,
+            train_freq: self.train_freq,
+            gradient_steps: self.gradient_steps,
+            collector: crate::config::Collector::Sequential,
+        }
+    }
+    fn replay_capacity(&self) -> usize {
+        self.replay.capacity
+    }
+    fn preflight(&self, obs_dim: usize, action_dim: usize) -> Result<(), AgentError> {
+        self.validate()?;
+        self.check_memory(obs_dim, action_dim, crate::config::available_memory())
+    }
+    fn to_toml(&self) -> Result<String, AgentError> {
+        self.to_toml_string()
+    }
+    fn from_toml(text: &str) -> Result<Self, AgentError> {
+        Self::from_toml_str(text)
+    }
+}
+
+impl crate::learner::Learner for ActorCritic {
+    type Space = crate::learner::BoxActions;
+    type Config = ContinuousConfig;
+    type Acting = ContinuousActing;
+    type Stats = ContinuousUpdateStats;
+    /// The minibatch, its stored actions and targets ([`ActorCritic::last_batch`]).
+    type View<'a> = (&'a Minibatch, &'a [f32], &'a [f32]);
+    const STATE_FORMAT: &'static str = super::CONTINUOUS_STATE_FORMAT;
+
+    fn create(
+        config: &ContinuousConfig,
+        obs_dim: usize,
+        action_dim: usize,
+        init_seed: u64,
+    ) -> Result<Self, AgentError> {
+        Self::new(config, obs_dim, action_dim, init_seed)
+    }
+    fn config(&self) -> &ContinuousConfig {
+        &self.config
+    }
+    fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    fn action_size(&self) -> usize {
+        self.action_dim
+    }
+    fn explore(
+        &mut self,
+        _env_steps: u64,
+        rng: &mut rand_chacha::ChaCha8Rng,
+        obs: &[f32],
+        out: &mut Vec<f32>,
+    ) -> Result<(), AgentError> {
+        self.explore_action(obs, rng, out)
+    }
+    fn acting(&self) -> ContinuousActing {
+        ContinuousActing { actor: self.actor.clone(), policy: self.mech.policy }
+    }
+    fn sync_acting(&self, acting: &mut ContinuousActing) {
+        acting.actor.net_mut().mlp.params_mut().copy_from_slice(self.actor.net().mlp.params());
+    }
+    fn explore_acting(
+        acting: &mut ContinuousActing,
+        _env_steps: u64,
+        rng: &mut rand_chacha::ChaCha8Rng,
+        obs: &[f32],
+        out: &mut Vec<f32>,
+    ) -> Result<(), AgentError> {
+        explore_with(&mut acting.actor, acting.policy, obs, rng, out);
+        Ok(())
+    }
+    fn can_update(&self, replay: &ContinuousReplay) -> bool {
+        ActorCritic::can_update(self, replay)
+    }
+    fn update<F: FnOnce()>(
+        &mut self,
+        replay: &ContinuousReplay,
+        rng: &mut rand_chacha::ChaCha8Rng,
+        after_forward: F,
+    ) -> ContinuousUpdateStats {
+        // No phase here is shared with a helper first: the collector may step at once.
+        after_forward();
+        ActorCritic::update(self, replay, rng)
+    }
+    fn last_td_errors(&self) -> &[f32] {
+        &self.td_errors[0]
+    }
+    fn last_view(&self) -> Self::View<'_> {
+        self.last_batch()
+    }
+    fn gradient_steps(&self) -> u64 {
+        self.gradient_steps
+    }
+    fn checkpoint_bytes(&self) -> Result<Vec<u8>, AgentError> {
+        super::checkpoint::checkpoint_bytes(self)
+    }
+    fn write_state(&self, _replay: &ContinuousReplay, w: &mut TensorWriter) -> crate::learner::LearnerState {
+        self.write_networks(w);
+        let adam_steps = self.write_optimizers(w);
+        crate::learner::LearnerState {
+            gradient_steps: self.gradient_steps,
+            adam_steps: Some(adam_steps),
+            ..Default::default()
+        }
+    }
+    fn read_state(
+        &mut self,
+        r: &TensorReader<'_>,
+        state: crate::learner::LearnerState,
+        _replay: &ContinuousReplay,
+    ) -> Result<(), AgentError> {
+        self.read_networks(r)?;
+        let steps = state.adam_steps.ok_or_else(|| AgentError::Metadata("no `adam_steps`".into()))?;
+        self.read_optimizers(r, &steps)?;
+        self.set_gradient_steps(state.gradient_steps);
+        Ok(())
     }
 }
 

@@ -14,23 +14,28 @@
 //! the seeding streams and RNG state capture, the safetensors reader/writer, the MSE loss.
 //!
 //! The seam for environments is [`ContinuousEnv`]: [`gym::Env`] steps with an action index, so
-//! it cannot carry a vector; push-v1's `planar-box` action set implements this trait.
+//! it cannot carry a vector; push-v1's `planar-box` action set implements this trait. The
+//! training loop is DQN's ([`crate::Trainer`] over [`crate::learner::Learner`]).
 
 pub mod bench;
+pub mod checkpoint;
 pub mod config;
 pub mod learner;
 pub mod nets;
 pub mod replay;
-pub mod trainer;
 
+pub use checkpoint::{
+    CONTINUOUS_CHECKPOINT_FORMAT, CONTINUOUS_STATE_FORMAT, ContinuousPolicy, load_continuous_policy,
+};
 pub use config::{Algorithm, ContinuousConfig, DdpgConfig, Mechanisms, PolicyKind, SacConfig, Td3Config};
 pub use learner::{ActorCritic, ContinuousAudit, ContinuousUpdateStats};
 pub use nets::{Actor, ActorKind, Critic};
 pub use replay::ContinuousReplay;
-pub use trainer::{
-    CONTINUOUS_CHECKPOINT_FORMAT, CONTINUOUS_STATE_FORMAT, ContinuousEvent, ContinuousPolicy,
-    ContinuousTrainer, load_continuous_policy,
-};
+
+/// The one training loop ([`crate::Trainer`]) over an actor-critic.
+pub type ContinuousTrainer = crate::trainer::Trainer<ActorCritic>;
+/// What [`ContinuousTrainer::run_until`] reports as it goes.
+pub type ContinuousEvent<'a> = crate::trainer::TrainEvent<'a, ActorCritic>;
 
 use crate::error::AgentError;
 use gym::Step;

@@ -1,33 +1,28 @@
-//! Training DDPG, TD3 and SAC (`agent::continuous`) on push-v1's `planar-box` into the run
-//! directory a DQN run gets.
-//!
-//! Why a file of its own and so little in it: the run directory, its resumability and its
-//! logs are the same for every learner, so the loop, the saves, the resume checks and the
-//! greedy evaluation are [`crate::train`]'s ([`drive`], [`open_for_resume`],
-//! [`create_run_dir`], [`tuning_eval`]). What is here is only what differs: the trainer
-//! ([`ContinuousTrainer`], one nominal condition per run), its update statistics
+//! DDPG's, TD3's and SAC's part of a training run (`agent::continuous` on push-v1's
+//! `planar-box`): the trainer (one nominal condition per run), its update statistics
 //! (`losses/qf_loss`, `losses/actor_loss`, `losses/q_values`; SAC adds `losses/alpha` and
-//! `losses/entropy`), and the greedy actor the evaluations roll out (the deterministic
-//! actor; SAC's mean action).
+//! `losses/entropy`), and the greedy actor the evaluations roll out (the deterministic actor;
+//! SAC's mean action). Everything else a run does is the driver's ([`super`]).
 //!
 //! The training audit log (`--audit-every`) is DQN's: its records are DQN's transitions
 //! (action ids, per-action Q values). A continuous run writes none and says so once.
 
-use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
+use std::path::Path;
 
+use agent::AgentError;
 use agent::continuous::{ActorCritic, ContinuousConfig, ContinuousEnv, ContinuousEvent, ContinuousTrainer};
 use gym::Step;
-use task::{Condition, StepInfo, TaskError};
-
-use crate::continuous::PushBoxEnv;
-use crate::train::{
-    Ends, Episodes, EvalSummary, GreedyRollout, JsonMap, NewRun, RunRecord, Tracked, TrainOptions,
-    TrainTarget, TrainingRun, claim_success, create_run_dir, drive, insert_td_error_quantiles, load_scene,
-    mean, open_for_resume, refuse_existing_run, tuning_eval,
-};
-use crate::{AgentConfig, Progress, RunsError};
+use rundir::RunMeta;
 use serde_json::json;
+use task::{ActionSet, Condition, StepInfo, TaskError};
+
+use super::options::TrainOptions;
+use super::run::{
+    Ends, Episodes, EvalSummary, GreedyRollout, JsonMap, Tracked, TrainingRun, claim_success,
+    insert_td_error_quantiles, load_scene, mean, tuning_eval,
+};
+use crate::continuous::PushBoxEnv;
+use crate::{AgentConfig, Progress, RunsError};
 
 /// `run.json`'s `trainer` for a run of `config` (`pushbench td3`, …).
 pub fn trainer_name(config: &ContinuousConfig) -> String {
@@ -70,8 +65,8 @@ impl GreedyRollout for ActorRollout<'_> {
     }
 }
 
-/// The actor-critic run [`drive`] trains.
-struct ContinuousRun {
+/// The actor-critic run the driver trains.
+pub(crate) struct ActorCriticRun {
     trainer: ContinuousTrainer,
     env: Tracked<PushBoxEnv>,
     ends: Ends,
@@ -86,13 +81,76 @@ struct ContinuousRun {
     abs_td: Vec<f32>,
 }
 
-impl TrainingRun for ContinuousRun {
+impl TrainingRun for ActorCriticRun {
     type Trainer = ContinuousTrainer;
+    type Config = ContinuousConfig;
+
+    fn trainer_name(config: &ContinuousConfig) -> String {
+        trainer_name(config)
+    }
+    fn set_total_timesteps(config: &mut ContinuousConfig, total: u64) -> Result<(), AgentError> {
+        config.total_timesteps = total;
+        config.validate()
+    }
+    fn config_toml(config: &ContinuousConfig) -> Result<String, AgentError> {
+        config.to_toml_string()
+    }
+    fn describe_conditions(_config: &ContinuousConfig) -> String {
+        agent::conditions::describe(None)
+    }
+    fn action_set(config: &ContinuousConfig, name: Option<&str>) -> Result<ActionSet, RunsError> {
+        AgentConfig::Continuous(config.clone()).action_set(name, "train")
+    }
+    fn new_trainer(
+        config: &ContinuousConfig,
+        _actions: ActionSet,
+        seed: u64,
+    ) -> Result<ContinuousTrainer, AgentError> {
+        ContinuousTrainer::new(config, task::obs::OBS_DIM, task::BOX_DIM, seed)
+    }
+    fn restart_trainer(config: &ContinuousConfig, meta: &RunMeta) -> Result<ContinuousTrainer, RunsError> {
+        Ok(ContinuousTrainer::new(config, task::obs::OBS_DIM, task::BOX_DIM, meta.seed)?)
+    }
+    fn open(
+        trainer: ContinuousTrainer,
+        meta: &RunMeta,
+        _dir: &Path,
+        opts: &TrainOptions,
+        progress: &mut dyn Progress,
+    ) -> Result<Self, RunsError> {
+        // The run's own set, checked again: a run.json edited to a discrete set is refused.
+        AgentConfig::Continuous(trainer.config().clone()).action_set(Some(&meta.action_set), "train")?;
+        if opts.audit_every > 0 {
+            progress.note(&format!(
+                "the training audit log (--audit-every) is written for DQN runs only; this {} run writes none",
+                trainer.config().algorithm.name()
+            ));
+        }
+        let env = Tracked::new(PushBoxEnv::with_scene(load_scene(opts)?)?);
+        let eval_env = PushBoxEnv::with_scene(load_scene(opts)?)?;
+        Ok(ActorCriticRun {
+            trainer,
+            ends: env.ends.clone(),
+            env,
+            eval_env,
+            condition: Condition::nominal(),
+            critic_losses: Vec::new(),
+            qs: Vec::new(),
+            actor_losses: Vec::new(),
+            alphas: Vec::new(),
+            entropies: Vec::new(),
+            abs_td: Vec::new(),
+        })
+    }
+
     fn trainer(&self) -> &ContinuousTrainer {
         &self.trainer
     }
     fn total_timesteps(&self) -> u64 {
         self.trainer.config().total_timesteps
+    }
+    fn component_names(&self) -> Vec<String> {
+        vec![agent::conditions::NOMINAL.to_string()]
     }
     fn advance(&mut self, boundary: u64, episodes: &mut Episodes) -> Result<(), RunsError> {
         let Self {
@@ -156,82 +214,4 @@ impl TrainingRun for ContinuousRun {
     fn training_conditions(&self) -> String {
         agent::conditions::describe(None)
     }
-}
-
-fn new_trainer(config: &ContinuousConfig, seed: u64) -> Result<ContinuousTrainer, RunsError> {
-    Ok(ContinuousTrainer::new(config, task::obs::OBS_DIM, task::BOX_DIM, seed)?)
-}
-
-fn create_run(
-    new: &NewRun,
-    mut config: ContinuousConfig,
-    opts: &TrainOptions,
-) -> Result<(ContinuousTrainer, rundir::RunMeta), RunsError> {
-    if let Some(t) = new.total_timesteps {
-        config.total_timesteps = t;
-        config.validate().map_err(|source| RunsError::TotalTimesteps { source })?;
-    }
-    let actions = AgentConfig::Continuous(config.clone()).action_set(new.action_set.as_deref(), "train")?;
-    refuse_existing_run(&new.out)?;
-    // Before the directory exists: the trainer refuses a replay that cannot fit in memory.
-    let trainer = new_trainer(&config, new.seed).map_err(|e| match e {
-        RunsError::Agent(source) => RunsError::Config { path: new.config.clone(), source },
-        e => e,
-    })?;
-    let meta = create_run_dir(
-        new,
-        opts,
-        RunRecord {
-            actions,
-            trainer: trainer_name(&config),
-            training_conditions: agent::conditions::describe(None),
-            config_toml: &config.to_toml_string()?,
-        },
-    )?;
-    Ok((trainer, meta))
-}
-
-/// [`crate::train()`] of an actor-critic config (a new run's, or the resumed run's own).
-pub(crate) fn train_continuous(
-    target: &TrainTarget,
-    config: ContinuousConfig,
-    opts: &TrainOptions,
-    progress: &mut dyn Progress,
-    cancel: &AtomicBool,
-) -> Result<PathBuf, RunsError> {
-    let (dir, trainer, run_meta) = match target {
-        TrainTarget::Resume(dir) => {
-            let (trainer, meta) =
-                open_for_resume(dir, opts, progress, |meta| new_trainer(&config, meta.seed))?;
-            (dir.clone(), trainer, meta)
-        }
-        TrainTarget::New(new) => {
-            let (trainer, meta) = create_run(new, config, opts)?;
-            (new.out.clone(), trainer, meta)
-        }
-    };
-    // The run's own set, checked again: a run.json edited to a discrete set is refused.
-    AgentConfig::Continuous(trainer.config().clone()).action_set(Some(&run_meta.action_set), "train")?;
-    if opts.audit_every > 0 {
-        progress.note(&format!(
-            "the training audit log (--audit-every) is written for DQN runs only; this {} run writes none",
-            trainer.config().algorithm.name()
-        ));
-    }
-    let env = Tracked::new(PushBoxEnv::with_scene(load_scene(opts)?)?);
-    let eval_env = PushBoxEnv::with_scene(load_scene(opts)?)?;
-    let mut run = ContinuousRun {
-        trainer,
-        ends: env.ends.clone(),
-        env,
-        eval_env,
-        condition: Condition::nominal(),
-        critic_losses: Vec::new(),
-        qs: Vec::new(),
-        actor_losses: Vec::new(),
-        alphas: Vec::new(),
-        entropies: Vec::new(),
-        abs_td: Vec::new(),
-    };
-    drive(dir, &mut run, &run_meta, &["nominal".to_string()], opts, progress, cancel)
 }

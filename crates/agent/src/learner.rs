@@ -1,0 +1,522 @@
+//! The seam between the one training loop ([`crate::trainer::Trainer`]) and a learner.
+//!
+//! Why a trait: DQN and the actor-critics train the same way — rounds of environment steps,
+//! updates on multiples of `train_freq`, the sequential or pipelined collector, training
+//! conditions, the memory preflight, byte-exact save and resume — and differ only in how they
+//! act, how they update and which tensors their state holds. [`Learner`] is that difference.
+//! [`ActionSpace`] is the part that depends only on the action type (an index for
+//! [`gym::Env`], a vector in the box for [`ContinuousEnv`]): uniform random actions, the replay
+//! buffer's action column, the in-progress episode's actions in the state file. [`TrainEnv`]
+//! lets the loop step either kind of environment.
+//!
+//! Invariants an implementation keeps: exploration draws only from the generator the loop
+//! passes to [`Learner::explore`], an update's randomness only from the replay generator, so a
+//! run's bytes stay a function of config and seed; an [`Learner::Acting`] synced from the
+//! learner acts exactly as the learner would.
+
+use crate::checkpoint::{TensorReader, TensorWriter};
+use crate::config::Collector;
+use crate::continuous::{ContinuousEnv, ContinuousReplay, check_action};
+use crate::error::AgentError;
+use crate::prioritized::PrioritizedMeta;
+use crate::replay::{ReplayBuffer, ReplaySnapshot, TAG_LEN, Tag};
+use gym::Step;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::fmt::Debug;
+
+/// What the loop reads of a config.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LoopSettings {
+    /// Environment steps of the run.
+    pub total_timesteps: u64,
+    /// Uniformly random actions and no updates before this many steps.
+    pub learning_starts: u64,
+    /// A round ends on every multiple of this many steps.
+    pub train_freq: u64,
+    /// Gradient steps per training round.
+    pub gradient_steps: u64,
+    /// Sequential or pipelined collection.
+    pub collector: Collector,
+}
+
+/// A learner's config, as the loop and the state file need it.
+pub trait LearnerConfig: Clone + Debug + Send + Sync + Sized {
+    /// The learner it configures (so `Trainer::new(&config, …)` needs no type annotation).
+    type Learner: Learner<Config = Self>;
+    /// The loop's settings.
+    fn settings(&self) -> LoopSettings;
+    /// Transitions the replay buffer holds.
+    fn replay_capacity(&self) -> usize;
+    /// Refuses, before anything is allocated, a config that is invalid or whose replay cannot
+    /// fit in the available memory.
+    fn preflight(&self, obs_dim: usize, action_size: usize) -> Result<(), AgentError>;
+    /// The whole config as TOML (state files and checkpoints keep it).
+    fn to_toml(&self) -> Result<String, AgentError>;
+    /// Parses what [`LearnerConfig::to_toml`] wrote.
+    fn from_toml(text: &str) -> Result<Self, AgentError>;
+}
+
+/// The replay buffer of a learner.
+pub type Replay<L> = <<L as Learner>::Space as ActionSpace>::Replay;
+/// One owned action of a learner.
+pub type Action<L> = <<L as Learner>::Space as ActionSpace>::Owned;
+
+/// A learner the loop trains (see the module docs). DQN: [`crate::Dqn`]; DDPG, TD3 and SAC:
+/// [`crate::ActorCritic`].
+pub trait Learner: Clone + Debug + Send + Sized {
+    /// Its actions.
+    type Space: ActionSpace;
+    /// Its config.
+    type Config: LearnerConfig;
+    /// What the pipelined collector acts with: a copy of the acting part, synced each round.
+    type Acting: Clone + Debug + Send;
+    /// What one update measured.
+    type Stats: Copy + Debug;
+    /// The last update's minibatch and what was computed from it (audit records).
+    type View<'a>: Debug
+    where
+        Self: 'a;
+    /// Format tag of its trainer-state files.
+    const STATE_FORMAT: &'static str;
+
+    /// Fresh networks drawn from `init_seed`.
+    fn create(
+        config: &Self::Config,
+        obs_dim: usize,
+        action_size: usize,
+        init_seed: u64,
+    ) -> Result<Self, AgentError>;
+    /// The config it was built with.
+    fn config(&self) -> &Self::Config;
+    /// Observation length.
+    fn obs_dim(&self) -> usize;
+    /// Number of actions, or the action vector's length.
+    fn action_size(&self) -> usize;
+
+    /// The collecting action for `obs` after `env_steps` steps (the loop draws uniform actions
+    /// itself before `learning_starts`).
+    fn explore(
+        &mut self,
+        env_steps: u64,
+        rng: &mut ChaCha8Rng,
+        obs: &[f32],
+        out: &mut Action<Self>,
+    ) -> Result<(), AgentError>;
+    /// A copy of the acting part for the pipelined collector.
+    fn acting(&self) -> Self::Acting;
+    /// Brings `acting` to the learner's current parameters.
+    fn sync_acting(&self, acting: &mut Self::Acting);
+    /// [`Learner::explore`] with a synced copy.
+    fn explore_acting(
+        acting: &mut Self::Acting,
+        env_steps: u64,
+        rng: &mut ChaCha8Rng,
+        obs: &[f32],
+        out: &mut Action<Self>,
+    ) -> Result<(), AgentError>;
+
+    /// Called after each stored environment step with the step count (DQN's hard target sync).
+    fn after_env_step(&mut self, _env_steps: u64) {}
+    /// True when `replay` can provide a minibatch.
+    fn can_update(&self, replay: &Replay<Self>) -> bool;
+    /// One gradient step; `after_forward` is called once, when a helper may stop helping with
+    /// the forward passes (the pipelined collector then steps the environment).
+    fn update<F: FnOnce()>(
+        &mut self,
+        replay: &Replay<Self>,
+        rng: &mut ChaCha8Rng,
+        after_forward: F,
+    ) -> Self::Stats;
+    /// TD errors `y − Q(s, a)` of the last update's minibatch.
+    fn last_td_errors(&self) -> &[f32];
+    /// The last update's minibatch and values.
+    fn last_view(&self) -> Self::View<'_>;
+    /// Gradient steps taken.
+    fn gradient_steps(&self) -> u64;
+
+    /// The networks as a checkpoint (same weights, same bytes).
+    fn checkpoint_bytes(&self) -> Result<Vec<u8>, AgentError>;
+    /// Writes its networks and optimizer state (and anything beside `replay` it keeps) into
+    /// a trainer-state file; returns its part of the metadata.
+    fn write_state(&self, replay: &Replay<Self>, w: &mut TensorWriter) -> LearnerState;
+    /// Reads what [`Learner::write_state`] wrote into a freshly created learner.
+    fn read_state(
+        &mut self,
+        r: &TensorReader<'_>,
+        state: LearnerState,
+        replay: &Replay<Self>,
+    ) -> Result<(), AgentError>;
+}
+
+/// A learner's part of a trainer-state file's metadata (the loop places each key).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LearnerState {
+    /// Gradient steps taken.
+    pub gradient_steps: u64,
+    /// One optimizer's step count (DQN's `adam_step`).
+    pub adam_step: Option<u64>,
+    /// Several optimizers' step counts (the actor-critics' `adam_steps`).
+    pub adam_steps: Option<Vec<u64>>,
+    /// Prioritized replay's sampler state.
+    pub prioritized: Option<PrioritizedMeta>,
+}
+
+/// The action count or length in a state file, under the key each kind has always used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActionSize {
+    /// Discrete actions.
+    NActions(usize),
+    /// A box of actions.
+    ActionDim(usize),
+}
+
+/// The in-progress episode's actions in a state file's metadata.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LoggedActions {
+    /// The action indices themselves.
+    Actions(Vec<u32>),
+    /// Their count (the vectors are the `episode/actions` tensor).
+    Steps(usize),
+}
+
+/// An environment the loop can train on, with actions `A` ([`gym::Env`]: `usize`;
+/// [`ContinuousEnv`]: `[f32]`).
+pub trait TrainEnv<A: ?Sized> {
+    /// What [`TrainEnv::reset`] takes besides the seed.
+    type Condition;
+    /// Per-step detail.
+    type Info: Clone + Debug;
+    /// Error type for invalid input.
+    type Error: std::error::Error + Send + Sync + 'static;
+    /// Observation length.
+    fn obs_dim(&self) -> usize;
+    /// Number of actions, or the action vector's length.
+    fn action_size(&self) -> usize;
+    /// Starts an episode.
+    fn reset(&mut self, seed: u64, condition: &Self::Condition) -> Result<Vec<f32>, Self::Error>;
+    /// Applies one action.
+    fn step(&mut self, action: &A) -> Result<Step<Self::Info>, Self::Error>;
+}
+
+impl<E: gym::Env> TrainEnv<usize> for E {
+    type Condition = E::Condition;
+    type Info = E::Info;
+    type Error = E::Error;
+    fn obs_dim(&self) -> usize {
+        gym::Env::obs_dim(self)
+    }
+    fn action_size(&self) -> usize {
+        self.n_actions()
+    }
+    fn reset(&mut self, seed: u64, condition: &E::Condition) -> Result<Vec<f32>, E::Error> {
+        gym::Env::reset(self, seed, condition)
+    }
+    fn step(&mut self, action: &usize) -> Result<Step<E::Info>, E::Error> {
+        gym::Env::step(self, *action)
+    }
+}
+
+impl<E: ContinuousEnv> TrainEnv<[f32]> for E {
+    type Condition = E::Condition;
+    type Info = E::Info;
+    type Error = E::Error;
+    fn obs_dim(&self) -> usize {
+        ContinuousEnv::obs_dim(self)
+    }
+    fn action_size(&self) -> usize {
+        self.action_dim()
+    }
+    fn reset(&mut self, seed: u64, condition: &E::Condition) -> Result<Vec<f32>, E::Error> {
+        ContinuousEnv::reset(self, seed, condition)
+    }
+    fn step(&mut self, action: &[f32]) -> Result<Step<E::Info>, E::Error> {
+        ContinuousEnv::step(self, action)
+    }
+}
+
+/// What depends only on the action type (see the module docs). `size` is the number of
+/// actions or the vector's length.
+pub trait ActionSpace: 'static {
+    /// What the environment's step takes.
+    type Action: ?Sized;
+    /// One action, owned.
+    type Owned: Clone + Debug + Send;
+    /// The replay buffer with this action column.
+    type Replay: Clone + Debug + Send + Sync;
+    /// The in-progress episode's actions.
+    type Log: Clone + Debug + Default + Send;
+    /// What the size is called in errors (`n_actions`, `action_dim`).
+    const SIZE_NAME: &'static str;
+
+    /// A zero action.
+    fn zero(size: usize) -> Self::Owned;
+    /// The action as the environment takes it.
+    fn borrow(a: &Self::Owned) -> &Self::Action;
+    /// A uniformly random action into `out`.
+    fn random(rng: &mut ChaCha8Rng, size: usize, out: &mut Self::Owned);
+    /// Refuses an action the environment must not be given.
+    fn check(a: &Self::Owned, size: usize) -> Result<(), AgentError>;
+
+    /// Appends `a` to an episode's actions.
+    fn log_push(log: &mut Self::Log, a: &Self::Owned);
+    /// Steps in an episode's actions.
+    fn log_steps(log: &Self::Log, size: usize) -> usize;
+    /// Action `i` of an episode.
+    fn log_action(log: &Self::Log, i: usize, size: usize) -> &Self::Action;
+    /// Writes an episode's actions (tensors into `w`, the rest returned for the metadata).
+    fn write_log(log: &Self::Log, size: usize, w: &mut TensorWriter) -> LoggedActions;
+    /// Reads what [`ActionSpace::write_log`] wrote.
+    fn read_log(r: &TensorReader<'_>, logged: LoggedActions, size: usize) -> Result<Self::Log, AgentError>;
+    /// `size` as the metadata records it.
+    fn size_meta(size: usize) -> ActionSize;
+    /// The size the metadata records (an error if it is the other kind's).
+    fn size_from_meta(meta: ActionSize) -> Result<usize, AgentError>;
+
+    /// An empty buffer.
+    fn new_replay(capacity: usize, obs_dim: usize, size: usize) -> Self::Replay;
+    /// Stores one transition, tagged.
+    #[allow(clippy::too_many_arguments)]
+    fn push(
+        replay: &mut Self::Replay,
+        obs: &[f32],
+        a: &Self::Owned,
+        reward: f64,
+        next_obs: &[f32],
+        terminated: bool,
+        truncated: bool,
+        tag: Tag,
+    ) -> Result<(), AgentError>;
+    /// Writes the buffer (oldest first); returns `(head, len)`.
+    fn write_replay(replay: &Self::Replay, w: &mut TensorWriter) -> (usize, usize);
+    /// Reads what [`ActionSpace::write_replay`] wrote, at the same buffer indices.
+    fn read_replay(
+        r: &TensorReader<'_>,
+        capacity: usize,
+        obs_dim: usize,
+        size: usize,
+        head: usize,
+        len: usize,
+    ) -> Result<Self::Replay, AgentError>;
+}
+
+/// The shared buffer's tensors but the action column (one home for both spaces).
+fn write_snapshot(w: &mut TensorWriter, snap: &ReplaySnapshot, d: usize) {
+    let len = snap.rewards.len();
+    w.f32("replay/obs", vec![len, d], &snap.obs);
+    w.f32("replay/rewards", vec![len], &snap.rewards);
+    w.u8("replay/terminated", vec![len], &snap.terminated);
+    w.u8("replay/truncated", vec![len], &snap.truncated);
+    w.f32("replay/final_obs", vec![snap.final_obs.len() / d.max(1), d], &snap.final_obs);
+    w.f32("replay/tail_next_obs", vec![d], &snap.tail_next_obs);
+    w.u32("replay/tags", vec![snap.tags.len()], &snap.tags);
+}
+
+/// Reads what [`write_snapshot`] wrote, with `actions` for the action column.
+fn read_snapshot(
+    r: &TensorReader<'_>,
+    d: usize,
+    len: usize,
+    actions: Vec<u32>,
+) -> Result<ReplaySnapshot, AgentError> {
+    Ok(ReplaySnapshot {
+        obs: r.f32("replay/obs", &[len, d])?,
+        actions,
+        rewards: r.f32("replay/rewards", &[len])?,
+        terminated: r.u8("replay/terminated", len)?,
+        truncated: r.u8("replay/truncated", len)?,
+        final_obs: r.f32_rows("replay/final_obs", d)?,
+        tail_next_obs: r.f32("replay/tail_next_obs", &[d])?,
+        // State files from before training conditions hold (episode, step) pairs.
+        tags: r.u32("replay/tags", TAG_LEN * len).or_else(|_| r.u32("replay/tags", 2 * len))?,
+    })
+}
+
+/// [`gym::Env`]'s actions: an index in `0..n_actions`.
+#[derive(Debug, Clone, Copy)]
+pub struct DiscreteActions;
+
+impl ActionSpace for DiscreteActions {
+    type Action = usize;
+    type Owned = usize;
+    type Replay = ReplayBuffer;
+    type Log = Vec<usize>;
+    const SIZE_NAME: &'static str = "n_actions";
+
+    fn zero(_size: usize) -> usize {
+        0
+    }
+    fn borrow(a: &usize) -> &usize {
+        a
+    }
+    fn random(rng: &mut ChaCha8Rng, size: usize, out: &mut usize) {
+        *out = rng.random_range(0..size);
+    }
+    fn check(a: &usize, size: usize) -> Result<(), AgentError> {
+        debug_assert!(*a < size);
+        Ok(())
+    }
+    fn log_push(log: &mut Vec<usize>, a: &usize) {
+        log.push(*a);
+    }
+    fn log_steps(log: &Vec<usize>, _size: usize) -> usize {
+        log.len()
+    }
+    fn log_action(log: &Vec<usize>, i: usize, _size: usize) -> &usize {
+        &log[i]
+    }
+    fn write_log(log: &Vec<usize>, _size: usize, _w: &mut TensorWriter) -> LoggedActions {
+        LoggedActions::Actions(log.iter().map(|&a| a as u32).collect())
+    }
+    fn read_log(
+        _r: &TensorReader<'_>,
+        logged: LoggedActions,
+        _size: usize,
+    ) -> Result<Vec<usize>, AgentError> {
+        match logged {
+            LoggedActions::Actions(a) => Ok(a.into_iter().map(|a| a as usize).collect()),
+            LoggedActions::Steps(_) => Err(AgentError::Metadata("episode: no `actions`".into())),
+        }
+    }
+    fn size_meta(size: usize) -> ActionSize {
+        ActionSize::NActions(size)
+    }
+    fn size_from_meta(meta: ActionSize) -> Result<usize, AgentError> {
+        match meta {
+            ActionSize::NActions(n) => Ok(n),
+            ActionSize::ActionDim(_) => Err(AgentError::Metadata("no `n_actions`".into())),
+        }
+    }
+    fn new_replay(capacity: usize, obs_dim: usize, _size: usize) -> ReplayBuffer {
+        ReplayBuffer::new(capacity, obs_dim)
+    }
+    fn push(
+        replay: &mut ReplayBuffer,
+        obs: &[f32],
+        a: &usize,
+        reward: f64,
+        next_obs: &[f32],
+        terminated: bool,
+        truncated: bool,
+        tag: Tag,
+    ) -> Result<(), AgentError> {
+        replay.push(obs, *a, reward, next_obs, terminated, truncated)?;
+        // Provenance for audit records of sampled batches: (training episode, step in it, its
+        // training condition).
+        replay.tag_newest(tag);
+        Ok(())
+    }
+    fn write_replay(replay: &ReplayBuffer, w: &mut TensorWriter) -> (usize, usize) {
+        let snap = replay.snapshot();
+        let len = snap.actions.len();
+        write_snapshot(w, &snap, replay.obs_dim());
+        w.u32("replay/actions", vec![len], &snap.actions);
+        (replay.head(), len)
+    }
+    fn read_replay(
+        r: &TensorReader<'_>,
+        capacity: usize,
+        obs_dim: usize,
+        _size: usize,
+        head: usize,
+        len: usize,
+    ) -> Result<ReplayBuffer, AgentError> {
+        let snap = read_snapshot(r, obs_dim, len, r.u32("replay/actions", len)?)?;
+        ReplayBuffer::from_snapshot(capacity, obs_dim, head, &snap)
+    }
+}
+
+/// [`ContinuousEnv`]'s actions: `size` values in `[−1, 1]`.
+#[derive(Debug, Clone, Copy)]
+pub struct BoxActions;
+
+impl ActionSpace for BoxActions {
+    type Action = [f32];
+    type Owned = Vec<f32>;
+    type Replay = ContinuousReplay;
+    type Log = Vec<f32>;
+    const SIZE_NAME: &'static str = "action_dim";
+
+    fn zero(size: usize) -> Vec<f32> {
+        vec![0.0; size]
+    }
+    fn borrow(a: &Vec<f32>) -> &[f32] {
+        a
+    }
+    fn random(rng: &mut ChaCha8Rng, _size: usize, out: &mut Vec<f32>) {
+        for a in out.iter_mut() {
+            *a = rng.random_range(-1.0f32..=1.0);
+        }
+    }
+    fn check(a: &Vec<f32>, size: usize) -> Result<(), AgentError> {
+        check_action("trainer", a, size)
+    }
+    fn log_push(log: &mut Vec<f32>, a: &Vec<f32>) {
+        log.extend_from_slice(a);
+    }
+    fn log_steps(log: &Vec<f32>, size: usize) -> usize {
+        log.len() / size
+    }
+    fn log_action(log: &Vec<f32>, i: usize, size: usize) -> &[f32] {
+        &log[i * size..(i + 1) * size]
+    }
+    fn write_log(log: &Vec<f32>, size: usize, w: &mut TensorWriter) -> LoggedActions {
+        let steps = log.len() / size;
+        w.f32("episode/actions", vec![steps, size], log);
+        LoggedActions::Steps(steps)
+    }
+    fn read_log(r: &TensorReader<'_>, logged: LoggedActions, size: usize) -> Result<Vec<f32>, AgentError> {
+        match logged {
+            LoggedActions::Steps(steps) => r.f32("episode/actions", &[steps, size]),
+            LoggedActions::Actions(_) => Err(AgentError::Metadata("episode: no `steps`".into())),
+        }
+    }
+    fn size_meta(size: usize) -> ActionSize {
+        ActionSize::ActionDim(size)
+    }
+    fn size_from_meta(meta: ActionSize) -> Result<usize, AgentError> {
+        match meta {
+            ActionSize::ActionDim(k) => Ok(k),
+            ActionSize::NActions(_) => Err(AgentError::Metadata("no `action_dim`".into())),
+        }
+    }
+    fn new_replay(capacity: usize, obs_dim: usize, size: usize) -> ContinuousReplay {
+        ContinuousReplay::new(capacity, obs_dim, size)
+    }
+    fn push(
+        replay: &mut ContinuousReplay,
+        obs: &[f32],
+        a: &Vec<f32>,
+        reward: f64,
+        next_obs: &[f32],
+        terminated: bool,
+        truncated: bool,
+        tag: Tag,
+    ) -> Result<(), AgentError> {
+        replay.push(obs, a, reward, next_obs, terminated, truncated)?;
+        replay.tag_newest(tag);
+        Ok(())
+    }
+    fn write_replay(replay: &ContinuousReplay, w: &mut TensorWriter) -> (usize, usize) {
+        let (snap, actions) = replay.snapshot();
+        let len = snap.actions.len();
+        write_snapshot(w, &snap, replay.inner().obs_dim());
+        w.f32("replay/continuous_actions", vec![len, replay.action_dim()], &actions);
+        (replay.head(), len)
+    }
+    fn read_replay(
+        r: &TensorReader<'_>,
+        capacity: usize,
+        obs_dim: usize,
+        size: usize,
+        head: usize,
+        len: usize,
+    ) -> Result<ContinuousReplay, AgentError> {
+        let snap = read_snapshot(r, obs_dim, len, vec![0; len])?;
+        let actions = r.f32("replay/continuous_actions", &[len, size])?;
+        ContinuousReplay::from_snapshot(capacity, obs_dim, size, head, &snap, &actions)
+    }
+}
