@@ -17,7 +17,12 @@ use task::Condition;
 /// negative noise, an offset off the table) is an error naming `training_conditions[i].field`.
 /// Each constraint is an interval per field, so checking both bounds checks the whole range.
 pub fn check(config: &DqnConfig) -> Result<(), AgentError> {
-    let Some(list) = &config.training_conditions else { return Ok(()) };
+    check_list(config.training_conditions.as_deref())
+}
+
+/// [`check`] of a list of training conditions (an actor-critic config's too).
+pub fn check_list(conditions: Option<&[TrainingCondition]>) -> Result<(), AgentError> {
+    let Some(list) = conditions else { return Ok(()) };
     for (i, c) in list.iter().enumerate() {
         for (field, spec) in &c.fields {
             let at = format!("training_conditions[{i}].{field}");
@@ -81,7 +86,12 @@ pub struct TrainingSchedule {
 impl TrainingSchedule {
     /// The schedule of `config` for run seed `seed` (`config` validated and [`check`]ed).
     pub fn new(config: &DqnConfig, seed: u64) -> Self {
-        Self { conditions: config.training_conditions.clone(), seed }
+        Self::of(config.training_conditions.as_deref(), seed)
+    }
+
+    /// The schedule of a list of training conditions ([`check_list`]ed) for run seed `seed`.
+    pub fn of(conditions: Option<&[TrainingCondition]>, seed: u64) -> Self {
+        Self { conditions: conditions.map(<[TrainingCondition]>::to_vec), seed }
     }
 
     /// The run seed the draws are made for.

@@ -11,6 +11,8 @@
 //! critic, batch 256, τ = 0.005, γ = 0.99, [256, 256] networks, exploration noise 0.1, target
 //! noise 0.2 clipped at 0.5, delay 2; SAC: learned α from 1.0 to a target entropy of −|A|.
 
+use crate::conditions::TrainingCondition;
+use crate::config::Collector;
 use crate::error::AgentError;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -201,6 +203,15 @@ pub struct ContinuousConfig {
     /// SAC's keys (only with `algorithm = "sac"`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sac: Option<SacConfig>,
+    /// `sequential` or `pipelined`, as DQN's ([`Collector`]). Absent = sequential, and then not
+    /// written, so the configs of before the key keep their bytes.
+    #[serde(default, skip_serializing_if = "Collector::is_sequential")]
+    pub collector: Collector,
+    /// The distribution of training episodes' conditions, as DQN's (`[[training_conditions]]`,
+    /// [`crate::conditions`]); absent = every episode nominal. Last: TOML writes arrays of
+    /// tables after every other key.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub training_conditions: Option<Vec<TrainingCondition>>,
 }
 
 fn d_total() -> u64 {
@@ -435,6 +446,9 @@ impl ContinuousConfig {
                 "sac.log_std_max",
                 "must be finite and > log_std_min",
             )?;
+        }
+        if let Some(c) = &self.training_conditions {
+            crate::conditions::validate(c)?;
         }
         Ok(())
     }

@@ -662,7 +662,7 @@ impl crate::learner::LearnerConfig for ContinuousConfig {
             learning_starts: self.learning_starts,
             train_freq: self.train_freq,
             gradient_steps: self.gradient_steps,
-            collector: crate::config::Collector::Sequential,
+            collector: self.collector,
         }
     }
     fn replay_capacity(&self) -> usize {

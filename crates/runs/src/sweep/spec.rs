@@ -250,9 +250,11 @@ impl Sweep {
             let at = format!("variant {name} (base config {})", base_path.display());
             let text = toml::to_string(&table).map_err(|e| ctx_by(at.clone(), e.into()))?;
             let config = AgentConfig::from_toml_str(&text).map_err(|e| ctx_by(at.clone(), e.into()))?;
-            if let AgentConfig::Dqn(dqn) = &config {
-                crate::conditions::check(dqn).map_err(|e| ctx_by(at.clone(), e.into()))?;
-            }
+            let conditions = match &config {
+                AgentConfig::Dqn(c) => c.training_conditions.as_deref(),
+                AgentConfig::Continuous(c) => c.training_conditions.as_deref(),
+            };
+            crate::conditions::check_list(conditions).map_err(|e| ctx_by(at.clone(), e.into()))?;
             let action_set =
                 config.action_set(set_name.as_deref(), "sweep").map_err(|e| ctx_by(at.clone(), e.into()))?;
             variants.push(Variant { name, config, action_set });

@@ -1,5 +1,5 @@
 //! DDPG's, TD3's and SAC's part of a training run (`agent::continuous` on push-v1's
-//! `planar-box`): the trainer (one nominal condition per run), its update statistics
+//! `planar-box`): the trainer (training conditions and collectors as DQN's), its update statistics
 //! (`losses/qf_loss`, `losses/actor_loss`, `losses/q_values`; SAC adds `losses/alpha` and
 //! `losses/entropy`), and the greedy actor the evaluations roll out (the deterministic actor;
 //! SAC's mean action). Everything else a run does is the driver's ([`super`]).
@@ -21,6 +21,7 @@ use super::run::{
     Ends, Episodes, EvalSummary, GreedyRollout, JsonMap, Tracked, TrainingRun, claim_success,
     insert_td_error_quantiles, load_scene, mean, tuning_eval,
 };
+use crate::conditions::TrainingSchedule;
 use crate::continuous::PushBoxEnv;
 use crate::{AgentConfig, Progress, RunsError};
 
@@ -71,8 +72,8 @@ pub(crate) struct ActorCriticRun {
     env: Tracked<PushBoxEnv>,
     ends: Ends,
     eval_env: PushBoxEnv,
-    /// Every training episode's (one per run: the trainer takes no schedule).
-    condition: Condition,
+    /// Which condition each training episode resets under.
+    schedule: TrainingSchedule,
     critic_losses: Vec<f64>,
     qs: Vec<f64>,
     actor_losses: Vec<f64>,
@@ -95,8 +96,8 @@ impl TrainingRun for ActorCriticRun {
     fn config_toml(config: &ContinuousConfig) -> Result<String, AgentError> {
         config.to_toml_string()
     }
-    fn describe_conditions(_config: &ContinuousConfig) -> String {
-        agent::conditions::describe(None)
+    fn describe_conditions(config: &ContinuousConfig) -> String {
+        agent::conditions::describe(config.training_conditions.as_deref())
     }
     fn action_set(config: &ContinuousConfig, name: Option<&str>) -> Result<ActionSet, RunsError> {
         AgentConfig::Continuous(config.clone()).action_set(name, "train")
@@ -106,7 +107,9 @@ impl TrainingRun for ActorCriticRun {
         _actions: ActionSet,
         seed: u64,
     ) -> Result<ContinuousTrainer, AgentError> {
-        ContinuousTrainer::new(config, task::obs::OBS_DIM, task::BOX_DIM, seed)
+        let trainer = ContinuousTrainer::new(config, task::obs::OBS_DIM, task::BOX_DIM, seed)?;
+        crate::conditions::check_list(config.training_conditions.as_deref())?;
+        Ok(trainer)
     }
     fn restart_trainer(config: &ContinuousConfig, meta: &RunMeta) -> Result<ContinuousTrainer, RunsError> {
         Ok(ContinuousTrainer::new(config, task::obs::OBS_DIM, task::BOX_DIM, meta.seed)?)
@@ -126,6 +129,11 @@ impl TrainingRun for ActorCriticRun {
                 trainer.config().algorithm.name()
             ));
         }
+        let conditions = trainer.config().training_conditions.as_deref();
+        let schedule = TrainingSchedule::of(conditions, meta.seed);
+        if conditions.is_some() {
+            progress.note(&format!("training conditions: {}", meta.training_conditions));
+        }
         let env = Tracked::new(PushBoxEnv::with_scene(load_scene(opts)?)?);
         let eval_env = PushBoxEnv::with_scene(load_scene(opts)?)?;
         Ok(ActorCriticRun {
@@ -133,7 +141,7 @@ impl TrainingRun for ActorCriticRun {
             ends: env.ends.clone(),
             env,
             eval_env,
-            condition: Condition::nominal(),
+            schedule,
             critic_losses: Vec::new(),
             qs: Vec::new(),
             actor_losses: Vec::new(),
@@ -150,14 +158,14 @@ impl TrainingRun for ActorCriticRun {
         self.trainer.config().total_timesteps
     }
     fn component_names(&self) -> Vec<String> {
-        vec![agent::conditions::NOMINAL.to_string()]
+        self.schedule.component_names()
     }
     fn advance(&mut self, boundary: u64, episodes: &mut Episodes) -> Result<(), RunsError> {
         let Self {
             trainer,
             env,
             ends,
-            condition,
+            schedule,
             critic_losses,
             qs,
             actor_losses,
@@ -166,7 +174,7 @@ impl TrainingRun for ActorCriticRun {
             abs_td,
             ..
         } = self;
-        trainer.run_until(env, condition, boundary, |ev| match ev {
+        trainer.run_until_scheduled(env, schedule, boundary, |ev| match ev {
             ContinuousEvent::Update { stats, td_errors, .. } => {
                 critic_losses.push(f64::from(stats.critic_loss));
                 qs.push(f64::from(stats.mean_q));
@@ -212,6 +220,6 @@ impl TrainingRun for ActorCriticRun {
         tuning_eval(&mut ActorRollout { learner: &mut learner, env: &mut self.eval_env }, seeds)
     }
     fn training_conditions(&self) -> String {
-        agent::conditions::describe(None)
+        agent::conditions::describe(self.trainer.config().training_conditions.as_deref())
     }
 }
