@@ -4,10 +4,10 @@
 //! Why a crate of its own, depending only on `gym`: the learner is tested on small MDPs whose
 //! true Q is known, and the same code then trains push-v1; nothing here knows about MuJoCo.
 //!
-//! Entry points: [`DqnConfig`] (TOML), [`Trainer`] (the one loop, resume, over any
-//! [`Learner`]), [`checkpoint`] (network
-//! files), [`GreedyPolicy`] (evaluation), [`Dqn::audit`] (per-transition TD detail) and
-//! [`bench`] (update timing and the GEMM floor).
+//! Entry points: [`DqnConfig`] (TOML), [`Trainer`] (the one loop and resume, over any
+//! [`Learner`]: DQN, or the actor-critics of [`continuous`]), [`checkpoint`] (network files),
+//! [`GreedyPolicy`] (evaluation), [`Dqn::audit`] (per-transition TD detail) and [`bench`]
+//! (update timing and the GEMM floor).
 
 pub mod adam;
 pub mod bellman;

@@ -3,7 +3,7 @@
 //! Why here: `agent::continuous::ContinuousEnv` is the seam DDPG, TD3 and SAC train on, and
 //! `task::PushEnv::step_continuous` is push-v1's `planar-box`; neither crate may know the other,
 //! so the driver that knows both joins them. Training and evaluating these learners through
-//! `pushbench train` (`train_continuous`) and `bench train` drive the learners through this
+//! `pushbench train` (`train::actor_critic`) and `bench train` drive the learners through this
 //! adapter; `pushbench eval` plays the same `planar-box` through the evaluator.
 
 use agent::continuous::ContinuousEnv;

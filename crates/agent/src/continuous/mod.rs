@@ -15,7 +15,8 @@
 //!
 //! The seam for environments is [`ContinuousEnv`]: [`gym::Env`] steps with an action index, so
 //! it cannot carry a vector; push-v1's `planar-box` action set implements this trait. The
-//! training loop is DQN's ([`crate::Trainer`] over [`crate::learner::Learner`]).
+//! training loop is the one every learner runs ([`crate::Trainer`] over
+//! [`crate::learner::Learner`]: collectors, training conditions, save and resume).
 
 pub mod bench;
 pub mod checkpoint;
