@@ -11,6 +11,8 @@
 //! critic, batch 256, τ = 0.005, γ = 0.99, [256, 256] networks, exploration noise 0.1, target
 //! noise 0.2 clipped at 0.5, delay 2; SAC: learned α from 1.0 to a target entropy of −|A|.
 
+use crate::conditions::TrainingCondition;
+use crate::config::Collector;
 use crate::error::AgentError;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -201,6 +203,15 @@ pub struct ContinuousConfig {
     /// SAC's keys (only with `algorithm = "sac"`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sac: Option<SacConfig>,
+    /// `sequential` or `pipelined`, as DQN's ([`Collector`]). Absent = sequential, and then not
+    /// written, so the configs of before the key keep their bytes.
+    #[serde(default, skip_serializing_if = "Collector::is_sequential")]
+    pub collector: Collector,
+    /// The distribution of training episodes' conditions, as DQN's (`[[training_conditions]]`,
+    /// [`crate::conditions`]); absent = every episode nominal. Last: TOML writes arrays of
+    /// tables after every other key.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub training_conditions: Option<Vec<TrainingCondition>>,
 }
 
 fn d_total() -> u64 {
@@ -436,6 +447,9 @@ impl ContinuousConfig {
                 "must be finite and > log_std_min",
             )?;
         }
+        if let Some(c) = &self.training_conditions {
+            crate::conditions::validate(c)?;
+        }
         Ok(())
     }
 
@@ -478,6 +492,29 @@ impl ContinuousConfig {
                     },
                 }
             }
+        }
+    }
+
+    /// Refuses a replay that cannot fit in `available` bytes ([`Self::peak_memory_bytes`]);
+    /// `None` (unknown) passes.
+    pub fn check_memory(
+        &self,
+        obs_dim: usize,
+        action_dim: usize,
+        available: Option<u64>,
+    ) -> Result<(), AgentError> {
+        let needed = self.peak_memory_bytes(obs_dim, action_dim);
+        match available {
+            Some(available) if needed.is_none_or(|n| n > available) => Err(AgentError::InsufficientMemory {
+                field: "replay.capacity".into(),
+                needed: needed.map_or_else(|| "more than 18 EB".into(), |n| format!("{n} B")),
+                available: format!("{available} B"),
+                detail: format!(
+                    "{} transitions of {obs_dim} f32 observations and {action_dim} f32 actions, held 3× at a save",
+                    self.replay.capacity
+                ),
+            }),
+            _ => Ok(()),
         }
     }
 
