@@ -1,4 +1,6 @@
-//! `pushbench bench`: speed, always as a ratio to a floor measured in the same run.
+//! `pushbench bench`: speed, always as a ratio to a floor measured in the same run. The
+//! measurements are `runs::bench`'s and `agent::bench`'s; this module runs them (the floors in a
+//! child process where the thread count must differ) and prints the tables.
 //!
 //! `bench env`: the physics floor is 20 bare `mj_step`s per action on the same model, replaying
 //! exactly the targets and resets the environment run used; the env's step adds observation,
@@ -23,16 +25,13 @@
 //! physics of random `planar-box` episodes plus the config's own update (whole policy-delay
 //! cycles) × `gradient_steps` ÷ `train_freq`, then SB3's DDPG/TD3/SAC with the config's
 //! hyperparameters (examples/sb3_continuous.py's mapping) on `pushbench/Push-v1` with
-//! `action_set="planar-box"` and on the pure-Python env's `planar-box`. The actor-critic trainer has no pipelined collector, so its one floor is
-//! the sequential one. One table holds every figure; `--train-freq` overrides the config's for
+//! `action_set="planar-box"` and on the pure-Python env's `planar-box`. Its one floor is the
+//! sequential one (the shipped actor-critic configs collect sequentially). One table holds every figure; `--train-freq` overrides the config's for
 //! pushbench and SB3 alike (the configs train every step; the issue-13 table's DQN every 4).
-
-use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::{Subcommand, ValueEnum};
-use gym::{Env, Policy};
-use task::{ActionSet, BoxPolicy, BoxRandomPolicy, Condition, PushEnv, RandomPolicy, Start, VecEnv};
+use task::ActionSet;
 
 #[derive(Subcommand, Debug)]
 pub enum BenchCommand {
@@ -130,62 +129,6 @@ pub enum Format {
     Text,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
-/// One recorded episode: its start, and the position target after each action.
-struct Episode {
-    start: Start,
-    actions: Vec<usize>,
-    targets: Vec<[f64; 3]>,
-}
-
-fn record(total: usize) -> Result<Vec<Episode>> {
-    record_on(ActionSet::Planar9, total)
-}
-
-/// `total` actions of uniformly random episodes on `set` (`planar-box`: `BoxRandomPolicy`,
-/// whose episodes keep no action ids), recorded for a physics replay.
-fn record_on(set: ActionSet, total: usize) -> Result<Vec<Episode>> {
-    let mut env = PushEnv::with_scene(sim::Sim::load_default()?, set)?;
-    let mut discrete = (!set.is_continuous()).then(|| RandomPolicy::new(set));
-    let mut continuous = BoxRandomPolicy::new();
-    let cond = Condition::nominal();
-    let mut episodes = Vec::new();
-    let (mut n, mut seed) = (0, 0u64);
-    while n < total {
-        let start = PushEnv::draw_start(seed, &cond);
-        let mut o = env.reset_to(&start, &cond, seed)?;
-        let mut ep = Episode { start, actions: vec![], targets: vec![] };
-        match &mut discrete {
-            Some(policy) => policy.reset(seed),
-            None => continuous.reset(seed),
-        }
-        while n < total {
-            let s = match &mut discrete {
-                Some(policy) => {
-                    let a = policy.act(&o);
-                    ep.actions.push(a);
-                    env.step(a)?
-                }
-                None => env.step_continuous(&continuous.act(&o))?,
-            };
-            ep.targets.push(env.sim().gripper_target());
-            n += 1;
-            let done = s.done();
-            o = s.obs;
-            if done {
-                break;
-            }
-        }
-        episodes.push(ep);
-        seed += 1;
-    }
-    Ok(episodes)
-}
-
 /// What `bench train` times, and how long.
 #[derive(Debug, Clone, Copy)]
 struct Window {
@@ -237,112 +180,16 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
             }
         }
         BenchCommand::Floor { config, iters, physics_actions } => {
-            let floor = measure_floor(&config, iters.max(1), physics_actions.max(1))?;
+            let floor = runs::bench::measure_floor(&config, iters.max(1), physics_actions.max(1))?;
             println!("{}", serde_json::to_string(&floor)?);
             Ok(())
         }
     }
 }
 
-/// Mean seconds of 20 raw `mj_step` per action, replaying `episodes` (their starts and
-/// position targets) on a bare model: the physics floor.
-fn raw_physics_seconds(episodes: &[Episode], total: usize) -> Result<f64> {
-    let mut sim = sim::Sim::load_default()?;
-    let t = Instant::now();
-    for ep in episodes {
-        sim.set_initial_state(&ep.start);
-        for target in &ep.targets {
-            sim.set_gripper_target(*target);
-            sim.step_raw(sim::PHYSICS_STEPS_PER_ACTION);
-        }
-    }
-    Ok(t.elapsed().as_secs_f64() / total as f64)
-}
-
 fn bench_env(total: usize, repeats: usize, n_envs: usize) -> Result<()> {
-    let episodes = record(total)?;
-    let cond = Condition::nominal();
-    let mut env = PushEnv::new()?;
-    let (mut raw, mut wrapped) = (Vec::new(), Vec::new());
-    for _ in 0..repeats {
-        raw.push(raw_physics_seconds(&episodes, total)?);
-        let t = Instant::now();
-        for (seed, ep) in episodes.iter().enumerate() {
-            env.reset_to(&ep.start, &cond, seed as u64)?;
-            for &a in &ep.actions {
-                std::hint::black_box(env.step(a)?);
-            }
-        }
-        wrapped.push(t.elapsed().as_secs_f64() / total as f64);
-    }
-    let (raw, wrapped) = (median(raw), median(wrapped));
-
-    let vec_throughput = |threads: usize| -> Result<f64> {
-        let mut v = VecEnv::new(n_envs, threads, ActionSet::Planar9)?;
-        let conds = vec![cond.clone(); n_envs];
-        let mut seeds: Vec<u64> = (0..n_envs as u64).collect();
-        v.reset_all(&seeds, &conds)?;
-        let mut policies: Vec<RandomPolicy> =
-            (0..n_envs).map(|_| RandomPolicy::new(ActionSet::Planar9)).collect();
-        for (p, s) in policies.iter_mut().zip(&seeds) {
-            p.reset(*s);
-        }
-        let mut obs = vec![vec![0.0f32; task::obs::OBS_DIM]; n_envs];
-        let rounds = (total / n_envs).max(1);
-        let mut samples = Vec::new();
-        for _ in 0..repeats {
-            let t = Instant::now();
-            for _ in 0..rounds {
-                let acts: Vec<usize> = policies.iter_mut().zip(&obs).map(|(p, o)| p.act(o)).collect();
-                for (i, s) in v.step_all(&acts).into_iter().enumerate() {
-                    let s = s?;
-                    if s.done() {
-                        seeds[i] += n_envs as u64;
-                        obs[i] = v.reset_one(i, seeds[i], &cond)?;
-                        policies[i].reset(seeds[i]);
-                    } else {
-                        obs[i] = s.obs;
-                    }
-                }
-            }
-            samples.push((rounds * n_envs) as f64 / t.elapsed().as_secs_f64());
-        }
-        Ok(median(samples))
-    };
-    let one = vec_throughput(1)?;
-    let two = vec_throughput(2)?;
-    // The machine's own 2-core ceiling, measured now: raw physics on 1 vs 2 independent threads.
-    let raw_rate = |threads: usize| -> Result<f64> {
-        let per = (total / threads).max(1);
-        let mut samples = Vec::new();
-        for _ in 0..repeats {
-            let t = Instant::now();
-            std::thread::scope(|s| -> Result<()> {
-                let handles: Vec<_> = (0..threads)
-                    .map(|k| {
-                        s.spawn(move || -> Result<()> {
-                            let mut sim = sim::Sim::load_default()?;
-                            sim.set_initial_state(&PushEnv::draw_start(k as u64, &Condition::nominal()));
-                            for i in 0..per {
-                                let x = 0.1 * ((i % 20) as f64 / 10.0 - 1.0);
-                                sim.set_gripper_target([x, -0.15, 0.025]);
-                                sim.step_raw(sim::PHYSICS_STEPS_PER_ACTION);
-                            }
-                            Ok(())
-                        })
-                    })
-                    .collect();
-                for h in handles {
-                    h.join().expect("bench thread")?;
-                }
-                Ok(())
-            })?;
-            samples.push((per * threads) as f64 / t.elapsed().as_secs_f64());
-        }
-        Ok(median(samples))
-    };
-    let ceiling = raw_rate(2)? / raw_rate(1)?;
-
+    let runs::bench::EnvRates { raw_s: raw, env_s: wrapped, vec_one: one, vec_two: two, ceiling } =
+        runs::bench::env_rates(total, repeats, n_envs)?;
     println!(
         "pushbench bench env — {total} actions × {repeats} passes (median), MuJoCo {}",
         sim::MUJOCO_VERSION
@@ -426,10 +273,10 @@ fn bench_agent(
     }
 
     // End to end: the real trainer on push-v1.
-    let (cfg, sps) = training_sps(config, None, |c| train_steps.max(c.learning_starts + 1000))?;
+    let (cfg, sps) = runs::bench::training_sps(config, None, |c| train_steps.max(c.learning_starts + 1000))?;
     // Floors: physics alone (20 raw mj_step per env step), and updates alone.
-    let episodes = record(2000)?;
-    let physics_us = raw_physics_seconds(&episodes, 2000)? * 1e6;
+    let episodes = runs::bench::record_random_episodes(ActionSet::Planar9, 2000)?;
+    let physics_us = runs::bench::raw_physics_seconds(&episodes, 2000)? * 1e6;
     // The update floor is measured for the configuration being trained (its network and
     // batch), not the [256, 256] row above, unless that is the same.
     let update_us = if cfg.hidden == [256, 256] && cfg.batch_size == 256 {
@@ -451,8 +298,8 @@ fn bench_agent(
     // The actor-critics end to end: ContinuousTrainer on planar-box, each against its own
     // floor (physics of random planar-box episodes + its config's update ÷ train_freq).
     if !continuous_configs.is_empty() {
-        let box_episodes = record_on(ActionSet::PlanarBox, 2000)?;
-        let box_physics_us = raw_physics_seconds(&box_episodes, 2000)? * 1e6;
+        let box_episodes = runs::bench::record_random_episodes(ActionSet::PlanarBox, 2000)?;
+        let box_physics_us = runs::bench::raw_physics_seconds(&box_episodes, 2000)? * 1e6;
         for path in continuous_configs {
             let ccfg = match runs::AgentConfig::from_toml_file(path)? {
                 runs::AgentConfig::Continuous(c) => c,
@@ -460,7 +307,7 @@ fn bench_agent(
                     bail!("--continuous-configs: {} is a DQN config, not DDPG/TD3/SAC", path.display())
                 }
             };
-            let sps = continuous_training_sps(&ccfg, continuous_train_steps)?;
+            let sps = runs::bench::continuous_training_sps(&ccfg, continuous_train_steps)?;
             let update_us =
                 agent::continuous::bench::time_continuous_updates_for(&ccfg, obs, task::BOX_DIM, iters)?
                     .us_per_update;
@@ -484,69 +331,12 @@ fn bench_agent(
     Ok(())
 }
 
-/// The trainer's env steps/s on push-v1 (nominal, seed 0) for `config` run for
-/// `total_steps(config)` env steps (also the ε schedule's horizon), timed after
-/// `learning_starts + 500` warm-up steps (updates running by then), with the product threads
-/// this process was given; `train_freq` replaces the config's. Returns the config as run and
-/// the rate.
-fn training_sps(
-    config: &std::path::Path,
-    train_freq: Option<u64>,
-    total_steps: impl Fn(&agent::DqnConfig) -> u64,
-) -> Result<(agent::DqnConfig, f64)> {
-    let mut cfg = agent::DqnConfig::from_toml_file(config)?;
-    if let Some(f) = train_freq {
-        cfg.train_freq = f;
-    }
-    let warm = cfg.learning_starts + 500;
-    cfg.total_timesteps = total_steps(&cfg).max(warm + 1000);
-    let mut env = PushEnv::new()?;
-    let mut trainer = agent::Trainer::new(&cfg, task::obs::OBS_DIM, ActionSet::Planar9.len(), 0)?;
-    trainer.run_until(&mut env, &cond_nominal(), warm, |_| {})?;
-    let t = Instant::now();
-    trainer.run_until(&mut env, &cond_nominal(), cfg.total_timesteps, |_| {})?;
-    let sps = (cfg.total_timesteps - warm) as f64 / t.elapsed().as_secs_f64();
-    Ok((cfg, sps))
-}
-
-/// What one `bench floor` process measured.
-#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
-struct Floor {
-    /// Product threads of the process (1 when `bench train` runs it).
-    gemm_threads: usize,
-    /// µs of 20 raw `mj_step` per action.
-    physics_us: f64,
-    /// µs of one update of the config's learner.
-    update_us: f64,
-}
-
-/// The physics of random episodes on the config's action set (DQN: planar-9; DDPG/TD3/SAC:
-/// planar-box) and one update of the config's learner (actor-critics: the mean over whole
-/// policy-delay cycles), in this process.
-fn measure_floor(config: &std::path::Path, iters: usize, physics_actions: usize) -> Result<Floor> {
-    let (set, update_us) = match runs::AgentConfig::from_toml_file(config)? {
-        runs::AgentConfig::Dqn(cfg) => {
-            let t =
-                agent::bench::time_updates_for(&cfg, task::obs::OBS_DIM, ActionSet::Planar9.len(), iters)?;
-            (ActionSet::Planar9, t.us_per_update)
-        }
-        runs::AgentConfig::Continuous(cfg) => {
-            let t = agent::continuous::bench::time_continuous_updates_for(
-                &cfg,
-                task::obs::OBS_DIM,
-                task::BOX_DIM,
-                iters,
-            )?;
-            (ActionSet::PlanarBox, t.us_per_update)
-        }
-    };
-    let episodes = record_on(set, physics_actions)?;
-    let physics_us = raw_physics_seconds(&episodes, physics_actions)? * 1e6;
-    Ok(Floor { gemm_threads: runs::gemm_threads::in_effect(), physics_us, update_us })
-}
-
 /// Runs `bench floor` in a child process with one product thread.
-fn floor_in_child(config: &std::path::Path, iters: usize, physics_actions: usize) -> Result<Floor> {
+fn floor_in_child(
+    config: &std::path::Path,
+    iters: usize,
+    physics_actions: usize,
+) -> Result<runs::bench::Floor> {
     let exe = std::env::current_exe().context("locating the pushbench executable")?;
     let out = std::process::Command::new(&exe)
         .args(["bench", "floor", "--config"])
@@ -632,7 +422,7 @@ fn bench_train(config: &std::path::Path, window: &Window, python: Option<&std::p
     let Window { steps, iters, physics_actions, sb3_steps, train_freq, torch_threads } = *window;
     let threads = runs::gemm_threads::in_effect();
     let before = floor_in_child(config, iters, physics_actions)?;
-    let (cfg, sps) = training_sps(config, train_freq, |c| c.learning_starts + 500 + steps)?;
+    let (cfg, sps) = runs::bench::training_sps(config, train_freq, |c| c.learning_starts + 500 + steps)?;
     let after = floor_in_child(config, iters, physics_actions)?;
     let physics_us = before.physics_us.min(after.physics_us);
     let update_us = before.update_us.min(after.update_us);
@@ -688,7 +478,7 @@ fn bench_train(config: &std::path::Path, window: &Window, python: Option<&std::p
     let rates = sb3_rates(python, script, config, sb3_steps, torch_threads, train_freq)?;
     // The training again, after SB3: the peer figures are bracketed by two of ours, so a change
     // of load on a shared machine shows as a spread instead of biasing the ratio unseen.
-    let (_, sps_after) = training_sps(config, train_freq, |c| c.learning_starts + 500 + steps)?;
+    let (_, sps_after) = runs::bench::training_sps(config, train_freq, |c| c.learning_starts + 500 + steps)?;
     let bracket = (sps + sps_after) / 2.0;
     println!();
     println!(
@@ -711,22 +501,6 @@ fn bench_train(config: &std::path::Path, window: &Window, python: Option<&std::p
     Ok(())
 }
 
-/// `ContinuousTrainer`'s env steps/s on `PushBoxEnv` (nominal push-v1, `planar-box`, seed 0)
-/// over `steps` env steps timed after `learning_starts + 500` warm-up steps (updates running by
-/// then), with the product threads this process was given: the loop `pushbench train` drives
-/// for an actor-critic config, without its periodic evaluations and logs (as for DQN).
-fn continuous_training_sps(cfg: &agent::continuous::ContinuousConfig, steps: u64) -> Result<f64> {
-    let mut cfg = cfg.clone();
-    let warm = cfg.learning_starts + 500;
-    cfg.total_timesteps = warm + steps;
-    let mut env = runs::continuous::PushBoxEnv::new()?;
-    let mut trainer = agent::continuous::ContinuousTrainer::new(&cfg, task::obs::OBS_DIM, task::BOX_DIM, 0)?;
-    trainer.run_until(&mut env, &cond_nominal(), warm, |_| {})?;
-    let t = Instant::now();
-    trainer.run_until(&mut env, &cond_nominal(), cfg.total_timesteps, |_| {})?;
-    Ok(steps as f64 / t.elapsed().as_secs_f64())
-}
-
 /// `bench train` of a DDPG/TD3/SAC config: floor parts (child process, one product thread),
 /// the training window, SB3 on both envs' planar-box, the training window again; then one table
 /// of figures all measured here.
@@ -745,7 +519,7 @@ fn bench_train_continuous(
     let algorithm = cfg.algorithm.name().to_uppercase();
     let threads = runs::gemm_threads::in_effect();
     let before = floor_in_child(config, iters, physics_actions)?;
-    let sps = continuous_training_sps(&cfg, steps)?;
+    let sps = runs::bench::continuous_training_sps(&cfg, steps)?;
     let after = floor_in_child(config, iters, physics_actions)?;
 
     let script = std::path::Path::new("scripts/bench_python.py");
@@ -757,7 +531,7 @@ fn bench_train_continuous(
             Some(why) => Err(format!("SKIPPED: {why}")),
             None => {
                 let rates = sb3_rates(python, script, config, sb3_steps, torch_threads, train_freq)?;
-                let sps_after = continuous_training_sps(&cfg, steps)?;
+                let sps_after = runs::bench::continuous_training_sps(&cfg, steps)?;
                 Ok((rates, sps_after))
             }
         },
@@ -843,8 +617,4 @@ fn bench_train_continuous(
         before.physics_us, after.physics_us, before.update_us, after.update_us
     );
     Ok(())
-}
-
-fn cond_nominal() -> Condition {
-    Condition::nominal()
 }

@@ -16,6 +16,7 @@
 //! cancellation is an `&AtomicBool` that the drivers poll (set it from a signal handler).
 
 pub mod agent_config;
+pub mod bench;
 pub mod conditions;
 pub mod continuous;
 mod error;
