@@ -189,7 +189,7 @@ pub trait TrainEnv<A: ?Sized> {
     /// What [`TrainEnv::reset`] takes besides the seed.
     type Condition;
     /// Per-step detail.
-    type Info: Clone + Debug;
+    type Info: Clone + Debug + Send;
     /// Error type for invalid input.
     type Error: std::error::Error + Send + Sync + 'static;
     /// Observation length.

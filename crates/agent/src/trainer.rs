@@ -52,9 +52,10 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 /// Format tag of DQN trainer-state files.
 pub const TRAINER_STATE_FORMAT: &str = "pushbench-dqn-trainer-state-v1";
 
-/// A finished training episode.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct EpisodeSummary {
+/// A finished training episode, with the info of the step that ended it (`I`: the env's
+/// [`TrainEnv::Info`]; push-v1's says how the task ended it, success or otherwise).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeSummary<I = ()> {
     /// 0-based index among training episodes.
     pub index: u64,
     /// Its reset seed.
@@ -69,13 +70,15 @@ pub struct EpisodeSummary {
     pub env_steps: u64,
     /// Its training condition's tag (what the [`ConditionSchedule`] returned for it).
     pub condition: u32,
+    /// The info of its last step.
+    pub last_info: I,
 }
 
 /// What [`Trainer::run_until`] reports to its callback as it goes.
 #[derive(Debug)]
-pub enum TrainEvent<'a, L: Learner + 'a = Dqn> {
+pub enum TrainEvent<'a, L: Learner + 'a = Dqn, I = ()> {
     /// An episode ended.
-    EpisodeEnd(EpisodeSummary),
+    EpisodeEnd(EpisodeSummary<I>),
     /// A gradient step was done.
     Update {
         /// Its statistics.
@@ -399,7 +402,7 @@ impl<L: Learner> Trainer<L> {
     where
         E: TrainEnv<<L::Space as ActionSpace>::Action> + Send,
         E::Condition: Clone + Sync,
-        F: FnMut(TrainEvent<'_, L>),
+        F: FnMut(TrainEvent<'_, L, E::Info>),
     {
         self.run_until_scheduled(env, &crate::conditions::Always(condition), step_limit, on_event)
     }
@@ -417,7 +420,7 @@ impl<L: Learner> Trainer<L> {
     ) -> Result<Progress, AgentError>
     where
         E: TrainEnv<<L::Space as ActionSpace>::Action> + Send,
-        F: FnMut(TrainEvent<'_, L>),
+        F: FnMut(TrainEvent<'_, L, E::Info>),
     {
         self.check_env(env)?;
         if self.needs_env_replay {
@@ -455,7 +458,7 @@ impl<L: Learner> Trainer<L> {
     ) -> Result<Progress, AgentError>
     where
         E: TrainEnv<<L::Space as ActionSpace>::Action>,
-        F: FnMut(TrainEvent<'_, L>),
+        F: FnMut(TrainEvent<'_, L, E::Info>),
     {
         let limit = step_limit.min(settings.total_timesteps);
         let (obs_dim, size) = (self.learner.obs_dim(), self.learner.action_size());
@@ -495,6 +498,7 @@ impl<L: Learner> Trainer<L> {
                     terminated: step.terminated,
                     env_steps: self.env_steps,
                     condition: ep.condition,
+                    last_info: step.info.clone(),
                 }));
                 self.episodes += 1;
             } else {
@@ -518,7 +522,7 @@ impl<L: Learner> Trainer<L> {
 
     /// The round's `gradient_steps` updates, each reported to `on_event`; `after_forward` is
     /// called once the first update's forward passes are done.
-    fn train_round<F: FnMut(TrainEvent<'_, L>)>(
+    fn train_round<I, F: FnMut(TrainEvent<'_, L, I>)>(
         learner: &mut L,
         replay: &Replay<L>,
         replay_rng: &mut ChaCha8Rng,
@@ -561,7 +565,7 @@ impl<L: Learner> Trainer<L> {
     ) -> Result<Progress, AgentError>
     where
         E: TrainEnv<<L::Space as ActionSpace>::Action> + Send,
-        F: FnMut(TrainEvent<'_, L>),
+        F: FnMut(TrainEvent<'_, L, E::Info>),
     {
         let limit = step_limit.min(settings.total_timesteps);
         let (train_freq, gradient_steps) = (settings.train_freq, settings.gradient_steps);
@@ -570,7 +574,7 @@ impl<L: Learner> Trainer<L> {
             None => self.learner.acting(),
         });
         let handoff = Handoff::default();
-        let mut collector = Collection::<L> {
+        let mut collector = Collection::<L, E::Info> {
             settings: *settings,
             seed: self.seed,
             explore_rng: &mut self.explore_rng,
@@ -776,7 +780,7 @@ fn step_checked<A: ?Sized, E: TrainEnv<A>>(
 }
 
 /// One collected transition of the pipelined loop, waiting for the round's updates to finish.
-struct Collected<S: ActionSpace> {
+struct Collected<S: ActionSpace, I> {
     obs: Vec<f32>,
     action: S::Owned,
     reward: f64,
@@ -784,7 +788,7 @@ struct Collected<S: ActionSpace> {
     terminated: bool,
     truncated: bool,
     tag: crate::replay::Tag,
-    ended: Option<EpisodeSummary>,
+    ended: Option<EpisodeSummary<I>>,
 }
 
 /// A round the pipelined loop's collector is to collect: up to `end` steps in total, starting
@@ -798,14 +802,14 @@ struct RoundOrder {
 }
 
 /// A round's transitions, an environment error, or the collector's panic.
-type RoundResult<S> = std::thread::Result<Result<Vec<Collected<S>>, AgentError>>;
+type RoundResult<S, I> = std::thread::Result<Result<Vec<Collected<S, I>>, AgentError>>;
 
 /// Between the pipelined loop and its collector thread. Rounds are numbered from 1; each
 /// counter holds the last round that reached that point, so waits are on atomics (spinning,
 /// then yielding: a round is ≈ 1 ms) and the mutexes are never contended.
-struct Handoff<S: ActionSpace> {
+struct Handoff<S: ActionSpace, I> {
     order: Mutex<Option<RoundOrder>>,
-    result: Mutex<Option<RoundResult<S>>>,
+    result: Mutex<Option<RoundResult<S, I>>>,
     /// Rounds ordered by the loop.
     posted: AtomicU64,
     /// Rounds whose result the collector has stored.
@@ -816,7 +820,7 @@ struct Handoff<S: ActionSpace> {
     quit: AtomicBool,
 }
 
-impl<S: ActionSpace> Default for Handoff<S> {
+impl<S: ActionSpace, I> Default for Handoff<S, I> {
     fn default() -> Self {
         Self {
             order: Mutex::default(),
@@ -830,7 +834,7 @@ impl<S: ActionSpace> Default for Handoff<S> {
 }
 
 /// What the pipelined loop's collector thread owns for the loop's duration.
-struct Collection<'a, L: Learner> {
+struct Collection<'a, L: Learner, I> {
     settings: LoopSettings,
     seed: u64,
     explore_rng: &'a mut ChaCha8Rng,
@@ -844,17 +848,17 @@ struct Collection<'a, L: Learner> {
     env_steps: u64,
     obs_dim: usize,
     size: usize,
-    steps: Vec<Collected<L::Space>>,
+    steps: Vec<Collected<L::Space, I>>,
 }
 
-impl<L: Learner> Collection<'_, L> {
+impl<L: Learner, I: Clone> Collection<'_, L, I> {
     /// The collector thread: for each round the loop posts, collect it, hand its result back,
     /// then help with the loop's split phases until it posts the next; return when it quits.
-    fn serve<E: TrainEnv<<L::Space as ActionSpace>::Action>>(
+    fn serve<E: TrainEnv<<L::Space as ActionSpace>::Action, Info = I>>(
         &mut self,
         env: &mut E,
         conditions: &dyn ConditionSchedule<E::Condition>,
-        handoff: &Handoff<L::Space>,
+        handoff: &Handoff<L::Space, I>,
         crew: &Crew,
     ) {
         let mut round = 0;
@@ -900,7 +904,7 @@ impl<L: Learner> Collection<'_, L> {
 
     /// Steps `env` until `round_end` steps were taken in total, as the sequential loop would,
     /// acting with `acting`.
-    fn run<E: TrainEnv<<L::Space as ActionSpace>::Action>>(
+    fn run<E: TrainEnv<<L::Space as ActionSpace>::Action, Info = I>>(
         &mut self,
         env: &mut E,
         conditions: &dyn ConditionSchedule<E::Condition>,
@@ -934,6 +938,7 @@ impl<L: Learner> Collection<'_, L> {
                 terminated: step.terminated,
                 env_steps: steps,
                 condition: ep.condition,
+                last_info: step.info.clone(),
             });
             let obs = std::mem::take(&mut ep.obs);
             if ended.is_some() {

@@ -123,3 +123,63 @@ fn sequential_is_lag_zero_and_pipelined_is_lag_one_bit_for_bit() {
     // mid-episode, with an update pending: the same bytes.
     assert_eq!(trained(&pipe, &[100, 301, 302, 900, 1200]), lag1, "pipelined, resumed");
 }
+
+/// [`Chain`] whose step info is `(steps into the episode, whether this step ended it)`: what the
+/// loop must hand back as each finished episode's `last_info`.
+struct Stamped {
+    chain: Chain,
+    t: u64,
+}
+
+impl Env for Stamped {
+    type Condition = ();
+    type Info = (u64, bool);
+    type Error = common::TestEnvError;
+    fn obs_dim(&self) -> usize {
+        self.chain.obs_dim()
+    }
+    fn n_actions(&self) -> usize {
+        self.chain.n_actions()
+    }
+    fn reset(&mut self, seed: u64, c: &()) -> Result<Vec<f32>, Self::Error> {
+        self.t = 0;
+        self.chain.reset(seed, c)
+    }
+    fn step(&mut self, action: usize) -> Result<gym::Step<(u64, bool)>, Self::Error> {
+        let s = self.chain.step(action)?;
+        self.t += 1;
+        let done = s.done();
+        Ok(gym::Step {
+            obs: s.obs,
+            reward: s.reward,
+            terminated: s.terminated,
+            truncated: s.truncated,
+            info: (self.t, done),
+        })
+    }
+}
+
+/// Each finished episode carries the info of the step that ended it (no side channel needed to
+/// learn how an episode ended), under both collectors, in episode order.
+#[test]
+fn episode_ends_carry_their_last_steps_info() {
+    for collector in [Collector::Sequential, Collector::Pipelined] {
+        let cfg = config(collector);
+        let mut env = Stamped { chain: Chain::new(6, 9), t: 0 };
+        let (d, n) = (env.obs_dim(), env.n_actions());
+        let mut trainer = Trainer::new(&cfg, d, n, SEED).unwrap();
+        let mut ends = Vec::new();
+        trainer
+            .run_until(&mut env, &(), u64::MAX, |ev| {
+                if let agent::TrainEvent::EpisodeEnd(ep) = ev {
+                    ends.push(ep);
+                }
+            })
+            .unwrap();
+        assert!(ends.len() > 20, "{collector:?}: {} episodes", ends.len());
+        for (i, ep) in ends.iter().enumerate() {
+            assert_eq!(ep.index, i as u64, "{collector:?}");
+            assert_eq!(ep.last_info, (ep.length, true), "{collector:?}: episode {i}");
+        }
+    }
+}

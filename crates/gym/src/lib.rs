@@ -41,7 +41,7 @@ pub trait Env {
     /// What [`Env::reset`] takes besides the seed (push-v1: a panel condition).
     type Condition;
     /// Per-step detail carried in [`Step::info`].
-    type Info: Clone + fmt::Debug;
+    type Info: Clone + fmt::Debug + Send;
     /// Error type for invalid input (an out-of-range action, an invalid condition).
     type Error: std::error::Error + Send + Sync + 'static;
 

@@ -33,7 +33,7 @@ fn train(config: &ContinuousConfig, stop: Option<u64>) -> (Vec<u8>, u64) {
     let mut e = env();
     let mut t = ContinuousTrainer::for_env(config, &e, 4).unwrap();
     let mut episodes = 0;
-    let mut count = |ev: ContinuousEvent<'_>| {
+    let mut count = |ev: ContinuousEvent<'_, task::StepInfo>| {
         if let ContinuousEvent::EpisodeEnd(_) = ev {
             episodes += 1;
         }

@@ -36,7 +36,7 @@ pub use replay::ContinuousReplay;
 /// The one training loop ([`crate::Trainer`]) over an actor-critic.
 pub type ContinuousTrainer = crate::trainer::Trainer<ActorCritic>;
 /// What [`ContinuousTrainer::run_until`] reports as it goes.
-pub type ContinuousEvent<'a> = crate::trainer::TrainEvent<'a, ActorCritic>;
+pub type ContinuousEvent<'a, I = ()> = crate::trainer::TrainEvent<'a, ActorCritic, I>;
 
 use crate::error::AgentError;
 use gym::Step;
@@ -52,7 +52,7 @@ pub trait ContinuousEnv {
     /// What [`ContinuousEnv::reset`] takes besides the seed (push-v1: a panel condition).
     type Condition;
     /// Per-step detail carried in [`Step::info`].
-    type Info: Clone + std::fmt::Debug;
+    type Info: Clone + std::fmt::Debug + Send;
     /// Error type for invalid input.
     type Error: std::error::Error + Send + Sync + 'static;
 

@@ -14,12 +14,12 @@ use agent::continuous::{ActorCritic, ContinuousConfig, ContinuousEnv, Continuous
 use gym::Step;
 use rundir::RunMeta;
 use serde_json::json;
-use task::{ActionSet, Condition, StepInfo, TaskError};
+use task::{ActionSet, Condition, StepInfo};
 
 use super::options::TrainOptions;
 use super::run::{
-    Ends, Episodes, EvalSummary, GreedyRollout, JsonMap, Tracked, TrainingRun, claim_success,
-    insert_td_error_quantiles, load_scene, mean, tuning_eval,
+    Episodes, EvalSummary, GreedyRollout, JsonMap, TrainingRun, ended_in_success, insert_td_error_quantiles,
+    load_scene, mean, tuning_eval,
 };
 use crate::conditions::TrainingSchedule;
 use crate::continuous::PushBoxEnv;
@@ -28,25 +28,6 @@ use crate::{AgentConfig, Progress, RunsError};
 /// `run.json`'s `trainer` for a run of `config` (`pushbench td3`, …).
 pub fn trainer_name(config: &ContinuousConfig) -> String {
     format!("pushbench {}", config.algorithm.name())
-}
-
-impl ContinuousEnv for Tracked<PushBoxEnv> {
-    type Condition = Condition;
-    type Info = StepInfo;
-    type Error = TaskError;
-    fn obs_dim(&self) -> usize {
-        self.env.obs_dim()
-    }
-    fn action_dim(&self) -> usize {
-        self.env.action_dim()
-    }
-    fn reset(&mut self, seed: u64, condition: &Condition) -> Result<Vec<f32>, TaskError> {
-        self.env.reset(seed, condition)
-    }
-    fn step(&mut self, action: &[f32]) -> Result<Step<StepInfo>, TaskError> {
-        let s = self.env.step(action)?;
-        Ok(self.record(s))
-    }
 }
 
 /// The deterministic actor (SAC: its mean action) on its evaluation env.
@@ -69,8 +50,7 @@ impl GreedyRollout for ActorRollout<'_> {
 /// The actor-critic run the driver trains.
 pub(crate) struct ActorCriticRun {
     trainer: ContinuousTrainer,
-    env: Tracked<PushBoxEnv>,
-    ends: Ends,
+    env: PushBoxEnv,
     eval_env: PushBoxEnv,
     /// Which condition each training episode resets under.
     schedule: TrainingSchedule,
@@ -134,11 +114,10 @@ impl TrainingRun for ActorCriticRun {
         if conditions.is_some() {
             progress.note(&format!("training conditions: {}", meta.training_conditions));
         }
-        let env = Tracked::new(PushBoxEnv::with_scene(load_scene(opts)?)?);
+        let env = PushBoxEnv::with_scene(load_scene(opts)?)?;
         let eval_env = PushBoxEnv::with_scene(load_scene(opts)?)?;
         Ok(ActorCriticRun {
             trainer,
-            ends: env.ends.clone(),
             env,
             eval_env,
             schedule,
@@ -162,17 +141,7 @@ impl TrainingRun for ActorCriticRun {
     }
     fn advance(&mut self, boundary: u64, episodes: &mut Episodes) -> Result<(), RunsError> {
         let Self {
-            trainer,
-            env,
-            ends,
-            schedule,
-            critic_losses,
-            qs,
-            actor_losses,
-            alphas,
-            entropies,
-            abs_td,
-            ..
+            trainer, env, schedule, critic_losses, qs, actor_losses, alphas, entropies, abs_td, ..
         } = self;
         trainer.run_until_scheduled(env, schedule, boundary, |ev| match ev {
             ContinuousEvent::Update { stats, td_errors, .. } => {
@@ -183,7 +152,7 @@ impl TrainingRun for ActorCriticRun {
                 entropies.extend(stats.entropy.map(f64::from));
                 abs_td.extend(td_errors.iter().map(|d| d.abs()));
             }
-            ContinuousEvent::EpisodeEnd(ep) => episodes.push(&ep, claim_success(ends)),
+            ContinuousEvent::EpisodeEnd(ep) => episodes.push(&ep, ended_in_success(&ep)),
         })?;
         Ok(())
     }

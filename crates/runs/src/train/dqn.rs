@@ -12,32 +12,13 @@ use task::{ActionSet, Condition, PushEnv, StepInfo, TaskError};
 
 use super::options::TrainOptions;
 use super::run::{
-    Ends, Episodes, EvalSummary, GreedyRollout, JsonMap, Tracked, TrainingRun, claim_success,
-    insert_td_error_quantiles, load_scene, mean, tuning_eval,
+    Episodes, EvalSummary, GreedyRollout, JsonMap, TrainingRun, ended_in_success, insert_td_error_quantiles,
+    load_scene, mean, tuning_eval,
 };
 use crate::{AgentConfig, Progress, RunsError};
 
 /// `run.json`'s `trainer` for DQN runs (the actor-critics': `pushbench td3`, …).
 pub const TRAINER: &str = "pushbench dqn";
-
-impl Env for Tracked<PushEnv> {
-    type Condition = Condition;
-    type Info = StepInfo;
-    type Error = TaskError;
-    fn obs_dim(&self) -> usize {
-        self.env.obs_dim()
-    }
-    fn n_actions(&self) -> usize {
-        self.env.n_actions()
-    }
-    fn reset(&mut self, seed: u64, c: &Condition) -> Result<Vec<f32>, TaskError> {
-        self.env.reset(seed, c)
-    }
-    fn step(&mut self, a: usize) -> Result<Step<StepInfo>, TaskError> {
-        let s = self.env.step(a)?;
-        Ok(self.record(s))
-    }
-}
 
 struct DiscreteRollout<'a> {
     policy: &'a mut dyn Policy,
@@ -142,8 +123,7 @@ fn replay_records(
 pub(crate) struct DqnRun {
     trainer: Trainer,
     config: DqnConfig,
-    env: Tracked<PushEnv>,
-    ends: Ends,
+    env: PushEnv,
     eval_env: PushEnv,
     schedule: crate::conditions::TrainingSchedule,
     actions: ActionSet,
@@ -199,14 +179,13 @@ impl TrainingRun for DqnRun {
         if trainer.config().training_conditions.is_some() {
             progress.note(&format!("training conditions: {}", meta.training_conditions));
         }
-        let env = Tracked::new(PushEnv::with_scene(load_scene(opts)?, actions)?);
+        let env = PushEnv::with_scene(load_scene(opts)?, actions)?;
         let eval_env = PushEnv::with_scene(load_scene(opts)?, actions)?;
         let run_name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         Ok(DqnRun {
             config: trainer.config().clone(),
             audit_path: dir.join(format!("train-audit-from-{:09}.mcap", trainer.progress().env_steps)),
             trainer,
-            ends: env.ends.clone(),
             env,
             eval_env,
             schedule,
@@ -237,7 +216,6 @@ impl TrainingRun for DqnRun {
             trainer,
             config,
             env,
-            ends,
             schedule,
             actions,
             audit_every,
@@ -295,7 +273,7 @@ impl TrainingRun for DqnRun {
                 grad_norms.push(f64::from(stats.grad_norm));
                 abs_td.extend(td_errors.iter().map(|d| d.abs()));
             }
-            TrainEvent::EpisodeEnd(ep) => episodes.push(&ep, claim_success(ends)),
+            TrainEvent::EpisodeEnd(ep) => episodes.push(&ep, ended_in_success(&ep)),
         })?;
         match audit_error {
             Some(source) => Err(RunsError::TrainAudit { source }),

@@ -14,38 +14,10 @@ use task::{ActionSet, Condition, EndReason, StepInfo};
 use super::options::TrainOptions;
 use crate::{Progress, RunsError};
 
-/// How each episode of a [`Tracked`] env ended, oldest first; the trainer's episode-end event
-/// takes the front (with the pipelined collector several episodes may end before their events
-/// arrive).
-pub(crate) type Ends = std::sync::Arc<std::sync::Mutex<std::collections::VecDeque<EndReason>>>;
-
-/// An env that remembers how its episodes ended (the trainers only see terminated/truncated,
-/// and a run's success rate needs the task's end reason): [`task::PushEnv`] for DQN,
-/// [`crate::continuous::PushBoxEnv`] for the actor-critics.
-#[derive(Debug)]
-pub(crate) struct Tracked<E> {
-    pub(crate) env: E,
-    pub(crate) ends: Ends,
-}
-
-impl<E> Tracked<E> {
-    /// `env`, recording into a fresh queue (clone [`Tracked::ends`] to read it).
-    pub(crate) fn new(env: E) -> Self {
-        Self { env, ends: Ends::default() }
-    }
-
-    /// Records `step`'s end reason, if it ended the episode; passes the step on.
-    pub(crate) fn record(&self, step: Step<StepInfo>) -> Step<StepInfo> {
-        if let Some(end) = step.info.end {
-            self.ends.lock().unwrap_or_else(std::sync::PoisonError::into_inner).push_back(end);
-        }
-        step
-    }
-}
-
-/// Whether the oldest unclaimed episode of `ends` was a success (claims it).
-pub(crate) fn claim_success(ends: &Ends) -> bool {
-    ends.lock().unwrap_or_else(std::sync::PoisonError::into_inner).pop_front() == Some(EndReason::Success)
+/// Whether the task ended a training episode with [`EndReason::Success`] (its last step's info
+/// says how it ended).
+pub(crate) fn ended_in_success(ep: &agent::EpisodeSummary<StepInfo>) -> bool {
+    ep.last_info.end == Some(EndReason::Success)
 }
 
 /// One greedy policy on its own evaluation env: what [`tuning_eval`] rolls out.
@@ -106,7 +78,7 @@ pub(crate) struct Episodes {
 
 impl Episodes {
     /// Adds a finished episode (`success`: the task ended it with [`EndReason::Success`]).
-    pub(crate) fn push(&mut self, ep: &agent::EpisodeSummary, success: bool) {
+    pub(crate) fn push(&mut self, ep: &agent::EpisodeSummary<StepInfo>, success: bool) {
         let w = &mut self.window;
         w.returns.push(ep.episode_return);
         w.lengths.push(ep.length as f64);
