@@ -129,6 +129,29 @@ fn drive<R: TrainingRun>(
     progress.begin(Unit::Steps, total, run.env_steps());
     rundir::write_status(&dir, RunState::Running, run.env_steps(), total)?;
 
+    // The pipelined collector re-syncs its acting copy where a chunk ends, so an interval that
+    // ends chunks inside a round (not a multiple of train_freq) is part of what the bytes
+    // depend on: say so rather than let two runs of one config differ unexplained.
+    let settings = run.trainer().settings();
+    if settings.collector == agent::Collector::Pipelined {
+        let odd: Vec<String> = [
+            ("--log-every", opts.log_every),
+            ("--eval-every", opts.eval_every),
+            ("--checkpoint-every", opts.checkpoint_every),
+        ]
+        .into_iter()
+        .filter(|&(_, every)| every > 0 && !every.is_multiple_of(settings.train_freq))
+        .map(|(flag, every)| format!("{flag} {every}"))
+        .collect();
+        if !odd.is_empty() {
+            progress.note(&format!(
+                "warning: {} not a multiple of train_freq {} with the pipelined collector: this run's bytes depend on these intervals (use multiples of {} for bytes that depend only on the config and seed)",
+                odd.join(", "),
+                settings.train_freq,
+                settings.train_freq
+            ));
+        }
+    }
     let component_names = run.component_names();
     let mut episodes = Episodes::default();
     let mut last_eval = None;

@@ -142,6 +142,8 @@ pub(crate) trait RunTrainer: Sized {
     fn state_bytes(&self) -> Result<Vec<u8>, AgentError>;
     /// The whole config, as checkpoint sidecars record it.
     fn config_toml(&self) -> Result<String, AgentError>;
+    /// The loop's settings (collector, `train_freq`, …).
+    fn settings(&self) -> agent::learner::LoopSettings;
     /// The trainer [`RunTrainer::state_bytes`] saved into `path`.
     fn load_state(path: &Path) -> Result<Self, AgentError>;
 }
@@ -158,6 +160,9 @@ impl<L: agent::Learner> RunTrainer for agent::Trainer<L> {
     }
     fn config_toml(&self) -> Result<String, AgentError> {
         agent::LearnerConfig::to_toml(self.config())
+    }
+    fn settings(&self) -> agent::learner::LoopSettings {
+        agent::LearnerConfig::settings(self.config())
     }
     fn load_state(path: &Path) -> Result<Self, AgentError> {
         agent::Trainer::<L>::load_state(path)
