@@ -1,5 +1,5 @@
-"""``pushbench.load_policy``: a pushbench DQN checkpoint as a policy, loaded and run by the same
-Rust code as ``pushbench eval`` (no torch).
+"""``pushbench.load_policy``: a pushbench checkpoint (DQN, or DDPG/TD3/SAC) as a policy, loaded
+and run by the same Rust code as ``pushbench eval`` (no torch).
 
 ``load_policy(path)`` takes a ``.safetensors`` checkpoint (with its ``.json`` sidecar) or a run
 directory (its latest checkpoint, e.g. a published ``results/collector/runs/collector-pipelined/
@@ -10,6 +10,10 @@ eval`` plays and the online network's Q(s, ·), the contract of ``pushbench.eval
     policy = pushbench.load_policy("results/collector/runs/collector-pipelined/seed-0")
     pushbench.evaluate(policy, name="published DQN, seed 0", panel="my_panel.toml", out="eval",
                        gamma=policy.gamma, action_set=policy.action_set)
+
+A DDPG/TD3/SAC checkpoint (``action_set`` "planar-box") gives its deterministic actor's action
+vectors (SAC: the mean action) and each online critic's Q_i(s, a) of them, the contract of
+``pushbench.evaluate(..., action_set="planar-box")``.
 
 Scored this way the success, returns and Q-values are ``pushbench eval``'s; the TD errors
 bootstrap from the policy's own Q (``bootstrap_source`` "policy"), where ``pushbench eval``
@@ -29,7 +33,8 @@ __all__ = ["CheckpointPolicy", "load_policy"]
 
 
 class CheckpointPolicy:
-    """A verified DQN checkpoint as ``policy(obs, episode_ids) -> (actions, q_values)``."""
+    """A verified checkpoint as ``policy(obs, episode_ids) -> (actions, q_values)``: DQN's greedy
+    action ids and Q(s, ·), or an actor-critic's action vectors and each critic's Q(s, a)."""
 
     def __init__(self, native: "_native.NativeCheckpoint"):
         self._native = native
@@ -47,16 +52,17 @@ class CheckpointPolicy:
     seed = property(lambda self: self._native.seed, doc="the seed of the run that trained it")
     action_set = property(lambda self: self._native.action_set, doc="the action set it acts in")
     gamma = property(lambda self: self._native.gamma, doc="the discount it was trained with")
+    algorithm = property(lambda self: self._native.algorithm, doc="dqn, ddpg, td3 or sac")
 
     def __repr__(self) -> str:
         return f"CheckpointPolicy({str(self.path)!r}, step={self.step}, {self.sha256})"
 
 
 def load_policy(path: str | os.PathLike) -> CheckpointPolicy:
-    """Loads a DQN checkpoint (a ``.safetensors`` file or a run directory) as a policy.
+    """Loads a checkpoint (a ``.safetensors`` file or a run directory) as a policy.
 
     Raises:
-        ValueError naming the file: no sidecar, sha256 mismatch (a corrupt or truncated file),
-        not a DQN checkpoint (DDPG/TD3/SAC: score those with ``pushbench eval``).
+        ValueError naming the file: no sidecar, or a sha256 mismatch (a corrupt or truncated
+        file).
     """
     return CheckpointPolicy(_native.NativeCheckpoint(pathlib.Path(path)))

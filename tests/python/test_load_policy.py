@@ -62,3 +62,31 @@ def test_a_corrupt_copy_is_refused_naming_the_file(repo, tmp_path):
     (tmp_path / "ck.json").unlink()
     with pytest.raises(ValueError, match="no sidecar"):
         pushbench.load_policy(tmp_path / "ck.safetensors")
+
+
+TD3 = "results/learners/runs/learner-td3/seed-0"
+
+
+def test_a_published_actor_critic_scores_in_python_as_pushbench_eval_scores_it(repo, pushbench_bin, tmp_path):
+    policy = pushbench.load_policy(repo / TD3)
+    sidecar = json.loads((repo / TD3 / "checkpoints" / "step-000300000.json").read_text())
+    assert (policy.sha256, policy.algorithm, policy.action_set) == (sidecar["sha256"], "td3", "planar-box")
+    obs = np.random.default_rng(1).normal(size=(4, 21)).astype(np.float32)
+    actions, q = policy(obs, np.arange(4, dtype=np.uint64))
+    assert actions.shape == (4, 2) and actions.dtype == np.float32 and np.abs(actions).max() <= 1.0
+    assert q.shape == (4, 2), "TD3's twin critics"
+    rust_dir = tmp_path / "rust"
+    subprocess.run(
+        [pushbench_bin, "eval", "--checkpoint", TD3, "--panel", "panels/smoke.toml", "--out", rust_dir],
+        cwd=repo, check=True, capture_output=True,
+    )
+    py = pushbench.evaluate(
+        policy, name="published TD3 seed 0", panel="smoke", out=tmp_path / "py",
+        gamma=policy.gamma, action_set=policy.action_set,
+    )
+    rust = json.loads((rust_dir / "metrics.json").read_text())
+    for p, r in zip(py["conditions"], rust["conditions"], strict=True):
+        # The same actor's actions, so the same episodes; the critics' Q of them is the same.
+        for key in ("condition", "episodes", "transitions", "successes", "return_mean", "mean_length", "end_reasons"):
+            assert p[key] == r[key], (p["condition"], key)
+        assert p["mean_max_q"] == pytest.approx(r["mean_max_q"], rel=1e-6), p["condition"]

@@ -1,27 +1,38 @@
-//! `pushbench.load_policy`: a pushbench DQN checkpoint as a Python policy, through the same Rust
-//! code as `pushbench eval` (no torch).
+//! `pushbench.load_policy`: a pushbench checkpoint (DQN, or DDPG/TD3/SAC) as a Python policy,
+//! through the same Rust code as `pushbench eval` (no torch).
 //!
 //! Why: a published table's checkpoints (`results/*/runs/VARIANT/seed-N`) should be usable from
 //! Python as they are: on a panel of one's own with `pushbench.evaluate`, or in one's own loop.
 //! The file is verified against its sidecar's sha256 (`rundir::load_checkpoint`) before any
 //! weight is read; the actions are the greedy policy `pushbench eval` plays
-//! (`agent::checkpoint::load_greedy_policy`, same tie rule), the Q-values its online network's.
+//! (`agent::checkpoint::load_greedy_policy`, same tie rule; an actor-critic's deterministic
+//! actor, SAC's mean action), the Q-values its online network's (an actor-critic's: each online
+//! critic's `Q_i(s, a)` of the action returned).
 
 use std::path::PathBuf;
 
 use eval::ValueModel;
 use gym::Policy;
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use pyo3::types::PyTuple;
 
 use crate::guarded;
 
-/// A verified DQN checkpoint: `__call__(obs (n, 21) float32) -> (actions (n,) int64, q (n, A))`.
+/// What a checkpoint acts with.
+enum Acting {
+    /// DQN: the greedy policy and the online network's Q.
+    Dqn { greedy: agent::GreedyPolicy, values: Box<runs::DqnValues> },
+    /// DDPG/TD3/SAC: the deterministic actor and its learner's online critics.
+    ActorCritic(Box<agent::continuous::ContinuousPolicy>),
+}
+
+/// A verified checkpoint. DQN: `__call__(obs (n, 21) float32) -> (actions (n,) int64, q (n,
+/// A))`; an actor-critic: `-> (actions (n, action_dim) float32, critic_q (n, critics))`.
 #[pyclass(name = "NativeCheckpoint", module = "pushbench._native")]
 pub(crate) struct NativeCheckpoint {
-    greedy: agent::GreedyPolicy,
-    values: runs::DqnValues,
+    acting: Acting,
     #[pyo3(get)]
     path: PathBuf,
     #[pyo3(get)]
@@ -34,8 +45,12 @@ pub(crate) struct NativeCheckpoint {
     action_set: String,
     #[pyo3(get)]
     gamma: f64,
+    /// DQN: the number of actions; an actor-critic: the action vector's length.
     #[pyo3(get)]
     n_actions: usize,
+    /// `dqn`, `ddpg`, `td3` or `sac`.
+    #[pyo3(get)]
+    algorithm: String,
 }
 
 fn bad(path: &std::path::Path, e: impl std::fmt::Display) -> PyErr {
@@ -51,20 +66,28 @@ impl NativeCheckpoint {
                 rundir::load_checkpoint(&path).map_err(|e| PyValueError::new_err(runs::error_chain(&e)))?;
             let learner =
                 runs::AgentConfig::from_toml_str(&ck.meta.config_toml).map_err(|e| bad(&ck.path, e))?;
-            if let runs::AgentConfig::Continuous(_) = learner {
-                return Err(bad(
-                    &ck.path,
-                    "a DDPG/TD3/SAC checkpoint; load_policy loads DQN checkpoints (score this one with `pushbench eval --checkpoint`)",
-                ));
-            }
-            let greedy = agent::checkpoint::load_greedy_policy(&ck.bytes).map_err(|e| bad(&ck.path, e))?;
-            let values = runs::DqnValues::from_bytes(&ck.bytes).map_err(|e| bad(&ck.path, e))?;
-            let n_actions =
-                agent::checkpoint::checkpoint_info(&ck.bytes).map_err(|e| bad(&ck.path, e))?.n_actions;
+            let (acting, gamma, n_actions, algorithm) = match learner {
+                runs::AgentConfig::Continuous(config) => {
+                    let policy =
+                        agent::continuous::load_continuous_policy(&ck.bytes).map_err(|e| bad(&ck.path, e))?;
+                    let name = config.algorithm.name().to_string();
+                    (Acting::ActorCritic(Box::new(policy)), config.gamma, task::BOX_DIM, name)
+                }
+                runs::AgentConfig::Dqn(_) => {
+                    let greedy =
+                        agent::checkpoint::load_greedy_policy(&ck.bytes).map_err(|e| bad(&ck.path, e))?;
+                    let values = runs::DqnValues::from_bytes(&ck.bytes).map_err(|e| bad(&ck.path, e))?;
+                    let n = agent::checkpoint::checkpoint_info(&ck.bytes)
+                        .map_err(|e| bad(&ck.path, e))?
+                        .n_actions;
+                    let gamma = values.gamma();
+                    (Acting::Dqn { greedy, values: Box::new(values) }, gamma, n, "dqn".to_string())
+                }
+            };
             Ok(Self {
-                gamma: values.gamma(),
-                greedy,
-                values,
+                acting,
+                gamma,
+                algorithm,
                 sha256: ck.meta.sha256,
                 step: ck.meta.step,
                 seed: ck.meta.seed,
@@ -75,13 +98,12 @@ impl NativeCheckpoint {
         })
     }
 
-    /// Greedy actions and Q(s, ·) for a batch of observations.
-    #[allow(clippy::type_complexity)]
+    /// Greedy actions and their values for a batch of observations (see the class).
     fn __call__<'py>(
         &mut self,
         py: Python<'py>,
         obs: PyReadonlyArray2<'py, f32>,
-    ) -> PyResult<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray2<f64>>)> {
+    ) -> PyResult<Bound<'py, PyTuple>> {
         let shape = obs.shape();
         let (n, dim) = (shape[0], shape[1]);
         if dim != task::obs::OBS_DIM {
@@ -93,8 +115,28 @@ impl NativeCheckpoint {
         let flat = obs
             .as_slice()
             .map_err(|_| PyValueError::new_err("observations must be a C-contiguous float32 array"))?;
-        let actions: Vec<i64> = flat.chunks(dim).map(|row| self.greedy.act(row) as i64).collect();
-        let q = self.values.q_values(flat, n);
-        Ok((PyArray1::from_vec(py, actions), PyArray1::from_vec(py, q).reshape([n, self.n_actions])?))
+        let path = self.path.clone();
+        match &mut self.acting {
+            Acting::Dqn { greedy, values } => {
+                let actions: Vec<i64> = flat.chunks(dim).map(|row| greedy.act(row) as i64).collect();
+                let q = values.q_values(flat, n);
+                let q = PyArray1::from_vec(py, q).reshape([n, self.n_actions])?;
+                (PyArray1::from_vec(py, actions), q).into_pyobject(py)
+            }
+            Acting::ActorCritic(policy) => guarded("load_policy", || {
+                let mut actions = Vec::with_capacity(n * self.n_actions);
+                for row in flat.chunks(dim) {
+                    actions.extend(policy.act(row).map_err(|e| bad(&path, e))?);
+                }
+                let per_critic =
+                    policy.learner_mut().critic_values(flat, &actions, n).map_err(|e| bad(&path, e))?;
+                let k = per_critic.len();
+                let q: Vec<f64> =
+                    (0..n).flat_map(|i| per_critic.iter().map(move |c| f64::from(c[i]))).collect();
+                let actions = PyArray1::from_vec(py, actions).reshape([n, self.n_actions])?;
+                let q = PyArray1::from_vec(py, q).reshape([n, k])?;
+                (actions, q).into_pyobject(py)
+            }),
+        }
     }
 }
