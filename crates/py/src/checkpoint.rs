@@ -23,7 +23,7 @@ use crate::guarded;
 /// What a checkpoint acts with.
 enum Acting {
     /// DQN: the greedy policy and the online network's Q.
-    Dqn { greedy: agent::GreedyPolicy, values: Box<runs::DqnValues> },
+    Dqn { greedy: Box<agent::GreedyPolicy>, values: Box<runs::DqnValues> },
     /// DDPG/TD3/SAC: the deterministic actor and its learner's online critics.
     ActorCritic(Box<agent::continuous::ContinuousPolicy>),
 }
@@ -81,7 +81,12 @@ impl NativeCheckpoint {
                         .map_err(|e| bad(&ck.path, e))?
                         .n_actions;
                     let gamma = values.gamma();
-                    (Acting::Dqn { greedy, values: Box::new(values) }, gamma, n, "dqn".to_string())
+                    (
+                        Acting::Dqn { greedy: Box::new(greedy), values: Box::new(values) },
+                        gamma,
+                        n,
+                        "dqn".to_string(),
+                    )
                 }
             };
             Ok(Self {
