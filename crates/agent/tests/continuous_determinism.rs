@@ -4,7 +4,7 @@ mod continuous_common;
 
 use agent::AgentError;
 use agent::continuous::{
-    Algorithm, ContinuousConfig, ContinuousEnv, ContinuousTrainer, load_continuous_policy,
+    Algorithm, ContinuousConfig, ContinuousEnv, ContinuousTrainer, load_checkpoint_actor,
 };
 use continuous_common::Reach2D;
 
@@ -80,7 +80,7 @@ fn resume_from_saved_state_is_byte_identical() {
         assert_eq!(again.checkpoint_bytes().unwrap(), want_ckpt, "{:?}", config.algorithm);
         assert_eq!(again.state_bytes().unwrap(), want_state);
         // The checkpoint loads as a policy acting like the trainer's learner.
-        let mut policy = load_continuous_policy(&want_ckpt).unwrap();
+        let mut policy = load_checkpoint_actor(&want_ckpt).unwrap();
         let obs = [0.1, -0.3, 0.5, 0.2];
         assert_eq!(policy.act(&obs).unwrap(), again.learner_mut().greedy_action(&obs).unwrap());
     }
@@ -136,7 +136,7 @@ fn bad_actions_are_typed_errors_not_panics() {
     let dqn = agent::Dqn::new(&agent::DqnConfig { hidden: vec![4], ..agent::DqnConfig::default() }, 4, 3, 0)
         .unwrap();
     let err =
-        load_continuous_policy(&agent::checkpoint::checkpoint_bytes(&dqn).unwrap()).unwrap_err().to_string();
+        load_checkpoint_actor(&agent::checkpoint::checkpoint_bytes(&dqn).unwrap()).unwrap_err().to_string();
     assert!(
         err.contains("pushbench-dqn-checkpoint-v1") && err.contains("pushbench-continuous-checkpoint-v1"),
         "{err}"

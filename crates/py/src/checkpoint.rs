@@ -25,7 +25,7 @@ enum Acting {
     /// DQN: the greedy policy and the online network's Q.
     Dqn { greedy: Box<agent::GreedyPolicy>, values: Box<runs::DqnValues> },
     /// DDPG/TD3/SAC: the deterministic actor and its learner's online critics.
-    ActorCritic(Box<agent::continuous::ContinuousPolicy>),
+    ActorCritic(Box<agent::continuous::CheckpointActor>),
 }
 
 /// A verified checkpoint. DQN: `__call__(obs (n, 21) float32) -> (actions (n,) int64, q (n,
@@ -69,7 +69,7 @@ impl NativeCheckpoint {
             let (acting, gamma, n_actions, algorithm) = match learner {
                 runs::AgentConfig::Continuous(config) => {
                     let policy =
-                        agent::continuous::load_continuous_policy(&ck.bytes).map_err(|e| bad(&ck.path, e))?;
+                        agent::continuous::load_checkpoint_actor(&ck.bytes).map_err(|e| bad(&ck.path, e))?;
                     let name = config.algorithm.name().to_string();
                     (Acting::ActorCritic(Box::new(policy)), config.gamma, task::BOX_DIM, name)
                 }

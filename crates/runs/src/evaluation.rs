@@ -214,13 +214,13 @@ impl ValueModel for DqnValues {
 #[derive(Debug)]
 pub struct ContinuousActor {
     name: String,
-    policy: agent::continuous::ContinuousPolicy,
+    policy: agent::continuous::CheckpointActor,
 }
 
 impl ContinuousActor {
     /// From checkpoint bytes.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, agent::AgentError> {
-        let mut policy = agent::continuous::load_continuous_policy(bytes)?;
+        let mut policy = agent::continuous::load_checkpoint_actor(bytes)?;
         let name = policy.learner_mut().config().algorithm.name().to_string();
         Ok(Self { name, policy })
     }
@@ -243,16 +243,16 @@ impl eval::ContinuousPolicy for ContinuousActor {
 /// `ActorCritic::audit`), its randomness drawn from the episode seed's
 /// [`agent::seeding::STREAM_EVAL_BOOTSTRAP`] stream.
 #[derive(Debug)]
-pub struct CriticValues {
-    policy: agent::continuous::ContinuousPolicy,
+pub struct CheckpointCritics {
+    policy: agent::continuous::CheckpointActor,
     gamma: f64,
     bootstrap_source: String,
 }
 
-impl CriticValues {
+impl CheckpointCritics {
     /// From checkpoint bytes.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, agent::AgentError> {
-        let mut policy = agent::continuous::load_continuous_policy(bytes)?;
+        let mut policy = agent::continuous::load_checkpoint_actor(bytes)?;
         let learner = policy.learner_mut();
         let (gamma, bootstrap_source) =
             (learner.config().gamma, learner.mechanisms().bootstrap_description());
@@ -260,7 +260,7 @@ impl CriticValues {
     }
 }
 
-impl eval::CriticModel for CriticValues {
+impl eval::CriticModel for CheckpointCritics {
     fn gamma(&self) -> f64 {
         self.gamma
     }
@@ -481,12 +481,12 @@ fn evaluate_continuous(
     cancel: &AtomicBool,
 ) -> Result<eval::EvalReport, RunsError> {
     ContinuousActor::from_bytes(bytes).map_err(|source| RunsError::CheckpointNetworks { source })?;
-    CriticValues::from_bytes(bytes).map_err(|source| RunsError::CheckpointNetworks { source })?;
+    CheckpointCritics::from_bytes(bytes).map_err(|source| RunsError::CheckpointNetworks { source })?;
     let policy = || -> Box<dyn eval::ContinuousPolicy + Send> {
         Box::new(ContinuousActor::from_bytes(bytes).expect("verified above"))
     };
     let critics = || -> Box<dyn eval::CriticModel + Send> {
-        Box::new(CriticValues::from_bytes(bytes).expect("verified above"))
+        Box::new(CheckpointCritics::from_bytes(bytes).expect("verified above"))
     };
     let run_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let request =

@@ -128,7 +128,7 @@ fn td3_and_sac_runs_write_the_run_directory_and_a_checkpoint_whose_actor_reprodu
         assert_eq!(ckpt.meta.step, 600);
         assert_eq!(runs::AgentConfig::from_toml_str(&ckpt.meta.config_toml).unwrap(), config);
         assert!(run.join("checkpoints/step-000000250.safetensors").exists());
-        let mut policy = agent::continuous::load_continuous_policy(&ckpt.bytes).unwrap();
+        let mut policy = agent::continuous::load_checkpoint_actor(&ckpt.bytes).unwrap();
         let scene = sim::Sim::load(root().join(sim::DEFAULT_SCENE)).unwrap();
         let mut env = runs::continuous::PushBoxEnv::with_scene(scene).unwrap();
         let (mut total, mut steps) = (0.0, 0u64);

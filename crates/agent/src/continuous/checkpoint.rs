@@ -63,11 +63,11 @@ pub fn checkpoint_info(bytes: &[u8]) -> Result<ContinuousCheckpointInfo, AgentEr
 
 /// The deterministic actor of a checkpoint (SAC: the mean action), for evaluation.
 #[derive(Debug, Clone)]
-pub struct ContinuousPolicy {
+pub struct CheckpointActor {
     learner: ActorCritic,
 }
 
-impl ContinuousPolicy {
+impl CheckpointActor {
     /// The action for `obs` (`action_dim` values in [−1, 1]); a wrong length is an error.
     pub fn act(&mut self, obs: &[f32]) -> Result<Vec<f32>, AgentError> {
         self.learner.greedy_action(obs)
@@ -79,11 +79,11 @@ impl ContinuousPolicy {
     }
 }
 
-/// A [`ContinuousPolicy`] shaped by the checkpoint's own metadata.
-pub fn load_continuous_policy(bytes: &[u8]) -> Result<ContinuousPolicy, AgentError> {
+/// A [`CheckpointActor`] shaped by the checkpoint's own metadata.
+pub fn load_checkpoint_actor(bytes: &[u8]) -> Result<CheckpointActor, AgentError> {
     let info = checkpoint_info(bytes)?;
     let config = ContinuousConfig::from_toml_str(&info.config_toml)?;
     let mut learner = ActorCritic::new(&config, info.obs_dim, info.action_dim, 0)?;
     learner.read_networks(&TensorReader::open(bytes)?)?;
-    Ok(ContinuousPolicy { learner })
+    Ok(CheckpointActor { learner })
 }

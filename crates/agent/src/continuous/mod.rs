@@ -26,7 +26,7 @@ pub mod nets;
 pub mod replay;
 
 pub use checkpoint::{
-    CONTINUOUS_CHECKPOINT_FORMAT, CONTINUOUS_STATE_FORMAT, ContinuousPolicy, load_continuous_policy,
+    CONTINUOUS_CHECKPOINT_FORMAT, CONTINUOUS_STATE_FORMAT, CheckpointActor, load_checkpoint_actor,
 };
 pub use config::{Algorithm, ContinuousConfig, DdpgConfig, Mechanisms, PolicyKind, SacConfig, Td3Config};
 pub use learner::{ActorCritic, ContinuousAudit, ContinuousUpdateStats};
