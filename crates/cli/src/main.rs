@@ -115,6 +115,7 @@ fn workload(command: &Command) -> Workload {
         }
         Command::Bench(_) => Workload::ProductBenchmark,
         Command::Sweep(args) => Workload::SweepCells { jobs: args.jobs },
+        Command::SweepCell(_) => Workload::SweepCell { allotted: gemm_threads::slurm_cpus_per_task() },
         _ => Workload::Other,
     }
 }

@@ -5,7 +5,9 @@
 //! starts. Training gets one product thread: a second does not speed the [256, 256] update up on
 //! 2 cores (it waits about as long as it saves), and the pipelined collector runs the
 //! environment on the other core. A local sweep gives each of its `--jobs` cells an equal share
-//! of the cores; a benchmark of the products themselves gets every core; everything else
+//! of the cores (its cells inherit the setting); a cell run by Slurm gets the CPUs Slurm gave its
+//! task (`SLURM_CPUS_PER_TASK`, one without it); a benchmark of the products themselves gets
+//! every core; everything else
 //! (evaluation parallelises over episodes instead, and its products are one observation wide)
 //! gets one. A value the user exported always wins. The count never changes results: the
 //! library splits the rows of each product over threads, so every sum keeps its order.
@@ -22,6 +24,9 @@ pub enum Workload {
     /// A local sweep running `jobs` cells at once (default: one per core); its cells inherit
     /// the setting.
     SweepCells { jobs: Option<usize> },
+    /// One sweep cell (`pushbench sweep-cell`); `allotted` is what a scheduler gave it
+    /// ([`slurm_cpus_per_task`]). A local sweep's cells inherit their pool's setting instead.
+    SweepCell { allotted: Option<usize> },
     /// A benchmark of the products themselves (`bench agent`, `bench env`).
     ProductBenchmark,
     /// Anything else: evaluation, rollouts, reports.
@@ -33,10 +38,16 @@ pub fn threads_for(workload: Workload) -> usize {
     match workload {
         Workload::Training { threads } => threads.unwrap_or(1),
         Workload::SweepCells { jobs } => per_sweep_cell(jobs),
+        Workload::SweepCell { allotted } => allotted.unwrap_or(1),
         Workload::ProductBenchmark => cores(),
         Workload::Other => 1,
     }
     .max(1)
+}
+
+/// The CPUs Slurm gave this task (`SLURM_CPUS_PER_TASK`), when it runs in one.
+pub fn slurm_cpus_per_task() -> Option<usize> {
+    std::env::var("SLURM_CPUS_PER_TASK").ok()?.trim().parse().ok()
 }
 
 /// Cores this process may use.
@@ -80,5 +91,8 @@ mod tests {
         assert_eq!(threads_for(Workload::SweepCells { jobs: Some(cores()) }), 1);
         assert_eq!(threads_for(Workload::SweepCells { jobs: Some(1) }), cores());
         assert_eq!(threads_for(Workload::SweepCells { jobs: Some(0) }), cores());
+        assert_eq!(threads_for(Workload::SweepCell { allotted: Some(4) }), 4);
+        assert_eq!(threads_for(Workload::SweepCell { allotted: None }), 1);
+        assert_eq!(threads_for(Workload::SweepCell { allotted: Some(0) }), 1);
     }
 }

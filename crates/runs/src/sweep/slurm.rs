@@ -22,8 +22,7 @@ pub(super) fn submit_slurm(
     let text = format!(
         "#!/bin/bash\n# One pushbench sweep cell per array task (written by `pushbench sweep --slurm`).\n\
          #SBATCH --job-name=pushbench-{name}\n#SBATCH --output={dir}/%A_%a.out\n#SBATCH --error={dir}/%A_%a.err\n\
-         # The cell's matrix products use the CPUs Slurm gave the task (one unless --cpus-per-task).\n\
-         export MATMUL_NUM_THREADS=\"${{SLURM_CPUS_PER_TASK:-1}}\"\n\
+         # The cell's matrix products use the CPUs Slurm gave the task (runs::gemm_threads).\n\
          exec '{exe}' sweep-cell '{sweep}' --out '{out}' --index \"$SLURM_ARRAY_TASK_ID\"\n",
         name = sweep.name,
         dir = slurm_dir.display(),
