@@ -39,6 +39,9 @@ pub(super) fn submit_slurm(
         .arg(format!("--chdir={}", cwd.display()))
         .args(&opts.sbatch_args)
         .arg(&script)
+        // sbatch passes this process's environment on; the local pool's product-thread setting
+        // must not reach the tasks, whose cells take the CPUs Slurm gives them.
+        .env_remove(crate::gemm_threads::VAR)
         .output()
         .map_err(|source| RunsError::SbatchMissing { source })?;
     if !o.status.success() {
