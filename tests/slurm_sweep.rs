@@ -26,9 +26,25 @@ impl Drop for Cluster {
     }
 }
 
+/// The table's rows, without its `CPU s/run` column: CPU time is a measurement of the machine
+/// that ran a cell (a local pool records it from each process's rusage, a Slurm task does not),
+/// not a result of the cell.
 fn table_rows(dir: &Path) -> Vec<String> {
     let md = std::fs::read_to_string(dir.join("report/table.md")).unwrap();
-    md.lines().filter(|l| l.starts_with("| ")).map(String::from).collect()
+    let rows: Vec<Vec<&str>> = md
+        .lines()
+        .filter(|l| l.starts_with("| "))
+        .map(|l| l.trim_end_matches(" |").split(" | ").collect())
+        .collect();
+    let cpu = rows.first().and_then(|h| h.iter().position(|c| *c == "CPU s/run"));
+    rows.into_iter()
+        .map(|mut cells| {
+            if let Some(i) = cpu {
+                cells.remove(i);
+            }
+            cells.join(" | ") + " |"
+        })
+        .collect()
 }
 
 fn sweep(out: &Path, extra: &[&str], slurm_conf: Option<&Path>) -> std::process::Output {

@@ -167,7 +167,7 @@ impl Report {
                     let _ = write!(extra, " {} |", opt(r.value_std, 4));
                 }
                 if cpu {
-                    let _ = write!(extra, " {} |", opt(r.cpu_s, 0));
+                    let _ = write!(extra, " {} |", opt(r.cpu_s, 1));
                 }
                 let _ = writeln!(
                     s,

@@ -874,7 +874,7 @@ fn spread_and_cpu_columns_are_means_over_runs_and_absent_without_them() {
     let md = rep.markdown();
     assert!(md.contains("| value bias | P(improvement vs base) [95% CI] | value std | CPU s/run |"), "{md}");
     let line = md.lines().find(|l| l.starts_with("| good | nominal |")).unwrap();
-    assert!(line.ends_with("| 0.4500 | 250 |"), "{line}");
+    assert!(line.ends_with("| 0.4500 | 250.0 |"), "{line}");
     let csv = rep.csv();
     let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
     assert_eq!(&header[header.len() - 2..], ["value_std", "cpu_s"]);
