@@ -128,15 +128,19 @@ impl Support {
 /// Softmax of `logits` into `probs` (max subtracted first), and `log Σ exp(logits)` for the
 /// cross-entropy.
 pub fn softmax(logits: &[f32], probs: &mut [f32]) -> f64 {
+    // f32 exponentials (the arguments are ≤ 0, so every term is in (0, 1]), summed in f64 in
+    // atom order, then one reciprocal: a distributional head computes a softmax per action and
+    // row on every forward pass, where f64 exponentials cost a quarter of the update.
     let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
     let mut sum = 0.0f64;
     for (p, &l) in probs.iter_mut().zip(logits) {
-        let e = (f64::from(l) - f64::from(max)).exp();
-        *p = e as f32;
-        sum += e;
+        let e = (l - max).exp();
+        *p = e;
+        sum += f64::from(e);
     }
+    let inv = (1.0 / sum) as f32;
     for p in probs.iter_mut() {
-        *p = (f64::from(*p) / sum) as f32;
+        *p *= inv;
     }
     f64::from(max) + sum.ln()
 }
@@ -219,7 +223,8 @@ mod tests {
         let mut p = [0.0f32; 3];
         let lse = softmax(&logits, &mut p);
         let direct: f64 = logits.iter().map(|&l| f64::from(l).exp()).sum::<f64>().ln();
-        assert!((lse - direct).abs() < 1e-12);
+        // The exponentials are f32 (about 1e-7 relative each), their sum f64.
+        assert!((lse - direct).abs() < 1e-6, "{lse} vs {direct}");
         assert!((p.iter().sum::<f32>() - 1.0).abs() < 1e-6);
         let m = [0.2f32, 0.3, 0.5];
         let ce = cross_entropy(&logits, lse, &m);
