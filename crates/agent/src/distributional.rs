@@ -130,7 +130,7 @@ impl Support {
 pub fn softmax(logits: &[f32], probs: &mut [f32]) -> f64 {
     // f32 exponentials (the arguments are ≤ 0, so every term is in (0, 1]), summed in f64 in
     // atom order, then one reciprocal: a distributional head computes a softmax per action and
-    // row on every forward pass, where f64 exponentials cost a quarter of the update.
+    // row on every forward pass.
     let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
     let mut sum = 0.0f64;
     for (p, &l) in probs.iter_mut().zip(logits) {
