@@ -3,6 +3,8 @@
 //! error or recovery, not merely "did not crash". (Checkpoint corruption and kill -9 during
 //! training are in cli_train_eval.rs; truncated and bit-flipped MCAP files in the audit crate.)
 
+mod tables;
+
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -351,15 +353,8 @@ fn a_killed_sweep_costs_at_most_its_running_cells_and_ends_with_the_same_table()
     kill_group(&mut child); // the sweep and its running cells, all at once
     let o = pushbench(&["sweep", p(&grid), "--out", p(&crashed), "--jobs", "2"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let rows = |d: &Path| -> Vec<String> {
-        std::fs::read_to_string(d.join("report/table.md"))
-            .unwrap()
-            .lines()
-            .filter(|l| l.starts_with("| "))
-            .map(String::from)
-            .collect()
-    };
-    assert_eq!(rows(&straight), rows(&crashed));
+    // The same results; the killed cells' processes add CPU time, so that column may differ.
+    assert_eq!(tables::result_rows(&straight), tables::result_rows(&crashed));
 }
 
 #[test]

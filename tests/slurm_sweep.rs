@@ -7,6 +7,7 @@
 //! `./dev test`'s summary).
 
 mod common;
+mod tables;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -24,27 +25,6 @@ impl Drop for Cluster {
     fn drop(&mut self) {
         let _ = Command::new(root().join("scripts/slurm-cluster.sh")).arg("down").arg(&self.base).status();
     }
-}
-
-/// The table's rows, without its `CPU s/run` column: CPU time is a measurement of the machine
-/// that ran a cell (a local pool records it from each process's rusage, a Slurm task does not),
-/// not a result of the cell.
-fn table_rows(dir: &Path) -> Vec<String> {
-    let md = std::fs::read_to_string(dir.join("report/table.md")).unwrap();
-    let rows: Vec<Vec<&str>> = md
-        .lines()
-        .filter(|l| l.starts_with("| "))
-        .map(|l| l.trim_end_matches(" |").split(" | ").collect())
-        .collect();
-    let cpu = rows.first().and_then(|h| h.iter().position(|c| *c == "CPU s/run"));
-    rows.into_iter()
-        .map(|mut cells| {
-            if let Some(i) = cpu {
-                cells.remove(i);
-            }
-            cells.join(" | ") + " |"
-        })
-        .collect()
 }
 
 fn sweep(out: &Path, extra: &[&str], slurm_conf: Option<&Path>) -> std::process::Output {
@@ -145,7 +125,7 @@ fn slurm_job_array_gives_the_same_table_as_a_local_run() {
     let local = tmp.join("local-sweep");
     let o = sweep(&local, &["--jobs", "2"], None);
     assert!(o.status.success(), "local: {}", String::from_utf8_lossy(&o.stderr));
-    let (a, b) = (table_rows(&on_slurm), table_rows(&local));
+    let (a, b) = (tables::result_rows(&on_slurm), tables::result_rows(&local));
     assert!(a.len() >= 4, "{a:?}");
     assert_eq!(a, b, "the Slurm table and the local table differ");
     // And the cells are byte-identical where it matters.

@@ -527,10 +527,11 @@ pub fn write_cell(dir: &Path, status: &CellStatus) -> Result<(), RunDirError> {
     write_json(&dir.join(CELL_FILE), status)
 }
 
-/// `cpu.json`: the CPU time a sweep cell's processes took, summed over every process that
-/// trained or evaluated it (an interrupted cell resumed later counts both). Written by the local
-/// pool from each reaped process's rusage (user + system, every thread and reaped child); a cell
-/// run by Slurm, or by a pool that could not measure it, has none.
+/// `cpu.json`: the CPU time a sweep cell's processes took, summed over every process of it the
+/// local pool reaped (an interrupted cell resumed later counts both; a process whose pool was
+/// killed with it is not counted). Written by the pool from each reaped process's rusage (user +
+/// system, every thread and reaped child); a cell run by Slurm, or by a pool that could not
+/// measure it, has none.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CellCpu {
     /// User + system CPU seconds, summed over `processes`.
