@@ -35,7 +35,11 @@ pub struct UpdateTiming {
 
 /// GEMM FLOPs of one plain-DQN update (online forward + backward + target forward).
 pub fn update_flops(hidden: &[usize], batch: usize, obs_dim: usize, n_actions: usize) -> u64 {
-    let mlp = Mlp::new(obs_dim, hidden, n_actions, 0);
+    update_flops_of(&Mlp::new(obs_dim, hidden, n_actions, 0), batch)
+}
+
+/// The one FLOP formula of an update: online forward + backward + target forward of `mlp`.
+fn update_flops_of(mlp: &Mlp, batch: usize) -> u64 {
     2 * mlp.forward_flops(batch) + mlp.backward_flops(batch)
 }
 
@@ -105,7 +109,7 @@ pub fn config_update_flops(config: &DqnConfig, obs_dim: usize, n_actions: usize)
     let spec = crate::dqn::mlp_spec(config, obs_dim, n_actions);
     let head = crate::head::HeadSpec { kind: spec.head, n_actions, support: spec.support };
     let mlp = Mlp::new(obs_dim, &config.hidden, head.raw_width(), 0);
-    let flops = 2 * mlp.forward_flops(config.batch_size) + mlp.backward_flops(config.batch_size);
+    let flops = update_flops_of(&mlp, config.batch_size);
     if config.double_q { flops + mlp.forward_flops(config.batch_size) } else { flops }
 }
 

@@ -223,16 +223,20 @@ fn bench_agent(
     );
     println!("| measurement | value | floor | ratio |");
     println!("| --- | --- | --- | --- |");
+    // One update row: its time, its FLOP floor at the sgemm rate measured above, their ratio.
+    let update_row = |what: &str, us: f64, flops: u64| {
+        let floor = update_floor_us(flops, gflops);
+        println!(
+            "| {what} | {us:.0} µs | {floor:.0} µs ({:.1} MFLOP) | {:.2} × FLOP floor |",
+            flops as f64 / 1e6,
+            us / floor
+        );
+    };
     let mut update_256 = 0.0;
     for hidden in [vec![256, 256], vec![64, 64]] {
         let t = time_updates(&hidden, 256, obs, n_actions, iters)?;
-        let floor = update_floor_us(t.flops_per_update, gflops);
-        println!(
-            "| DQN update, batch 256, {obs}→{hidden:?}→{n_actions} | {:.0} µs | {floor:.0} µs ({:.1} MFLOP) | {:.2} × FLOP floor |",
-            t.us_per_update,
-            t.flops_per_update as f64 / 1e6,
-            t.us_per_update / floor
-        );
+        let what = format!("DQN update, batch 256, {obs}→{hidden:?}→{n_actions}");
+        update_row(&what, t.us_per_update, t.flops_per_update);
         println!("| greedy action (1 obs), {hidden:?} | {:.1} µs | | |", t.us_per_action);
         if hidden[0] == 256 {
             update_256 = t.us_per_update;
@@ -242,12 +246,10 @@ fn bench_agent(
     // FLOP floor (its output layer as wide as its head reads).
     for (name, variant) in agent::bench::stabilizer_variants()? {
         let t = agent::bench::time_updates_for(&variant, obs, n_actions, iters)?;
-        let floor = update_floor_us(t.flops_per_update, gflops);
-        println!(
-            "| DQN update, {name}, batch 256, {obs}→[256, 256] | {:.0} µs | {floor:.0} µs ({:.1} MFLOP) | {:.2} × FLOP floor |",
+        update_row(
+            &format!("DQN update, {name}, batch 256, {obs}→[256, 256]"),
             t.us_per_update,
-            t.flops_per_update as f64 / 1e6,
-            t.us_per_update / floor
+            t.flops_per_update,
         );
     }
     // Prioritized replay's own work (sum-tree draw and priority update of a batch of 256 from
@@ -263,13 +265,8 @@ fn bench_agent(
     for algorithm in [agent::continuous::Algorithm::Td3, agent::continuous::Algorithm::Sac] {
         let t =
             agent::continuous::bench::time_continuous_updates(algorithm, &[256, 256], 256, obs, 2, iters)?;
-        let floor = update_floor_us(t.flops_per_update, gflops);
-        println!(
-            "| {algorithm:?} update, batch 256, actor and critics {obs}(+2)→[256, 256] | {:.0} µs | {floor:.0} µs ({:.1} MFLOP) | {:.2} × FLOP floor |",
-            t.us_per_update,
-            t.flops_per_update as f64 / 1e6,
-            t.us_per_update / floor
-        );
+        let what = format!("{algorithm:?} update, batch 256, actor and critics {obs}(+2)→[256, 256]");
+        update_row(&what, t.us_per_update, t.flops_per_update);
     }
 
     // End to end: the real trainer on push-v1.
