@@ -206,16 +206,13 @@ class PushEnv(gymnasium.Env):
         return obs, {"episode_seed": self._episode_seed}
 
     def step(self, action):
+        native_action = action_box(action) if self._continuous else action_int(action)
+        obs, reward, terminated, truncated, (raw, applied, clipped) = self._native.step(native_action)
+        info = step_info(raw, self._episode_seed)
         if self._continuous:
-            obs, reward, terminated, truncated, (raw, applied, clipped) = self._native.step_continuous(
-                action_box(action)
-            )
-            info = step_info(raw, self._episode_seed)
             info["action"] = np.asarray(applied, dtype=np.float32)
             info["action_clipped"] = clipped
-            return obs, reward, terminated, truncated, info
-        obs, reward, terminated, truncated, raw = self._native.step(action_int(action))
-        return obs, reward, terminated, truncated, step_info(raw, self._episode_seed)
+        return obs, reward, terminated, truncated, info
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -107,15 +107,16 @@ def test_bad_actions_are_refused_naming_them():
     assert env.native.state_hash() == before, "a refused action does not move the simulation"
     _, _, _, _, info = env.step([0.0, 0.0])
     assert info["step"] == 0, "refusals are not steps"
-    # The native layer refuses on its own too, and a discrete env refuses a vector.
+    # The native layer (one `step` for both kinds) refuses on its own too, and a discrete env
+    # refuses a vector.
     with pytest.raises(ValueError, match="not a finite number"):
-        env.native.step_continuous([0.0, float("nan")])
+        env.native.step([0.0, float("nan")])
     with pytest.raises(ValueError, match="takes actions of 2 values, got 3"):
-        env.native.step_continuous([0.0, 0.0, 0.0])
+        env.native.step([0.0, 0.0, 0.0])
     discrete = pushbench.PushEnv()
     discrete.reset(seed=0)
     with pytest.raises(ValueError, match="planar-9 takes a discrete action id"):
-        discrete.native.step_continuous([1.0, 0.0])
+        discrete.native.step([1.0, 0.0])
     with pytest.raises(ValueError, match="planar-box takes a continuous action"):
         env.native.step(0)
 

@@ -95,7 +95,8 @@ pub fn time_updates_for(
     let start = Instant::now();
     for k in 0..n_actions_timed {
         obs[k % obs_dim] += 1e-3;
-        sink = sink.wrapping_add(policy.act(&obs));
+        let action = policy.act(&obs).map_err(|e| AgentError::Env(e.into()))?;
+        sink = sink.wrapping_add(action.index().unwrap_or(0));
     }
     let us_per_action = start.elapsed().as_secs_f64() * 1e6 / n_actions_timed as f64;
     std::hint::black_box(sink);

@@ -298,7 +298,7 @@ mod tests {
         assert_eq!(checkpoint_bytes(&loaded).unwrap(), bytes, "re-saving gives the same bytes");
         let mut policy = load_greedy_policy(&bytes).unwrap();
         let obs = [0.1, -0.4, 0.9];
-        assert_eq!(policy.act(&obs), dqn.greedy_action(&obs));
+        assert_eq!(policy.act(&obs), Ok(gym::Action::Index(dqn.greedy_action(&obs))));
         assert_eq!(checkpoint_info(&bytes).unwrap().config().unwrap(), config());
     }
 

@@ -639,11 +639,13 @@ impl<Q: QNetwork + Clone> Dqn<Q> {
 }
 
 impl<Q: QNetwork> gym::Policy for GreedyPolicy<Q> {
-    /// `argmax_a Q(obs, a)`. The observation must have the network's length (it is a
-    /// programming error otherwise, checked by an assert).
-    fn act(&mut self, obs: &[f32]) -> usize {
+    /// `argmax_a Q(obs, a)`; an observation of another length than the network's is an error.
+    fn act(&mut self, obs: &[f32]) -> Result<gym::Action, String> {
+        if obs.len() != self.net.obs_dim() {
+            return Err(AgentError::shape("observation", self.net.obs_dim(), obs.len()).to_string());
+        }
         self.net.forward(obs, 1, &mut self.q);
-        argmax(&self.q)
+        Ok(gym::Action::Index(argmax(&self.q)))
     }
 
     fn name(&self) -> &str {

@@ -79,6 +79,15 @@ pub enum AgentError {
         /// The length it got.
         got: usize,
     },
+    /// An environment whose action space is not the kind its learner acts in (a box given to
+    /// DQN, a discrete space to an actor-critic).
+    #[error("the environment's action space is {got}; this learner needs {expected}")]
+    ActionSpace {
+        /// The kind the learner acts in.
+        expected: &'static str,
+        /// The environment's space.
+        got: String,
+    },
     /// An action index outside `0..n_actions`.
     #[error("action {action} out of range for {n_actions} actions")]
     ActionOutOfRange {

@@ -4,10 +4,10 @@
 //! updates on multiples of `train_freq`, the sequential or pipelined collector, training
 //! conditions, the memory preflight, byte-exact save and resume — and differ only in how they
 //! act, how they update and which tensors their state holds. [`Learner`] is that difference.
-//! [`ActionSpace`] is the part that depends only on the action type (an index for
-//! [`gym::Env`], a vector in the box for [`ContinuousEnv`]): uniform random actions, the replay
-//! buffer's action column, the in-progress episode's actions in the state file. [`TrainEnv`]
-//! lets the loop step either kind of environment.
+//! [`ActionKind`] is the part that depends only on the kind of [`gym::ActionSpace`] (an index
+//! of a discrete space, a vector of a box): uniform random actions, the replay buffer's action
+//! column, the in-progress episode's actions in the state file. The loop steps any
+//! [`gym::Env`] whose space is of its learner's kind.
 //!
 //! Invariants an implementation keeps: exploration draws only from the generator the loop
 //! passes to [`Learner::explore`], an update's randomness only from the replay generator, so a
@@ -16,11 +16,11 @@
 
 use crate::checkpoint::{TensorReader, TensorWriter};
 use crate::config::Collector;
-use crate::continuous::{ContinuousEnv, ContinuousReplay, check_action};
+use crate::continuous::{ContinuousReplay, check_action};
 use crate::error::AgentError;
 use crate::prioritized::PrioritizedMeta;
 use crate::replay::{ReplayBuffer, ReplaySnapshot, TAG_LEN, Tag};
-use gym::Step;
+use gym::ActionRef;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -59,15 +59,15 @@ pub trait LearnerConfig: Clone + Debug + Send + Sync + Sized {
 }
 
 /// The replay buffer of a learner.
-pub type Replay<L> = <<L as Learner>::Space as ActionSpace>::Replay;
+pub type Replay<L> = <<L as Learner>::Space as ActionKind>::Replay;
 /// One owned action of a learner.
-pub type Action<L> = <<L as Learner>::Space as ActionSpace>::Owned;
+pub type Action<L> = <<L as Learner>::Space as ActionKind>::Owned;
 
 /// A learner the loop trains (see the module docs). DQN: [`crate::Dqn`]; DDPG, TD3 and SAC:
 /// [`crate::ActorCritic`].
 pub trait Learner: Clone + Debug + Send + Sized {
     /// Its actions.
-    type Space: ActionSpace;
+    type Space: ActionKind;
     /// Its config.
     type Config: LearnerConfig;
     /// What the pipelined collector acts with: a copy of the acting part, synced each round.
@@ -183,66 +183,9 @@ pub enum LoggedActions {
     Steps(usize),
 }
 
-/// An environment the loop can train on, with actions `A` ([`gym::Env`]: `usize`;
-/// [`ContinuousEnv`]: `[f32]`).
-pub trait TrainEnv<A: ?Sized> {
-    /// What [`TrainEnv::reset`] takes besides the seed.
-    type Condition;
-    /// Per-step detail.
-    type Info: Clone + Debug + Send;
-    /// Error type for invalid input.
-    type Error: std::error::Error + Send + Sync + 'static;
-    /// Observation length.
-    fn obs_dim(&self) -> usize;
-    /// Number of actions, or the action vector's length.
-    fn action_size(&self) -> usize;
-    /// Starts an episode.
-    fn reset(&mut self, seed: u64, condition: &Self::Condition) -> Result<Vec<f32>, Self::Error>;
-    /// Applies one action.
-    fn step(&mut self, action: &A) -> Result<Step<Self::Info>, Self::Error>;
-}
-
-impl<E: gym::Env> TrainEnv<usize> for E {
-    type Condition = E::Condition;
-    type Info = E::Info;
-    type Error = E::Error;
-    fn obs_dim(&self) -> usize {
-        gym::Env::obs_dim(self)
-    }
-    fn action_size(&self) -> usize {
-        self.n_actions()
-    }
-    fn reset(&mut self, seed: u64, condition: &E::Condition) -> Result<Vec<f32>, E::Error> {
-        gym::Env::reset(self, seed, condition)
-    }
-    fn step(&mut self, action: &usize) -> Result<Step<E::Info>, E::Error> {
-        gym::Env::step(self, *action)
-    }
-}
-
-impl<E: ContinuousEnv> TrainEnv<[f32]> for E {
-    type Condition = E::Condition;
-    type Info = E::Info;
-    type Error = E::Error;
-    fn obs_dim(&self) -> usize {
-        ContinuousEnv::obs_dim(self)
-    }
-    fn action_size(&self) -> usize {
-        self.action_dim()
-    }
-    fn reset(&mut self, seed: u64, condition: &E::Condition) -> Result<Vec<f32>, E::Error> {
-        ContinuousEnv::reset(self, seed, condition)
-    }
-    fn step(&mut self, action: &[f32]) -> Result<Step<E::Info>, E::Error> {
-        ContinuousEnv::step(self, action)
-    }
-}
-
 /// What depends only on the action type (see the module docs). `size` is the number of
 /// actions or the vector's length.
-pub trait ActionSpace: 'static {
-    /// What the environment's step takes.
-    type Action: ?Sized;
+pub trait ActionKind: 'static {
     /// One action, owned.
     type Owned: Clone + Debug + Send;
     /// The replay buffer with this action column.
@@ -252,10 +195,13 @@ pub trait ActionSpace: 'static {
     /// What the size is called in errors (`n_actions`, `action_dim`).
     const SIZE_NAME: &'static str;
 
+    /// The size of `space` (its `n` or `dim`), or an error when it is the other kind.
+    fn size_of(space: gym::ActionSpace) -> Result<usize, AgentError>;
+
     /// A zero action.
     fn zero(size: usize) -> Self::Owned;
-    /// The action as the environment takes it.
-    fn borrow(a: &Self::Owned) -> &Self::Action;
+    /// The action as [`gym::Env::step`] takes it.
+    fn as_action(a: &Self::Owned) -> ActionRef<'_>;
     /// A uniformly random action into `out`.
     fn random(rng: &mut ChaCha8Rng, size: usize, out: &mut Self::Owned);
     /// Refuses an action the environment must not be given.
@@ -266,10 +212,10 @@ pub trait ActionSpace: 'static {
     /// Steps in an episode's actions.
     fn log_steps(log: &Self::Log, size: usize) -> usize;
     /// Action `i` of an episode.
-    fn log_action(log: &Self::Log, i: usize, size: usize) -> &Self::Action;
+    fn log_action(log: &Self::Log, i: usize, size: usize) -> ActionRef<'_>;
     /// Writes an episode's actions (tensors into `w`, the rest returned for the metadata).
     fn write_log(log: &Self::Log, size: usize, w: &mut TensorWriter) -> LoggedActions;
-    /// Reads what [`ActionSpace::write_log`] wrote.
+    /// Reads what [`ActionKind::write_log`] wrote.
     fn read_log(r: &TensorReader<'_>, logged: LoggedActions, size: usize) -> Result<Self::Log, AgentError>;
     /// `size` as the metadata records it.
     fn size_meta(size: usize) -> ActionSize;
@@ -292,7 +238,7 @@ pub trait ActionSpace: 'static {
     ) -> Result<(), AgentError>;
     /// Writes the buffer (oldest first); returns `(head, len)`.
     fn write_replay(replay: &Self::Replay, w: &mut TensorWriter) -> (usize, usize);
-    /// Reads what [`ActionSpace::write_replay`] wrote, at the same buffer indices.
+    /// Reads what [`ActionKind::write_replay`] wrote, at the same buffer indices.
     fn read_replay(
         r: &TensorReader<'_>,
         capacity: usize,
@@ -335,22 +281,27 @@ fn read_snapshot(
     })
 }
 
-/// [`gym::Env`]'s actions: an index in `0..n_actions`.
+/// A discrete [`gym::ActionSpace`]'s actions: an index in `0..n_actions`.
 #[derive(Debug, Clone, Copy)]
 pub struct DiscreteActions;
 
-impl ActionSpace for DiscreteActions {
-    type Action = usize;
+impl ActionKind for DiscreteActions {
     type Owned = usize;
     type Replay = ReplayBuffer;
     type Log = Vec<usize>;
     const SIZE_NAME: &'static str = "n_actions";
 
+    fn size_of(space: gym::ActionSpace) -> Result<usize, AgentError> {
+        match space {
+            gym::ActionSpace::Discrete { n } => Ok(n),
+            other => Err(AgentError::ActionSpace { expected: "a discrete space", got: other.to_string() }),
+        }
+    }
     fn zero(_size: usize) -> usize {
         0
     }
-    fn borrow(a: &usize) -> &usize {
-        a
+    fn as_action(a: &usize) -> ActionRef<'_> {
+        ActionRef::Index(*a)
     }
     fn random(rng: &mut ChaCha8Rng, size: usize, out: &mut usize) {
         *out = rng.random_range(0..size);
@@ -365,8 +316,8 @@ impl ActionSpace for DiscreteActions {
     fn log_steps(log: &Vec<usize>, _size: usize) -> usize {
         log.len()
     }
-    fn log_action(log: &Vec<usize>, i: usize, _size: usize) -> &usize {
-        &log[i]
+    fn log_action(log: &Vec<usize>, i: usize, _size: usize) -> ActionRef<'_> {
+        ActionRef::Index(log[i])
     }
     fn write_log(log: &Vec<usize>, _size: usize, _w: &mut TensorWriter) -> LoggedActions {
         LoggedActions::Actions(log.iter().map(|&a| a as u32).collect())
@@ -429,22 +380,27 @@ impl ActionSpace for DiscreteActions {
     }
 }
 
-/// [`ContinuousEnv`]'s actions: `size` values in `[−1, 1]`.
+/// A box [`gym::ActionSpace`]'s actions: `size` values in `[−1, 1]`.
 #[derive(Debug, Clone, Copy)]
 pub struct BoxActions;
 
-impl ActionSpace for BoxActions {
-    type Action = [f32];
+impl ActionKind for BoxActions {
     type Owned = Vec<f32>;
     type Replay = ContinuousReplay;
     type Log = Vec<f32>;
     const SIZE_NAME: &'static str = "action_dim";
 
+    fn size_of(space: gym::ActionSpace) -> Result<usize, AgentError> {
+        match space {
+            gym::ActionSpace::Box { dim, low, high } if (low, high) == (-1.0, 1.0) => Ok(dim),
+            other => Err(AgentError::ActionSpace { expected: "a box in [-1, 1]", got: other.to_string() }),
+        }
+    }
     fn zero(size: usize) -> Vec<f32> {
         vec![0.0; size]
     }
-    fn borrow(a: &Vec<f32>) -> &[f32] {
-        a
+    fn as_action(a: &Vec<f32>) -> ActionRef<'_> {
+        ActionRef::Vector(a)
     }
     fn random(rng: &mut ChaCha8Rng, _size: usize, out: &mut Vec<f32>) {
         for a in out.iter_mut() {
@@ -460,8 +416,8 @@ impl ActionSpace for BoxActions {
     fn log_steps(log: &Vec<f32>, size: usize) -> usize {
         log.len() / size
     }
-    fn log_action(log: &Vec<f32>, i: usize, size: usize) -> &[f32] {
-        &log[i * size..(i + 1) * size]
+    fn log_action(log: &Vec<f32>, i: usize, size: usize) -> ActionRef<'_> {
+        ActionRef::Vector(&log[i * size..(i + 1) * size])
     }
     fn write_log(log: &Vec<f32>, size: usize, w: &mut TensorWriter) -> LoggedActions {
         let steps = log.len() / size;

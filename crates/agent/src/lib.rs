@@ -33,10 +33,10 @@ pub mod trainer;
 
 pub use conditions::{Always, ConditionSchedule, DrawnCondition, TrainingCondition};
 pub use config::{Collector, DqnConfig, ExplorationConfig, ReplayConfig, ReplayKind, TargetConfig};
-pub use continuous::{ActorCritic, ContinuousConfig, ContinuousEnv, ContinuousTrainer};
+pub use continuous::{ActorCritic, ContinuousConfig, ContinuousTrainer};
 pub use dqn::{Dqn, GreedyPolicy, TransitionAudit, TransitionBatch, UpdateStats, UpdateView};
 pub use error::AgentError;
-pub use learner::{ActionSpace, Learner, LearnerConfig, TrainEnv};
+pub use learner::{ActionKind, Learner, LearnerConfig};
 pub use loss::Loss;
 pub use mlp::MlpQNetwork;
 pub use qnet::QNetwork;

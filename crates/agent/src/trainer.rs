@@ -26,7 +26,7 @@
 //!
 //! State file: safetensors with the learner's networks and optimizer moments
 //! ([`Learner::write_state`]), the replay arrays (`replay/…`, oldest first, the action column
-//! per [`ActionSpace`]) and the current observation (`episode/obs`); counters, RNG positions,
+//! per [`ActionKind`]) and the current observation (`episode/obs`); counters, RNG positions,
 //! the config (TOML) and the episode's actions are the JSON value of the single `pushbench`
 //! metadata key.
 
@@ -36,8 +36,7 @@ use crate::config::Collector;
 use crate::dqn::{Dqn, GreedyPolicy};
 use crate::error::AgentError;
 use crate::learner::{
-    Action, ActionSize, ActionSpace, Learner, LearnerConfig, LearnerState, LoggedActions, LoopSettings,
-    Replay, TrainEnv,
+    Action, ActionKind, ActionSize, Learner, LearnerConfig, LearnerState, LoggedActions, LoopSettings, Replay,
 };
 use crate::parallel::{Backoff, Crew, SetOnDrop};
 use crate::prioritized::PrioritizedMeta;
@@ -53,7 +52,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 pub const TRAINER_STATE_FORMAT: &str = "pushbench-dqn-trainer-state-v1";
 
 /// A finished training episode, with the info of the step that ended it (`I`: the env's
-/// [`TrainEnv::Info`]; push-v1's says how the task ended it, success or otherwise).
+/// [`gym::Env::Info`]; push-v1's says how the task ended it, success or otherwise).
 #[derive(Debug, Clone, PartialEq)]
 pub struct EpisodeSummary<I = ()> {
     /// 0-based index among training episodes.
@@ -108,7 +107,7 @@ pub struct Progress {
 }
 
 #[derive(Debug, Clone)]
-struct EpisodeInProgress<S: ActionSpace> {
+struct EpisodeInProgress<S: ActionKind> {
     seed: u64,
     condition: u32,
     obs: Vec<f32>,
@@ -206,9 +205,9 @@ impl<L: Learner> Trainer<L> {
     where
         C: LearnerConfig<Learner = L>,
         L: Learner<Config = C>,
-        E: TrainEnv<<L::Space as ActionSpace>::Action>,
+        E: gym::Env,
     {
-        Self::new(config, env.obs_dim(), env.action_size(), seed)
+        Self::new(config, env.obs_dim(), L::Space::size_of(env.action_space())?, seed)
     }
 
     /// A fresh run around a given learner.
@@ -348,20 +347,21 @@ impl<L: Learner> Trainer<L> {
         self.learner.checkpoint_bytes()
     }
 
-    fn check_env<E: TrainEnv<<L::Space as ActionSpace>::Action>>(&self, env: &E) -> Result<(), AgentError> {
+    fn check_env<E: gym::Env>(&self, env: &E) -> Result<(), AgentError> {
         let (d, size) = (self.learner.obs_dim(), self.learner.action_size());
         if env.obs_dim() != d {
             return Err(AgentError::shape("env obs_dim", d, env.obs_dim()));
         }
-        if env.action_size() != size {
-            return Err(AgentError::shape(format!("env {}", L::Space::SIZE_NAME), size, env.action_size()));
+        let env_size = L::Space::size_of(env.action_space())?;
+        if env_size != size {
+            return Err(AgentError::shape(format!("env {}", L::Space::SIZE_NAME), size, env_size));
         }
         Ok(())
     }
 
     /// Brings `env` to the saved in-progress episode's state by replaying its actions under the
     /// condition the schedule gives that episode.
-    fn replay_episode<E: TrainEnv<<L::Space as ActionSpace>::Action>>(
+    fn replay_episode<E: gym::Env>(
         &mut self,
         env: &mut E,
         conditions: &dyn ConditionSchedule<E::Condition>,
@@ -400,7 +400,7 @@ impl<L: Learner> Trainer<L> {
         on_event: F,
     ) -> Result<Progress, AgentError>
     where
-        E: TrainEnv<<L::Space as ActionSpace>::Action> + Send,
+        E: gym::Env + Send,
         E::Condition: Clone + Sync,
         F: FnMut(TrainEvent<'_, L, E::Info>),
     {
@@ -419,7 +419,7 @@ impl<L: Learner> Trainer<L> {
         on_event: F,
     ) -> Result<Progress, AgentError>
     where
-        E: TrainEnv<<L::Space as ActionSpace>::Action> + Send,
+        E: gym::Env + Send,
         F: FnMut(TrainEvent<'_, L, E::Info>),
     {
         self.check_env(env)?;
@@ -457,7 +457,7 @@ impl<L: Learner> Trainer<L> {
         mut on_event: F,
     ) -> Result<Progress, AgentError>
     where
-        E: TrainEnv<<L::Space as ActionSpace>::Action>,
+        E: gym::Env,
         F: FnMut(TrainEvent<'_, L, E::Info>),
     {
         let limit = step_limit.min(settings.total_timesteps);
@@ -473,7 +473,7 @@ impl<L: Learner> Trainer<L> {
                 self.learner.explore(self.env_steps, &mut self.explore_rng, &ep.obs, &mut self.action)?;
             }
             L::Space::check(&self.action, size)?;
-            let step = step_checked(env, L::Space::borrow(&self.action), obs_dim)?;
+            let step = step_checked(env, L::Space::as_action(&self.action), obs_dim)?;
             let tag = [self.episodes as u32, L::Space::log_steps(&ep.actions, size) as u32, ep.condition];
             L::Space::push(
                 &mut self.replay,
@@ -564,7 +564,7 @@ impl<L: Learner> Trainer<L> {
         crew: &Crew,
     ) -> Result<Progress, AgentError>
     where
-        E: TrainEnv<<L::Space as ActionSpace>::Action> + Send,
+        E: gym::Env + Send,
         F: FnMut(TrainEvent<'_, L, E::Info>),
     {
         let limit = step_limit.min(settings.total_timesteps);
@@ -733,10 +733,10 @@ impl Trainer<Dqn> {
     }
 }
 
-impl<S: ActionSpace> EpisodeInProgress<S> {
+impl<S: ActionKind> EpisodeInProgress<S> {
     /// Resets `env` for training episode `index` of run `run_seed`, under the condition the
     /// schedule gives it (one home for both collectors).
-    fn start<E: TrainEnv<S::Action>>(
+    fn start<E: gym::Env>(
         env: &mut E,
         conditions: &dyn ConditionSchedule<E::Condition>,
         run_seed: u64,
@@ -767,9 +767,9 @@ fn round_trains<L: Learner>(
 }
 
 /// `env.step(action)`, its observation's length checked.
-fn step_checked<A: ?Sized, E: TrainEnv<A>>(
+fn step_checked<E: gym::Env>(
     env: &mut E,
-    action: &A,
+    action: gym::ActionRef<'_>,
     obs_dim: usize,
 ) -> Result<gym::Step<E::Info>, AgentError> {
     let step = env.step(action).map_err(env_err)?;
@@ -780,7 +780,7 @@ fn step_checked<A: ?Sized, E: TrainEnv<A>>(
 }
 
 /// One collected transition of the pipelined loop, waiting for the round's updates to finish.
-struct Collected<S: ActionSpace, I> {
+struct Collected<S: ActionKind, I> {
     obs: Vec<f32>,
     action: S::Owned,
     reward: f64,
@@ -807,7 +807,7 @@ type RoundResult<S, I> = std::thread::Result<Result<Vec<Collected<S, I>>, AgentE
 /// Between the pipelined loop and its collector thread. Rounds are numbered from 1; each
 /// counter holds the last round that reached that point, so waits are on atomics (spinning,
 /// then yielding: a round is ≈ 1 ms) and the mutexes are never contended.
-struct Handoff<S: ActionSpace, I> {
+struct Handoff<S: ActionKind, I> {
     order: Mutex<Option<RoundOrder>>,
     result: Mutex<Option<RoundResult<S, I>>>,
     /// Rounds ordered by the loop.
@@ -820,7 +820,7 @@ struct Handoff<S: ActionSpace, I> {
     quit: AtomicBool,
 }
 
-impl<S: ActionSpace, I> Default for Handoff<S, I> {
+impl<S: ActionKind, I> Default for Handoff<S, I> {
     fn default() -> Self {
         Self {
             order: Mutex::default(),
@@ -854,7 +854,7 @@ struct Collection<'a, L: Learner, I> {
 impl<L: Learner, I: Clone> Collection<'_, L, I> {
     /// The collector thread: for each round the loop posts, collect it, hand its result back,
     /// then help with the loop's split phases until it posts the next; return when it quits.
-    fn serve<E: TrainEnv<<L::Space as ActionSpace>::Action, Info = I>>(
+    fn serve<E: gym::Env<Info = I>>(
         &mut self,
         env: &mut E,
         conditions: &dyn ConditionSchedule<E::Condition>,
@@ -904,7 +904,7 @@ impl<L: Learner, I: Clone> Collection<'_, L, I> {
 
     /// Steps `env` until `round_end` steps were taken in total, as the sequential loop would,
     /// acting with `acting`.
-    fn run<E: TrainEnv<<L::Space as ActionSpace>::Action, Info = I>>(
+    fn run<E: gym::Env<Info = I>>(
         &mut self,
         env: &mut E,
         conditions: &dyn ConditionSchedule<E::Condition>,
@@ -925,7 +925,7 @@ impl<L: Learner, I: Clone> Collection<'_, L, I> {
                 L::explore_acting(&mut acting, steps, self.explore_rng, &ep.obs, self.action)?;
             }
             L::Space::check(self.action, size)?;
-            let step = step_checked(env, L::Space::borrow(self.action), self.obs_dim)?;
+            let step = step_checked(env, L::Space::as_action(self.action), self.obs_dim)?;
             steps += 1;
             let tag = [episodes as u32, L::Space::log_steps(&ep.actions, size) as u32, ep.condition];
             ep.episode_return += step.reward;

@@ -28,8 +28,8 @@ impl Env for Shifted {
     fn obs_dim(&self) -> usize {
         self.chain.obs_dim() + 1
     }
-    fn n_actions(&self) -> usize {
-        2
+    fn action_space(&self) -> gym::ActionSpace {
+        gym::ActionSpace::Discrete { n: 2 }
     }
     fn reset(&mut self, seed: u64, c: &u32) -> Result<Vec<f32>, TestEnvError> {
         self.resets.lock().unwrap().push(*c);
@@ -38,7 +38,7 @@ impl Env for Shifted {
         obs.push(*c as f32);
         Ok(obs)
     }
-    fn step(&mut self, a: usize) -> Result<Step<()>, TestEnvError> {
+    fn step(&mut self, a: gym::ActionRef<'_>) -> Result<Step<()>, TestEnvError> {
         let mut s = self.chain.step(a)?;
         s.obs.push(self.condition as f32);
         Ok(s)

@@ -3,10 +3,9 @@
 mod continuous_common;
 
 use agent::AgentError;
-use agent::continuous::{
-    Algorithm, ContinuousConfig, ContinuousEnv, ContinuousTrainer, load_checkpoint_actor,
-};
+use agent::continuous::{Algorithm, ContinuousConfig, ContinuousTrainer, load_checkpoint_actor};
 use continuous_common::Reach2D;
+use gym::Env;
 
 const TOTAL: u64 = 1500;
 
@@ -106,9 +105,9 @@ fn resume_on_a_different_env_is_an_error() {
 fn bad_actions_are_typed_errors_not_panics() {
     let mut env = Reach2D::new(9);
     env.reset(1, &()).unwrap();
-    let err = env.step(&[f32::NAN, 0.0]).unwrap_err();
+    let err = env.step(gym::ActionRef::Vector(&[f32::NAN, 0.0])).unwrap_err();
     assert!(matches!(err, AgentError::NonFiniteAction { index: 0, .. }), "{err}");
-    let err = env.step(&[0.0]).unwrap_err();
+    let err = env.step(gym::ActionRef::Vector(&[0.0])).unwrap_err();
     assert!(matches!(err, AgentError::Shape { expected: 2, got: 1, .. }), "{err}");
 
     let config = &configs()[1];

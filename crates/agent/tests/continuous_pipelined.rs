@@ -8,12 +8,11 @@ mod continuous_common;
 
 use agent::conditions::ConditionSchedule;
 use agent::continuous::checkpoint::checkpoint_bytes;
-use agent::continuous::{
-    ActorCritic, Algorithm, ContinuousConfig, ContinuousEnv, ContinuousReplay, ContinuousTrainer,
-};
+use agent::continuous::{ActorCritic, Algorithm, ContinuousConfig, ContinuousReplay, ContinuousTrainer};
 use agent::seeding::{STREAM_EXPLORE, STREAM_INIT, STREAM_REPLAY, derive_seed, episode_seed, stream_rng};
 use agent::{AgentError, Collector, TrainEvent};
 use continuous_common::Reach2D;
+use gym::Env;
 use rand::Rng;
 
 const SEED: u64 = 3;
@@ -35,7 +34,7 @@ fn config(algorithm: Algorithm, collector: Collector) -> ContinuousConfig {
 /// The round-by-round reference; returns the final checkpoint.
 fn reference(config: &ContinuousConfig, lag: bool) -> Vec<u8> {
     let mut env = Reach2D::new(9);
-    let (d, k) = (env.obs_dim(), env.action_dim());
+    let (d, k) = (env.obs_dim(), env.action_space().size());
     let mut learner = ActorCritic::new(config, d, k, derive_seed(SEED, STREAM_INIT)).unwrap();
     let mut replay = ContinuousReplay::new(config.replay.capacity, d, k);
     let (mut explore, mut sample) = (stream_rng(SEED, STREAM_EXPLORE), stream_rng(SEED, STREAM_REPLAY));
@@ -68,7 +67,7 @@ fn reference(config: &ContinuousConfig, lag: bool) -> Vec<u8> {
             } else {
                 acting.explore_action(&o, &mut explore, &mut a).unwrap();
             }
-            let step = env.step(&a).unwrap();
+            let step = env.step(gym::ActionRef::Vector(&a)).unwrap();
             s += 1;
             if step.done() {
                 episodes += 1;

@@ -193,15 +193,15 @@ impl gym::Env for Failing {
         self.chain.obs_dim()
     }
 
-    fn n_actions(&self) -> usize {
-        self.chain.n_actions()
+    fn action_space(&self) -> gym::ActionSpace {
+        self.chain.action_space()
     }
 
     fn reset(&mut self, seed: u64, c: &()) -> Result<Vec<f32>, Self::Error> {
         self.chain.reset(seed, c)
     }
 
-    fn step(&mut self, action: usize) -> Result<gym::Step<()>, Self::Error> {
+    fn step(&mut self, action: gym::ActionRef<'_>) -> Result<gym::Step<()>, Self::Error> {
         self.steps += 1;
         if self.steps == self.fail_at {
             assert!(!self.panic, "the environment panics at step {}", self.steps);

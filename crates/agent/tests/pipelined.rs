@@ -37,7 +37,7 @@ fn config(collector: Collector) -> DqnConfig {
 /// The round-by-round reference; returns the final online parameters.
 fn reference(config: &DqnConfig, lag: bool) -> Vec<agent::qnet::NamedTensor> {
     let mut env = Chain::new(6, 9);
-    let (d, n) = (env.obs_dim(), env.n_actions());
+    let (d, n) = (env.obs_dim(), env.action_space().size());
     let mut dqn = Dqn::new(config, d, n, derive_seed(SEED, STREAM_INIT)).unwrap();
     let mut replay = ReplayBuffer::new(config.buffer_capacity(), d);
     let (mut explore, mut sample) = (stream_rng(SEED, STREAM_EXPLORE), stream_rng(SEED, STREAM_REPLAY));
@@ -75,7 +75,7 @@ fn reference(config: &DqnConfig, lag: bool) -> Vec<agent::qnet::NamedTensor> {
                 acting.forward(&o, 1, &mut q);
                 argmax(&q)
             };
-            let step = env.step(a).unwrap();
+            let step = env.step(gym::ActionRef::Index(a)).unwrap();
             s += 1;
             if step.done() {
                 episodes += 1;
@@ -138,14 +138,14 @@ impl Env for Stamped {
     fn obs_dim(&self) -> usize {
         self.chain.obs_dim()
     }
-    fn n_actions(&self) -> usize {
-        self.chain.n_actions()
+    fn action_space(&self) -> gym::ActionSpace {
+        self.chain.action_space()
     }
     fn reset(&mut self, seed: u64, c: &()) -> Result<Vec<f32>, Self::Error> {
         self.t = 0;
         self.chain.reset(seed, c)
     }
-    fn step(&mut self, action: usize) -> Result<gym::Step<(u64, bool)>, Self::Error> {
+    fn step(&mut self, action: gym::ActionRef<'_>) -> Result<gym::Step<(u64, bool)>, Self::Error> {
         let s = self.chain.step(action)?;
         self.t += 1;
         let done = s.done();
@@ -166,7 +166,7 @@ fn episode_ends_carry_their_last_steps_info() {
     for collector in [Collector::Sequential, Collector::Pipelined] {
         let cfg = config(collector);
         let mut env = Stamped { chain: Chain::new(6, 9), t: 0 };
-        let (d, n) = (env.obs_dim(), env.n_actions());
+        let (d, n) = (env.obs_dim(), env.action_space().size());
         let mut trainer = Trainer::new(&cfg, d, n, SEED).unwrap();
         let mut ends = Vec::new();
         trainer

@@ -120,6 +120,18 @@ pub struct TransitionRecord {
 }
 
 impl TransitionRecord {
+    /// The action taken, as the environment takes it: the index of a discrete action set, or
+    /// the vector of a continuous one (each value the f32 the policy chose: the record keeps
+    /// it as an f64 widened from that f32, so the narrowing is exact). `None` when the record
+    /// has neither.
+    pub fn taken_action(&self) -> Option<gym::Action> {
+        match (self.action_id, &self.action) {
+            (Some(id), _) => Some(gym::Action::Index(id as usize)),
+            (None, Some(v)) => Some(gym::Action::Vector(v.iter().map(|&x| x as f32).collect())),
+            (None, None) => None,
+        }
+    }
+
     /// The action as a label: its name (discrete), or its vector `(0.25, -1)` (continuous).
     pub fn action_label(&self) -> String {
         match (&self.action_name, &self.action) {

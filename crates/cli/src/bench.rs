@@ -21,7 +21,7 @@
 //!
 //! `bench train` of a DDPG/TD3/SAC config (`configs/{ddpg,td3,sac}.toml`): the same
 //! procedure on `planar-box` — `agent::continuous::ContinuousTrainer` on
-//! `runs::continuous::PushBoxEnv` (the loop `pushbench train` drives), its floor the raw
+//! push-v1's `planar-box` (the loop `pushbench train` drives), its floor the raw
 //! physics of random `planar-box` episodes plus the config's own update (whole policy-delay
 //! cycles) × `gradient_steps` ÷ `train_freq`, then SB3's DDPG/TD3/SAC with the config's
 //! hyperparameters (examples/sb3_continuous.py's mapping) on `pushbench/Push-v1` with
@@ -566,7 +566,7 @@ fn bench_train_continuous(
     println!("| --- | --- | --- | --- |");
     let runs_note = if sb3.is_ok() { ", mean of the runs before and after SB3" } else { "" };
     println!(
-        "| pushbench {algorithm} training (`ContinuousTrainer::run_until` on `PushBoxEnv`, nominal push-v1 planar-box, seed 0{runs_note}) | {measured:.0} | {measured_us:.0} | 1.00 |"
+        "| pushbench {algorithm} training (`ContinuousTrainer::run_until` on nominal push-v1 planar-box, seed 0{runs_note}) | {measured:.0} | {measured_us:.0} | 1.00 |"
     );
     println!(
         "| floor: physics {physics_us:.0} µs + update {update_us:.0} µs × {} / {} | {:.0} | {floor_us:.0} | measured = {:.2} × floor |",

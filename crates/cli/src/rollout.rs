@@ -12,13 +12,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use gym::{Env, Policy};
+use gym::{Action, Env, Policy};
 use serde::Deserialize;
 use serde_json::{Map, Value, json};
-use task::{
-    ActionSet, BoxPolicy, BoxRandomPolicy, BoxScriptedPolicy, Condition, PushEnv, RandomPolicy,
-    ScriptedPolicy, Start, StepInfo, obs,
-};
+use task::{ActionSet, Condition, PushEnv, RandomPolicy, ScriptedPolicy, Start, StepInfo, obs};
 
 /// Which policy picks the actions when `--actions` is not given.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -108,18 +105,9 @@ fn obs_json(o: &[f32]) -> Value {
     Value::Object(m)
 }
 
-/// What was played, as a step line names it.
-#[derive(Debug, Clone, Copy)]
-enum Played {
-    /// A discrete action id.
-    Id(usize),
-    /// A `planar-box` action as given (before the env clips it).
-    Box([f32; 2]),
-}
-
 /// Parses `--actions` for `actions`: ids for a discrete set, `x,y;x,y;…` for `planar-box`.
 /// Errors name the bad id or pair and its position.
-fn parse_actions(text: &str, actions: ActionSet) -> Result<Vec<Played>> {
+fn parse_actions(text: &str, actions: ActionSet) -> Result<Vec<Action>> {
     if !actions.is_continuous() {
         return text
             .split(',')
@@ -128,7 +116,7 @@ fn parse_actions(text: &str, actions: ActionSet) -> Result<Vec<Played>> {
                 let id: usize =
                     s.trim().parse().with_context(|| format!("--actions: '{s}' is not an action id"))?;
                 actions.get(id).with_context(|| format!("--actions: {id}"))?;
-                Ok(Played::Id(id))
+                Ok(Action::Index(id))
             })
             .collect();
     }
@@ -150,46 +138,16 @@ fn parse_actions(text: &str, actions: ActionSet) -> Result<Vec<Played>> {
             if a.iter().any(|v| !v.is_finite()) {
                 return Err(bad("has a value that is not finite"));
             }
-            Ok(Played::Box(a))
+            Ok(Action::Vector(a.to_vec()))
         })
         .collect()
 }
 
-/// Picks the next action when no `--actions` are given.
-enum Chooser {
-    Discrete(Box<dyn Policy>),
-    Box(Box<dyn BoxPolicy>),
-}
-
-impl Chooser {
-    fn new(kind: PolicyKind, actions: ActionSet) -> Self {
-        match (actions.is_continuous(), kind) {
-            (false, PolicyKind::Scripted) => Self::Discrete(Box::new(ScriptedPolicy::new(actions))),
-            (false, PolicyKind::Random) => Self::Discrete(Box::new(RandomPolicy::new(actions))),
-            (true, PolicyKind::Scripted) => Self::Box(Box::new(BoxScriptedPolicy::new())),
-            (true, PolicyKind::Random) => Self::Box(Box::new(BoxRandomPolicy::new())),
-        }
-    }
-
-    fn act(&mut self, obs: &[f32]) -> Played {
-        match self {
-            Self::Discrete(p) => Played::Id(p.act(obs)),
-            Self::Box(p) => Played::Box(p.act(obs)),
-        }
-    }
-
-    fn reset(&mut self, seed: u64) {
-        match self {
-            Self::Discrete(p) => p.reset(seed),
-            Self::Box(p) => p.reset(seed),
-        }
-    }
-
-    fn name(&self) -> &str {
-        match self {
-            Self::Discrete(p) => p.name(),
-            Self::Box(p) => p.name(),
-        }
+/// The policy that picks the next action when no `--actions` are given.
+fn chooser(kind: PolicyKind, actions: ActionSet) -> Box<dyn Policy> {
+    match kind {
+        PolicyKind::Scripted => Box::new(ScriptedPolicy::new(actions)),
+        PolicyKind::Random => Box::new(RandomPolicy::new(actions)),
     }
 }
 
@@ -197,7 +155,7 @@ fn step_json(
     seed: u64,
     cond: &str,
     actions: ActionSet,
-    a: Played,
+    a: &Action,
     s: &gym::Step<StepInfo>,
     env: &PushEnv,
 ) -> Value {
@@ -209,11 +167,11 @@ fn step_json(
     });
     let fields = line.as_object_mut().expect("a JSON object literal");
     match a {
-        Played::Id(id) => {
+        Action::Index(id) => {
             fields.insert("action_id".into(), json!(id));
-            fields.insert("action_name".into(), json!(actions.get(id).map(|x| x.name).unwrap_or("?")));
+            fields.insert("action_name".into(), json!(actions.get(*id).map(|x| x.name).unwrap_or("?")));
         }
-        Played::Box(given) => {
+        Action::Vector(given) => {
             fields.insert("action".into(), json!(given));
             fields.insert("action_applied".into(), json!(i.action));
             fields.insert("action_clipped".into(), json!(i.action_clipped));
@@ -246,7 +204,7 @@ pub fn run(args: RolloutArgs) -> Result<()> {
         Some(p) => load_condition(p)?,
         None => Condition::nominal(),
     };
-    let scripted_actions: Option<Vec<Played>> =
+    let scripted_actions: Option<Vec<Action>> =
         args.actions.as_deref().map(|list| parse_actions(list, actions)).transpose()?;
     let init: Option<Start> = match &args.init {
         Some(text) => {
@@ -263,7 +221,7 @@ pub fn run(args: RolloutArgs) -> Result<()> {
     };
     let sim = sim::Sim::load(&args.scene).with_context(|| format!("loading {}", args.scene.display()))?;
     let mut env = PushEnv::with_scene(sim, actions)?;
-    let mut policy = Chooser::new(args.policy, actions);
+    let mut policy = chooser(args.policy, actions);
     let who = if scripted_actions.is_some() { "actions".to_string() } else { policy.name().to_string() };
 
     let (mut successes, mut total_steps, mut collisions, mut spikes, mut ret_sum) =
@@ -290,21 +248,18 @@ pub fn run(args: RolloutArgs) -> Result<()> {
         loop {
             let a = match &scripted_actions {
                 Some(list) => match list.get(n) {
-                    Some(&a) => a,
+                    Some(a) => a.clone(),
                     None => break,
                 },
-                None => policy.act(&o),
+                None => policy.act(&o).map_err(|e| anyhow::anyhow!("{}: {e}", policy.name()))?,
             };
-            let s = match a {
-                Played::Id(id) => env.step(id)?,
-                Played::Box(point) => env.step_continuous(&point)?,
-            };
+            let s = env.step(a.as_ref())?;
             n += 1;
             ret += s.reward;
             collisions += usize::from(s.info.events.collision_onset);
             spikes += usize::from(s.info.events.force_spike_onset);
             if !args.summary {
-                writeln!(out, "{}", step_json(seed, &cond.name, actions, a, &s, &env))?;
+                writeln!(out, "{}", step_json(seed, &cond.name, actions, &a, &s, &env))?;
             }
             o = s.obs;
             if let Some(e) = s.info.end {

@@ -17,9 +17,9 @@
 //! observation is sent once more, in the next round, for its values only (its action is
 //! ignored), so a truncated episode bootstraps exactly as docs/push-v1.md says.
 //!
-//! A continuous action set (`planar-box`) is played the same way through
-//! [`BatchPolicy::decide_continuous`]: the policy returns an action vector per row and, with
-//! values, each of its `k` critics' `Q_i(s, π(s))` *of the action it returned*. Because that
+//! A continuous action set (`planar-box`) is played the same way through the same
+//! [`BatchPolicy::decide`]: the policy returns an action vector per row and, with values, each
+//! of its `k` critics' `Q_i(s, π(s))` *of the action it returned*. Because that
 //! action is the one taken, round `t`'s row is `Q_i(s_t, a_t)` (the continuous record's
 //! `critic_q`; `online_q` is the first critic), and `B(s_{t+1})` is `min_i Q_i(s_{t+1},
 //! π(s_{t+1}))` of the next round's row, at the action returned there (its
@@ -30,11 +30,11 @@
 use std::collections::BTreeMap;
 use std::sync::atomic::Ordering;
 
-use gym::Env;
+use gym::{Action, Env};
 use task::PushEnv;
 
 use crate::evaluate::{
-    Accumulator, CriticValues, EvalOptions, EvalTransition, TakenAction, attach_critic_values, attach_values,
+    Accumulator, CriticValues, EvalOptions, EvalTransition, attach_critic_values, attach_values,
     finish_report, poses,
 };
 use crate::{Episode, EvalError, EvalReport, Panel};
@@ -44,52 +44,28 @@ use crate::{Episode, EvalError, EvalReport, Panel};
 /// it returned for `s′` at its own action there).
 pub const BATCH_BOOTSTRAP_SOURCE: &str = "policy";
 
-/// What a batch policy returns for `n` observations.
+/// What a batch policy returns for `n` observations, in either kind of action set.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BatchDecision {
-    /// One action id per observation.
-    pub actions: Vec<usize>,
-    /// `Q(s, ·)` row-major (`n × A`), when the policy has values.
-    pub q_values: Option<Vec<f64>>,
+    /// One action per observation, of the action set's space: an index of a discrete set, or a
+    /// `planar-box` vector as the policy chose it (the env clips a value outside the box, as in
+    /// training, and the audit keeps the chosen one).
+    pub actions: Vec<Action>,
+    /// The policy's values, row-major `n × width`, when it has them: `Q(s, ·)` in a discrete
+    /// set (`width` = its number of actions), or each of its critics' `Q_i(s, a)` of the
+    /// returned action in `planar-box` (`width` = its number of critics).
+    pub values: Option<Vec<f64>>,
+    /// Values per row (≥ 1 when `values` is given).
+    pub width: usize,
 }
 
-/// What a batch policy returns for `n` observations in a continuous action set.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ContinuousBatchDecision {
-    /// One action vector per observation, row-major `n × action_dim`, as the policy chose it
-    /// (the env clips a value outside the box, as in training, and the audit keeps the chosen one).
-    pub actions: Vec<f32>,
-    /// Each critic's `Q_i(s, a)` of the returned action, row-major `n × critics`, when the
-    /// policy has values.
-    pub critic_q: Option<Vec<f64>>,
-    /// How many critics `critic_q` has per row (≥ 1 when `critic_q` is given).
-    pub critics: usize,
-}
-
-/// A policy called once per round with every live episode's observation.
-///
-/// A policy implements the method of the action sets it acts in: [`decide`](Self::decide) for a
-/// discrete set, [`decide_continuous`](Self::decide_continuous) for `planar-box`; the other one
-/// refuses by default, so a policy evaluated in the wrong kind of set is an error naming both.
+/// A policy called once per round with every live episode's observation, in any action set.
 pub trait BatchPolicy {
     /// Decides for `n` observations (`obs` is `n × obs_dim`, row-major). `episodes[i]` is the
     /// panel episode id of row `i` (`condition × seeds + seed index`). An `Err` stops the
-    /// evaluation and is reported with the episode ids of the batch.
-    fn decide(&mut self, obs: &[f32], n: usize, episodes: &[u64]) -> Result<BatchDecision, String> {
-        let _ = (obs, n, episodes);
-        Err(format!("{} acts with action vectors: it cannot act in a discrete action set", self.name()))
-    }
-    /// [`decide`](Self::decide) for a continuous action set: action vectors and, optionally,
-    /// each critic's value of them.
-    fn decide_continuous(
-        &mut self,
-        obs: &[f32],
-        n: usize,
-        episodes: &[u64],
-    ) -> Result<ContinuousBatchDecision, String> {
-        let _ = (obs, n, episodes);
-        Err(format!("{} acts with action ids: it cannot act in a continuous action set", self.name()))
-    }
+    /// evaluation and is reported with the episode ids of the batch; an action outside the
+    /// set's space is refused naming its episode.
+    fn decide(&mut self, obs: &[f32], n: usize, episodes: &[u64]) -> Result<BatchDecision, String>;
     /// A short stable name for tables.
     fn name(&self) -> &str;
 }
@@ -198,48 +174,41 @@ pub fn evaluate_batched(
         for l in &live {
             obs.extend_from_slice(&l.obs);
         }
-        let returned_values;
-        let taken: Vec<TakenAction> = match action_dim {
-            None => {
-                let decision = policy
-                    .decide(&obs, n, &ids)
-                    .map_err(|message| EvalError::Policy { episodes: describe(&ids), message })?;
-                check_decision(&decision, n, n_actions, &ids, &live)?;
-                returned_values = decision.q_values.is_some();
-                if let Some(q) = &decision.q_values {
-                    for (i, l) in live.iter_mut().enumerate() {
-                        l.q_rows.extend_from_slice(&q[i * n_actions..(i + 1) * n_actions]);
-                    }
+        let decision = policy
+            .decide(&obs, n, &ids)
+            .map_err(|message| EvalError::Policy { episodes: describe(&ids), message })?;
+        // Values per row of `q_rows`: one per action (discrete), one per critic (continuous),
+        // the same on every call.
+        let width = match action_dim {
+            None => n_actions,
+            Some(_) if decision.values.is_none() => critics.unwrap_or(0),
+            Some(_) => {
+                let k = decision.width;
+                if *critics.get_or_insert(k) != k {
+                    return Err(EvalError::Policy {
+                        episodes: describe(&ids),
+                        message: format!(
+                            "returned the values of {k} critics after {} on earlier calls",
+                            critics.unwrap_or(k)
+                        ),
+                    });
                 }
-                decision.actions.into_iter().map(TakenAction::Index).collect()
-            }
-            Some(dim) => {
-                let decision = policy
-                    .decide_continuous(&obs, n, &ids)
-                    .map_err(|message| EvalError::Policy { episodes: describe(&ids), message })?;
-                check_continuous_decision(&decision, n, dim, &ids)?;
-                returned_values = decision.critic_q.is_some();
-                if let Some(q) = &decision.critic_q {
-                    let k = decision.critics;
-                    if *critics.get_or_insert(k) != k {
-                        return Err(EvalError::Policy {
-                            episodes: describe(&ids),
-                            message: format!(
-                                "returned the values of {k} critics after {} on earlier calls",
-                                critics.unwrap_or(k)
-                            ),
-                        });
-                    }
-                    for (i, l) in live.iter_mut().enumerate() {
-                        l.q_rows.extend_from_slice(&q[i * k..(i + 1) * k]);
-                    }
-                }
-                for (i, l) in live.iter_mut().enumerate() {
-                    l.actions.extend_from_slice(&decision.actions[i * dim..(i + 1) * dim]);
-                }
-                decision.actions.chunks(dim).map(|a| TakenAction::Vector(a.to_vec())).collect()
+                k
             }
         };
+        check_decision(&decision, opts.actions.space(), width, &ids, &live)?;
+        let returned_values = decision.values.is_some();
+        if let Some(q) = &decision.values {
+            for (i, l) in live.iter_mut().enumerate() {
+                l.q_rows.extend_from_slice(&q[i * width..(i + 1) * width]);
+            }
+        }
+        if action_dim.is_some() {
+            for (l, a) in live.iter_mut().zip(&decision.actions) {
+                l.actions.extend_from_slice(a.vector().unwrap_or_default());
+            }
+        }
+        let taken = decision.actions;
         let values = *has_values.get_or_insert(returned_values);
         if values != returned_values {
             return Err(EvalError::Policy {
@@ -247,12 +216,6 @@ pub fn evaluate_batched(
                 message: "returned Q-values on some calls and not on others".into(),
             });
         }
-        // Values per row of `q_rows`: one per action (discrete), one per critic (continuous).
-        let width = match action_dim {
-            None => n_actions,
-            Some(_) => critics.unwrap_or(0),
-        };
-
         // Step every episode still running, on `threads` workers (each episode's result
         // depends on its own env only, so the thread count changes nothing).
         step_all(&mut live, taken, threads)?;
@@ -316,23 +279,20 @@ pub fn evaluate_batched(
 }
 
 /// Advances every running episode by its action; ended ones (waiting for values) are skipped.
-fn step_all(live: &mut [Live], actions: Vec<TakenAction>, threads: usize) -> Result<(), EvalError> {
+fn step_all(live: &mut [Live], actions: Vec<Action>, threads: usize) -> Result<(), EvalError> {
     let chunk = live.len().div_ceil(threads).max(1);
     let mut actions = actions.into_iter();
     let results: Vec<Result<(), EvalError>> = std::thread::scope(|scope| {
         let handles: Vec<_> = live
             .chunks_mut(chunk)
             .map(|ls| {
-                let acts: Vec<TakenAction> = actions.by_ref().take(ls.len()).collect();
+                let acts: Vec<Action> = actions.by_ref().take(ls.len()).collect();
                 scope.spawn(move || -> Result<(), EvalError> {
                     for (l, a) in ls.iter_mut().zip(acts) {
                         if l.end.is_some() {
                             continue;
                         }
-                        let s = match &a {
-                            TakenAction::Index(i) => l.env.step(*i)?,
-                            TakenAction::Vector(v) => l.env.step_continuous(v)?,
-                        };
+                        let s = l.env.step(a.as_ref())?;
                         l.transitions.push(EvalTransition::of(&l.obs, a, &s, &l.env));
                         l.obs = s.obs;
                         l.end = s.info.end;
@@ -367,84 +327,47 @@ fn policy_critic_values(
         .collect()
 }
 
-/// Refuses a continuous decision of the wrong shape or with a non-finite action or value,
-/// naming the episode (a value outside the box is the env's to clip, as in training).
-fn check_continuous_decision(
-    d: &ContinuousBatchDecision,
-    n: usize,
-    dim: usize,
-    ids: &[u64],
-) -> Result<(), EvalError> {
-    let bad = |message: String| EvalError::Policy { episodes: describe(ids), message };
-    if d.actions.len() != n * dim {
-        return Err(bad(format!(
-            "returned {} action values for a batch of {n} observations × {dim} (expected {})",
-            d.actions.len(),
-            n * dim
-        )));
-    }
-    if let Some(k) = d.actions.iter().position(|v| !v.is_finite()) {
-        return Err(EvalError::Policy {
-            episodes: format!("episode {}", ids[k / dim]),
-            message: format!("action component {} is {}", k % dim, d.actions[k]),
-        });
-    }
-    if let Some(q) = &d.critic_q {
-        let k = d.critics;
-        if k == 0 || q.len() != n * k {
-            return Err(bad(format!(
-                "returned {} critic values for a batch of {n} observations × {k} critics (expected {})",
-                q.len(),
-                n * k
-            )));
-        }
-        if let Some(i) = q.iter().position(|v| !v.is_finite()) {
-            return Err(EvalError::Policy {
-                episodes: format!("episode {}", ids[i / k]),
-                message: format!("the value of critic {} is {}", i % k, q[i]),
-            });
-        }
-    }
-    Ok(())
-}
-
-/// Refuses a decision of the wrong shape, an action out of range or a non-finite value, naming
-/// the episode.
+/// Refuses a decision of the wrong length, an action outside the set's space (through the one
+/// action check, [`gym::ActionSpace::check`]) or values of the wrong shape or not finite,
+/// naming the episode. A discrete row whose episode ended is asked for its values only, so its
+/// action is not checked; a `planar-box` row's action there is the one `B` is computed at.
 fn check_decision(
     d: &BatchDecision,
-    n: usize,
-    n_actions: usize,
+    space: gym::ActionSpace,
+    width: usize,
     ids: &[u64],
     live: &[Live],
 ) -> Result<(), EvalError> {
+    let n = ids.len();
     let bad = |message: String| EvalError::Policy { episodes: describe(ids), message };
+    let at =
+        |i: usize, message: String| EvalError::Policy { episodes: format!("episode {}", ids[i]), message };
     if d.actions.len() != n {
         return Err(bad(format!("returned {} actions for a batch of {n} observations", d.actions.len())));
     }
-    for (i, &a) in d.actions.iter().enumerate() {
-        if a >= n_actions && live[i].end.is_none() {
-            return Err(EvalError::Policy {
-                episodes: format!("episode {}", ids[i]),
-                message: format!("action {a} is out of range (the action set has {n_actions} actions)"),
-            });
+    for (i, a) in d.actions.iter().enumerate() {
+        if live[i].end.is_some() && space.is_discrete() {
+            continue;
         }
+        space.check(a.as_ref()).map_err(|e| at(i, e.to_string()))?;
     }
-    if let Some(q) = &d.q_values {
-        if q.len() != n * n_actions {
-            return Err(bad(format!(
-                "returned {} Q-values for a batch of {n} observations × {n_actions} actions (expected {})",
-                q.len(),
-                n * n_actions
-            )));
-        }
-        if let Some(k) = q.iter().position(|v| !v.is_finite()) {
-            return Err(EvalError::Policy {
-                episodes: format!("episode {}", ids[k / n_actions]),
-                message: format!("Q-value for action {} is {}", k % n_actions, q[k]),
-            });
-        }
+    let Some(q) = &d.values else { return Ok(()) };
+    let (per_row, value) = if space.is_discrete() {
+        ("actions", "Q-value for action")
+    } else {
+        ("critics", "the value of critic")
+    };
+    if width == 0 || q.len() != n * width {
+        return Err(bad(format!(
+            "returned {} values for a batch of {n} observations × {width} {per_row} (expected {})",
+            q.len(),
+            n * width
+        )));
     }
-    Ok(())
+    match q.iter().position(|v| !v.is_finite()) {
+        Some(k) => Err(at(k / width, format!("{value} {} is {}", k % width, q[k]))),
+        None => Ok(()),
+    }
 }
 
 /// "episodes 3–7" style description of a batch, short for large batches.
@@ -469,7 +392,8 @@ mod tests {
     use task::ActionSet;
 
     use super::*;
-    use crate::evaluate::{ContinuousPolicy, CriticModel, CriticValues};
+    use crate::evaluate::{CriticModel, CriticValues};
+    use gym::Policy;
 
     const PANEL: &str = r#"
 name = "t"
@@ -493,13 +417,12 @@ friction_scale = 0.3
     }
 
     struct Actor;
-    impl ContinuousPolicy for Actor {
+    impl Policy for Actor {
         fn name(&self) -> &str {
             "linear"
         }
-        fn reset(&mut self, _: u64) {}
-        fn act(&mut self, obs: &[f32]) -> Result<Vec<f32>, String> {
-            Ok(actor(obs))
+        fn act(&mut self, obs: &[f32]) -> Result<Action, String> {
+            Ok(Action::Vector(actor(obs)))
         }
     }
 
@@ -540,16 +463,12 @@ friction_scale = 0.3
         values: bool,
     }
     impl BatchPolicy for Batch {
-        fn decide_continuous(
-            &mut self,
-            obs: &[f32],
-            n: usize,
-            _: &[u64],
-        ) -> Result<ContinuousBatchDecision, String> {
+        fn decide(&mut self, obs: &[f32], n: usize, _: &[u64]) -> Result<BatchDecision, String> {
             let rows: Vec<&[f32]> = obs.chunks(obs.len() / n).collect();
-            let actions: Vec<f32> = rows.iter().flat_map(|o| actor(o)).collect();
-            let q: Vec<f64> = rows.iter().zip(actions.chunks(2)).flat_map(|(o, a)| critics(o, a)).collect();
-            Ok(ContinuousBatchDecision { actions, critic_q: self.values.then_some(q), critics: 2 })
+            let actions: Vec<Vec<f32>> = rows.iter().map(|o| actor(o)).collect();
+            let q: Vec<f64> = rows.iter().zip(&actions).flat_map(|(o, a)| critics(o, a)).collect();
+            let actions = actions.into_iter().map(Action::Vector).collect();
+            Ok(BatchDecision { actions, values: self.values.then_some(q), width: 2 })
         }
         fn name(&self) -> &str {
             "linear"
@@ -568,14 +487,14 @@ friction_scale = 0.3
             AtomicBool::new(false),
             sim::default_scene_path(),
         );
-        let policy = || -> Box<dyn ContinuousPolicy + Send> { Box::new(Actor) };
+        let policy = || -> Box<dyn Policy + Send> { Box::new(Actor) };
         let make = || -> Box<dyn CriticModel + Send> { Box::new(Critics) };
         let mut eps = Vec::new();
-        let actor = crate::Actor::Continuous {
+        let actor = crate::Actor {
             policy: &policy,
-            critics: values.then_some(&make as crate::CriticFactory<'_>),
+            values: if values { crate::Values::Critics(&make) } else { crate::Values::None },
         };
-        let report = crate::evaluate_actor(
+        let report = crate::evaluate(
             &panel,
             actor,
             &options(2, &scene, &cancel),
@@ -643,6 +562,10 @@ friction_scale = 0.3
             &mut |_, _| {},
         )
         .unwrap_err();
-        assert!(err.to_string().contains("linear acts with action vectors"), "{err}");
+        let err = err.to_string();
+        assert!(
+            err.contains("episode 0") && err.contains("does not belong to the action space Discrete(9)"),
+            "{err}"
+        );
     }
 }

@@ -15,7 +15,7 @@ use std::path::Path;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc;
 
-use gym::{Env, Policy};
+use gym::{Action, Env, Policy};
 use serde::Serialize;
 use task::{ActionSet, Condition, PushEnv, RewardTerms};
 
@@ -50,18 +50,6 @@ pub trait ValueModel {
 pub type PolicyFactory<'a> = &'a (dyn Fn() -> Box<dyn Policy + Send> + Sync);
 /// Builds one value model per worker thread.
 pub type ValueFactory<'a> = &'a (dyn Fn() -> Box<dyn ValueModel + Send> + Sync);
-
-/// A policy acting in a continuous action set (`planar-box`): the deterministic actor of
-/// DDPG/TD3, SAC's mean action.
-pub trait ContinuousPolicy {
-    /// Short name (`td3`, `sac`, …).
-    fn name(&self) -> &str;
-    /// Called at each episode start with its seed.
-    fn reset(&mut self, seed: u64);
-    /// The action for `obs` (each value in `[−1, 1]`); an error (a non-finite output, say)
-    /// fails the evaluation, naming the episode.
-    fn act(&mut self, obs: &[f32]) -> Result<Vec<f32>, String>;
-}
 
 /// What a continuous learner's critics say of one transition (docs/push-v1.md §"The audit
 /// record", continuous record).
@@ -98,57 +86,72 @@ pub trait CriticModel {
     fn bootstrap_source(&self) -> String;
 }
 
-/// Builds one continuous policy per worker thread.
-pub type ContinuousPolicyFactory<'a> = &'a (dyn Fn() -> Box<dyn ContinuousPolicy + Send> + Sync);
 /// Builds one critic model per worker thread.
 pub type CriticFactory<'a> = &'a (dyn Fn() -> Box<dyn CriticModel + Send> + Sync);
 
-/// The policy an evaluation plays: a discrete one with optional Q-values, or a continuous one
-/// with optional critics.
+/// The values an evaluation attaches to each transition, if the policy has any: `Q(s, ·)` over
+/// a discrete set, or the critics of the action a policy took in a box.
 #[derive(Clone, Copy)]
 #[allow(missing_debug_implementations)] // factories are closures
-pub enum Actor<'a> {
-    /// Acts with an action index.
-    Discrete {
-        /// Builds the policy.
-        policy: PolicyFactory<'a>,
-        /// Builds its value model, if it has values.
-        values: Option<ValueFactory<'a>>,
-    },
-    /// Acts with an action vector.
-    Continuous {
-        /// Builds the policy.
-        policy: ContinuousPolicyFactory<'a>,
-        /// Builds its critics, if it has them.
-        critics: Option<CriticFactory<'a>>,
-    },
+pub enum Values<'a> {
+    /// No values: the value columns are absent.
+    None,
+    /// `Q_online(s, ·)` and `B` of a discrete set.
+    Q(ValueFactory<'a>),
+    /// The critics' `Q_i(s, a)` and `B` of a box.
+    Critics(CriticFactory<'a>),
 }
 
-/// The action one transition took.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-#[serde(untagged)]
-pub enum TakenAction {
-    /// An index into a discrete action set.
-    Index(usize),
-    /// A vector of a continuous action set, as the policy chose it (before the env's clip).
-    Vector(Vec<f32>),
+/// The policy an evaluation plays (any [`Policy`], for either kind of action set) and its values.
+#[derive(Clone, Copy)]
+#[allow(missing_debug_implementations)] // factories are closures
+pub struct Actor<'a> {
+    /// Builds the policy, one per worker thread.
+    pub policy: PolicyFactory<'a>,
+    /// Its values, if any.
+    pub values: Values<'a>,
 }
 
-impl TakenAction {
-    /// The index, for a discrete action.
-    pub fn index(&self) -> Option<usize> {
+/// What every transition's values share: γ, where `B` came from, whether they carry a spread.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValuesSummary {
+    /// γ the values were trained with.
+    pub gamma: f64,
+    /// Where `B` came from, in words.
+    pub bootstrap_source: String,
+    /// Whether each value carries its predicted spread (distributional values).
+    pub spread: bool,
+}
+
+impl Values<'_> {
+    /// [`ValuesSummary`] of these values (one model built to ask), `None` without values.
+    pub fn summary(&self) -> Option<ValuesSummary> {
         match self {
-            Self::Index(a) => Some(*a),
-            Self::Vector(_) => None,
+            Self::None => None,
+            Self::Q(f) => {
+                let v = f();
+                Some(ValuesSummary {
+                    gamma: v.gamma(),
+                    bootstrap_source: v.bootstrap_source().to_string(),
+                    spread: v.has_spread(),
+                })
+            }
+            Self::Critics(f) => {
+                let c = f();
+                Some(ValuesSummary {
+                    gamma: c.gamma(),
+                    bootstrap_source: c.bootstrap_source(),
+                    spread: false,
+                })
+            }
         }
     }
+}
 
-    /// The vector, for a continuous action.
-    pub fn vector(&self) -> Option<&[f32]> {
-        match self {
-            Self::Index(_) => None,
-            Self::Vector(v) => Some(v),
-        }
+impl<'a> From<Option<ValueFactory<'a>>> for Values<'a> {
+    /// Q-values when given, else none.
+    fn from(values: Option<ValueFactory<'a>>) -> Self {
+        values.map_or(Self::None, Self::Q)
     }
 }
 
@@ -204,8 +207,9 @@ pub struct EvalTransition {
     pub obs_hash: u64,
     /// Stable hash of `s'`.
     pub next_obs_hash: u64,
-    /// The action taken.
-    pub action: TakenAction,
+    /// The action taken, as the policy chose it (a `planar-box` value outside the box is
+    /// clipped by the env, not here).
+    pub action: Action,
     /// Reward (= the sum of `terms`).
     pub reward: f64,
     /// Reward terms.
@@ -222,12 +226,7 @@ pub struct EvalTransition {
 
 impl EvalTransition {
     /// The transition `obs --action--> step` of `env` (values filled in later, if any).
-    pub(crate) fn of(
-        obs: &[f32],
-        action: TakenAction,
-        step: &gym::Step<task::StepInfo>,
-        env: &PushEnv,
-    ) -> Self {
+    pub(crate) fn of(obs: &[f32], action: Action, step: &gym::Step<task::StepInfo>, env: &PushEnv) -> Self {
         Self {
             step: step.info.step,
             obs_hash: gym::hash_f32s(obs),
@@ -380,17 +379,14 @@ fn play_with(
     env: &mut PushEnv,
     cond: &Condition,
     seed: u64,
-    mut choose: impl FnMut(&[f32]) -> Result<TakenAction, EvalError>,
+    mut choose: impl FnMut(&[f32]) -> Result<Action, EvalError>,
 ) -> Result<Played, EvalError> {
     let mut obs = env.reset(seed, cond)?;
     let start = poses(env);
     let (mut all_obs, mut all_next, mut out) = (Vec::new(), Vec::new(), Vec::new());
     let end = loop {
         let a = choose(&obs)?;
-        let s = match &a {
-            TakenAction::Index(i) => env.step(*i)?,
-            TakenAction::Vector(v) => env.step_continuous(v)?,
-        };
+        let s = env.step(a.as_ref())?;
         out.push(EvalTransition::of(&obs, a, &s, env));
         all_obs.extend_from_slice(&obs);
         all_next.extend_from_slice(&s.obs);
@@ -402,18 +398,27 @@ fn play_with(
     Ok(Played { start, transitions: out, end, obs: all_obs, next_obs: all_next })
 }
 
-/// One worker's policy (and values), as [`Actor`] builds it.
-enum Worker {
-    Discrete(Box<dyn Policy + Send>, Option<Box<dyn ValueModel + Send>>),
-    Continuous(Box<dyn ContinuousPolicy + Send>, Option<Box<dyn CriticModel + Send>>),
+/// One worker's values, as [`Values`] builds them.
+enum WorkerValues {
+    None,
+    Q(Box<dyn ValueModel + Send>),
+    Critics(Box<dyn CriticModel + Send>),
+}
+
+/// One worker's policy and values, as [`Actor`] builds them.
+struct Worker {
+    policy: Box<dyn Policy + Send>,
+    values: WorkerValues,
 }
 
 impl Worker {
     fn new(actor: Actor<'_>) -> Self {
-        match actor {
-            Actor::Discrete { policy, values } => Self::Discrete(policy(), values.map(|f| f())),
-            Actor::Continuous { policy, critics } => Self::Continuous(policy(), critics.map(|f| f())),
-        }
+        let values = match actor.values {
+            Values::None => WorkerValues::None,
+            Values::Q(f) => WorkerValues::Q(f()),
+            Values::Critics(f) => WorkerValues::Critics(f()),
+        };
+        Self { policy: (actor.policy)(), values }
     }
 
     /// Plays one episode of `cond` from `seed` and attaches its values, if any.
@@ -424,46 +429,34 @@ impl Worker {
         seed: u64,
         id: u64,
     ) -> Result<(Poses, Vec<EvalTransition>, task::EndReason), EvalError> {
-        match self {
-            Self::Discrete(policy, values) => {
-                policy.reset(seed);
-                let mut p = play_with(env, cond, seed, |obs| Ok(TakenAction::Index(policy.act(obs))))?;
-                if let Some(v) = values {
-                    let n = p.transitions.len();
-                    let q = v.q_values(&p.obs, n);
-                    let q_std = v.q_std();
-                    let b = v.bootstrap(&p.next_obs, n);
-                    attach_values(&mut p.transitions, &q, q_std.as_deref(), &b, v.gamma());
-                }
-                Ok((p.start, p.transitions, p.end))
+        let failed = |message: String| EvalError::Policy { episodes: format!("episode {id}"), message };
+        let policy = &mut self.policy;
+        policy.reset(seed);
+        let mut p = play_with(env, cond, seed, |obs| policy.act(obs).map_err(failed))?;
+        let n = p.transitions.len();
+        match &mut self.values {
+            WorkerValues::None => {}
+            WorkerValues::Q(v) => {
+                let q = v.q_values(&p.obs, n);
+                let q_std = v.q_std();
+                let b = v.bootstrap(&p.next_obs, n);
+                attach_values(&mut p.transitions, &q, q_std.as_deref(), &b, v.gamma());
             }
-            Self::Continuous(policy, critics) => {
-                policy.reset(seed);
-                let failed =
-                    |message: String| EvalError::Policy { episodes: format!("episode {id}"), message };
-                let mut p = play_with(env, cond, seed, |obs| {
-                    policy.act(obs).map(TakenAction::Vector).map_err(failed)
-                })?;
-                if let Some(c) = critics {
-                    let n = p.transitions.len();
-                    let actions: Vec<f32> = p
-                        .transitions
-                        .iter()
-                        .flat_map(|t| t.action.vector().unwrap_or(&[]).to_vec())
-                        .collect();
-                    let rewards: Vec<f64> = p.transitions.iter().map(|t| t.reward).collect();
-                    let terminated: Vec<bool> = p.transitions.iter().map(|t| t.terminated).collect();
-                    let v = c
-                        .values(&p.obs, &actions, &rewards, &p.next_obs, &terminated, n, seed)
-                        .map_err(failed)?;
-                    if v.len() != n {
-                        return Err(failed(format!("critics returned {} rows for {n} transitions", v.len())));
-                    }
-                    attach_critic_values(&mut p.transitions, v, c.gamma());
+            WorkerValues::Critics(c) => {
+                let actions: Vec<f32> =
+                    p.transitions.iter().flat_map(|t| t.action.vector().unwrap_or(&[]).to_vec()).collect();
+                let rewards: Vec<f64> = p.transitions.iter().map(|t| t.reward).collect();
+                let terminated: Vec<bool> = p.transitions.iter().map(|t| t.terminated).collect();
+                let v = c
+                    .values(&p.obs, &actions, &rewards, &p.next_obs, &terminated, n, seed)
+                    .map_err(failed)?;
+                if v.len() != n {
+                    return Err(failed(format!("critics returned {} rows for {n} transitions", v.len())));
                 }
-                Ok((p.start, p.transitions, p.end))
+                attach_critic_values(&mut p.transitions, v, c.gamma());
             }
         }
+        Ok((p.start, p.transitions, p.end))
     }
 }
 
@@ -569,45 +562,30 @@ pub(crate) fn argmax(row: &[f64]) -> usize {
     (0..row.len()).fold(0, |best, i| if row[i] > row[best] { i } else { best })
 }
 
-/// Runs every episode of `panel` and computes the report. `on_episode` sees each episode in
-/// (condition, seed) order (to write the audit log); `on_progress` gets (done, total).
+/// Runs every episode of `panel` with `actor` and computes the report. `on_episode` sees each
+/// episode in (condition, seed) order (to write the audit log); `on_progress` gets (done, total).
+/// Values of the other kind than `opts.actions` (Q-values over a box, critics over a discrete
+/// set) are refused before any episode runs; a policy's action of the wrong kind fails the
+/// episode that took it, with the env's error.
 pub fn evaluate(
-    panel: &Panel,
-    policy_factory: PolicyFactory<'_>,
-    value_factory: Option<ValueFactory<'_>>,
-    opts: &EvalOptions<'_>,
-    on_episode: &mut dyn FnMut(&Episode, &Condition) -> Result<(), String>,
-    on_progress: &mut dyn FnMut(usize, usize),
-) -> Result<EvalReport, EvalError> {
-    evaluate_actor(
-        panel,
-        Actor::Discrete { policy: policy_factory, values: value_factory },
-        opts,
-        on_episode,
-        on_progress,
-    )
-}
-
-/// [`evaluate`] for any [`Actor`]: a discrete policy or a continuous one (which needs a
-/// continuous action set in `opts.actions`).
-pub fn evaluate_actor(
     panel: &Panel,
     actor: Actor<'_>,
     opts: &EvalOptions<'_>,
     on_episode: &mut dyn FnMut(&Episode, &Condition) -> Result<(), String>,
     on_progress: &mut dyn FnMut(usize, usize),
 ) -> Result<EvalReport, EvalError> {
-    let continuous = matches!(actor, Actor::Continuous { .. });
-    if continuous != opts.actions.is_continuous() {
-        return Err(EvalError::Policy {
-            episodes: "no episodes".into(),
-            message: format!(
-                "a {} policy cannot act in the {} action set {}",
-                if continuous { "continuous" } else { "discrete" },
-                if opts.actions.is_continuous() { "continuous" } else { "discrete" },
-                opts.actions.name()
-            ),
-        });
+    let refuse = |values: &str| EvalError::Policy {
+        episodes: "no episodes".into(),
+        message: format!(
+            "{values} cannot describe the action set {} ({})",
+            opts.actions.name(),
+            opts.actions.space()
+        ),
+    };
+    match actor.values {
+        Values::Q(_) if opts.actions.is_continuous() => return Err(refuse("Q-values over discrete actions")),
+        Values::Critics(_) if !opts.actions.is_continuous() => return Err(refuse("critics of a box action")),
+        _ => {}
     }
     let total = panel.episodes();
     let n_seeds = panel.seeds.len();
@@ -617,17 +595,9 @@ pub fn evaluate_actor(
         panel.conditions.iter().map(|_| Accumulator::default()).collect();
     let mut done = 0usize;
     let mut failure: Option<EvalError> = None;
-    let (gamma, source) = match actor {
-        Actor::Discrete { values: Some(f), .. } => {
-            let v = f();
-            (Some(v.gamma()), Some(v.bootstrap_source().to_string()))
-        }
-        Actor::Continuous { critics: Some(f), .. } => {
-            let c = f();
-            (Some(c.gamma()), Some(c.bootstrap_source()))
-        }
-        _ => (None, None),
-    };
+    let summary = actor.values.summary();
+    let gamma = summary.as_ref().map(|s| s.gamma);
+    let source = summary.map(|s| s.bootstrap_source);
 
     std::thread::scope(|scope| {
         for _ in 0..opts.threads.max(1) {
@@ -705,10 +675,7 @@ pub fn evaluate_actor(
     if let Some(e) = failure {
         return Err(e);
     }
-    let name = match actor {
-        Actor::Discrete { policy, .. } => policy().name().to_string(),
-        Actor::Continuous { policy, .. } => policy().name().to_string(),
-    };
+    let name = (actor.policy)().name().to_string();
     finish_report(panel, accumulators, done, name, opts.actions, gamma, source)
 }
 

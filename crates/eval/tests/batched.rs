@@ -42,10 +42,10 @@ enum Acts {
 /// The per-episode policy for `eval::evaluate`.
 struct Single(Acts, ScriptedPolicy);
 impl Policy for Single {
-    fn act(&mut self, obs: &[f32]) -> usize {
+    fn act(&mut self, obs: &[f32]) -> Result<gym::Action, String> {
         match self.0 {
             Acts::Scripted => self.1.act(obs),
-            Acts::Hold => 0,
+            Acts::Hold => Ok(gym::Action::Index(0)),
         }
     }
     fn reset(&mut self, seed: u64) {
@@ -73,12 +73,13 @@ impl BatchPolicy for Batched {
             let row = &obs[i * dim..(i + 1) * dim];
             let p = self.per_episode.entry(*id).or_insert_with(|| ScriptedPolicy::new(ActionSet::Planar9));
             actions.push(match self.acts {
-                Acts::Scripted => p.act(row),
+                Acts::Scripted => p.act(row)?.index().ok_or("scripted: not an index")?,
                 Acts::Hold => 0,
             });
             q.extend(q_row(row));
         }
-        Ok(BatchDecision { actions, q_values: self.values.then_some(q) })
+        let actions = actions.into_iter().map(gym::Action::Index).collect();
+        Ok(BatchDecision { actions, values: self.values.then_some(q), width: 9 })
     }
     fn name(&self) -> &str {
         "test"
@@ -121,8 +122,7 @@ fn per_episode(acts: Acts, values: bool) -> (EvalReport, Vec<eval::Episode>) {
     let mut eps = Vec::new();
     let r = eval::evaluate(
         &panel(),
-        &policy,
-        values.then_some(&make as eval::ValueFactory<'_>),
+        eval::Actor { policy: &policy, values: values.then_some(&make as eval::ValueFactory<'_>).into() },
         &options(2, &scene, &cancel),
         &mut |e, _| {
             eps.push(e.clone());
@@ -204,16 +204,20 @@ impl BatchPolicy for Wrong {
 fn bad_batch_answers_are_named_errors() {
     let (cancel, scene) = (AtomicBool::new(false), sim::default_scene_path());
     let n = 6; // the whole panel is live at once
+    let ids = |ids: &[usize]| ids.iter().map(|&i| gym::Action::Index(i)).collect::<Vec<_>>();
+    let decision =
+        |actions: Vec<gym::Action>, values: Option<Vec<f64>>| BatchDecision { actions, values, width: 9 };
     let cases = [
-        (BatchDecision { actions: vec![0; 5], q_values: None }, "returned 5 actions for a batch of 6"),
-        (BatchDecision { actions: vec![0, 0, 9, 0, 0, 0], q_values: None }, "episode 2"),
-        (BatchDecision { actions: vec![0; n], q_values: Some(vec![0.0; 9 * n - 1]) }, "expected 54"),
+        (decision(ids(&[0; 5]), None), "returned 5 actions for a batch of 6"),
+        (decision(ids(&[0, 0, 9, 0, 0, 0]), None), "episode 2: action 9 is out of range (valid: 0..9)"),
+        (decision(ids(&[0; 6]), Some(vec![0.0; 9 * n - 1])), "expected 54"),
         (
-            BatchDecision {
-                actions: vec![0; n],
-                q_values: Some((0..9 * n).map(|i| if i == 21 { f64::NAN } else { 0.0 }).collect()),
-            },
-            "episode 2",
+            decision(ids(&[0; 6]), Some((0..9 * n).map(|i| if i == 21 { f64::NAN } else { 0.0 }).collect())),
+            "episode 2: Q-value for action 3 is NaN",
+        ),
+        (
+            decision(vec![gym::Action::Vector(vec![1.0, 0.0]); 6], None),
+            "episode 0: the action vector [1.0, 0.0] does not belong to the action space Discrete(9)",
         ),
     ];
     for (decision, needle) in cases {

@@ -36,8 +36,7 @@ fn run(
     let mut episodes = Vec::new();
     let report = evaluate(
         p,
-        policy,
-        values,
+        eval::Actor { policy, values: values.into() },
         &opts,
         &mut |ep, _| {
             episodes.push(ep.clone());
@@ -238,7 +237,14 @@ fn a_cancelled_evaluation_is_incomplete_not_passed_off_as_done() {
     let cancel = AtomicBool::new(true);
     let scene = sim::default_scene_path();
     let opts = EvalOptions { threads: 1, scene: &scene, actions: ActionSet::Planar9, cancel: &cancel };
-    let err = evaluate(&p, &scripted, None, &opts, &mut |_, _| Ok(()), &mut |_, _| {}).unwrap_err();
+    let err = evaluate(
+        &p,
+        eval::Actor { policy: &scripted, values: eval::Values::None },
+        &opts,
+        &mut |_, _| Ok(()),
+        &mut |_, _| {},
+    )
+    .unwrap_err();
     assert!(matches!(err, eval::EvalError::Interrupted { done: 0, total: 8 }), "{err}");
 }
 
@@ -273,8 +279,8 @@ fn tuning_seeds_are_disjoint_from_every_published_panel() {
 /// Holds still: every episode runs to the time limit.
 struct Hold;
 impl Policy for Hold {
-    fn act(&mut self, _obs: &[f32]) -> usize {
-        0
+    fn act(&mut self, _obs: &[f32]) -> Result<gym::Action, String> {
+        Ok(gym::Action::Index(0))
     }
     fn name(&self) -> &str {
         "hold"
@@ -301,4 +307,42 @@ fn value_bias_of_a_constant_q_under_holding_is_the_closed_form_number() {
         let bias = c.value_bias.unwrap();
         assert!((bias - expected).abs() < 1e-5, "{}: value bias {bias}, expected {expected}", c.condition);
     }
+}
+
+/// One policy trait for every action set: the scripted policy plays `planar-box` through the
+/// same pass, an action of the other kind fails the evaluation with the env's error naming the
+/// set, and values of the other kind are refused before any episode runs.
+#[test]
+fn actions_and_values_of_the_other_kind_are_named_errors() {
+    let p = panel(SMALL);
+    let cancel = AtomicBool::new(false);
+    let scene = sim::default_scene_path();
+    let boxed = EvalOptions { threads: 1, scene: &scene, actions: ActionSet::PlanarBox, cancel: &cancel };
+    let scripted_box = || -> Box<dyn Policy + Send> { Box::new(ScriptedPolicy::new(ActionSet::PlanarBox)) };
+    let plain = eval::Actor { policy: &scripted_box, values: eval::Values::None };
+    let r = evaluate(&p, plain, &boxed, &mut |_, _| Ok(()), &mut |_, _| {}).unwrap();
+    assert!(r.complete && r.action_set == "planar-box" && r.policy == "scripted");
+    assert!(r.conditions.iter().all(|c| c.action_histogram.is_empty() && c.value_bias.is_none()));
+
+    let hold = || -> Box<dyn Policy + Send> { Box::new(Hold) };
+    let wrong_kind = eval::Actor { policy: &hold, values: eval::Values::None };
+    let err = evaluate(&p, wrong_kind, &boxed, &mut |_, _| Ok(()), &mut |_, _| {}).unwrap_err();
+    assert!(err.to_string().contains("planar-box") && err.to_string().contains("action id 0"), "{err}");
+
+    let make = || -> Box<dyn ValueModel + Send> { Box::new(Affine { c: 0.5, k: 0.0, gamma: 0.9 }) };
+    let q_on_box = eval::Actor { policy: &scripted_box, values: eval::Values::Q(&make) };
+    let mut episodes = 0;
+    let err = evaluate(
+        &p,
+        q_on_box,
+        &boxed,
+        &mut |_, _| {
+            episodes += 1;
+            Ok(())
+        },
+        &mut |_, _| {},
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("Q-values") && err.to_string().contains("Box(-1, 1, (2,))"), "{err}");
+    assert_eq!(episodes, 0, "refused before any episode");
 }

@@ -47,7 +47,14 @@ fn report() -> eval::EvalReport {
     let opts = EvalOptions { threads: 2, scene: &scene, actions: ActionSet::Planar9, cancel: &cancel };
     let policy = || -> Box<dyn Policy + Send> { Box::new(RandomPolicy::new(ActionSet::Planar9)) };
     let values = || -> Box<dyn ValueModel + Send> { Box::new(Linear) };
-    evaluate(&panel, &policy, Some(&values), &opts, &mut |_, _| Ok(()), &mut |_, _| {}).unwrap()
+    evaluate(
+        &panel,
+        eval::Actor { policy: &policy, values: eval::Values::Q(&values) },
+        &opts,
+        &mut |_, _| Ok(()),
+        &mut |_, _| {},
+    )
+    .unwrap()
 }
 
 struct Tmp(PathBuf);

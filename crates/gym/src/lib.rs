@@ -10,9 +10,205 @@
 //!   kept apart. Never both collapsed into one `done`.
 //! - The environment never auto-resets: after a terminated or truncated step the caller calls
 //!   [`Env::reset`]. `Step::obs` is always the true next observation.
-//! - Observations are `f32` slices of a fixed length; actions are indices into a discrete set.
+//! - An environment declares its [`ActionSpace`] (discrete with `n` actions, or a box with its
+//!   dimension and bounds), as Gymnasium's `action_space` does, and [`Env::step`] takes an
+//!   action of that space ([`ActionRef`]). One trait for every action type, so the trainer, the
+//!   evaluator, the audit and the Python package each have one path, not a copy per type.
+//! - Observations are `f32` tensors, row-major, of [`Env::observation_shape`] (a flat vector of
+//!   [`Env::obs_dim`] values unless an environment says otherwise, as an image would).
 
 use std::fmt;
+
+use serde::Serialize;
+
+/// An environment's action space, Gymnasium's `Discrete(n)` or `Box(low, high, (dim,))`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ActionSpace {
+    /// Actions are indices `0..n`.
+    Discrete {
+        /// Number of actions.
+        n: usize,
+    },
+    /// Actions are `dim` values in `[low, high]` (an environment clips a value outside the
+    /// bounds or refuses it, and says which in its docs).
+    Box {
+        /// Length of every action vector.
+        dim: usize,
+        /// Lower bound of every value.
+        low: f32,
+        /// Upper bound of every value.
+        high: f32,
+    },
+}
+
+impl ActionSpace {
+    /// The number of actions, or the action vector's length.
+    pub fn size(&self) -> usize {
+        match *self {
+            Self::Discrete { n } => n,
+            Self::Box { dim, .. } => dim,
+        }
+    }
+
+    /// True for a discrete space.
+    pub fn is_discrete(&self) -> bool {
+        matches!(self, Self::Discrete { .. })
+    }
+
+    /// `Ok` when `action` belongs to this space's kind and shape: an index below `n`, or `dim`
+    /// finite values (bounds are the environment's to clip or refuse). The one action check
+    /// every environment and caller shares.
+    pub fn check(&self, action: ActionRef<'_>) -> Result<(), ActionError> {
+        match (*self, action) {
+            (Self::Discrete { n }, ActionRef::Index(index)) if index < n => Ok(()),
+            (Self::Discrete { n }, ActionRef::Index(index)) => Err(ActionError::OutOfRange { index, n }),
+            (Self::Box { dim, .. }, ActionRef::Vector(v)) => {
+                if v.len() != dim {
+                    return Err(ActionError::Length { expected: dim, got: v.len() });
+                }
+                match v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+                    Some((index, &value)) => Err(ActionError::NonFinite { index, value }),
+                    None => Ok(()),
+                }
+            }
+            (space, action) => Err(ActionError::Kind { space: space.to_string(), action: action.describe() }),
+        }
+    }
+
+    /// The index of a checked discrete action.
+    pub fn index_of(&self, action: ActionRef<'_>) -> Result<usize, ActionError> {
+        self.check(action)?;
+        action.index().ok_or_else(|| ActionError::Kind { space: self.to_string(), action: action.describe() })
+    }
+
+    /// The values of a checked box action.
+    pub fn vector_of<'a>(&self, action: ActionRef<'a>) -> Result<&'a [f32], ActionError> {
+        self.check(action)?;
+        action
+            .vector()
+            .ok_or_else(|| ActionError::Kind { space: self.to_string(), action: action.describe() })
+    }
+}
+
+impl fmt::Display for ActionSpace {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Discrete { n } => write!(f, "Discrete({n})"),
+            Self::Box { dim, low, high } => write!(f, "Box({low}, {high}, ({dim},))"),
+        }
+    }
+}
+
+/// One action, borrowed: what [`Env::step`] takes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ActionRef<'a> {
+    /// An index of a discrete space.
+    Index(usize),
+    /// The values of a box action.
+    Vector(&'a [f32]),
+}
+
+impl<'a> ActionRef<'a> {
+    /// The index, for a discrete action.
+    pub fn index(self) -> Option<usize> {
+        match self {
+            Self::Index(i) => Some(i),
+            Self::Vector(_) => None,
+        }
+    }
+
+    /// The values, for a box action.
+    pub fn vector(self) -> Option<&'a [f32]> {
+        match self {
+            Self::Index(_) => None,
+            Self::Vector(v) => Some(v),
+        }
+    }
+
+    /// The action in words, for errors (`the action index 3`, `the action vector [0.5, 1.0]`).
+    pub fn describe(self) -> String {
+        match self {
+            Self::Index(i) => format!("the action index {i}"),
+            Self::Vector(v) => format!("the action vector {v:?}"),
+        }
+    }
+
+    /// An owned copy.
+    pub fn to_owned(self) -> Action {
+        match self {
+            Self::Index(i) => Action::Index(i),
+            Self::Vector(v) => Action::Vector(v.to_vec()),
+        }
+    }
+}
+
+/// One action, owned: what a [`Policy`] returns and a recorded transition keeps (serialised
+/// as the bare index or the bare list of values).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum Action {
+    /// An index of a discrete space.
+    Index(usize),
+    /// The values of a box action, as the policy chose them (before any clip).
+    Vector(Vec<f32>),
+}
+
+impl Action {
+    /// Borrowed, as [`Env::step`] takes it.
+    pub fn as_ref(&self) -> ActionRef<'_> {
+        match self {
+            Self::Index(i) => ActionRef::Index(*i),
+            Self::Vector(v) => ActionRef::Vector(v),
+        }
+    }
+
+    /// The index, for a discrete action.
+    pub fn index(&self) -> Option<usize> {
+        self.as_ref().index()
+    }
+
+    /// The values, for a box action.
+    pub fn vector(&self) -> Option<&[f32]> {
+        self.as_ref().vector()
+    }
+}
+
+/// An action that does not belong to the space it was given to.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ActionError {
+    /// A vector given to a discrete space, or an index to a box.
+    #[error("{action} does not belong to the action space {space}")]
+    Kind {
+        /// The space, as [`ActionSpace`]'s `Display` writes it.
+        space: String,
+        /// The action, as [`ActionRef::describe`] writes it.
+        action: String,
+    },
+    /// An index at or past `n`.
+    #[error("action {index} is out of range (valid: 0..{n})")]
+    OutOfRange {
+        /// The index given.
+        index: usize,
+        /// The number of actions.
+        n: usize,
+    },
+    /// A vector of the wrong length.
+    #[error("action vector has {got} values; the space's dimension is {expected}")]
+    Length {
+        /// The space's dimension.
+        expected: usize,
+        /// The vector's length.
+        got: usize,
+    },
+    /// A NaN or infinite value.
+    #[error("action component {index} is {value}, not a finite number")]
+    NonFinite {
+        /// Its position in the vector.
+        index: usize,
+        /// The value.
+        value: f32,
+    },
+}
 
 /// One transition's outcome, as Gymnasium's `step` returns it.
 #[derive(Debug, Clone, PartialEq)]
@@ -36,33 +232,40 @@ impl<I> Step<I> {
     }
 }
 
-/// A discrete-action environment with Gymnasium semantics.
+/// An environment with Gymnasium semantics, over any [`ActionSpace`].
 pub trait Env {
     /// What [`Env::reset`] takes besides the seed (push-v1: a panel condition).
     type Condition;
     /// Per-step detail carried in [`Step::info`].
     type Info: Clone + fmt::Debug + Send;
-    /// Error type for invalid input (an out-of-range action, an invalid condition).
+    /// Error type for invalid input (an action outside the space, an invalid condition).
     type Error: std::error::Error + Send + Sync + 'static;
 
-    /// Length of every observation vector.
+    /// Length of every observation (the product of [`Env::observation_shape`]).
     fn obs_dim(&self) -> usize;
-    /// Number of discrete actions; valid actions are `0..n_actions()`.
-    fn n_actions(&self) -> usize;
+    /// The shape of every observation tensor, row-major; a flat vector by default.
+    fn observation_shape(&self) -> Vec<usize> {
+        vec![self.obs_dim()]
+    }
+    /// The space [`Env::step`]'s actions belong to.
+    fn action_space(&self) -> ActionSpace;
     /// Starts an episode drawn from `seed` alone under `condition`; returns the first observation.
     fn reset(&mut self, seed: u64, condition: &Self::Condition) -> Result<Vec<f32>, Self::Error>;
-    /// Applies one action. Calling it after the episode ended is an error, not a silent reset.
-    fn step(&mut self, action: usize) -> Result<Step<Self::Info>, Self::Error>;
+    /// Applies one action of [`Env::action_space`]; an action outside it is an error, never a
+    /// panic. Calling it after the episode ended is an error, not a silent reset.
+    fn step(&mut self, action: ActionRef<'_>) -> Result<Step<Self::Info>, Self::Error>;
 }
 
-/// Anything that picks an action from an observation (greedy DQN, scripted, random).
+/// Anything that picks an action from an observation (greedy DQN, an actor-critic's actor,
+/// scripted, random), for either kind of [`ActionSpace`].
 pub trait Policy {
     /// The action for `obs`. Deterministic policies ignore nothing but may keep state
-    /// between calls of one episode; [`Policy::reset`] clears it.
-    fn act(&mut self, obs: &[f32]) -> usize;
+    /// between calls of one episode; [`Policy::reset`] clears it. An error (a non-finite network
+    /// output, say) fails the episode that asked, with this message.
+    fn act(&mut self, obs: &[f32]) -> Result<Action, String>;
     /// Called at the start of each episode with its seed.
     fn reset(&mut self, _episode_seed: u64) {}
-    /// A short stable name for tables (`scripted`, `random`, `dqn`).
+    /// A short stable name for tables (`scripted`, `random`, `dqn`, `td3`).
     fn name(&self) -> &str;
 }
 
@@ -124,6 +327,24 @@ mod tests {
         assert_eq!(td_target(1.0f64, 0.5, false, 3.0), 2.5);
         assert_eq!(td_target(1.0f64, 0.5, true, 3.0), 1.0);
         assert_eq!(td_target(-0.25f32, 0.9, false, 2.0), -0.25 + 0.9 * 2.0);
+    }
+
+    #[test]
+    fn action_check_names_kind_range_length_and_non_finite_values() {
+        let discrete = ActionSpace::Discrete { n: 3 };
+        let boxed = ActionSpace::Box { dim: 2, low: -1.0, high: 1.0 };
+        assert_eq!(discrete.index_of(ActionRef::Index(2)), Ok(2));
+        assert_eq!(discrete.check(ActionRef::Index(3)), Err(ActionError::OutOfRange { index: 3, n: 3 }));
+        assert_eq!(boxed.vector_of(ActionRef::Vector(&[0.5, 2.0])), Ok(&[0.5f32, 2.0][..]));
+        assert_eq!(boxed.check(ActionRef::Vector(&[0.5])), Err(ActionError::Length { expected: 2, got: 1 }));
+        let nan = boxed.check(ActionRef::Vector(&[0.5, f32::NAN])).unwrap_err();
+        assert!(matches!(nan, ActionError::NonFinite { index: 1, .. }), "{nan}");
+        let kind = discrete.check(ActionRef::Vector(&[0.5])).unwrap_err().to_string();
+        assert_eq!(kind, "the action vector [0.5] does not belong to the action space Discrete(3)");
+        let kind = boxed.index_of(ActionRef::Index(0)).unwrap_err().to_string();
+        assert_eq!(kind, "the action index 0 does not belong to the action space Box(-1, 1, (2,))");
+        assert_eq!(Action::Vector(vec![1.0]).as_ref().to_owned(), Action::Vector(vec![1.0]));
+        assert_eq!((discrete.size(), boxed.size()), (3, 2));
     }
 
     #[test]

@@ -123,7 +123,13 @@ impl NativeCheckpoint {
         let path = self.path.clone();
         match &mut self.acting {
             Acting::Dqn { greedy, values } => {
-                let actions: Vec<i64> = flat.chunks(dim).map(|row| greedy.act(row) as i64).collect();
+                let actions = flat
+                    .chunks(dim)
+                    .map(|row| {
+                        let action = greedy.act(row).map_err(|e| bad(&path, e))?;
+                        action.index().map(|a| a as i64).ok_or_else(|| bad(&path, "not an action id"))
+                    })
+                    .collect::<PyResult<Vec<i64>>>()?;
                 let q = values.q_values(flat, n);
                 let q = PyArray1::from_vec(py, q).reshape([n, self.n_actions])?;
                 (PyArray1::from_vec(py, actions), q).into_pyobject(py)

@@ -17,7 +17,6 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use eval::batched::ContinuousBatchDecision;
 use eval::{BatchDecision, BatchPolicy};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
@@ -30,13 +29,16 @@ use crate::{data, guarded, task_err};
 /// A Python callable as an [`eval::BatchPolicy`].
 ///
 /// `decide` is `pushbench.evaluation`'s adapter around the user's policy: it is called as
-/// `decide(obs (n, 21) float32, episode_ids (n,) uint64)` and returns `(actions (n,) int64,
-/// q_values (n·A,) float64 or None)`, already checked for type and shape (in Python, where the
-/// user's return value is easiest to inspect). Ranges and finiteness are the evaluator's to
-/// check: it names the episode.
+/// `decide(obs (n, 21) float32, episode_ids (n,) uint64)` and returns, in a discrete set,
+/// `(actions (n,) int64, q_values (n·A,) float64 or None)`, in `planar-box` `(actions (n·dim,)
+/// float32, critic_q (n·k,) float64 or None, k)`, already checked for type and shape (in
+/// Python, where the user's return value is easiest to inspect). Ranges and finiteness are the
+/// evaluator's to check: it names the episode.
 struct PyBatchPolicy<'a> {
     decide: Py<PyAny>,
     name: String,
+    /// The set it acts in: which answer the adapter gives.
+    actions: ActionSet,
     /// The exception the policy raised (or the KeyboardInterrupt seen between rounds).
     raised: Option<PyErr>,
     cancel: &'a AtomicBool,
@@ -88,41 +90,45 @@ fn flat<T: numpy::Element + Copy>(array: &PyReadonlyArray1<'_, T>, what: &str) -
 
 impl BatchPolicy for PyBatchPolicy<'_> {
     fn decide(&mut self, obs: &[f32], n: usize, episodes: &[u64]) -> Result<BatchDecision, String> {
-        self.call(obs, n, episodes, |out| {
-            let (actions, q): (PyReadonlyArray1<'_, i64>, Option<PyReadonlyArray1<'_, f64>>) =
-                out.extract()?;
-            let actions = actions
-                .as_slice()?
-                .iter()
-                .zip(episodes)
-                .map(|(&a, id)| {
-                    usize::try_from(a).map_err(|_| {
-                        PyValueError::new_err(format!(
-                            "policy failed on episode {id}: action {a} is out of range (negative)"
-                        ))
+        let actions_of = self.actions;
+        self.call(obs, n, episodes, |out| match actions_of.action_dim() {
+            None => {
+                let (actions, q): (PyReadonlyArray1<'_, i64>, Option<PyReadonlyArray1<'_, f64>>) =
+                    out.extract()?;
+                let actions = actions
+                    .as_slice()?
+                    .iter()
+                    .zip(episodes)
+                    .map(|(&a, id)| {
+                        usize::try_from(a).map(gym::Action::Index).map_err(|_| {
+                            PyValueError::new_err(format!(
+                                "policy failed on episode {id}: action {a} is out of range (negative)"
+                            ))
+                        })
                     })
+                    .collect::<PyResult<Vec<_>>>()?;
+                let values = q.map(|q| flat(&q, "Q-values")).transpose()?;
+                Ok(BatchDecision { actions, values, width: actions_of.len() })
+            }
+            Some(dim) => {
+                let (actions, q, critics): (
+                    PyReadonlyArray1<'_, f32>,
+                    Option<PyReadonlyArray1<'_, f64>>,
+                    usize,
+                ) = out.extract()?;
+                let actions = flat(&actions, "actions")?;
+                if actions.len() != n * dim {
+                    return Err(PyTypeError::new_err(format!(
+                        "internal: {} action values for {n} observations × {dim}",
+                        actions.len()
+                    )));
+                }
+                Ok(BatchDecision {
+                    actions: actions.chunks(dim).map(|a| gym::Action::Vector(a.to_vec())).collect(),
+                    values: q.map(|q| flat(&q, "critic values")).transpose()?,
+                    width: critics,
                 })
-                .collect::<PyResult<Vec<usize>>>()?;
-            let q_values = q.map(|q| flat(&q, "Q-values")).transpose()?;
-            Ok(BatchDecision { actions, q_values })
-        })
-    }
-
-    /// The adapter returns `(actions (n·dim,) float32, critic_q (n·k,) float64 or None, k)`.
-    fn decide_continuous(
-        &mut self,
-        obs: &[f32],
-        n: usize,
-        episodes: &[u64],
-    ) -> Result<ContinuousBatchDecision, String> {
-        self.call(obs, n, episodes, |out| {
-            let (actions, q, critics): (PyReadonlyArray1<'_, f32>, Option<PyReadonlyArray1<'_, f64>>, usize) =
-                out.extract()?;
-            Ok(ContinuousBatchDecision {
-                actions: flat(&actions, "actions")?,
-                critic_q: q.map(|q| flat(&q, "critic values")).transpose()?,
-                critics,
-            })
+            }
         })
     }
 
@@ -179,7 +185,7 @@ pub(crate) fn evaluate(
         provenance.insert("policy".to_string(), name.clone());
         provenance.insert("pushbench_python".to_string(), env!("CARGO_PKG_VERSION").to_string());
         let cancel = AtomicBool::new(false);
-        let mut policy = PyBatchPolicy { decide, name, raised: None, cancel: &cancel };
+        let mut policy = PyBatchPolicy { decide, name, actions, raised: None, cancel: &cancel };
         // γ only matters when the policy returns values, and the adapter refuses values
         // without one; the evaluator's default stands in otherwise.
         let batch = eval::BatchOptions {

@@ -212,11 +212,18 @@ fn events_tuple(e: &task::Events) -> (bool, bool, bool, bool, bool) {
 
 type InfoTuple = (usize, [f64; 5], (bool, bool, bool, bool, bool), Option<&'static str>, bool, f64, f64, f64);
 
-/// What [`NativeEnv::step`] returns: `(obs, reward, terminated, truncated, info)`.
-type StepOut<'py> = (Bound<'py, PyArray1<f32>>, f64, bool, bool, InfoTuple);
-/// What [`NativeEnv::step_continuous`] returns: as [`StepOut`], `info` as `(info, action
-/// applied, action_clipped)`.
-type BoxStepOut<'py> = (Bound<'py, PyArray1<f32>>, f64, bool, bool, (InfoTuple, [f32; 2], bool));
+/// What [`NativeEnv::step`] returns: `(obs, reward, terminated, truncated, (info, action
+/// applied, action_clipped))`.
+type StepOut<'py> = (Bound<'py, PyArray1<f32>>, f64, bool, bool, (InfoTuple, [f32; 2], bool));
+
+/// An action from Python: an int id, or the floats of a `planar-box` action.
+#[derive(Debug, FromPyObject)]
+enum PyAction {
+    /// A discrete action id.
+    Index(i64),
+    /// A `planar-box` action's values.
+    Vector(Vec<f64>),
+}
 
 fn info_tuple(i: &StepInfo) -> InfoTuple {
     (
@@ -303,28 +310,23 @@ impl NativeEnv {
         })
     }
 
-    /// One action: `(obs, reward, terminated, truncated, info)`, `info` as the tuple
-    /// `(step, reward_terms[5], events[5], end_reason, clipped, peak_table_force,
-    /// peak_object_force, goal_distance)`; the Python side names its fields.
-    fn step<'py>(&self, py: Python<'py>, action: i64) -> PyResult<StepOut<'py>> {
+    /// One action of the env's action space, an int id (discrete set) or a sequence of floats
+    /// (`planar-box`): `(obs, reward, terminated, truncated, (info, action, action_clipped))`,
+    /// `info` as the tuple `(step, reward_terms[5], events[5], end_reason, clipped,
+    /// peak_table_force, peak_object_force, goal_distance)` (the Python side names its fields),
+    /// `action` the point of the box the target moved by (a `planar-box` value clipped to
+    /// [-1, 1]; a discrete action's own point) and `action_clipped` whether the box clipped it.
+    /// An out-of-range id, a vector of the wrong length, a NaN/infinite value or an action of
+    /// the other kind is a `ValueError` naming it.
+    fn step<'py>(&self, py: Python<'py>, action: PyAction) -> PyResult<StepOut<'py>> {
         guarded("step", || {
-            let a = action_id(action, self.actions)?;
+            let action = match action {
+                PyAction::Index(id) => gym::Action::Index(action_id(id, self.actions)?),
+                PyAction::Vector(v) => gym::Action::Vector(box_action_f32(&v)),
+            };
             let mut guard = lock(&self.env, "step")?;
             let env: &mut PushEnv = &mut guard;
-            let s: Step<StepInfo> = py.detach(|| env.step(a)).map_err(task_err)?;
-            Ok((PyArray1::from_slice(py, &s.obs), s.reward, s.terminated, s.truncated, info_tuple(&s.info)))
-        })
-    }
-
-    /// One `planar-box` action (x, y): the same return as [`NativeEnv::step`], `info` with two
-    /// more fields, `action` (the values applied, clipped to [-1, 1]) and `action_clipped`.
-    /// A wrong length, a NaN/infinite value or a discrete env is a `ValueError` naming it.
-    fn step_continuous<'py>(&self, py: Python<'py>, action: Vec<f64>) -> PyResult<BoxStepOut<'py>> {
-        guarded("step_continuous", || {
-            let a = box_action_f32(&action);
-            let mut guard = lock(&self.env, "step_continuous")?;
-            let env: &mut PushEnv = &mut guard;
-            let s: Step<StepInfo> = py.detach(|| env.step_continuous(&a)).map_err(task_err)?;
+            let s: Step<StepInfo> = py.detach(|| env.step(action.as_ref())).map_err(task_err)?;
             let i = &s.info;
             let info = (info_tuple(i), i.action, i.action_clipped);
             Ok((PyArray1::from_slice(py, &s.obs), s.reward, s.terminated, s.truncated, info))
@@ -512,7 +514,9 @@ impl NativeVecEnv {
                 .collect::<PyResult<Vec<usize>>>()?;
             let condition = vec_lock(&self.condition)?.clone();
             let out = py.detach(|| -> Result<_, (usize, TaskError)> {
-                let steps = envs.step_all(&ids);
+                let actions: Vec<gym::ActionRef<'_>> =
+                    ids.iter().map(|&id| gym::ActionRef::Index(id)).collect();
+                let steps = envs.step_all(&actions);
                 let mut obs = Vec::with_capacity(n * OBS_DIM);
                 let mut final_obs = vec![0.0f32; n * OBS_DIM];
                 let mut rewards = Vec::with_capacity(n);
@@ -577,13 +581,13 @@ fn bench_rust_steps(py: Python<'_>, steps: u64, seed: u64) -> PyResult<f64> {
     guarded("bench_rust_steps", || {
         py.detach(|| -> Result<f64, TaskError> {
             let mut env = PushEnv::new()?;
-            let n = env.n_actions() as u64;
+            let n = env.action_space().size() as u64;
             let cond = Condition::nominal();
             let mut episode = seed;
             env.reset(episode, &cond)?;
             let started = std::time::Instant::now();
             for t in 0..steps {
-                if env.step((t % n) as usize)?.done() {
+                if env.step(gym::ActionRef::Index((t % n) as usize))?.done() {
                     episode += 1;
                     env.reset(episode, &cond)?;
                 }

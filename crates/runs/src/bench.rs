@@ -9,8 +9,8 @@
 
 use std::time::Instant;
 
-use gym::{Env, Policy};
-use task::{ActionSet, BoxPolicy, BoxRandomPolicy, Condition, PushEnv, RandomPolicy, Start, VecEnv};
+use gym::{ActionRef, Env, Policy};
+use task::{ActionSet, Condition, PushEnv, RandomPolicy, Start, VecEnv};
 
 use crate::{AgentConfig, RunsError};
 
@@ -32,12 +32,11 @@ pub struct RecordedEpisode {
     pub targets: Vec<[f64; 3]>,
 }
 
-/// `total` actions of uniformly random episodes on `set` (`planar-box`: `BoxRandomPolicy`,
-/// whose episodes keep no action ids), recorded for a physics replay.
+/// `total` actions of uniformly random episodes on `set` (`planar-box` episodes keep no action
+/// ids), recorded for a physics replay.
 pub fn record_random_episodes(set: ActionSet, total: usize) -> Result<Vec<RecordedEpisode>, RunsError> {
     let mut env = PushEnv::with_scene(sim::Sim::load_default()?, set)?;
-    let mut discrete = (!set.is_continuous()).then(|| RandomPolicy::new(set));
-    let mut continuous = BoxRandomPolicy::new();
+    let mut policy = RandomPolicy::new(set);
     let cond = Condition::nominal();
     let mut episodes = Vec::new();
     let (mut n, mut seed) = (0, 0u64);
@@ -45,19 +44,13 @@ pub fn record_random_episodes(set: ActionSet, total: usize) -> Result<Vec<Record
         let start = PushEnv::draw_start(seed, &cond);
         let mut o = env.reset_to(&start, &cond, seed)?;
         let mut ep = RecordedEpisode { start, actions: vec![], targets: vec![] };
-        match &mut discrete {
-            Some(policy) => policy.reset(seed),
-            None => continuous.reset(seed),
-        }
+        policy.reset(seed);
         while n < total {
-            let s = match &mut discrete {
-                Some(policy) => {
-                    let a = policy.act(&o);
-                    ep.actions.push(a);
-                    env.step(a)?
-                }
-                None => env.step_continuous(&continuous.act(&o))?,
-            };
+            let a = policy
+                .act(&o)
+                .map_err(|message| eval::EvalError::Policy { episodes: format!("seed {seed}"), message })?;
+            ep.actions.extend(a.index());
+            let s = env.step(a.as_ref())?;
             ep.targets.push(env.sim().gripper_target());
             n += 1;
             let done = s.done();
@@ -116,7 +109,7 @@ pub fn env_rates(total: usize, repeats: usize, n_envs: usize) -> Result<EnvRates
         for (seed, ep) in episodes.iter().enumerate() {
             env.reset_to(&ep.start, &cond, seed as u64)?;
             for &a in &ep.actions {
-                std::hint::black_box(env.step(a)?);
+                std::hint::black_box(env.step(ActionRef::Index(a))?);
             }
         }
         wrapped.push(t.elapsed().as_secs_f64() / total as f64);
@@ -139,7 +132,13 @@ pub fn env_rates(total: usize, repeats: usize, n_envs: usize) -> Result<EnvRates
         for _ in 0..repeats {
             let t = Instant::now();
             for _ in 0..rounds {
-                let acts: Vec<usize> = policies.iter_mut().zip(&obs).map(|(p, o)| p.act(o)).collect();
+                let acts = policies
+                    .iter_mut()
+                    .zip(&obs)
+                    .map(|(p, o)| p.act(o))
+                    .collect::<Result<Vec<_>, _>>()
+                    .map_err(|message| eval::EvalError::Policy { episodes: "vec env".into(), message })?;
+                let acts: Vec<ActionRef<'_>> = acts.iter().map(gym::Action::as_ref).collect();
                 for (i, s) in v.step_all(&acts).into_iter().enumerate() {
                     let s = s?;
                     if s.done() {
@@ -256,7 +255,7 @@ pub fn measure_floor(
     Ok(Floor { gemm_threads: crate::gemm_threads::in_effect(), physics_us, update_us })
 }
 
-/// `ContinuousTrainer`'s env steps/s on `PushBoxEnv` (nominal push-v1, `planar-box`, seed 0)
+/// `ContinuousTrainer`'s env steps/s on push-v1 (nominal, `planar-box`, seed 0)
 /// over `steps` env steps timed after `learning_starts + 500` warm-up steps (updates running by
 /// then), with the product threads this process was given: the loop `pushbench train` drives
 /// for an actor-critic config, without its periodic evaluations and logs (as for DQN).
@@ -267,7 +266,7 @@ pub fn continuous_training_sps(
     let mut cfg = cfg.clone();
     let warm = cfg.learning_starts + 500;
     cfg.total_timesteps = warm + steps;
-    let mut env = crate::continuous::PushBoxEnv::new()?;
+    let mut env = PushEnv::with_scene(sim::Sim::load_default()?, ActionSet::PlanarBox)?;
     let mut trainer = agent::continuous::ContinuousTrainer::new(&cfg, task::obs::OBS_DIM, task::BOX_DIM, 0)?;
     trainer.run_until(&mut env, &Condition::nominal(), warm, |_| {})?;
     let t = Instant::now();

@@ -97,8 +97,9 @@ impl EvalOptions {
 pub struct EvalRequest<'a> {
     /// Builds one policy per worker thread.
     pub policy: eval::PolicyFactory<'a>,
-    /// Builds one value model per worker thread, for a policy with values.
-    pub values: Option<eval::ValueFactory<'a>>,
+    /// Builds one value model per worker thread (Q-values of a discrete set, critics of a
+    /// box), for a policy with values.
+    pub values: eval::Values<'a>,
     /// The action set the policy acts in.
     pub actions: ActionSet,
     /// The `run` field of every audit record (default: the policy's name).
@@ -111,7 +112,7 @@ pub struct EvalRequest<'a> {
 impl std::fmt::Debug for EvalRequest<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("EvalRequest")
-            .field("values", &self.values.is_some())
+            .field("values", &!matches!(self.values, eval::Values::None))
             .field("actions", &self.actions)
             .field("run_name", &self.run_name)
             .field("provenance", &self.provenance)
@@ -226,15 +227,13 @@ impl ContinuousActor {
     }
 }
 
-impl eval::ContinuousPolicy for ContinuousActor {
+impl Policy for ContinuousActor {
     fn name(&self) -> &str {
         &self.name
     }
 
-    fn reset(&mut self, _seed: u64) {}
-
-    fn act(&mut self, obs: &[f32]) -> Result<Vec<f32>, String> {
-        self.policy.act(obs).map_err(|e| e.to_string())
+    fn act(&mut self, obs: &[f32]) -> Result<gym::Action, String> {
+        self.policy.act(obs).map(gym::Action::Vector).map_err(|e| e.to_string())
     }
 }
 
@@ -459,7 +458,7 @@ pub fn evaluate(
     };
     let request = EvalRequest {
         policy: &policy_factory,
-        values: if checkpoint.is_some() { Some(&value_factory) } else { None },
+        values: if checkpoint.is_some() { eval::Values::Q(&value_factory) } else { eval::Values::None },
         actions,
         run_name: run_name.as_deref(),
         provenance: &provenance,
@@ -482,16 +481,21 @@ fn evaluate_continuous(
 ) -> Result<eval::EvalReport, RunsError> {
     ContinuousActor::from_bytes(bytes).map_err(|source| RunsError::CheckpointNetworks { source })?;
     CheckpointCritics::from_bytes(bytes).map_err(|source| RunsError::CheckpointNetworks { source })?;
-    let policy = || -> Box<dyn eval::ContinuousPolicy + Send> {
+    let policy = || -> Box<dyn Policy + Send> {
         Box::new(ContinuousActor::from_bytes(bytes).expect("verified above"))
     };
     let critics = || -> Box<dyn eval::CriticModel + Send> {
         Box::new(CheckpointCritics::from_bytes(bytes).expect("verified above"))
     };
     let run_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let request =
-        ContinuousRequest { policy: &policy, critics: Some(&critics), run_name: Some(&run_name), provenance };
-    run(panel, Player::Continuous(&request), opts, videos, progress, cancel)
+    let request = EvalRequest {
+        policy: &policy,
+        values: eval::Values::Critics(&critics),
+        actions: ActionSet::PlanarBox,
+        run_name: Some(&run_name),
+        provenance,
+    };
+    run(panel, Player::PerEpisode(&request), opts, videos, progress, cancel)
 }
 
 /// Evaluates an already-built policy per `opts`; returns the report (also written to
@@ -517,21 +521,11 @@ fn load_panel(opts: &EvalOptions) -> Result<Panel, RunsError> {
     Ok(panel)
 }
 
-/// Who plays the panel: a policy built per worker (the per-episode evaluator), or one batch
-/// policy called once per round for every live episode.
+/// Who plays the panel: a policy built per worker (the per-episode evaluator, any action set),
+/// or one batch policy called once per round for every live episode.
 enum Player<'p, 'a> {
     PerEpisode(&'p EvalRequest<'a>),
-    Continuous(&'p ContinuousRequest<'a>),
     Batched(&'p mut BatchedRequest<'a>),
-}
-
-/// A continuous policy built per worker, with its critics: [`Player::Continuous`]. Its action
-/// set is `planar-box`.
-struct ContinuousRequest<'a> {
-    policy: eval::ContinuousPolicyFactory<'a>,
-    critics: Option<eval::CriticFactory<'a>>,
-    run_name: Option<&'a str>,
-    provenance: &'a BTreeMap<String, String>,
 }
 
 /// A batch policy to evaluate: what [`evaluate_batched`] takes.
@@ -590,10 +584,6 @@ fn run(
         Player::PerEpisode(r) => {
             let name = (r.policy)().name().to_string();
             (r.actions, name.clone(), r.run_name.map_or(name, String::from), r.provenance.clone())
-        }
-        Player::Continuous(r) => {
-            let name = (r.policy)().name().to_string();
-            (ActionSet::PlanarBox, name.clone(), r.run_name.map_or(name, String::from), r.provenance.clone())
         }
         Player::Batched(r) => {
             let name = r.policy.name().to_string();
@@ -663,18 +653,8 @@ fn run(
     meta.insert(crate::replay::ACTION_SET_KEY.into(), actions.name().into());
     let audit_path = out.join("audit.mcap");
     let (gamma, source, spread) = match &player {
-        Player::PerEpisode(r) => match r.values {
-            Some(f) => {
-                let v = f();
-                (Some(v.gamma()), Some(v.bootstrap_source().to_string()), v.has_spread())
-            }
-            None => (None, None, false),
-        },
-        Player::Continuous(r) => match r.critics {
-            Some(f) => {
-                let c = f();
-                (Some(c.gamma()), Some(c.bootstrap_source()), false)
-            }
+        Player::PerEpisode(r) => match r.values.summary() {
+            Some(v) => (Some(v.gamma), Some(v.bootstrap_source), v.spread),
             None => (None, None, false),
         },
         // Used only for transitions that carry values, i.e. when the policy returned Q.
@@ -703,12 +683,9 @@ fn run(
     };
     let mut on_progress = |done: usize, _total: usize| progress.set_position(done as u64);
     let result = match &mut player {
-        Player::PerEpisode(r) => {
-            eval::evaluate(panel, r.policy, r.values, &eval_opts, &mut on_episode, &mut on_progress)
-        }
-        Player::Continuous(r) => eval::evaluate_actor(
+        Player::PerEpisode(r) => eval::evaluate(
             panel,
-            eval::Actor::Continuous { policy: r.policy, critics: r.critics },
+            eval::Actor { policy: r.policy, values: r.values },
             &eval_opts,
             &mut on_episode,
             &mut on_progress,

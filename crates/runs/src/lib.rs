@@ -18,7 +18,6 @@
 pub mod agent_config;
 pub mod bench;
 pub mod conditions;
-pub mod continuous;
 mod error;
 mod evaluation;
 mod external;

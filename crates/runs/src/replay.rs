@@ -278,19 +278,11 @@ impl<'e> Replay<'e> {
         let step = rec.step;
         let bad = |message: String| RunsError::ReplayInput { audit: self.episode.audit.clone(), message };
         self.check(step, "obs_hash", &rec.obs_hash, &audit::obs_hash(&self.obs))?;
-        let s = if self.episode.actions.is_continuous() {
-            let v = rec
-                .action
-                .as_ref()
-                .ok_or_else(|| bad(format!("episode {} step {step}: no `action` vector", self.episode.id)))?;
-            let v: Vec<f32> = v.iter().map(|&x| x as f32).collect();
-            self.env.step_continuous(&v)?
-        } else {
-            let id = rec
-                .action_id
-                .ok_or_else(|| bad(format!("episode {} step {step}: no `action_id`", self.episode.id)))?;
-            self.env.step(id as usize)?
-        };
+        let what = if self.episode.actions.is_continuous() { "`action` vector" } else { "`action_id`" };
+        let action = rec
+            .taken_action()
+            .ok_or_else(|| bad(format!("episode {} step {step}: no {what}", self.episode.id)))?;
+        let s = self.env.step(action.as_ref())?;
         self.check(step, "next_obs_hash", &rec.next_obs_hash, &audit::obs_hash(&s.obs))?;
         self.check(step, "reward", &format!("{:?}", rec.reward), &format!("{:?}", s.reward))?;
         self.check(step, "terminated", &rec.terminated.to_string(), &s.terminated.to_string())?;

@@ -1,9 +1,10 @@
-//! The continuous learners on real push-v1 `planar-box` through `runs::continuous::PushBoxEnv`:
+//! The continuous learners on real push-v1 `planar-box` through the one `gym::Env` interface:
 //! the shipped TD3 and SAC configs (shrunk to seconds) train deterministically, resume
 //! mid-episode to the same bytes (the saved episode is replayed on MuJoCo), and every action they
 //! take is applied inside the box.
 
-use agent::continuous::{ContinuousConfig, ContinuousEnv, ContinuousEvent, ContinuousTrainer};
+use agent::continuous::{ContinuousConfig, ContinuousEvent, ContinuousTrainer};
+use gym::{ActionRef, ActionSpace, Env};
 use std::path::{Path, PathBuf};
 
 fn root() -> PathBuf {
@@ -21,9 +22,13 @@ fn small(name: &str) -> ContinuousConfig {
     c
 }
 
-fn env() -> runs::continuous::PushBoxEnv {
+fn env_of(set: task::ActionSet) -> task::PushEnv {
     let sim = sim::Sim::load(root().join(sim::DEFAULT_SCENE)).unwrap();
-    runs::continuous::PushBoxEnv::with_scene(sim).unwrap()
+    task::PushEnv::with_scene(sim, set).unwrap()
+}
+
+fn env() -> task::PushEnv {
+    env_of(task::ActionSet::PlanarBox)
 }
 
 /// Trains to `total`, through a save and a resume at `stop` when given; returns the state bytes
@@ -65,12 +70,27 @@ fn td3_and_sac_train_on_planar_box_deterministically_and_resume_to_the_same_byte
 }
 
 #[test]
-fn the_adapter_applies_actions_inside_the_box_and_refuses_bad_ones() {
+fn planar_box_declares_its_box_applies_actions_inside_it_and_refuses_bad_ones() {
     let mut e = env();
-    assert_eq!((e.obs_dim(), e.action_dim()), (task::obs::OBS_DIM, 2));
+    assert_eq!(e.obs_dim(), task::obs::OBS_DIM);
+    assert_eq!(e.action_space(), ActionSpace::Box { dim: 2, low: -1.0, high: 1.0 });
     e.reset(1000, &task::Condition::nominal()).unwrap();
-    let s = e.step(&[3.0, -0.5]).unwrap();
+    let s = e.step(ActionRef::Vector(&[3.0, -0.5])).unwrap();
     assert!(s.info.action_clipped && s.info.action == [1.0, -0.5], "{:?}", s.info);
-    assert!(e.step(&[f32::NAN, 0.0]).is_err());
-    assert!(e.step(&[0.0]).is_err());
+    assert!(e.step(ActionRef::Vector(&[f32::NAN, 0.0])).is_err());
+    assert!(e.step(ActionRef::Vector(&[0.0])).is_err());
+    assert!(e.step(ActionRef::Index(0)).is_err());
+}
+
+/// Each learner reads the kind of space it acts in from the environment and refuses the other
+/// kind with an error naming it, before anything is trained.
+#[test]
+fn a_learner_refuses_an_environment_of_the_other_action_kind() {
+    let td3 = small("td3.toml");
+    let err = ContinuousTrainer::for_env(&td3, &env_of(task::ActionSet::Planar9), 0).unwrap_err();
+    assert!(matches!(err, agent::AgentError::ActionSpace { .. }), "{err}");
+    assert!(err.to_string().contains("Discrete(9)"), "{err}");
+    let dqn = agent::DqnConfig::from_toml_file(root().join("configs/dqn.toml")).unwrap();
+    let err = agent::Trainer::for_env(&dqn, &env(), 0).unwrap_err();
+    assert!(err.to_string().contains("Box(-1, 1, (2,))"), "{err}");
 }

@@ -36,7 +36,7 @@ fn a_policy_given_as_a_factory_writes_what_the_named_policy_writes() {
     let provenance = BTreeMap::new();
     let request = runs::EvalRequest {
         policy: &factory,
-        values: None,
+        values: eval::Values::None,
         actions: task::ActionSet::Planar9,
         run_name: None,
         provenance: &provenance,

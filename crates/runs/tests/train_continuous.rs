@@ -11,7 +11,7 @@ mod support;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
-use agent::continuous::ContinuousEnv;
+use gym::Env;
 
 use support::CancelAfter;
 
@@ -130,14 +130,14 @@ fn td3_and_sac_runs_write_the_run_directory_and_a_checkpoint_whose_actor_reprodu
         assert!(run.join("checkpoints/step-000000250.safetensors").exists());
         let mut policy = agent::continuous::load_checkpoint_actor(&ckpt.bytes).unwrap();
         let scene = sim::Sim::load(root().join(sim::DEFAULT_SCENE)).unwrap();
-        let mut env = runs::continuous::PushBoxEnv::with_scene(scene).unwrap();
+        let mut env = task::PushEnv::with_scene(scene, task::ActionSet::PlanarBox).unwrap();
         let (mut total, mut steps) = (0.0, 0u64);
         for seed in [2000, 2001] {
             let mut obs = env.reset(seed, &task::Condition::nominal()).unwrap();
             loop {
                 let action = policy.act(&obs).unwrap();
                 assert!(action.len() == 2 && action.iter().all(|a| a.abs() <= 1.0), "{action:?}");
-                let step = env.step(&action).unwrap();
+                let step = env.step(gym::ActionRef::Vector(&action)).unwrap();
                 total += step.reward;
                 steps += 1;
                 if step.done() {

@@ -37,8 +37,8 @@ fn the_evaluators_bootstrap_is_the_learners_with_double_q() {
     let mut policy = task::ScriptedPolicy::new(task::ActionSet::Planar9);
     let mut o = env.reset(1000, &task::Condition::nominal()).unwrap();
     for _ in 0..30 {
-        let a = gym::Policy::act(&mut policy, &o);
-        let s = env.step(a).unwrap();
+        let a = gym::Policy::act(&mut policy, &o).unwrap().index().unwrap();
+        let s = env.step(gym::ActionRef::Index(a)).unwrap();
         obs.extend_from_slice(&o);
         next.extend_from_slice(&s.obs);
         actions.push(a);
@@ -87,8 +87,8 @@ impl eval::BatchPolicy for ScriptedBatch {
                     self.0.entry(*id).or_insert_with(|| task::ScriptedPolicy::new(task::ActionSet::Planar9));
                 gym::Policy::act(p, &obs[i * d..(i + 1) * d])
             })
-            .collect();
-        Ok(eval::BatchDecision { actions, q_values: None })
+            .collect::<Result<_, String>>()?;
+        Ok(eval::BatchDecision { actions, values: None, width: 0 })
     }
     fn name(&self) -> &str {
         "scripted"

@@ -77,7 +77,7 @@ pub enum ActionSet {
     /// hold and the four coarse pushes only (ids 0–4 of `planar-9`).
     Planar5,
     /// Continuous: a ∈ [−1, 1]² (float32) moves the target by 0.02·a m; it has no discrete
-    /// actions (`actions()` is empty) and is stepped with `PushEnv::step_continuous`.
+    /// actions (`actions()` is empty) and is stepped with a vector.
     PlanarBox,
 }
 
@@ -104,6 +104,14 @@ impl ActionSet {
     /// True for the continuous set (`planar-box`), stepped with a vector, not an id.
     pub fn is_continuous(self) -> bool {
         self == Self::PlanarBox
+    }
+
+    /// The set's action space: `Discrete(n)`, or `Box(-1, 1, (2,))` for `planar-box`.
+    pub fn space(self) -> gym::ActionSpace {
+        match self.action_dim() {
+            Some(dim) => gym::ActionSpace::Box { dim, low: -1.0, high: 1.0 },
+            None => gym::ActionSpace::Discrete { n: self.len() },
+        }
     }
 
     /// Length of a continuous action (`Some(2)` for `planar-box`); `None` for a discrete set.

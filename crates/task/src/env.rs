@@ -1,12 +1,10 @@
 //! push-v1 as a [`gym::Env`]: reset draws, control loop, observation, reward terms, events,
 //! termination vs truncation (docs/push-v1.md §Control loop, §Events).
 //!
-//! Discrete actions arrive through [`Env::step`] (an id), `planar-box` actions through
-//! [`PushEnv::step_continuous`] (a vector): `gym::Env` has no room for a vector, and the
-//! `task` crate must not depend on the learners' `ContinuousEnv` trait (an adapter in the
-//! training layer implements it over `step_continuous`). Both paths end in one target update
-//! (`move_target`) and one control period (`advance`), so the kinds differ only in how an
-//! action becomes a delta ([`crate::box_delta`] for both).
+//! Every action set steps through [`Env::step`]: an id for a discrete set, a vector for
+//! `planar-box`, as the set's [`gym::ActionSpace`] declares. Both kinds end in one target update
+//! (`move_target`) and one control period (`advance`), so they differ only in how an action
+//! becomes a delta ([`crate::box_delta`] for both).
 //!
 //! Choices the definition leaves open, fixed here (all listed in docs/push-v1.md, "Choices this
 //! implementation fixes"):
@@ -26,7 +24,7 @@
 //!   after its last physics step: poses come from qpos, or from the kinematics that
 //!   [`Sim::step`] recomputes after its loop (the arrays `mj_step` fills lag one physics step).
 
-use gym::{Env, Step};
+use gym::{ActionRef, ActionSpace, Env, Step};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -294,8 +292,8 @@ impl Env for PushEnv {
         OBS_DIM
     }
 
-    fn n_actions(&self) -> usize {
-        self.actions.len()
+    fn action_space(&self) -> ActionSpace {
+        self.actions.space()
     }
 
     fn reset(&mut self, seed: u64, condition: &Condition) -> Result<Vec<f32>, TaskError> {
@@ -304,31 +302,35 @@ impl Env for PushEnv {
         self.reset_to(&start, condition, seed)
     }
 
-    fn step(&mut self, action: usize) -> Result<Step<StepInfo>, TaskError> {
-        self.check_steppable()?;
-        let a = self.actions.get(action)?;
-        self.advance(a.delta, a.box_action, false)
+    /// An id of a discrete set, or a `planar-box` action a ∈ [−1, 1]² (docs/push-v1.md
+    /// §Continuous set `planar-box`): values outside the box are clipped to it
+    /// (`StepInfo::action_clipped` says so), then the target moves by 0.02·a m exactly as a
+    /// discrete action's delta does. An out-of-range id, a vector of the wrong length, a
+    /// NaN/infinite value, or an action of the other kind is an error, never a panic.
+    fn step(&mut self, action: ActionRef<'_>) -> Result<Step<StepInfo>, TaskError> {
+        match action {
+            ActionRef::Index(id) => {
+                self.check_steppable()?;
+                let a = self.actions.get(id)?;
+                self.advance(a.delta, a.box_action, false)
+            }
+            ActionRef::Vector(v) => {
+                if !self.actions.is_continuous() {
+                    return Err(TaskError::ActionKind {
+                        set: self.actions.name(),
+                        expected: "a discrete action id",
+                        got: format!("the continuous action {v:?}"),
+                    });
+                }
+                self.check_steppable()?;
+                let (a, action_clipped) = crate::actions::clip_to_box(v)?;
+                self.advance(crate::actions::box_delta(a), a, action_clipped)
+            }
+        }
     }
 }
 
 impl PushEnv {
-    /// One `planar-box` action a ∈ [−1, 1]² (docs/push-v1.md §Continuous set `planar-box`):
-    /// values outside the box are clipped to it (`StepInfo::action_clipped` says so), then the
-    /// target moves by 0.02·a m exactly as a discrete action's delta does. A wrong length, a
-    /// NaN/infinite value, or a discrete env is an error, never a panic.
-    pub fn step_continuous(&mut self, action: &[f32]) -> Result<Step<StepInfo>, TaskError> {
-        if !self.actions.is_continuous() {
-            return Err(TaskError::ActionKind {
-                set: self.actions.name(),
-                expected: "a discrete action id",
-                got: format!("the continuous action {action:?}"),
-            });
-        }
-        self.check_steppable()?;
-        let (a, action_clipped) = crate::actions::clip_to_box(action)?;
-        self.advance(crate::actions::box_delta(a), a, action_clipped)
-    }
-
     /// `Ok` when an episode is running.
     fn check_steppable(&self) -> Result<(), TaskError> {
         if !self.started {

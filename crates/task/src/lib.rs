@@ -1,8 +1,8 @@
 //! push-v1, the benchmark task, exactly as `docs/push-v1.md` defines it.
 //!
 //! - [`ActionSet`]: named action sets: discrete `planar-9` (default) and `planar-5`, and the
-//!   continuous `planar-box` ([`PushEnv::step_continuous`], [`box_delta`] the one conversion
-//!   from an action to a target move for both kinds).
+//!   continuous `planar-box` ([`ActionSet::space`] the [`gym::ActionSpace`] each declares,
+//!   [`box_delta`] the one conversion from an action to a target move for both kinds).
 //! - [`obs`]: the 21-value observation as a named layout.
 //! - [`RewardTerms`]: reward as a struct of terms whose sum is the reward.
 //! - [`Condition`]: a panel condition (push-v1's perturbations) as data.
@@ -10,8 +10,8 @@
 //!   mapped back with the nominal one).
 //! - [`PushEnv`]: the [`gym::Env`] (Gymnasium semantics, never auto-resets) and [`VecEnv`],
 //!   N environments stepped on a thread pool with results independent of the thread count.
-//! - [`ScriptedPolicy`]: the reference policy that shows the task is solvable; [`BoxPolicy`]
-//!   with [`BoxScriptedPolicy`] and [`BoxRandomPolicy`] for `planar-box`.
+//! - [`ScriptedPolicy`]: the reference policy that shows the task is solvable, and
+//!   [`RandomPolicy`], on every action set.
 
 mod actions;
 mod condition;
@@ -29,7 +29,7 @@ pub use env::{EndReason, Events, HOME, MAX_STEPS, PushEnv, SUCCESS_RADIUS, Start
 pub use error::TaskError;
 pub use perception::Perception;
 pub use reward::RewardTerms;
-pub use scripted::{BoxPolicy, BoxRandomPolicy, BoxScriptedPolicy, RandomPolicy, ScriptedPolicy};
+pub use scripted::{RandomPolicy, ScriptedPolicy};
 pub use vec_env::VecEnv;
 
 /// The task definition version every result of this build carries.

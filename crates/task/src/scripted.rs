@@ -4,9 +4,11 @@
 //! It reads only the observation (what a learner sees): pick the axis with the larger
 //! object→goal error, get behind the block on that axis (going around it, never through it),
 //! line up, push with coarse steps far from the goal and nudges near it. It keeps one piece of
-//! state, the axis being worked, so it does not dither between two nearly equal errors.
+//! state, the axis being worked, so it does not dither between two nearly equal errors. On
+//! `planar-box` it plays each of its `planar-9` choices as that action's point of the box, so it
+//! plays the same episodes on both sets.
 
-use gym::Policy;
+use gym::{Action, Policy};
 
 use crate::ActionSet;
 
@@ -19,14 +21,19 @@ const FINGERS_HALF: [f64; 2] = [0.010, 0.012];
 /// Get behind the block relative to the goal, push it there.
 #[derive(Debug, Clone)]
 pub struct ScriptedPolicy {
+    /// The discrete set it chooses from (`planar-9` for `planar-box`).
     actions: ActionSet,
+    /// Plays each choice as its point of the box (`planar-box`).
+    as_box: bool,
     axis: Option<usize>,
 }
 
 impl ScriptedPolicy {
-    /// A scripted policy for `actions` (it uses nudges only when the set has them).
+    /// A scripted policy for `actions` (it uses nudges only when the set has them; on
+    /// `planar-box`, `planar-9`'s choices as points of the box).
     pub fn new(actions: ActionSet) -> Self {
-        Self { actions, axis: None }
+        let as_box = actions.is_continuous();
+        Self { actions: if as_box { ActionSet::Planar9 } else { actions }, as_box, axis: None }
     }
 
     /// The action that moves the gripper by about `delta` along `axis`, if any is needed.
@@ -45,7 +52,27 @@ impl ScriptedPolicy {
 }
 
 impl Policy for ScriptedPolicy {
-    fn act(&mut self, obs: &[f32]) -> usize {
+    fn act(&mut self, obs: &[f32]) -> Result<Action, String> {
+        let id = self.choose(obs);
+        Ok(if self.as_box {
+            Action::Vector(self.actions.actions()[id].box_action.to_vec())
+        } else {
+            Action::Index(id)
+        })
+    }
+
+    fn reset(&mut self, _episode_seed: u64) {
+        self.axis = None;
+    }
+
+    fn name(&self) -> &str {
+        "scripted"
+    }
+}
+
+impl ScriptedPolicy {
+    /// The id, in its discrete set, of the action for `obs`.
+    fn choose(&mut self, obs: &[f32]) -> usize {
         let v = |i: usize| f64::from(obs[i]);
         let grip = [v(0), v(1)];
         let obj = [v(6), v(7)];
@@ -91,37 +118,32 @@ impl Policy for ScriptedPolicy {
         let step = if err[k].abs() > 0.035 { dir * 0.02 } else { dir * 0.005 };
         self.move_along(k, step).unwrap_or(hold)
     }
-
-    fn reset(&mut self, _episode_seed: u64) {
-        self.axis = None;
-    }
-
-    fn name(&self) -> &str {
-        "scripted"
-    }
 }
 
 /// Uniformly random actions, drawn from the episode seed (ChaCha8 stream 2), so a random
-/// baseline row is as reproducible as any other.
+/// baseline row is as reproducible as any other: an index of a discrete set, or each value of a
+/// `planar-box` action uniform in [−1, 1].
 #[derive(Debug, Clone)]
 pub struct RandomPolicy {
-    n_actions: usize,
+    actions: ActionSet,
     rng: rand_chacha::ChaCha8Rng,
 }
 
 impl RandomPolicy {
-    /// A random policy over `actions`. On the continuous set (no ids) it always answers 0,
-    /// which the env refuses with a named error; [`BoxRandomPolicy`] is that set's random policy.
+    /// A random policy over `actions`.
     pub fn new(actions: ActionSet) -> Self {
         use rand::SeedableRng;
-        Self { n_actions: actions.len().max(1), rng: rand_chacha::ChaCha8Rng::seed_from_u64(0) }
+        Self { actions, rng: rand_chacha::ChaCha8Rng::seed_from_u64(0) }
     }
 }
 
 impl Policy for RandomPolicy {
-    fn act(&mut self, _obs: &[f32]) -> usize {
+    fn act(&mut self, _obs: &[f32]) -> Result<Action, String> {
         use rand::Rng;
-        self.rng.random_range(0..self.n_actions)
+        Ok(match self.actions.action_dim() {
+            Some(dim) => Action::Vector((0..dim).map(|_| self.rng.random_range(-1.0f32..=1.0)).collect()),
+            None => Action::Index(self.rng.random_range(0..self.actions.len())),
+        })
     }
 
     fn reset(&mut self, episode_seed: u64) {
@@ -132,89 +154,5 @@ impl Policy for RandomPolicy {
 
     fn name(&self) -> &str {
         "random"
-    }
-}
-
-/// A policy for the continuous set `planar-box`: the counterpart of [`gym::Policy`], whose
-/// `act` returns an id and so cannot carry a vector.
-pub trait BoxPolicy {
-    /// The action a ∈ [−1, 1]² for observation `obs`.
-    fn act(&mut self, obs: &[f32]) -> [f32; 2];
-    /// Called at the start of each episode.
-    fn reset(&mut self, _episode_seed: u64) {}
-    /// Stable name for logs and reports.
-    fn name(&self) -> &str;
-}
-
-/// Uniform actions in [−1, 1]² from the episode seed (ChaCha8 stream 2, as [`RandomPolicy`]),
-/// so a random `planar-box` row is as reproducible as any other.
-#[derive(Debug, Clone)]
-pub struct BoxRandomPolicy {
-    rng: rand_chacha::ChaCha8Rng,
-}
-
-impl Default for BoxRandomPolicy {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
-impl BoxRandomPolicy {
-    /// A uniform random `planar-box` policy (reseeded by every `reset`).
-    pub fn new() -> Self {
-        use rand::SeedableRng;
-        Self { rng: rand_chacha::ChaCha8Rng::seed_from_u64(0) }
-    }
-}
-
-impl BoxPolicy for BoxRandomPolicy {
-    fn act(&mut self, _obs: &[f32]) -> [f32; 2] {
-        use rand::Rng;
-        [self.rng.random_range(-1.0f32..=1.0), self.rng.random_range(-1.0f32..=1.0)]
-    }
-
-    fn reset(&mut self, episode_seed: u64) {
-        use rand::SeedableRng;
-        self.rng = rand_chacha::ChaCha8Rng::seed_from_u64(episode_seed);
-        self.rng.set_stream(2);
-    }
-
-    fn name(&self) -> &str {
-        "random"
-    }
-}
-
-/// The scripted reference policy on `planar-box`: [`ScriptedPolicy`] over `planar-9`, each
-/// choice played as its point of the box, so it plays the same episodes as on `planar-9`.
-#[derive(Debug, Clone)]
-pub struct BoxScriptedPolicy {
-    inner: ScriptedPolicy,
-}
-
-impl Default for BoxScriptedPolicy {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
-impl BoxScriptedPolicy {
-    /// The scripted policy with `planar-9`'s choices.
-    pub fn new() -> Self {
-        Self { inner: ScriptedPolicy::new(ActionSet::Planar9) }
-    }
-}
-
-impl BoxPolicy for BoxScriptedPolicy {
-    fn act(&mut self, obs: &[f32]) -> [f32; 2] {
-        let id = self.inner.act(obs);
-        ActionSet::Planar9.actions()[id].box_action
-    }
-
-    fn reset(&mut self, episode_seed: u64) {
-        self.inner.reset(episode_seed);
-    }
-
-    fn name(&self) -> &str {
-        "scripted"
     }
 }

@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use gym::{Env, Step};
+use gym::{ActionRef, Env, Step};
 use rayon::prelude::*;
 
 use crate::{ActionSet, Condition, PushEnv, StepInfo, TaskError};
@@ -65,8 +65,9 @@ impl VecEnv {
         self.envs[i].reset(seed, condition)
     }
 
-    /// Steps every environment `i` with `actions[i]`; results in index order.
-    pub fn step_all(&mut self, actions: &[usize]) -> Vec<Result<Step<StepInfo>, TaskError>> {
+    /// Steps every environment `i` with `actions[i]` (each an action of the set's space);
+    /// results in index order.
+    pub fn step_all(&mut self, actions: &[ActionRef<'_>]) -> Vec<Result<Step<StepInfo>, TaskError>> {
         assert_eq!(actions.len(), self.envs.len(), "one action per environment");
         let envs = &mut self.envs;
         self.pool

@@ -1,7 +1,7 @@
 //! push-v1 on real MuJoCo: the control loop, events, termination vs truncation, determinism,
 //! and every perturbation measured by the effect it must have.
 
-use gym::{Env, Step};
+use gym::{ActionRef, Env, Step};
 use task::{
     ActionSet, Condition, EndReason, HOME, MAX_STEPS, PushEnv, Start, StepInfo, TaskError, VecEnv, obs,
 };
@@ -19,7 +19,7 @@ fn id(name: &str) -> usize {
 }
 
 fn run(env: &mut PushEnv, actions: &[usize]) -> Vec<Step<StepInfo>> {
-    actions.iter().map(|&a| env.step(a).unwrap()).collect()
+    actions.iter().map(|&a| env.step(ActionRef::Index(a)).unwrap()).collect()
 }
 
 fn field<'a>(o: &'a [f32], name: &str) -> &'a [f32] {
@@ -32,13 +32,13 @@ fn one_push_moves_the_fingertips_2cm_within_the_control_period_without_overshoot
     // Object far away so nothing is touched.
     env.reset_to(&start([0.1, 0.1], [-0.1, 0.1]), &Condition::nominal(), 0).unwrap();
     let x0 = env.sim().grip_pos()[0];
-    env.step(id("push_pos_x")).unwrap();
+    env.step(ActionRef::Index(id("push_pos_x"))).unwrap();
     let moved = env.sim().grip_pos()[0] - x0;
     eprintln!("one push_pos_x: {moved:.5} m within the period");
     assert!((0.018..=0.022).contains(&moved), "one push moved {moved} m, expected 0.02 ± 10%");
     let mut peak: f64 = 0.0;
     for _ in 0..10 {
-        env.step(id("hold")).unwrap();
+        env.step(ActionRef::Index(id("hold"))).unwrap();
         peak = peak.max(env.sim().grip_pos()[0] - x0);
     }
     // The axis is critically damped (kp 5000, kv 100, 0.5 kg): measured, it overshoots a
@@ -86,7 +86,7 @@ fn vec_env_results_do_not_depend_on_the_thread_count() {
         let conds = vec![Condition::nominal(); 4];
         let mut out: Vec<Vec<f32>> = v.reset_all(&seeds, &conds).unwrap();
         for t in 0..30 {
-            let actions: Vec<usize> = (0..4).map(|i| (t + i * 2) % 9).collect();
+            let actions: Vec<ActionRef<'_>> = (0..4).map(|i| ActionRef::Index((t + i * 2) % 9)).collect();
             for s in v.step_all(&actions) {
                 let s = s.unwrap();
                 out.push(s.obs);
@@ -110,7 +110,7 @@ fn reward_is_the_sum_of_its_terms_and_uses_the_true_state() {
     }
     // Pure reach: moving toward the object (nothing else happening) gives +2·Δe.
     env.reset_to(&start([0.0, 0.0], [0.12, 0.0]), &Condition::nominal(), 0).unwrap();
-    let s = env.step(id("push_pos_y")).unwrap();
+    let s = env.step(ActionRef::Index(id("push_pos_y"))).unwrap();
     assert!(s.info.terms.reach > 0.02 && s.info.terms.progress.abs() < 1e-6, "{:?}", s.info.terms);
 }
 
@@ -123,14 +123,14 @@ fn the_time_limit_truncates_and_does_not_terminate_and_the_env_never_auto_resets
     let last = &steps[MAX_STEPS - 1];
     assert!(last.truncated && !last.terminated);
     assert_eq!(last.info.end, Some(EndReason::TimeLimit));
-    assert!(matches!(env.step(0), Err(TaskError::EpisodeOver("time_limit"))));
+    assert!(matches!(env.step(ActionRef::Index(0)), Err(TaskError::EpisodeOver("time_limit"))));
 }
 
 #[test]
 fn reaching_the_goal_terminates_with_the_success_bonus() {
     let mut env = env();
     env.reset_to(&start([0.0, 0.0], [0.0, 0.02]), &Condition::nominal(), 0).unwrap();
-    let s = env.step(0).unwrap();
+    let s = env.step(ActionRef::Index(0)).unwrap();
     assert!(s.terminated && !s.truncated && s.info.events.success);
     assert_eq!(s.info.terms.success, 1.0);
     assert_eq!(s.info.end, Some(EndReason::Success));
@@ -158,7 +158,7 @@ fn coarse_pushes_into_the_block_raise_force_spikes_and_nudges_do_not() {
         let mut n = 0;
         let mut peak: f64 = 0.0;
         for _ in 0..(if action.starts_with("push") { 6 } else { 24 }) {
-            let s = env.step(id(action)).unwrap();
+            let s = env.step(ActionRef::Index(id(action))).unwrap();
             n += usize::from(s.info.events.force_spike_onset);
             peak = peak.max(s.info.peak_object_force);
         }
@@ -179,7 +179,7 @@ fn an_object_leaving_the_table_terminates_as_lost() {
     env.sim_mut().set_object_linear_velocity([4.0, 0.0, 0.0]);
     let mut end = None;
     for _ in 0..50 {
-        let s = env.step(0).unwrap();
+        let s = env.step(ActionRef::Index(0)).unwrap();
         if s.done() {
             assert!(s.terminated && s.info.events.object_lost);
             end = s.info.end;
@@ -194,7 +194,7 @@ fn an_unstable_state_ends_the_episode_as_unstable_with_finite_observation() {
     let mut env = env();
     let first = env.reset(3, &Condition::nominal()).unwrap();
     env.sim_mut().set_object_linear_velocity([f64::NAN, 0.0, 0.0]);
-    let s = env.step(0).unwrap();
+    let s = env.step(ActionRef::Index(0)).unwrap();
     assert!(s.terminated && s.info.events.unstable);
     assert_eq!(s.info.end, Some(EndReason::Unstable));
     assert_eq!(s.reward, 0.0);
@@ -202,15 +202,15 @@ fn an_unstable_state_ends_the_episode_as_unstable_with_finite_observation() {
     assert_eq!(s.obs, first, "the last finite observation is returned");
     // The env recovers on the next reset.
     env.reset(3, &Condition::nominal()).unwrap();
-    assert!(!env.step(0).unwrap().info.events.unstable);
+    assert!(!env.step(ActionRef::Index(0)).unwrap().info.events.unstable);
 }
 
 #[test]
 fn bad_input_is_an_error_naming_it() {
     let mut env = env();
-    assert!(matches!(env.step(0), Err(TaskError::NotReset)));
+    assert!(matches!(env.step(ActionRef::Index(0)), Err(TaskError::NotReset)));
     env.reset(0, &Condition::nominal()).unwrap();
-    let err = env.step(9).unwrap_err();
+    let err = env.step(ActionRef::Index(9)).unwrap_err();
     assert!(matches!(err, TaskError::ActionOutOfRange { id: 9, n: 9, .. }), "{err}");
     assert!(matches!(ActionSet::from_name("planar-7"), Err(TaskError::UnknownActionSet(_))));
     for (cond, field) in [
@@ -234,8 +234,10 @@ fn bad_input_is_an_error_naming_it() {
     }
     let mut planar5 = PushEnv::with_scene(sim::Sim::load_default().unwrap(), ActionSet::Planar5).unwrap();
     planar5.reset(0, &Condition::nominal()).unwrap();
-    assert!(planar5.step(5).is_err(), "planar-5 has no nudges");
-    assert_eq!(planar5.n_actions(), 5);
+    assert!(planar5.step(ActionRef::Index(5)).is_err(), "planar-5 has no nudges");
+    assert_eq!(planar5.action_space(), gym::ActionSpace::Discrete { n: 5 });
+    let boxed = PushEnv::with_scene(sim::Sim::load_default().unwrap(), ActionSet::PlanarBox).unwrap();
+    assert_eq!(boxed.action_space(), gym::ActionSpace::Box { dim: 2, low: -1.0, high: 1.0 });
 }
 
 // ---------------------------------------------------------------- perturbations
@@ -370,7 +372,7 @@ fn observation_noise_has_the_requested_spread_and_touches_only_the_seen_position
         };
         check(&o, &env);
         for _ in 0..10 {
-            let s = env.step(0).unwrap();
+            let s = env.step(ActionRef::Index(0)).unwrap();
             check(&s.obs, &env);
         }
     }
@@ -394,7 +396,7 @@ fn observed_gripper_position_is_the_current_one() {
     let mut env = env();
     env.reset_to(&start([0.1, 0.1], [-0.1, 0.1]), &Condition::nominal(), 0).unwrap();
     for a in ["push_pos_x", "push_pos_y", "push_neg_x", "nudge_pos_y"] {
-        let s = env.step(id(a)).unwrap();
+        let s = env.step(ActionRef::Index(id(a))).unwrap();
         let joints = env.sim().gripper_joint_pos();
         let object = env.sim().object_pos();
         let grip = field(&s.obs, "grip_pos");
@@ -423,7 +425,7 @@ fn reward_terms_carry_the_spec_weights() {
     let mut spike_seen = false;
     for _ in 0..6 {
         let (d0, e0) = distances(&env);
-        let s = env.step(id("push_pos_y")).unwrap();
+        let s = env.step(ActionRef::Index(id("push_pos_y"))).unwrap();
         let (d1, e1) = distances(&env);
         let t = s.info.terms;
         assert!((t.progress - 10.0 * (d0 - d1)).abs() < 1e-12, "progress {} vs 10·Δd", t.progress);

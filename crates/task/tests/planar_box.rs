@@ -3,11 +3,8 @@
 //! a = (1, 0), a nudge is ±0.25), clip and report out-of-box values, keep the workspace clip,
 //! and refuse bad input with named errors.
 
-use gym::{Env, Policy, Step};
-use task::{
-    ActionSet, BoxPolicy, BoxRandomPolicy, BoxScriptedPolicy, Condition, HOME, PushEnv, ScriptedPolicy,
-    Start, StepInfo, TaskError,
-};
+use gym::{ActionRef, Env, Policy, Step};
+use task::{ActionSet, Condition, HOME, PushEnv, RandomPolicy, ScriptedPolicy, Start, StepInfo, TaskError};
 
 fn env(set: ActionSet) -> PushEnv {
     PushEnv::with_scene(sim::Sim::load_default().unwrap(), set).unwrap()
@@ -61,8 +58,8 @@ fn box_points_of_the_discrete_actions_replay_planar_9_bit_for_bit_over_whole_epi
         let (mut steps, mut clipped, mut touching) = (0, 0, 0);
         for a in mixed_ids() {
             let point = ActionSet::Planar9.get(a).unwrap().box_action;
-            let d = discrete.step(a).unwrap();
-            let c = continuous.step_continuous(&point).unwrap();
+            let d = discrete.step(ActionRef::Index(a)).unwrap();
+            let c = continuous.step(ActionRef::Vector(&point)).unwrap();
             assert_eq!(fingerprint(&d, &discrete), fingerprint(&c, &continuous), "seed {seed} step {steps}");
             assert!(!c.info.action_clipped);
             assert_eq!(c.info.action, point);
@@ -93,8 +90,8 @@ fn named_points_are_the_discrete_actions() {
     discrete.reset(7, &Condition::nominal()).unwrap();
     continuous.reset(7, &Condition::nominal()).unwrap();
     for _ in 0..5 {
-        let d = discrete.step(id("nudge_pos_x")).unwrap();
-        let c = continuous.step_continuous(&[0.25, 0.0]).unwrap();
+        let d = discrete.step(ActionRef::Index(id("nudge_pos_x"))).unwrap();
+        let c = continuous.step(ActionRef::Vector(&[0.25, 0.0])).unwrap();
         assert_eq!(fingerprint(&d, &discrete), fingerprint(&c, &continuous));
     }
 }
@@ -105,7 +102,7 @@ fn a_box_action_moves_the_target_by_two_centimetres_per_unit() {
     let start = Start { gripper: HOME, object_pos: [0.1, 0.1, 0.025], object_yaw: 0.0, goal: [-0.1, 0.1] };
     env.reset_to(&start, &Condition::nominal(), 0).unwrap();
     let a = [0.3f32, -0.7f32];
-    let s = env.step_continuous(&a).unwrap();
+    let s = env.step(ActionRef::Vector(&a)).unwrap();
     let t = env.sim().gripper_target();
     assert!((t[0] - (HOME[0] + 0.006)).abs() < 1e-9, "x target {}", t[0]);
     assert!((t[1] - (HOME[1] - 0.014)).abs() < 1e-9, "y target {}", t[1]);
@@ -125,8 +122,8 @@ fn out_of_box_values_are_clipped_to_the_box_and_reported() {
     for (given, inside) in
         [([3.0f32, -2.0], [1.0f32, -1.0]), ([-1.5, 0.5], [-1.0, 0.5]), ([0.0, 9.0], [0.0, 1.0])]
     {
-        let c = clipped.step_continuous(&given).unwrap();
-        let e = edge.step_continuous(&inside).unwrap();
+        let c = clipped.step(ActionRef::Vector(&given)).unwrap();
+        let e = edge.step(ActionRef::Vector(&inside)).unwrap();
         assert!(c.info.action_clipped, "{given:?} was outside the box");
         assert!(!e.info.action_clipped, "{inside:?} is inside the box");
         assert_eq!(c.info.action, inside);
@@ -147,23 +144,23 @@ fn the_workspace_clip_still_applies_and_is_a_collision_onset() {
     s0.gripper = [0.29, -0.15, 0.025];
     env.reset_to(&s0, &Condition::nominal(), 0).unwrap();
     // +x from 0.29: 0.30 after clipping (1.0 → 0.02 m wanted); a box-clipped (5, 0) too.
-    let s = env.step_continuous(&[1.0, 0.0]).unwrap();
+    let s = env.step(ActionRef::Vector(&[1.0, 0.0])).unwrap();
     assert!(s.info.clipped && !s.info.action_clipped && s.info.events.collision_onset);
     assert_eq!(env.sim().gripper_target()[0], 0.30);
-    let s = env.step_continuous(&[5.0, 0.0]).unwrap();
+    let s = env.step(ActionRef::Vector(&[5.0, 0.0])).unwrap();
     assert!(s.info.clipped && s.info.action_clipped && !s.info.events.collision_onset, "onset only once");
     assert_eq!(env.sim().gripper_target()[0], 0.30);
-    let s = env.step_continuous(&[-0.5, 0.0]).unwrap();
+    let s = env.step(ActionRef::Vector(&[-0.5, 0.0])).unwrap();
     assert!(!s.info.clipped);
     assert!((env.sim().gripper_target()[0] - 0.29).abs() < 1e-12);
-    let s = env.step_continuous(&[0.75, 0.0]).unwrap();
+    let s = env.step(ActionRef::Vector(&[0.75, 0.0])).unwrap();
     assert!(s.info.clipped && s.info.events.collision_onset, "a new contact episode");
 }
 
 #[test]
 fn bad_continuous_input_is_a_named_error_and_changes_nothing() {
     let mut env = env(ActionSet::PlanarBox);
-    assert!(matches!(env.step_continuous(&[0.0, 0.0]), Err(TaskError::NotReset)));
+    assert!(matches!(env.step(ActionRef::Vector(&[0.0, 0.0])), Err(TaskError::NotReset)));
     env.reset(0, &Condition::nominal()).unwrap();
     let hash = env.sim().state_hash();
     let cases: [(&[f32], &str); 5] = [
@@ -174,7 +171,7 @@ fn bad_continuous_input_is_a_named_error_and_changes_nothing() {
         (&[], "2 values, got 0"),
     ];
     for (action, needle) in cases {
-        let err = env.step_continuous(action).unwrap_err();
+        let err = env.step(ActionRef::Vector(action)).unwrap_err();
         assert!(
             matches!(err, TaskError::NonFiniteAction { .. } | TaskError::ActionLength { .. }),
             "{action:?}: {err}"
@@ -182,14 +179,14 @@ fn bad_continuous_input_is_a_named_error_and_changes_nothing() {
         assert!(err.to_string().contains(needle), "{action:?}: '{needle}' not in '{err}'");
         assert!(err.to_string().contains("planar-box"), "{err}");
     }
-    let err = env.step(0).unwrap_err();
+    let err = env.step(ActionRef::Index(0)).unwrap_err();
     assert!(matches!(err, TaskError::ActionKind { set: "planar-box", .. }), "{err}");
     assert_eq!(env.sim().state_hash(), hash, "a refused action does not move the simulation");
-    assert_eq!(env.step_continuous(&[0.0, 0.0]).unwrap().info.step, 0, "refusals are not steps");
+    assert_eq!(env.step(ActionRef::Vector(&[0.0, 0.0])).unwrap().info.step, 0, "refusals are not steps");
 
     let mut discrete = self::env(ActionSet::Planar9);
     discrete.reset(0, &Condition::nominal()).unwrap();
-    let err = discrete.step_continuous(&[1.0, 0.0]).unwrap_err();
+    let err = discrete.step(ActionRef::Vector(&[1.0, 0.0])).unwrap_err();
     assert!(matches!(err, TaskError::ActionKind { set: "planar-9", .. }), "{err}");
     assert!(err.to_string().contains("[1.0, 0.0]"), "{err}");
 
@@ -197,11 +194,11 @@ fn bad_continuous_input_is_a_named_error_and_changes_nothing() {
     let mut ended = self::env(ActionSet::PlanarBox);
     ended.reset(0, &Condition::nominal()).unwrap();
     let mut n = 0;
-    while !ended.step_continuous(&[0.0, 0.0]).unwrap().done() {
+    while !ended.step(ActionRef::Vector(&[0.0, 0.0])).unwrap().done() {
         n += 1;
     }
     assert_eq!(n + 1, task::MAX_STEPS);
-    assert!(matches!(ended.step_continuous(&[0.0, 0.0]), Err(TaskError::EpisodeOver("time_limit"))));
+    assert!(matches!(ended.step(ActionRef::Vector(&[0.0, 0.0])), Err(TaskError::EpisodeOver("time_limit"))));
 }
 
 #[test]
@@ -209,15 +206,17 @@ fn box_scripted_policy_plays_the_planar_9_episode() {
     let mut discrete = env(ActionSet::Planar9);
     let mut continuous = env(ActionSet::PlanarBox);
     let mut p9 = ScriptedPolicy::new(ActionSet::Planar9);
-    let mut pb = BoxScriptedPolicy::new();
+    let mut pb = ScriptedPolicy::new(ActionSet::PlanarBox);
     let seed = 1000;
     let mut od = discrete.reset(seed, &Condition::nominal()).unwrap();
     let mut oc = continuous.reset(seed, &Condition::nominal()).unwrap();
     p9.reset(seed);
     pb.reset(seed);
     loop {
-        let d = discrete.step(p9.act(&od)).unwrap();
-        let c = continuous.step_continuous(&pb.act(&oc)).unwrap();
+        let (ad, ac) = (p9.act(&od).unwrap(), pb.act(&oc).unwrap());
+        assert!(ad.index().is_some() && ac.vector().is_some(), "{ad:?} {ac:?}");
+        let d = discrete.step(ad.as_ref()).unwrap();
+        let c = continuous.step(ac.as_ref()).unwrap();
         assert_eq!(fingerprint(&d, &discrete), fingerprint(&c, &continuous));
         if d.done() {
             assert_eq!(c.info.end, Some(task::EndReason::Success), "the scripted policy solves seed 1000");
@@ -230,9 +229,9 @@ fn box_scripted_policy_plays_the_planar_9_episode() {
 #[test]
 fn box_random_policy_is_uniform_in_the_box_and_seeded_by_the_episode() {
     let draws = |seed: u64, n: usize| {
-        let mut p = BoxRandomPolicy::new();
+        let mut p = RandomPolicy::new(ActionSet::PlanarBox);
         p.reset(seed);
-        (0..n).map(|_| p.act(&[])).collect::<Vec<_>>()
+        (0..n).map(|_| p.act(&[]).unwrap().vector().unwrap().to_vec()).collect::<Vec<_>>()
     };
     assert_eq!(draws(5, 50), draws(5, 50));
     assert_ne!(draws(5, 50), draws(6, 50));

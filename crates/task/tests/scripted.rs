@@ -14,7 +14,7 @@ fn scripted_policy_succeeds_on_all_50_nominal_seeds() {
         let mut obs = env.reset(seed, &nominal).unwrap();
         policy.reset(seed);
         loop {
-            let s = env.step(policy.act(&obs)).unwrap();
+            let s = env.step(policy.act(&obs).unwrap().as_ref()).unwrap();
             collisions += usize::from(s.info.events.collision_onset);
             spikes += usize::from(s.info.events.force_spike_onset);
             steps += 1;

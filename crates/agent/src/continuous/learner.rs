@@ -822,3 +822,15 @@ fn bootstrap<R: Rng>(
         s.bootstrap[i] = q_min - alpha * s.next_log_probs[i];
     }
 }
+
+/// The greedy actor as a policy (training-time evaluation): the deterministic action, SAC's
+/// mean action. An observation of the wrong length is an error, not a panic.
+impl gym::Policy for ActorCritic {
+    fn act(&mut self, obs: &[f32]) -> Result<gym::Action, String> {
+        self.greedy_action(obs).map(gym::Action::Vector).map_err(|e| e.to_string())
+    }
+
+    fn name(&self) -> &str {
+        self.config.algorithm.name()
+    }
+}

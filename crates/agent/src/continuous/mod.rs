@@ -13,9 +13,8 @@
 //! n-step walk and sampling ([`ContinuousReplay`] keeps only the action vectors beside it),
 //! the seeding streams and RNG state capture, the safetensors reader/writer, the MSE loss.
 //!
-//! The seam for environments is [`ContinuousEnv`]: [`gym::Env`] steps with an action index, so
-//! it cannot carry a vector; push-v1's `planar-box` action set implements this trait. The
-//! training loop is the one every learner runs ([`crate::Trainer`] over
+//! The environment is any [`gym::Env`] whose action space is a box in `[−1, 1]` (push-v1's
+//! `planar-box`). The training loop is the one every learner runs ([`crate::Trainer`] over
 //! [`crate::learner::Learner`]: collectors, training conditions, save and resume).
 
 pub mod bench;
@@ -39,32 +38,7 @@ pub type ContinuousTrainer = crate::trainer::Trainer<ActorCritic>;
 pub type ContinuousEvent<'a, I = ()> = crate::trainer::TrainEvent<'a, ActorCritic, I>;
 
 use crate::error::AgentError;
-use gym::Step;
 use rand::Rng;
-
-/// A continuous-action environment with Gymnasium semantics, the counterpart of [`gym::Env`]:
-/// `terminated` and `truncated` kept apart, no auto-reset, `Step::obs` the true next
-/// observation. Actions are `action_dim` values in `[−1, 1]` (Gymnasium's
-/// `Box(-1, 1, (action_dim,), float32)`); an environment clips values outside the box, and must
-/// refuse an action of the wrong length or with a non-finite value with an error
-/// ([`check_action`] is the check), never panic.
-pub trait ContinuousEnv {
-    /// What [`ContinuousEnv::reset`] takes besides the seed (push-v1: a panel condition).
-    type Condition;
-    /// Per-step detail carried in [`Step::info`].
-    type Info: Clone + std::fmt::Debug + Send;
-    /// Error type for invalid input.
-    type Error: std::error::Error + Send + Sync + 'static;
-
-    /// Length of every observation vector.
-    fn obs_dim(&self) -> usize;
-    /// Length of every action vector.
-    fn action_dim(&self) -> usize;
-    /// Starts an episode drawn from `seed` alone under `condition`; returns the first observation.
-    fn reset(&mut self, seed: u64, condition: &Self::Condition) -> Result<Vec<f32>, Self::Error>;
-    /// Applies one action. Calling it after the episode ended is an error, not a silent reset.
-    fn step(&mut self, action: &[f32]) -> Result<Step<Self::Info>, Self::Error>;
-}
 
 /// `Ok` when `action` has `action_dim` finite values; else [`AgentError::Shape`] or
 /// [`AgentError::NonFiniteAction`] naming `what` (where the action was given).

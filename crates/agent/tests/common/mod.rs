@@ -3,7 +3,7 @@
 
 use agent::config::{ExplorationKind, HeadKind, ReplayKind, ValueKind};
 use agent::{DqnConfig, ExplorationConfig, TargetConfig};
-use gym::{Env, Step};
+use gym::{ActionRef, Env, Step};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::fmt;
@@ -19,6 +19,12 @@ impl fmt::Display for TestEnvError {
 }
 
 impl std::error::Error for TestEnvError {}
+
+impl From<gym::ActionError> for TestEnvError {
+    fn from(e: gym::ActionError) -> Self {
+        Self(e.to_string())
+    }
+}
 
 fn one_hot(i: usize, n: usize) -> Vec<f32> {
     let mut v = vec![0.0; n];
@@ -67,8 +73,8 @@ impl Env for Chain {
         self.n
     }
 
-    fn n_actions(&self) -> usize {
-        2
+    fn action_space(&self) -> gym::ActionSpace {
+        gym::ActionSpace::Discrete { n: 2 }
     }
 
     fn reset(&mut self, seed: u64, _: &()) -> Result<Vec<f32>, TestEnvError> {
@@ -79,7 +85,8 @@ impl Env for Chain {
         Ok(one_hot(self.state, self.n))
     }
 
-    fn step(&mut self, action: usize) -> Result<Step<()>, TestEnvError> {
+    fn step(&mut self, action: ActionRef<'_>) -> Result<Step<()>, TestEnvError> {
+        let action = self.action_space().index_of(action)?;
         if self.done {
             return Err(TestEnvError("step after episode end".into()));
         }
@@ -131,8 +138,8 @@ impl Env for MaxBias {
         2
     }
 
-    fn n_actions(&self) -> usize {
-        self.n_actions
+    fn action_space(&self) -> gym::ActionSpace {
+        gym::ActionSpace::Discrete { n: self.n_actions }
     }
 
     fn reset(&mut self, seed: u64, _: &()) -> Result<Vec<f32>, TestEnvError> {
@@ -142,7 +149,8 @@ impl Env for MaxBias {
         Ok(Self::A.to_vec())
     }
 
-    fn step(&mut self, action: usize) -> Result<Step<()>, TestEnvError> {
+    fn step(&mut self, action: ActionRef<'_>) -> Result<Step<()>, TestEnvError> {
+        let action = self.action_space().index_of(action)?;
         if self.done || action >= self.n_actions {
             return Err(TestEnvError("invalid step".into()));
         }
@@ -189,8 +197,8 @@ impl Env for TwoState {
         1
     }
 
-    fn n_actions(&self) -> usize {
-        1
+    fn action_space(&self) -> gym::ActionSpace {
+        gym::ActionSpace::Discrete { n: 1 }
     }
 
     fn reset(&mut self, _seed: u64, _: &()) -> Result<Vec<f32>, TestEnvError> {
@@ -199,7 +207,8 @@ impl Env for TwoState {
         Ok(vec![1.0])
     }
 
-    fn step(&mut self, action: usize) -> Result<Step<()>, TestEnvError> {
+    fn step(&mut self, action: ActionRef<'_>) -> Result<Step<()>, TestEnvError> {
+        let action = self.action_space().index_of(action)?;
         if self.done || action != 0 {
             return Err(TestEnvError("invalid step".into()));
         }

@@ -1,11 +1,21 @@
-//! Small continuous-action problems implemented as `ContinuousEnv`s for the actor-critic tests.
+//! Small continuous-action problems implemented as `gym::Env`s over a box for the actor-critic tests.
 #![allow(dead_code)]
 
-use agent::continuous::{ContinuousEnv, check_action};
-use agent::{AgentError, continuous::standard_normal};
-use gym::Step;
+use agent::AgentError;
+use agent::continuous::{check_action, standard_normal};
+use gym::{ActionRef, ActionSpace, Env, Step};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+/// The values of a box action of `dim` finite values, else the error naming `what`.
+pub fn box_action<'a>(what: &str, action: ActionRef<'a>, dim: usize) -> Result<&'a [f32], AgentError> {
+    let values = action.vector().ok_or_else(|| AgentError::ActionSpace {
+        expected: "a box action",
+        got: format!("{} in {what}", action.describe()),
+    })?;
+    check_action(what, values, dim)?;
+    Ok(values)
+}
 
 /// One step: observation `x ~ U(−1, 1)` (from the reset seed), action `a ∈ [−1, 1]` (clipped),
 /// reward `−(a − a*(x))²` with the known optimum `a*(x) = 0.5·x − 0.2`, terminated.
@@ -20,7 +30,7 @@ impl Quadratic {
     }
 }
 
-impl ContinuousEnv for Quadratic {
+impl Env for Quadratic {
     type Condition = ();
     type Info = ();
     type Error = AgentError;
@@ -29,8 +39,8 @@ impl ContinuousEnv for Quadratic {
         1
     }
 
-    fn action_dim(&self) -> usize {
-        1
+    fn action_space(&self) -> ActionSpace {
+        ActionSpace::Box { dim: 1, low: -1.0, high: 1.0 }
     }
 
     fn reset(&mut self, seed: u64, _: &()) -> Result<Vec<f32>, AgentError> {
@@ -39,8 +49,8 @@ impl ContinuousEnv for Quadratic {
         Ok(vec![x])
     }
 
-    fn step(&mut self, action: &[f32]) -> Result<Step<()>, AgentError> {
-        check_action("Quadratic step", action, 1)?;
+    fn step(&mut self, action: ActionRef<'_>) -> Result<Step<()>, AgentError> {
+        let action = box_action("Quadratic step", action, 1)?;
         let x = self.x.take().ok_or_else(|| AgentError::Metadata("step after the episode ended".into()))?;
         let a = action[0].clamp(-1.0, 1.0);
         let reward = -f64::from(a - Self::optimum(x)).powi(2);
@@ -74,7 +84,7 @@ impl NoisyTwoStep {
     }
 }
 
-impl ContinuousEnv for NoisyTwoStep {
+impl Env for NoisyTwoStep {
     type Condition = ();
     type Info = ();
     type Error = AgentError;
@@ -83,8 +93,8 @@ impl ContinuousEnv for NoisyTwoStep {
         2
     }
 
-    fn action_dim(&self) -> usize {
-        self.action_dim
+    fn action_space(&self) -> ActionSpace {
+        ActionSpace::Box { dim: self.action_dim, low: -1.0, high: 1.0 }
     }
 
     fn reset(&mut self, seed: u64, _: &()) -> Result<Vec<f32>, AgentError> {
@@ -94,8 +104,8 @@ impl ContinuousEnv for NoisyTwoStep {
         Ok(Self::A.to_vec())
     }
 
-    fn step(&mut self, action: &[f32]) -> Result<Step<()>, AgentError> {
-        check_action("NoisyTwoStep step", action, self.action_dim)?;
+    fn step(&mut self, action: ActionRef<'_>) -> Result<Step<()>, AgentError> {
+        let action = box_action("NoisyTwoStep step", action, self.action_dim)?;
         if self.done {
             return Err(AgentError::Metadata("step after the episode ended".into()));
         }
@@ -132,7 +142,7 @@ impl Reach2D {
     }
 }
 
-impl ContinuousEnv for Reach2D {
+impl Env for Reach2D {
     type Condition = ();
     type Info = ();
     type Error = AgentError;
@@ -141,8 +151,8 @@ impl ContinuousEnv for Reach2D {
         4
     }
 
-    fn action_dim(&self) -> usize {
-        2
+    fn action_space(&self) -> ActionSpace {
+        ActionSpace::Box { dim: 2, low: -1.0, high: 1.0 }
     }
 
     fn reset(&mut self, seed: u64, _: &()) -> Result<Vec<f32>, AgentError> {
@@ -155,8 +165,8 @@ impl ContinuousEnv for Reach2D {
         Ok(self.obs())
     }
 
-    fn step(&mut self, action: &[f32]) -> Result<Step<()>, AgentError> {
-        check_action("Reach2D step", action, 2)?;
+    fn step(&mut self, action: ActionRef<'_>) -> Result<Step<()>, AgentError> {
+        let action = box_action("Reach2D step", action, 2)?;
         if self.done {
             return Err(AgentError::Metadata("step after the episode ended".into()));
         }

@@ -10,19 +10,17 @@
 use std::path::Path;
 
 use agent::AgentError;
-use agent::continuous::{ActorCritic, ContinuousConfig, ContinuousEnv, ContinuousEvent, ContinuousTrainer};
-use gym::Step;
+use agent::continuous::{ContinuousConfig, ContinuousEvent, ContinuousTrainer};
 use rundir::RunMeta;
 use serde_json::json;
-use task::{ActionSet, Condition, StepInfo};
+use task::{ActionSet, PushEnv};
 
 use super::options::TrainOptions;
 use super::run::{
-    Episodes, EvalSummary, GreedyRollout, JsonMap, TrainingRun, ended_in_success, insert_td_error_quantiles,
-    load_scene, mean, tuning_eval,
+    Episodes, EvalSummary, JsonMap, TrainingRun, ended_in_success, greedy_eval, insert_td_error_quantiles,
+    load_scene, mean,
 };
 use crate::conditions::TrainingSchedule;
-use crate::continuous::PushBoxEnv;
 use crate::{AgentConfig, Progress, RunsError};
 
 /// `run.json`'s `trainer` for a run of `config` (`pushbench td3`, …).
@@ -30,28 +28,11 @@ pub fn trainer_name(config: &ContinuousConfig) -> String {
     format!("pushbench {}", config.algorithm.name())
 }
 
-/// The deterministic actor (SAC: its mean action) on its evaluation env.
-struct ActorRollout<'a> {
-    learner: &'a mut ActorCritic,
-    env: &'a mut PushBoxEnv,
-}
-
-impl GreedyRollout for ActorRollout<'_> {
-    type Error = RunsError;
-    fn reset(&mut self, seed: u64, condition: &Condition) -> Result<Vec<f32>, RunsError> {
-        Ok(self.env.reset(seed, condition)?)
-    }
-    fn act_and_step(&mut self, obs: &[f32]) -> Result<Step<StepInfo>, RunsError> {
-        let action = self.learner.greedy_action(obs)?;
-        Ok(self.env.step(&action)?)
-    }
-}
-
 /// The actor-critic run the driver trains.
 pub(crate) struct ActorCriticRun {
     trainer: ContinuousTrainer,
-    env: PushBoxEnv,
-    eval_env: PushBoxEnv,
+    env: PushEnv,
+    eval_env: PushEnv,
     /// Which condition each training episode resets under.
     schedule: TrainingSchedule,
     critic_losses: Vec<f64>,
@@ -114,8 +95,8 @@ impl TrainingRun for ActorCriticRun {
         if conditions.is_some() {
             progress.note(&format!("training conditions: {}", meta.training_conditions));
         }
-        let env = PushBoxEnv::with_scene(load_scene(opts)?)?;
-        let eval_env = PushBoxEnv::with_scene(load_scene(opts)?)?;
+        let env = PushEnv::with_scene(load_scene(opts)?, ActionSet::PlanarBox)?;
+        let eval_env = PushEnv::with_scene(load_scene(opts)?, ActionSet::PlanarBox)?;
         Ok(ActorCriticRun {
             trainer,
             env,
@@ -186,7 +167,7 @@ impl TrainingRun for ActorCriticRun {
         // A copy: acting uses the learner's scratch buffers, and the trainer's bytes must not
         // depend on when the run was evaluated.
         let mut learner = self.trainer.learner().clone();
-        tuning_eval(&mut ActorRollout { learner: &mut learner, env: &mut self.eval_env }, seeds)
+        greedy_eval(&mut learner, &mut self.eval_env, seeds)
     }
     fn training_conditions(&self) -> String {
         agent::conditions::describe(self.trainer.config().training_conditions.as_deref())

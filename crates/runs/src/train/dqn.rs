@@ -5,43 +5,19 @@
 use std::path::{Path, PathBuf};
 
 use agent::{AgentError, DqnConfig, TrainEvent, Trainer};
-use gym::{Env, Policy, Step};
 use rundir::RunMeta;
 use serde_json::json;
-use task::{ActionSet, Condition, PushEnv, StepInfo, TaskError};
+use task::{ActionSet, PushEnv};
 
 use super::options::TrainOptions;
 use super::run::{
-    Episodes, EvalSummary, GreedyRollout, JsonMap, TrainingRun, ended_in_success, insert_td_error_quantiles,
-    load_scene, mean, tuning_eval,
+    Episodes, EvalSummary, JsonMap, TrainingRun, ended_in_success, greedy_eval, insert_td_error_quantiles,
+    load_scene, mean,
 };
 use crate::{AgentConfig, Progress, RunsError};
 
 /// `run.json`'s `trainer` for DQN runs (the actor-critics': `pushbench td3`, …).
 pub const TRAINER: &str = "pushbench dqn";
-
-struct DiscreteRollout<'a> {
-    policy: &'a mut dyn Policy,
-    env: &'a mut PushEnv,
-}
-
-impl GreedyRollout for DiscreteRollout<'_> {
-    type Error = TaskError;
-    fn reset(&mut self, seed: u64, condition: &Condition) -> Result<Vec<f32>, TaskError> {
-        let o = self.env.reset(seed, condition)?;
-        self.policy.reset(seed);
-        Ok(o)
-    }
-    fn act_and_step(&mut self, obs: &[f32]) -> Result<Step<StepInfo>, TaskError> {
-        self.env.step(self.policy.act(obs))
-    }
-}
-
-/// [`tuning_eval`] of a discrete greedy `policy` on `env`. Returns (success rate, mean return,
-/// mean length).
-pub fn greedy_eval(policy: &mut dyn Policy, env: &mut PushEnv, n: u64) -> Result<(f64, f64, f64), TaskError> {
-    tuning_eval(&mut DiscreteRollout { policy, env }, n)
-}
 
 /// Audit records of the first `rows` rows of a sampled minibatch. Values are recomputed in f64
 /// from the f32 quantities the learner used (its own δ agrees to f32 rounding), so each record
@@ -300,7 +276,7 @@ impl TrainingRun for DqnRun {
     }
     fn greedy_eval(&mut self, seeds: u64) -> Result<EvalSummary, RunsError> {
         let mut policy = self.trainer.greedy_policy();
-        Ok(greedy_eval(&mut policy, &mut self.eval_env, seeds)?)
+        greedy_eval(&mut policy, &mut self.eval_env, seeds)
     }
     fn training_conditions(&self) -> String {
         agent::conditions::describe(self.trainer.config().training_conditions.as_deref())

@@ -33,8 +33,9 @@ use crate::{AgentConfig, Finish, Progress, RunsError, Unit};
 use run::{Episodes, JsonMap, RunTrainer, TrainingRun};
 
 pub use actor_critic::trainer_name as continuous_trainer_name;
-pub use dqn::{TRAINER, greedy_eval};
+pub use dqn::TRAINER;
 pub use options::{NewRun, TrainOptions, TrainTarget};
+pub use run::greedy_eval;
 
 /// Trains `target` per `opts`; returns the run directory. Any learner: the config file (a new
 /// run's, or a resumed run's `config.toml`) says which ([`AgentConfig`]). Stops at the next

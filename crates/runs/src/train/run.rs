@@ -6,10 +6,10 @@
 use std::path::Path;
 
 use agent::AgentError;
-use gym::Step;
+use gym::{Env, Policy};
 use rundir::RunMeta;
 use serde_json::json;
-use task::{ActionSet, Condition, EndReason, StepInfo};
+use task::{ActionSet, Condition, EndReason, PushEnv, StepInfo};
 
 use super::options::TrainOptions;
 use crate::{Progress, RunsError};
@@ -20,31 +20,26 @@ pub(crate) fn ended_in_success(ep: &agent::EpisodeSummary<StepInfo>) -> bool {
     ep.last_info.end == Some(EndReason::Success)
 }
 
-/// One greedy policy on its own evaluation env: what [`tuning_eval`] rolls out.
-pub(crate) trait GreedyRollout {
-    /// What acting or stepping can fail with.
-    type Error;
-    /// Starts episode `seed` (env and policy); returns the first observation.
-    fn reset(&mut self, seed: u64, condition: &Condition) -> Result<Vec<f32>, Self::Error>;
-    /// The policy's action for `obs`, applied.
-    fn act_and_step(&mut self, obs: &[f32]) -> Result<Step<StepInfo>, Self::Error>;
-}
-
 /// A periodic greedy evaluation's result: success rate, mean return, mean length.
 pub(crate) type EvalSummary = (f64, f64, f64);
 
-/// Greedy success of `rollout` on the tuning panel's nominal seeds `2000..2000+n`
+/// Greedy success of `policy` on `env` over the tuning panel's nominal seeds `2000..2000+n`
 /// ([`eval::TUNING_SEED_START`], panels/tune.toml), which no published panel uses: what a run
 /// reports while it trains, and what tuning looks at, never touches the seeds it is published
-/// on. Any learner, discrete or continuous.
-pub(crate) fn tuning_eval<R: GreedyRollout>(rollout: &mut R, n: u64) -> Result<EvalSummary, R::Error> {
+/// on. Any learner, discrete or continuous: returns (success rate, mean return, mean length).
+pub fn greedy_eval(policy: &mut dyn Policy, env: &mut PushEnv, n: u64) -> Result<EvalSummary, RunsError> {
     let cond = Condition::nominal();
     let (mut wins, mut ret, mut len) = (0u64, 0.0, 0u64);
     let start = eval::TUNING_SEED_START;
     for seed in start..start + n {
-        let mut o = rollout.reset(seed, &cond)?;
+        let mut o = env.reset(seed, &cond)?;
+        policy.reset(seed);
         loop {
-            let s = rollout.act_and_step(&o)?;
+            let action = policy.act(&o).map_err(|message| eval::EvalError::Policy {
+                episodes: format!("tuning seed {seed}"),
+                message,
+            })?;
+            let s = env.step(action.as_ref())?;
             ret += s.reward;
             len += 1;
             if let Some(end) = s.info.end {
