@@ -250,9 +250,16 @@ name = "slippery"
             SMOKE.replace("count = 3", "count = 4"),
             SMOKE.replace("\"slippery\"", "\"slick\""),
             SMOKE.replace("friction_scale = 0.3", "friction_scale = 0.3\nobs_noise_std = 0.001"),
+            SMOKE.replace("friction_scale = 0.3", "friction_scale = 0.3\nlight_diffuse_scale = 0.5"),
+            SMOKE.replace("friction_scale = 0.3", "friction_scale = 0.3\nlight_ambient_scale = 2.0"),
+            SMOKE.replace("friction_scale = 0.3", "friction_scale = 0.3\nlight_dir = [0.3, 0.0, -1.0]"),
         ] {
             assert_ne!(parse(&changed).unwrap().hash, a, "{changed}");
         }
+        // Lighting spelled out at its defaults is the panel without it.
+        let spelled =
+            SMOKE.replace("friction_scale = 0.3", "friction_scale = 0.3\nlight_diffuse_scale = 1.0");
+        assert_eq!(parse(&spelled).unwrap().hash, a);
     }
 
     #[test]
@@ -260,6 +267,9 @@ name = "slippery"
         let cases = [
             (SMOKE.replace("friction_scale = 0.3", "friction_scale = -0.3"), "friction_scale"),
             (SMOKE.replace("friction_scale = 0.3", "frcition_scale = 0.3"), "frcition_scale"),
+            (SMOKE.replace("friction_scale = 0.3", "light_diffuse_scale = -1.0"), "light_diffuse_scale"),
+            (SMOKE.replace("friction_scale = 0.3", "light_ambient_scale = nan"), "light_ambient_scale"),
+            (SMOKE.replace("friction_scale = 0.3", "light_dir = [0.0, 0.0, 0.0]"), "light_dir"),
             (SMOKE.replace("friction_scale = 0.3", "friction_scale = \"low\""), "friction_scale"),
             (SMOKE.replace("{ start = 5, count = 3 }", "[]"), "seeds"),
             (SMOKE.replace("{ start = 5, count = 3 }", "[1, 1]"), "seed 1"),

@@ -346,3 +346,32 @@ fn actions_and_values_of_the_other_kind_are_named_errors() {
     assert!(err.to_string().contains("Q-values") && err.to_string().contains("Box(-1, 1, (2,))"), "{err}");
     assert_eq!(episodes, 0, "refused before any episode");
 }
+
+/// Every published evaluation's panel hash is what its panel file hashes to now: fields added
+/// to conditions later (lighting) must leave the panels that do not use them, and so every
+/// published result's identity, unchanged.
+#[test]
+fn published_panel_hashes_still_match_their_panel_files() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let mut checked = 0;
+    let mut stack = vec![root.join("results")];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+                continue;
+            }
+            if path.file_name().is_none_or(|n| n != "metrics.json") {
+                continue;
+            }
+            let metrics: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+            let name = metrics["panel"].as_str().unwrap();
+            let panel = Panel::load(root.join("panels").join(format!("{name}.toml"))).unwrap();
+            assert_eq!(metrics["panel_hash"].as_str(), Some(panel.hash.as_str()), "{}", path.display());
+            checked += 1;
+        }
+    }
+    assert!(checked >= 100, "only {checked} published metrics.json found");
+}

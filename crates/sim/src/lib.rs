@@ -16,6 +16,7 @@ mod identity;
 #[cfg(feature = "render")]
 mod render;
 mod scene;
+mod view;
 
 use std::path::{Path, PathBuf};
 
@@ -27,6 +28,7 @@ pub use identity::{SHIPPED_SCENE_SHA256, SceneIdentity};
 #[cfg(feature = "render")]
 pub use render::{FrameRenderer, GHOST_MARGIN, GHOST_RGBA, Ghost};
 pub use scene::SceneIds;
+pub use view::View;
 
 /// The MuJoCo version every result of this build is computed with.
 pub const MUJOCO_VERSION: &str = "3.17.0";

@@ -1,8 +1,15 @@
-//! Offscreen frames of the `overhead` camera (feature `render`), for evaluation videos.
+//! Offscreen frames of the `overhead` camera (feature `render`), for evaluation videos and
+//! pixel observations.
 //!
 //! mujoco-rs renders through an EGL pbuffer context; with Mesa's software EGL this works on
 //! machines without a display or GPU. Where no context can be made, [`FrameRenderer::new`]
 //! returns an error (it never aborts), and callers go on without video.
+//!
+//! Why the renderer keeps a copy of the model: what the image sees of a condition (the actual
+//! camera pose, the light) is visual only, so it is written into the renderer's own model and
+//! data, never into the physics. Each frame copies the physics state's positions (qpos and the
+//! mocap poses) into that copy and recomputes its kinematics there, so a [`View`] changes the
+//! picture and leaves every physics byte, and so every state observation, as it was.
 //!
 //! A frame can carry a [`Ghost`]: a translucent box of the object's size at a pose the caller
 //! gives (the pose the robot perceives), added as a decoration geom to the scene MuJoCo draws
@@ -10,10 +17,10 @@
 //! a little larger than the object, so where belief and truth coincide it wraps the block
 //! instead of fighting it for the same depth.
 
-use mujoco_rs::prelude::{MjtGeom, MjvCamera};
+use mujoco_rs::prelude::{MjData, MjModel, MjtGeom, MjvCamera};
 use mujoco_rs::renderer::MjRenderer;
 
-use crate::{Sim, SimError};
+use crate::{Sim, SimError, View};
 
 /// How much larger than the object the ghost is drawn, per half-size, m.
 pub const GHOST_MARGIN: f64 = 0.002;
@@ -30,10 +37,27 @@ pub struct Ghost {
     pub yaw: f64,
 }
 
+/// The model's own camera and light values, restored before a [`View`] is applied.
+#[derive(Debug, Clone)]
+struct NominalLook {
+    cam_pos: [f64; 3],
+    cam_quat: [f64; 4],
+    light_diffuse: Vec<[f32; 3]>,
+    light_ambient: Vec<[f32; 3]>,
+    light_dir: Vec<[f64; 3]>,
+    headlight_diffuse: [f32; 3],
+    headlight_ambient: [f32; 3],
+}
+
 /// Renders RGB frames (row-major, top row first, 3 bytes a pixel) of the `overhead` camera.
 #[derive(Debug)]
 pub struct FrameRenderer {
     renderer: MjRenderer,
+    /// The renderer's own copy of the model and data (see the module docs).
+    visual: MjData<Box<MjModel>>,
+    camera: usize,
+    nominal: NominalLook,
+    view: View,
     width: usize,
     height: usize,
     object_half: [f64; 3],
@@ -44,6 +68,20 @@ impl FrameRenderer {
     /// 640 × 480 for the shipped scene).
     pub fn new(sim: &Sim, width: usize, height: usize) -> Result<Self, SimError> {
         let model = sim.data.model();
+        let camera = sim.ids.overhead_camera;
+        if model.cam_bodyid()[camera] != 0 {
+            return Err(SimError::Render("the overhead camera must be a child of the world body".into()));
+        }
+        let nominal = NominalLook {
+            cam_pos: model.cam_pos()[camera],
+            cam_quat: model.cam_quat()[camera],
+            light_diffuse: model.light_diffuse().to_vec(),
+            light_ambient: model.light_ambient().to_vec(),
+            light_dir: model.light_dir().to_vec(),
+            headlight_diffuse: model.vis().headlight.diffuse,
+            headlight_ambient: model.vis().headlight.ambient,
+        };
+        let visual = MjData::new(Box::new(model.clone()));
         let renderer = MjRenderer::builder()
             .width(width as u32)
             .height(height as u32)
@@ -54,7 +92,39 @@ impl FrameRenderer {
             .build(model)
             .map_err(|e| SimError::Render(e.to_string()))?;
         let object_half = model.geom_size()[sim.ids.object_geom];
-        Ok(Self { renderer, width, height, object_half })
+        Ok(Self { renderer, visual, camera, nominal, view: View::nominal(), width, height, object_half })
+    }
+
+    /// Frames from now on see `view` (the actual camera, the light); an invalid view is an
+    /// error and changes nothing.
+    pub fn set_view(&mut self, view: &View) -> Result<(), SimError> {
+        view.validate()?;
+        let n = &self.nominal;
+        // SAFETY: only float parameters of the renderer's own copy are written (a camera pose,
+        // light colours and directions); no index, size or address field changes, which is
+        // what `model_mut` is unsafe about.
+        let model = unsafe { self.visual.model_mut() };
+        model.cam_pos_mut()[self.camera] = view.camera_pos.unwrap_or(n.cam_pos);
+        model.cam_quat_mut()[self.camera] = view.camera_quat.map_or(n.cam_quat, crate::view::normalised);
+        for (i, light) in model.light_diffuse_mut().iter_mut().enumerate() {
+            *light = n.light_diffuse[i].map(|c| c * view.light_diffuse_scale as f32);
+        }
+        for (i, light) in model.light_ambient_mut().iter_mut().enumerate() {
+            *light = n.light_ambient[i].map(|c| c * view.light_ambient_scale as f32);
+        }
+        for (i, dir) in model.light_dir_mut().iter_mut().enumerate() {
+            *dir = view.light_dir.map_or(n.light_dir[i], crate::view::normalised);
+        }
+        let headlight = &mut self.visual.model_vis_mut().headlight;
+        headlight.diffuse = n.headlight_diffuse.map(|c| c * view.light_diffuse_scale as f32);
+        headlight.ambient = n.headlight_ambient.map(|c| c * view.light_ambient_scale as f32);
+        self.view = *view;
+        Ok(())
+    }
+
+    /// The view frames see.
+    pub fn view(&self) -> &View {
+        &self.view
     }
 
     /// Frame size (width, height).
@@ -70,7 +140,13 @@ impl FrameRenderer {
     /// Renders the current state of `sim` with `ghost` drawn in the scene (none: the plain
     /// frame); returns its RGB bytes.
     pub fn render_with(&mut self, sim: &mut Sim, ghost: Option<Ghost>) -> Result<&[u8], SimError> {
-        self.renderer.sync_data(sim.data_mut()).map_err(|e| SimError::Render(e.to_string()))?;
+        // The physics state's positions into the visual copy, then its kinematics there.
+        let physics = sim.data_mut();
+        self.visual.qpos_mut().copy_from_slice(physics.qpos());
+        self.visual.mocap_pos_mut().copy_from_slice(physics.mocap_pos());
+        self.visual.mocap_quat_mut().copy_from_slice(physics.mocap_quat());
+        self.visual.forward_kinematics();
+        self.renderer.sync_data(&mut self.visual).map_err(|e| SimError::Render(e.to_string()))?;
         let scene = self.renderer.user_scene_mut();
         scene.clear_geom();
         if let Some(g) = ghost {

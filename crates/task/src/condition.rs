@@ -1,7 +1,9 @@
 //! A panel condition: push-v1's perturbation fields, as data (docs/push-v1.md §Perturbations).
 //!
 //! `sim` applies the physical ones (friction, mass); this crate applies the rest (object pose
-//! offsets at reset, the camera calibration error in perception, observation noise).
+//! offsets at reset, the camera calibration error in perception, observation noise). The
+//! camera offset and the lighting fields also act on rendered images ([`crate::PushEnv::view`]);
+//! the lighting fields act on nothing else.
 
 use serde::{Deserialize, Serialize};
 
@@ -36,6 +38,19 @@ pub struct Condition {
     /// Standard deviation of Gaussian noise on `obj_pos_seen`, m (≥ 0).
     #[serde(default)]
     pub obs_noise_std: f64,
+    /// Scales the diffuse colour of the scene's lights, the headlight's included (≥ 0, at
+    /// most 10; images only). Left out of the serialised form at its default, so panels from
+    /// before lighting keep their hash.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub light_diffuse_scale: f64,
+    /// Scales the ambient colour of the scene's lights, the headlight's included (≥ 0, at
+    /// most 10; images only). Omitted at its default, as above.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub light_ambient_scale: f64,
+    /// Direction of the scene's light, world frame (non-zero; images only); absent: the
+    /// scene's, straight down. Omitted when absent, as above.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub light_dir: Option<[f64; 3]>,
 }
 
 fn nominal_name() -> String {
@@ -43,6 +58,10 @@ fn nominal_name() -> String {
 }
 fn one() -> f64 {
     1.0
+}
+#[allow(clippy::trivially_copy_pass_by_ref)] // serde's skip_serializing_if passes a reference
+fn is_one(v: &f64) -> bool {
+    *v == 1.0
 }
 
 impl Default for Condition {
@@ -63,6 +82,9 @@ impl Condition {
             camera_translation: [0.0; 3],
             camera_rotation_deg: [0.0; 3],
             obs_noise_std: 0.0,
+            light_diffuse_scale: 1.0,
+            light_ambient_scale: 1.0,
+            light_dir: None,
         }
     }
 
@@ -113,6 +135,19 @@ impl Condition {
                 format!("{:?}", self.object_offset),
                 "must be within ±0.2 m (the object would start off the reachable table)",
             ));
+        }
+        for (field, v) in [
+            ("light_diffuse_scale", self.light_diffuse_scale),
+            ("light_ambient_scale", self.light_ambient_scale),
+        ] {
+            if !v.is_finite() || !(0.0..=10.0).contains(&v) {
+                return Err(bad(field, v.to_string(), "must be a finite number in [0, 10]"));
+            }
+        }
+        if let Some(d) = self.light_dir
+            && (d.iter().any(|x| !x.is_finite()) || d.iter().all(|x| *x == 0.0))
+        {
+            return Err(bad("light_dir", format!("{d:?}"), "must be a finite, non-zero direction"));
         }
         if self.camera_translation.iter().any(|t| t.abs() > 0.5) {
             return Err(bad(

@@ -212,6 +212,36 @@ impl PushEnv {
         }
     }
 
+    /// What an image of this episode sees besides the state (`sim::View`): the actual camera,
+    /// nominal ∘ the condition's calibration error (the pose [`Perception`] assumes), and the
+    /// condition's light. Nominal before the first reset.
+    pub fn view(&self) -> sim::View {
+        let c = &self.condition;
+        let (camera_pos, camera_quat) = if c.has_camera_offset() {
+            let (pos, mat) = self.sim.camera_pose();
+            let (p, q) =
+                crate::perception::actual_camera(pos, mat, c.camera_translation, c.camera_rotation_deg);
+            (Some(p), Some(q))
+        } else {
+            (None, None)
+        };
+        sim::View {
+            camera_pos,
+            camera_quat,
+            light_diffuse_scale: c.light_diffuse_scale,
+            light_ambient_scale: c.light_ambient_scale,
+            light_dir: c.light_dir,
+        }
+    }
+
+    /// The current state rendered by `renderer` as this episode's camera sees it, under its
+    /// condition's [`PushEnv::view`]: RGB bytes, row-major, top row first. The physics is not
+    /// touched, so rendering never changes a state observation.
+    pub fn render<'r>(&mut self, renderer: &'r mut sim::FrameRenderer) -> Result<&'r [u8], TaskError> {
+        renderer.set_view(&self.view())?;
+        Ok(renderer.render(&mut self.sim)?)
+    }
+
     /// Starts an episode from an explicit state under `condition`; `seed` seeds the noise.
     pub fn reset_to(
         &mut self,

@@ -5,6 +5,8 @@
 //! `T_seen = T_nominal · T_actual⁻¹ · T_true`, with `T_actual = T_nominal · T_offset` and the
 //! offset rotation `Rz(yaw)·Ry(pitch)·Rx(roll)`. The whole map is one fixed isometry per
 //! episode, `C = T_nominal · T_offset⁻¹ · T_nominal⁻¹`, computed once at reset.
+//! [`actual_camera`] is `T_actual` itself, the pose images are rendered from: the camera a
+//! pixel observation sees through is the one the calibration model assumes.
 
 use nalgebra::{Isometry3, Matrix3, Quaternion, Rotation3, Translation3, UnitQuaternion, Vector3};
 
@@ -23,15 +25,7 @@ impl Perception {
     /// From the nominal camera pose (position; rotation matrix row-major, columns = camera axes)
     /// and the calibration error in the nominal camera's frame.
     pub fn new(cam_pos: [f64; 3], cam_xmat: [f64; 9], translation: [f64; 3], rotation_deg: [f64; 3]) -> Self {
-        let rot = Rotation3::from_matrix_unchecked(Matrix3::from_row_slice(&cam_xmat));
-        let nominal =
-            Isometry3::from_parts(Translation3::from(Vector3::from(cam_pos)), UnitQuaternion::from(rot));
-        let [roll, pitch, yaw] = rotation_deg.map(f64::to_radians);
-        // Rz(yaw)·Ry(pitch)·Rx(roll): nalgebra's from_euler_angles composes exactly this.
-        let offset = Isometry3::from_parts(
-            Translation3::from(Vector3::from(translation)),
-            UnitQuaternion::from_euler_angles(roll, pitch, yaw),
-        );
+        let (nominal, offset) = camera_poses(cam_pos, cam_xmat, translation, rotation_deg);
         Self { correction: nominal * offset.inverse() * nominal.inverse() }
     }
 
@@ -48,11 +42,58 @@ impl Perception {
     }
 }
 
+/// `(T_nominal, T_offset)` from the nominal camera pose (position; rotation matrix row-major,
+/// columns = camera axes) and the calibration error in the nominal camera's frame.
+fn camera_poses(
+    cam_pos: [f64; 3],
+    cam_xmat: [f64; 9],
+    translation: [f64; 3],
+    rotation_deg: [f64; 3],
+) -> (Isometry3<f64>, Isometry3<f64>) {
+    let rot = Rotation3::from_matrix_unchecked(Matrix3::from_row_slice(&cam_xmat));
+    let nominal =
+        Isometry3::from_parts(Translation3::from(Vector3::from(cam_pos)), UnitQuaternion::from(rot));
+    let [roll, pitch, yaw] = rotation_deg.map(f64::to_radians);
+    // Rz(yaw)·Ry(pitch)·Rx(roll): nalgebra's from_euler_angles composes exactly this.
+    let offset = Isometry3::from_parts(
+        Translation3::from(Vector3::from(translation)),
+        UnitQuaternion::from_euler_angles(roll, pitch, yaw),
+    );
+    (nominal, offset)
+}
+
+/// The actual camera pose `T_actual = T_nominal · T_offset`: its position and orientation
+/// (w, x, y, z) in the world, from the nominal pose and the calibration error as in
+/// [`Perception::new`].
+pub fn actual_camera(
+    cam_pos: [f64; 3],
+    cam_xmat: [f64; 9],
+    translation: [f64; 3],
+    rotation_deg: [f64; 3],
+) -> ([f64; 3], [f64; 4]) {
+    let (nominal, offset) = camera_poses(cam_pos, cam_xmat, translation, rotation_deg);
+    let actual = nominal * offset;
+    let (p, q) = (actual.translation.vector, actual.rotation.into_inner());
+    ([p.x, p.y, p.z], [q.w, q.i, q.j, q.k])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     const DOWN: [f64; 9] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+
+    /// The actual camera of a pure translation is the nominal one moved along the nominal
+    /// camera's axes; a yaw turns it about the nominal optical axis.
+    #[test]
+    fn the_actual_camera_is_the_nominal_one_moved_by_the_offset() {
+        let (p, q) = actual_camera([0.0, 0.0, 0.6], DOWN, [0.02, -0.01, 0.0], [0.0; 3]);
+        assert!((p[0] - 0.02).abs() < 1e-15 && (p[1] + 0.01).abs() < 1e-15 && (p[2] - 0.6).abs() < 1e-15);
+        assert!((q[0] - 1.0).abs() < 1e-15 && q[1..].iter().all(|v| v.abs() < 1e-15), "{q:?}");
+        let (_, q) = actual_camera([0.0, 0.0, 0.6], DOWN, [0.0; 3], [0.0, 0.0, 90.0]);
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        assert!((q[0] - h).abs() < 1e-12 && (q[3] - h).abs() < 1e-12, "{q:?}");
+    }
 
     #[test]
     fn no_offset_sees_the_truth() {

@@ -1,0 +1,146 @@
+//! Images of push-v1 through the actual camera, on MuJoCo's real renderer (Mesa's software EGL
+//! here): a camera shift moves the picture by the pixels the pinhole model predicts, a lighting
+//! change alters the image and not one byte of the state, and the same state renders the same
+//! bytes. Fails where no GL context can be made, unless PUSHBENCH_SKIP_VIDEO=1.
+
+#[path = "../../../tests/common/mod.rs"]
+mod common;
+
+use gym::{ActionRef, Env};
+use task::{ActionSet, Condition, PushEnv, Start};
+
+const W: usize = 320;
+const H: usize = 240;
+
+fn env() -> PushEnv {
+    PushEnv::with_scene(sim::Sim::load_default().unwrap(), ActionSet::Planar9).unwrap()
+}
+
+/// A renderer for `env`, or `None` (after `cannot_run`) where there is no GL context.
+fn renderer(env: &PushEnv, test: &str) -> Option<sim::FrameRenderer> {
+    match sim::FrameRenderer::new(env.sim(), W, H) {
+        Ok(r) => Some(r),
+        Err(e) => {
+            common::cannot_run(test, "PUSHBENCH_SKIP_VIDEO", &format!("no offscreen GL context: {e}"));
+            None
+        }
+    }
+}
+
+/// The block at the table centre, the gripper out of the picture's middle, the goal away.
+fn start() -> Start {
+    let mut s = PushEnv::draw_start(1000, &Condition::nominal());
+    s.object_pos = [0.0, 0.0, s.object_pos[2]];
+    s.object_yaw = 0.0;
+    s.gripper = [0.15, 0.15, s.gripper[2]];
+    s.goal = [-0.15, -0.1];
+    s
+}
+
+/// Column and row centroid of the block's pixels (its lit red: red well above green; the table
+/// and its light are near-neutral, the goal green, the gripper grey).
+fn block_centroid(rgb: &[u8]) -> (f64, f64, usize) {
+    let (mut sx, mut sy, mut n) = (0.0, 0.0, 0usize);
+    for (i, px) in rgb.chunks_exact(3).enumerate() {
+        let (r, g, b) = (f64::from(px[0]), f64::from(px[1]), f64::from(px[2]));
+        if r > 120.0 && r - g > 45.0 && r - b > 70.0 {
+            sx += (i % W) as f64;
+            sy += (i / W) as f64;
+            n += 1;
+        }
+    }
+    (sx / n.max(1) as f64, sy / n.max(1) as f64, n)
+}
+
+#[test]
+fn a_camera_shift_moves_the_picture_by_the_pinhole_displacement() {
+    let mut e = env();
+    let Some(mut r) = renderer(&e, "a_camera_shift_moves_the_picture_by_the_pinhole_displacement") else {
+        return;
+    };
+    e.reset_to(&start(), &Condition::nominal(), 1000).unwrap();
+    let nominal = e.render(&mut r).unwrap().to_vec();
+    let shifted_cond = Condition { camera_translation: [0.02, 0.0, 0.0], ..Condition::nominal() };
+    e.reset_to(&start(), &shifted_cond, 1000).unwrap();
+    let shifted = e.render(&mut r).unwrap().to_vec();
+    assert_ne!(nominal, shifted, "the shift moves the picture");
+    let (x0, y0, n0) = block_centroid(&nominal);
+    let (x1, y1, n1) = block_centroid(&shifted);
+    assert!(n0 > 100 && n1 > 100, "the block is in both pictures: {n0} and {n1} pixels");
+    // Pinhole: the camera 0.02 m to +x moves the block's top face (z = 0.05, 0.55 m below the
+    // camera) by −0.02·f/0.55 pixels, f = (H/2)/tan(fovy/2) with fovy = 60°.
+    let f = (H as f64 / 2.0) / 30f64.to_radians().tan();
+    let expected = -0.02 * f / 0.55;
+    assert!((x1 - x0 - expected).abs() < 1.0, "moved {:.2} px, expected {expected:.2}", x1 - x0);
+    assert!((y1 - y0).abs() < 0.5, "no vertical move: {:.2}", y1 - y0);
+    // And the state the agent sees is the calibration model's, not the picture's.
+    assert_eq!(e.view().camera_pos.map(|p| (p[0] * 1e6).round()), Some(20_000.0));
+}
+
+#[test]
+fn a_lighting_change_alters_the_image_and_not_one_byte_of_the_state() {
+    let (mut lit, mut dim) = (env(), env());
+    let Some(mut r) = renderer(&lit, "a_lighting_change_alters_the_image_and_not_one_byte_of_the_state")
+    else {
+        return;
+    };
+    let dark = Condition {
+        name: "dim-tilted".into(),
+        light_diffuse_scale: 0.4,
+        light_ambient_scale: 0.5,
+        light_dir: Some([0.4, 0.0, -1.0]),
+        ..Condition::nominal()
+    };
+    let (mut a, mut b) = (lit.reset(7, &Condition::nominal()).unwrap(), dim.reset(7, &dark).unwrap());
+    for t in 0..25 {
+        assert_eq!(a, b, "step {t}: the observation is bit-identical");
+        assert_eq!(lit.sim().state_hash(), dim.sim().state_hash(), "step {t}");
+        let (bright, dark) = (lit.render(&mut r).unwrap().to_vec(), dim.render(&mut r).unwrap().to_vec());
+        assert_ne!(bright, dark, "step {t}: the light changes the picture");
+        let mean = |img: &[u8]| img.iter().map(|&v| f64::from(v)).sum::<f64>() / img.len() as f64;
+        assert!(mean(&dark) < mean(&bright) - 10.0, "step {t}: {} vs {}", mean(&dark), mean(&bright));
+        let action = ActionRef::Index(t % 9);
+        (a, b) = (lit.step(action).unwrap().obs, dim.step(action).unwrap().obs);
+    }
+}
+
+#[test]
+fn the_same_state_renders_the_same_bytes() {
+    let mut e = env();
+    let Some(mut r) = renderer(&e, "the_same_state_renders_the_same_bytes") else { return };
+    let cond =
+        Condition { camera_rotation_deg: [0.0, 0.0, 3.0], light_diffuse_scale: 0.7, ..Condition::nominal() };
+    e.reset(11, &cond).unwrap();
+    for t in 0..5 {
+        e.step(ActionRef::Index(t + 1)).unwrap();
+    }
+    let first = e.render(&mut r).unwrap().to_vec();
+    assert_eq!(first.len(), W * H * 3);
+    assert_eq!(e.render(&mut r).unwrap(), &first[..], "rendered twice");
+    let mut fresh = renderer(&e, "the_same_state_renders_the_same_bytes").unwrap();
+    assert_eq!(e.render(&mut fresh).unwrap(), &first[..], "by a fresh renderer");
+    // A view back at nominal renders the nominal picture again: nothing of a view lingers.
+    let nominal_env = {
+        let mut n = env();
+        n.reset_to(&start(), &Condition::nominal(), 0).unwrap();
+        n.render(&mut fresh).unwrap().to_vec()
+    };
+    let mut again = env();
+    again.reset_to(&start(), &Condition::nominal(), 0).unwrap();
+    assert_eq!(again.render(&mut r).unwrap(), &nominal_env[..]);
+}
+
+#[test]
+fn bad_views_are_named_errors() {
+    for (cond, field) in [
+        (Condition { light_diffuse_scale: -0.1, ..Condition::nominal() }, "light_diffuse_scale"),
+        (Condition { light_ambient_scale: f64::NAN, ..Condition::nominal() }, "light_ambient_scale"),
+        (Condition { light_dir: Some([0.0; 3]), ..Condition::nominal() }, "light_dir"),
+        (Condition { light_dir: Some([f64::INFINITY, 0.0, -1.0]), ..Condition::nominal() }, "light_dir"),
+    ] {
+        let err = env().reset(0, &cond).unwrap_err().to_string();
+        assert!(err.contains(field), "{field}: {err}");
+    }
+    let bad = sim::View { light_diffuse_scale: -1.0, ..sim::View::nominal() };
+    assert!(bad.validate().unwrap_err().to_string().contains("light_diffuse_scale"));
+}
