@@ -16,6 +16,7 @@ pub mod checkpoint;
 pub mod conditions;
 pub mod config;
 pub mod continuous;
+pub mod conv;
 pub mod distributional;
 pub mod dqn;
 pub mod error;

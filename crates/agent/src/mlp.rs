@@ -45,7 +45,7 @@ const SGEMM_K_BLOCK: usize = 256;
 
 /// `C ← A·B + β·C` for row-major-or-strided `A` (m×k), `B` (k×n), `C` (m×n), bounds-checked.
 #[allow(clippy::too_many_arguments)]
-fn gemm(
+pub(crate) fn gemm(
     (m, k, n): (usize, usize, usize),
     a: &[f32],
     (rsa, csa): (usize, usize),
