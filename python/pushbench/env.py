@@ -152,7 +152,10 @@ class PushEnv(gymnasium.Env):
         action_set: ``"planar-9"`` (default), ``"planar-5"`` or the continuous ``"planar-box"``.
         scene: an MJCF path (default: the shipped ``models/push/scene.xml``, in the package as
             ``pushbench/data/models/push/scene.xml``).
-        render_mode: ``None`` or ``"rgb_array"`` (the overhead camera, 320 × 240, headless EGL).
+        render_mode: ``None`` or ``"rgb_array"`` (the overhead camera, 320 × 240, headless EGL),
+            seen through the episode's actual camera (a condition's camera offset moves the
+            picture) and under its light (``light_diffuse_scale``, ``light_ambient_scale``,
+            ``light_dir``: images only; ``panels/lighting.toml``).
 
     ``reset(seed=None, options=None)``: options may carry ``"condition"`` (a dict) and
     ``"init"`` (an explicit initial state ``{"gripper": [x, y, z], "object_pos": [x, y, z],

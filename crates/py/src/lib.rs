@@ -129,10 +129,14 @@ fn condition_from_dict(d: Option<&Bound<'_, PyDict>>) -> PyResult<Condition> {
                 c.camera_rotation_deg = value.extract().map_err(|_| type_err("3 numbers"))?
             }
             "obs_noise_std" => c.obs_noise_std = number()?,
+            "light_diffuse_scale" => c.light_diffuse_scale = number()?,
+            "light_ambient_scale" => c.light_ambient_scale = number()?,
+            "light_dir" => c.light_dir = Some(value.extract().map_err(|_| type_err("3 numbers"))?),
             other => {
                 return Err(PyValueError::new_err(format!(
                     "unknown condition field `{other}` (known: name, friction_scale, object_offset, \
-                     object_yaw_deg, object_mass_scale, camera_translation, camera_rotation_deg, obs_noise_std)"
+                     object_yaw_deg, object_mass_scale, camera_translation, camera_rotation_deg, obs_noise_std, \
+                     light_diffuse_scale, light_ambient_scale, light_dir)"
                 )));
             }
         }
@@ -362,11 +366,13 @@ impl NativeRenderer {
         })
     }
 
-    /// RGB bytes of the current state (row-major, top row first, `height × width × 3`).
+    /// RGB bytes of the current state (row-major, top row first, `height × width × 3`), seen
+    /// through the episode's actual camera and under its condition's light (docs/push-v1.md
+    /// §Images).
     fn render<'py>(&mut self, py: Python<'py>, env: &NativeEnv) -> PyResult<Bound<'py, PyBytes>> {
         guarded("render", || {
             let mut env = lock(&env.env, "render")?;
-            let rgb = self.renderer.render(env.sim_mut()).map_err(sim_err_to_py)?;
+            let rgb = env.render(&mut self.renderer).map_err(task_err)?;
             Ok(PyBytes::new(py, rgb))
         })
     }
