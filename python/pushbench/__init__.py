@@ -3,7 +3,8 @@
 ``import pushbench`` registers ``pushbench/Push-v1``:
 
 - ``gymnasium.make("pushbench/Push-v1", condition=None, action_set="planar-9", scene=None,
-  render_mode=None)`` gives a :class:`PushEnv` (one MuJoCo scene, stepped in Rust);
+  render_mode=None, obs_mode="state")`` gives a :class:`PushEnv` (one MuJoCo scene, stepped in
+  Rust; ``obs_mode="pixels"`` observes stacked camera frames and the proprioception);
 - ``gymnasium.make_vec("pushbench/Push-v1", num_envs=N, num_threads=None)`` gives a
   :class:`PushVecEnv` (N scenes stepped in Rust on a thread pool, the GIL released, one NumPy
   array in and out per step, same-step autoreset with the true final observation in
@@ -23,7 +24,7 @@ loads a pushbench DQN checkpoint (a published one included) as such a policy.
 import gymnasium
 
 from . import _native
-from .env import PushEnv, observation_space
+from .env import PushEnv, observation_space, pixel_observation_space
 from .checkpoint import CheckpointPolicy, load_policy
 from .evaluation import evaluate, record_run
 from .vector import PushVecEnv
@@ -35,7 +36,7 @@ ENV_ID = "pushbench/Push-v1"
 
 __all__ = [
     "ENV_ID", "MUJOCO_VERSION", "SPEC_VERSION", "CheckpointPolicy", "PushEnv", "PushVecEnv", "evaluate",
-    "load_policy", "observation_space", "record_run",
+    "load_policy", "observation_space", "pixel_observation_space", "record_run",
 ]
 
 

@@ -55,6 +55,44 @@ def observation_space() -> spaces.Box:
     return spaces.Box(low, high, dtype=np.float32)
 
 
+PIXEL_DEFAULTS = {"pixel_width": 64, "pixel_height": 64, "frame_stack": 3}
+"""The pixel observation's defaults (docs/push-v1.md §Images): 64 × 64 RGB, the last 3 frames."""
+
+
+def proprio_indices() -> np.ndarray:
+    """Indices into the state observation of the proprioception a pixel agent gets (the fields
+    ``_native.PROPRIO_FIELDS`` names: ``grip_pos``, ``grip_vel``, ``contact``, ``grip_load``,
+    ``finger_gap``), in that order."""
+    offsets = {name: (offset, length) for name, offset, length in _native.OBS_FIELDS}
+    return np.concatenate([np.arange(o, o + n) for o, n in (offsets[f] for f in _native.PROPRIO_FIELDS)])
+
+
+def pixel_observation_space(width: int, height: int, frames: int) -> spaces.Dict:
+    """``Dict(pixels=Box(uint8, (height, width, 3·frames)), state=Box(float32, (9,)))``: the
+    stacked frames through the actual camera, oldest first, and the proprioception with the
+    state observation's bounds."""
+    state = observation_space()
+    idx = proprio_indices()
+    return spaces.Dict(
+        {
+            "pixels": spaces.Box(0, 255, (height, width, 3 * frames), dtype=np.uint8),
+            "state": spaces.Box(state.low[idx], state.high[idx], dtype=np.float32),
+        }
+    )
+
+
+def check_pixel_options(obs_mode: Any, pixel_width: Any, pixel_height: Any, frame_stack: Any) -> None:
+    """Refuses an unknown ``obs_mode`` and non-integer or non-positive pixel options, naming them
+    (the size limit is checked in Rust against the scene's offscreen buffer)."""
+    if obs_mode not in ("state", "pixels"):
+        raise ValueError(f"obs_mode must be 'state' or 'pixels', got {obs_mode!r}")
+    for name, value in (("pixel_width", pixel_width), ("pixel_height", pixel_height), ("frame_stack", frame_stack)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            raise TypeError(f"{name} must be an integer, got {value!r}")
+        if value < 1:
+            raise ValueError(f"{name} must be at least 1, got {value}")
+
+
 def draw_episode_seed(rng: np.random.Generator) -> int:
     """The next episode seed (a u64) from a Gymnasium ``np_random`` generator; the single env and
     every sub-env of the vector env draw through this one function, so they agree."""
@@ -152,6 +190,12 @@ class PushEnv(gymnasium.Env):
         action_set: ``"planar-9"`` (default), ``"planar-5"`` or the continuous ``"planar-box"``.
         scene: an MJCF path (default: the shipped ``models/push/scene.xml``, in the package as
             ``pushbench/data/models/push/scene.xml``).
+        obs_mode: ``"state"`` (default: the 21-value observation) or ``"pixels"``: a ``Dict``
+            with ``"pixels"``, the last ``frame_stack`` frames of ``pixel_height × pixel_width``
+            RGB through the episode's actual camera stacked along the channels (oldest first;
+            default 64 × 64 × 3·3 uint8), and ``"state"``, the proprioception (``grip_pos``,
+            ``grip_vel``, ``contact``, ``grip_load``, ``finger_gap``; nothing of the object or
+            the goal). Rendering needs EGL: without it the constructor raises ``RuntimeError``.
         render_mode: ``None`` or ``"rgb_array"`` (the overhead camera, 320 × 240, headless EGL),
             seen through the episode's actual camera (a condition's camera offset moves the
             picture) and under its light (``light_diffuse_scale``, ``light_ambient_scale``,
@@ -178,13 +222,26 @@ class PushEnv(gymnasium.Env):
         action_set: str = "planar-9",
         scene: str | None = None,
         render_mode: str | None = None,
+        obs_mode: str = "state",
+        pixel_width: int = PIXEL_DEFAULTS["pixel_width"],
+        pixel_height: int = PIXEL_DEFAULTS["pixel_height"],
+        frame_stack: int = PIXEL_DEFAULTS["frame_stack"],
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        check_pixel_options(obs_mode, pixel_width, pixel_height, frame_stack)
         self._condition = check_condition(condition, "PushEnv(condition=…)")
         self._native = _native.NativeEnv(action_set, None if scene is None else str(scene))
         self.render_mode = render_mode
-        self.observation_space = observation_space()
+        self.obs_mode = obs_mode
+        self._pixels = None
+        if obs_mode == "pixels":
+            self._pixel_shape = (int(pixel_height), int(pixel_width), 3 * int(frame_stack))
+            self._pixels = _native.NativePixels(self._native, int(pixel_width), int(pixel_height), int(frame_stack))
+            self._proprio = proprio_indices()
+            self.observation_space = pixel_observation_space(int(pixel_width), int(pixel_height), int(frame_stack))
+        else:
+            self.observation_space = observation_space()
         self._continuous = self._native.action_dim is not None
         if self._continuous:
             self.action_space = spaces.Box(-1.0, 1.0, (self._native.action_dim,), dtype=np.float32)
@@ -206,11 +263,24 @@ class PushEnv(gymnasium.Env):
             condition = self._condition
         self._episode_seed = seed if seed is not None else draw_episode_seed(self.np_random)
         obs = self._native.reset(self._episode_seed, condition, init)
+        if self.obs_mode == "pixels":
+            obs = self._pixel_obs(obs, self._pixel_observer().reset(self._native))
         return obs, {"episode_seed": self._episode_seed}
+
+    def _pixel_observer(self) -> "_native.NativePixels":
+        if self._pixels is None:
+            raise RuntimeError("this PushEnv was closed: its pixel renderer is gone; make a new env")
+        return self._pixels
+
+    def _pixel_obs(self, state: np.ndarray, frames: bytes) -> dict:
+        pixels = np.frombuffer(frames, dtype=np.uint8).reshape(self._pixel_shape)
+        return {"pixels": pixels, "state": state[self._proprio]}
 
     def step(self, action):
         native_action = action_box(action) if self._continuous else action_int(action)
         obs, reward, terminated, truncated, (raw, applied, clipped) = self._native.step(native_action)
+        if self.obs_mode == "pixels":
+            obs = self._pixel_obs(obs, self._pixel_observer().observe(self._native))
         info = step_info(raw, self._episode_seed)
         if self._continuous:
             info["action"] = np.asarray(applied, dtype=np.float32)
@@ -227,3 +297,4 @@ class PushEnv(gymnasium.Env):
 
     def close(self) -> None:
         self._renderer = None
+        self._pixels = None

@@ -46,7 +46,13 @@ class PushVecEnv(VectorEnv):
         condition: dict | None = None,
         action_set: str = "planar-9",
         num_threads: int | None = None,
+        obs_mode: str = "state",
     ) -> None:
+        if obs_mode != "state":
+            raise NotImplementedError(
+                f"PushVecEnv observes the state only (obs_mode={obs_mode!r} asked); for pixels use "
+                "gymnasium.vector.SyncVectorEnv over pushbench.PushEnv(obs_mode='pixels')"
+            )
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
             raise TypeError(f"num_envs must be an integer, got {num_envs!r}")
         if num_threads is None:

@@ -47,6 +47,25 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 16)]
         envs: usize,
     },
+    /// A pixel observation (a frame through the actual camera, stacked) per action vs the
+    /// physics of an action (20 raw mj_step), on the same random episodes.
+    Pixels {
+        /// Frame width, pixels.
+        #[arg(long, default_value_t = 64)]
+        width: usize,
+        /// Frame height, pixels.
+        #[arg(long, default_value_t = 64)]
+        height: usize,
+        /// Frames stacked.
+        #[arg(long, default_value_t = 3)]
+        frames: usize,
+        /// Actions per timed pass.
+        #[arg(long, default_value_t = 1000)]
+        actions: usize,
+        /// Timed passes (the median is reported).
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+    },
     /// DQN, TD3 and SAC update time vs the GEMM FLOP floor, greedy-action time, and end-to-end
     /// training SPS (DQN; TD3 and SAC on planar-box) vs its floor (20 raw mj_step per env step +
     /// update time ÷ train_freq). Matrix products use every core;
@@ -149,6 +168,9 @@ struct Window {
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Env { actions, repeats, envs } => bench_env(actions, repeats.max(1), envs.max(1)),
+        BenchCommand::Pixels { width, height, frames, actions, repeats } => {
+            bench_pixels(task::pixels::PixelConfig { width, height, frames }, actions.max(10), repeats.max(1))
+        }
         BenchCommand::Agent { iters, train_steps, config, continuous_configs, continuous_train_steps } => {
             let continuous: Vec<std::path::PathBuf> =
                 continuous_configs.into_iter().filter(|p| !p.is_empty()).map(Into::into).collect();
@@ -201,6 +223,25 @@ fn bench_env(total: usize, repeats: usize, n_envs: usize) -> Result<()> {
     println!("| VecEnv ({n_envs} envs), 1 thread | {one:.0} env steps/s | 1.00 |");
     println!("| VecEnv ({n_envs} envs), 2 threads | {two:.0} env steps/s | {:.2} × 1 thread |", two / one);
     println!("| machine ceiling: raw physics, 2 independent threads | | {ceiling:.2} × 1 thread |");
+    Ok(())
+}
+
+fn bench_pixels(config: task::pixels::PixelConfig, total: usize, repeats: usize) -> Result<()> {
+    let runs::bench::PixelRates { physics_s, observe_s } =
+        runs::bench::pixel_rates(config, total, repeats).context("bench pixels")?;
+    let task::pixels::PixelConfig { width, height, frames } = config;
+    println!(
+        "pushbench bench pixels — {total} actions × {repeats} passes (median), {width}×{height} RGB, {frames} frames stacked, MuJoCo {}",
+        sim::MUJOCO_VERSION
+    );
+    println!("| measurement | µs per action | ratio |");
+    println!("| --- | --- | --- |");
+    println!("| 20 × raw mj_step (the physics of one action) | {:.1} | 1.00 |", physics_s * 1e6);
+    println!(
+        "| pixel observation (render through the actual camera + stack) | {:.1} | {:.2} × physics |",
+        observe_s * 1e6,
+        observe_s / physics_s
+    );
     Ok(())
 }
 

@@ -77,6 +77,7 @@ fn task_err(e: TaskError) -> PyErr {
         | TaskError::ActionLength { .. }
         | TaskError::NonFiniteAction { .. }
         | TaskError::InvalidCondition { .. }
+        | TaskError::Pixels(_)
         | TaskError::UnknownActionSet(_) => PyValueError::new_err(message),
         TaskError::NotReset | TaskError::EpisodeOver(_) => PyRuntimeError::new_err(message),
         TaskError::Sim(sim_err) => sim_err_to_py(sim_err),
@@ -89,7 +90,8 @@ fn sim_err_to_py(e: sim::SimError) -> PyErr {
         sim::SimError::Load { .. }
         | sim::SimError::MissingElement { .. }
         | sim::SimError::BadElement { .. }
-        | sim::SimError::InvalidParameter { .. } => PyValueError::new_err(message),
+        | sim::SimError::InvalidParameter { .. }
+        | sim::SimError::FrameSize { .. } => PyValueError::new_err(message),
         sim::SimError::MujocoVersion { .. } | sim::SimError::Render(_) => PyRuntimeError::new_err(message),
     }
 }
@@ -378,6 +380,46 @@ impl NativeRenderer {
     }
 }
 
+/// The pixel observation of one [`NativeEnv`] (`task::pixels::PixelObserver`): its last
+/// frames through the episode's actual camera, stacked. An EGL context, as [`NativeRenderer`]:
+/// `unsendable`.
+#[pyclass(module = "pushbench._native", unsendable)]
+struct NativePixels {
+    observer: task::pixels::PixelObserver,
+}
+
+#[pymethods]
+impl NativePixels {
+    /// Frames of `width × height`, the last `frames` stacked; a size that does not fit the
+    /// scene's offscreen buffer or 0 frames is a `ValueError`, no GL context a `RuntimeError`.
+    #[new]
+    fn new(env: &NativeEnv, width: usize, height: usize, frames: usize) -> PyResult<Self> {
+        guarded("NativePixels()", || {
+            let env = lock(&env.env, "pixels")?;
+            let config = task::pixels::PixelConfig { width, height, frames };
+            let observer = task::pixels::PixelObserver::new(&env, config).map_err(task_err)?;
+            Ok(Self { observer })
+        })
+    }
+
+    /// The first stacked observation of the episode `env` was just reset to
+    /// (`height × width × 3·frames` bytes).
+    fn reset<'py>(&mut self, py: Python<'py>, env: &NativeEnv) -> PyResult<Bound<'py, PyBytes>> {
+        guarded("pixels reset", || {
+            let mut env = lock(&env.env, "pixels reset")?;
+            Ok(PyBytes::new(py, self.observer.reset(&mut env).map_err(task_err)?))
+        })
+    }
+
+    /// The stacked observation after a step of `env`.
+    fn observe<'py>(&mut self, py: Python<'py>, env: &NativeEnv) -> PyResult<Bound<'py, PyBytes>> {
+        guarded("pixels observe", || {
+            let mut env = lock(&env.env, "pixels observe")?;
+            Ok(PyBytes::new(py, self.observer.observe(&mut env).map_err(task_err)?))
+        })
+    }
+}
+
 /// Per-step output of [`NativeVecEnv::step`]: `(obs, rewards, terminated, truncated,
 /// final_obs, info, end_codes)`.
 type VecStepOut<'py> = (
@@ -621,6 +663,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<NativeEnv>()?;
     m.add_class::<NativeVecEnv>()?;
     m.add_class::<NativeRenderer>()?;
+    m.add_class::<NativePixels>()?;
     m.add_function(wrap_pyfunction!(bench_rust_steps, m)?)?;
     m.add_function(wrap_pyfunction!(evaluation::evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(evaluation::record_run, m)?)?;
@@ -637,6 +680,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MAX_STEPS", task::MAX_STEPS)?;
     m.add("OBS_FIELDS", task::obs::OBS_FIELDS.iter().map(|f| (f.name, f.offset, f.len)).collect::<Vec<_>>())?;
     m.add("REWARD_TERMS", task::RewardTerms::NAMES.to_vec())?;
+    m.add("PROPRIO_FIELDS", task::pixels::PROPRIO_FIELDS.to_vec())?;
     m.add("EVENTS", EVENT_NAMES.to_vec())?;
     m.add("END_REASONS", END_REASONS.map(EndReason::name).to_vec())?;
     m.add("VEC_INFO_COLUMNS", vec_info_columns())?;

@@ -95,6 +95,47 @@ pub struct EnvRates {
     pub ceiling: f64,
 }
 
+/// What `bench pixels` measured (medians over the passes), per action.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PixelRates {
+    /// Seconds of 20 raw `mj_step` (the physics of one action).
+    pub physics_s: f64,
+    /// Seconds of one pixel observation: a frame rendered through the actual camera and stacked.
+    pub observe_s: f64,
+}
+
+/// `total` actions of random planar-9 episodes, `repeats` passes: their raw physics, and the
+/// pixel observation of every state they pass through at `config`'s size and depth (each
+/// episode's frames rendered once per action, as a pixel agent observes them; the stepping is
+/// not timed).
+pub fn pixel_rates(
+    config: task::pixels::PixelConfig,
+    total: usize,
+    repeats: usize,
+) -> Result<PixelRates, RunsError> {
+    let episodes = record_random_episodes(ActionSet::Planar9, total)?;
+    let cond = Condition::nominal();
+    let mut env = PushEnv::new()?;
+    let mut observer = task::pixels::PixelObserver::new(&env, config)?;
+    let (mut physics, mut observe) = (Vec::new(), Vec::new());
+    for _ in 0..repeats {
+        physics.push(raw_physics_seconds(&episodes, total)?);
+        let mut spent = 0.0;
+        for (seed, ep) in episodes.iter().enumerate() {
+            env.reset_to(&ep.start, &cond, seed as u64)?;
+            observer.reset(&mut env)?;
+            for &a in &ep.actions {
+                env.step(ActionRef::Index(a))?;
+                let t = Instant::now();
+                std::hint::black_box(observer.observe(&mut env)?);
+                spent += t.elapsed().as_secs_f64();
+            }
+        }
+        observe.push(spent / total as f64);
+    }
+    Ok(PixelRates { physics_s: median(physics), observe_s: median(observe) })
+}
+
 /// `total` actions of random planar-9 episodes, `repeats` passes each: raw physics against the
 /// env's step replaying exactly the same targets and resets, `VecEnv` of `n_envs` on 1 and 2
 /// threads, and raw physics on 1 and 2 independent threads.

@@ -51,6 +51,22 @@ pub enum SimError {
     /// Offscreen rendering failed (no EGL context, buffer too small, ...).
     #[error("rendering: {0}")]
     Render(String),
+    /// A frame size the scene's offscreen buffer cannot hold.
+    #[error(
+        "a {width}×{height} frame does not fit the offscreen buffer of {scene}: 1×1 to {max_width}×{max_height} (its <visual><global offwidth offheight>)"
+    )]
+    FrameSize {
+        /// Requested width.
+        width: usize,
+        /// Requested height.
+        height: usize,
+        /// The buffer's width.
+        max_width: usize,
+        /// The buffer's height.
+        max_height: usize,
+        /// The scene file.
+        scene: String,
+    },
     /// A physical parameter was given an impossible value.
     #[error("invalid physics parameter `{field}` = {value}: {reason}")]
     InvalidParameter {

@@ -68,6 +68,11 @@ impl FrameRenderer {
     /// 640 × 480 for the shipped scene).
     pub fn new(sim: &Sim, width: usize, height: usize) -> Result<Self, SimError> {
         let model = sim.data.model();
+        let (max_width, max_height) = Self::max_size(sim);
+        if width == 0 || height == 0 || width > max_width || height > max_height {
+            let scene = sim.path().display().to_string();
+            return Err(SimError::FrameSize { width, height, max_width, max_height, scene });
+        }
         let camera = sim.ids.overhead_camera;
         if model.cam_bodyid()[camera] != 0 {
             return Err(SimError::Render("the overhead camera must be a child of the world body".into()));
@@ -125,6 +130,12 @@ impl FrameRenderer {
     /// The view frames see.
     pub fn view(&self) -> &View {
         &self.view
+    }
+
+    /// The largest frame `sim`'s scene can render: its offscreen buffer (width, height).
+    pub fn max_size(sim: &Sim) -> (usize, usize) {
+        let global = &sim.data.model().vis().global;
+        (global.offwidth.max(0) as usize, global.offheight.max(0) as usize)
     }
 
     /// Frame size (width, height).

@@ -6,6 +6,9 @@ pub enum TaskError {
     /// The scene could not be loaded or driven.
     #[error(transparent)]
     Sim(#[from] sim::SimError),
+    /// A pixel observation that cannot be made (a stack of 0 frames).
+    #[error("pixel observation: {0}")]
+    Pixels(String),
     /// An action set name that push-v1 does not define.
     #[error("unknown action set '{0}' (known: planar-9, planar-5, planar-box)")]
     UnknownActionSet(String),

@@ -10,6 +10,8 @@
 //!   mapped back with the nominal one).
 //! - [`PushEnv`]: the [`gym::Env`] (Gymnasium semantics, never auto-resets) and [`VecEnv`],
 //!   N environments stepped on a thread pool with results independent of the thread count.
+//! - [`pixels`]: what a pixel agent observes, stacked frames through the actual camera
+//!   ([`PushEnv::render`]) and the proprioception beside them.
 //! - [`ScriptedPolicy`]: the reference policy that shows the task is solvable, and
 //!   [`RandomPolicy`], on every action set.
 
@@ -19,6 +21,7 @@ mod env;
 mod error;
 pub mod obs;
 mod perception;
+pub mod pixels;
 mod reward;
 mod scripted;
 mod vec_env;

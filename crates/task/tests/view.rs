@@ -144,3 +144,73 @@ fn bad_views_are_named_errors() {
     let bad = sim::View { light_diffuse_scale: -1.0, ..sim::View::nominal() };
     assert!(bad.validate().unwrap_err().to_string().contains("light_diffuse_scale"));
 }
+
+/// Stacked frames, oldest first: at reset the first frame fills every slot; after a step the
+/// newest frame is the last slot and the others move one slot older. Each slot is the frame a
+/// single-frame observer sees.
+#[test]
+fn pixel_observations_stack_the_last_frames_oldest_first() {
+    use task::pixels::{PixelConfig, PixelObserver};
+    let mut e = env();
+    let config = PixelConfig { width: 48, height: 40, frames: 3 };
+    let mut stacked = match PixelObserver::new(&e, config) {
+        Ok(o) => o,
+        Err(err) => {
+            common::cannot_run(
+                "pixel_observations_stack_the_last_frames_oldest_first",
+                "PUSHBENCH_SKIP_VIDEO",
+                &err.to_string(),
+            );
+            return;
+        }
+    };
+    let mut single = PixelObserver::new(&e, PixelConfig { frames: 1, ..config }).unwrap();
+    let slot = |obs: &[u8], k: usize| -> Vec<u8> {
+        obs.chunks_exact(9).flat_map(|px| px[3 * k..3 * k + 3].to_vec()).collect()
+    };
+    e.reset(5, &Condition::nominal()).unwrap();
+    let first = stacked.reset(&mut e).unwrap().to_vec();
+    let frame0 = single.reset(&mut e).unwrap().to_vec();
+    assert_eq!(first.len(), 48 * 40 * 9);
+    assert!((0..3).all(|k| slot(&first, k) == frame0), "reset fills every slot with the first frame");
+    let mut frames = vec![frame0];
+    for t in 0..4 {
+        e.step(ActionRef::Index(1)).unwrap(); // push_pos_x: the gripper moves every step
+        let obs = stacked.observe(&mut e).unwrap().to_vec();
+        frames.push(single.observe(&mut e).unwrap().to_vec());
+        let n = frames.len();
+        let want = |k: usize| frames[(n + k).saturating_sub(3)].clone();
+        assert!(
+            (0..3).all(|k| slot(&obs, k) == want(k)),
+            "step {t}: slots are the last 3 frames, oldest first"
+        );
+    }
+    assert!(frames[0] != frames[4], "the gripper moved in the picture");
+}
+
+#[test]
+fn pixel_configs_that_cannot_be_rendered_are_named_errors() {
+    use task::pixels::{PixelConfig, PixelObserver};
+    let e = env();
+    let err = PixelObserver::new(&e, PixelConfig { frames: 0, ..PixelConfig::default() }).unwrap_err();
+    assert!(err.to_string().contains("frames must be at least 1"), "{err}");
+    for (width, height) in [(0, 64), (64, 0), (641, 64), (64, 481)] {
+        let err = PixelObserver::new(&e, PixelConfig { width, height, frames: 3 }).unwrap_err().to_string();
+        assert!(err.contains(&format!("{width}×{height}")) && err.contains("640×480"), "{err}");
+    }
+}
+
+/// Proprioception is the gripper's own sensing, read from the state observation by name.
+#[test]
+fn proprioception_is_the_grippers_own_fields() {
+    use task::pixels::{proprio_dim, proprioception};
+    let mut e = env();
+    let state =
+        e.reset(3, &Condition { camera_translation: [0.02, 0.0, 0.0], ..Condition::nominal() }).unwrap();
+    let p = proprioception(&state);
+    assert_eq!((p.len(), proprio_dim()), (9, 9));
+    assert_eq!(&p[..6], &state[..6], "grip_pos, grip_vel");
+    assert_eq!(&p[6..], &state[18..21], "contact, grip_load, finger_gap");
+    let nominal = e.reset(3, &Condition::nominal()).unwrap();
+    assert_eq!(proprioception(&nominal), p, "a camera offset does not reach it");
+}

@@ -1,0 +1,122 @@
+//! What a pixel agent observes: the last `frames` images of the episode through its actual
+//! camera, stacked along the channels, and the proprioception vector beside them
+//! (docs/push-v1.md §Images).
+//!
+//! Why proprioception is these fields: the gripper's own position and velocity, whether it
+//! touches something, how hard, and how far apart its fingers are come from the robot's own
+//! sensors, so a camera offset or the light cannot change them. Nothing about the object or the
+//! goal is in it: those the agent must see. Stacking, oldest frame first, gives the image the
+//! velocities one frame cannot show; at reset the first frame fills every slot.
+
+use std::collections::VecDeque;
+
+use sim::FrameRenderer;
+
+use crate::obs::{self, ObsField};
+use crate::{PushEnv, TaskError};
+
+/// The state observation's fields the pixel agent gets beside the image.
+pub const PROPRIO_FIELDS: [&str; 5] = ["grip_pos", "grip_vel", "contact", "grip_load", "finger_gap"];
+
+/// The proprioception of a state observation: [`PROPRIO_FIELDS`]' values, in that order.
+pub fn proprioception(state: &[f32]) -> Vec<f32> {
+    proprio_fields().flat_map(|f| obs::values(state, &f).iter().copied()).collect()
+}
+
+/// Length of [`proprioception`]'s vector.
+pub fn proprio_dim() -> usize {
+    proprio_fields().map(|f| f.len).sum()
+}
+
+fn proprio_fields() -> impl Iterator<Item = ObsField> {
+    PROPRIO_FIELDS
+        .iter()
+        .map(|name| obs::field(name).expect("every proprioception field is an observation field"))
+}
+
+/// Image size and stack depth.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PixelConfig {
+    /// Frame width, pixels.
+    pub width: usize,
+    /// Frame height, pixels.
+    pub height: usize,
+    /// Frames stacked (≥ 1).
+    pub frames: usize,
+}
+
+impl Default for PixelConfig {
+    /// 64 × 64 RGB, the last 3 frames.
+    fn default() -> Self {
+        Self { width: 64, height: 64, frames: 3 }
+    }
+}
+
+impl PixelConfig {
+    /// Bytes of one stacked observation: `height × width × 3·frames`.
+    pub fn stacked_len(&self) -> usize {
+        self.height * self.width * 3 * self.frames
+    }
+}
+
+/// Renders and stacks an episode's frames (see the module docs).
+#[derive(Debug)]
+pub struct PixelObserver {
+    renderer: FrameRenderer,
+    config: PixelConfig,
+    /// The last `frames` frames, oldest first.
+    recent: VecDeque<Vec<u8>>,
+    stacked: Vec<u8>,
+}
+
+impl PixelObserver {
+    /// An observer for `env`'s scene; refused, naming the value, when `frames` is 0 or the
+    /// size does not fit the scene's offscreen buffer, and when no GL context can be made.
+    pub fn new(env: &PushEnv, config: PixelConfig) -> Result<Self, TaskError> {
+        if config.frames == 0 {
+            return Err(TaskError::Pixels("frames must be at least 1, got 0".into()));
+        }
+        let renderer = FrameRenderer::new(env.sim(), config.width, config.height)?;
+        Ok(Self { renderer, config, recent: VecDeque::with_capacity(config.frames), stacked: Vec::new() })
+    }
+
+    /// Its size and depth.
+    pub fn config(&self) -> PixelConfig {
+        self.config
+    }
+
+    /// The first stacked observation of an episode `env` was just reset to: its frame in every
+    /// slot.
+    pub fn reset(&mut self, env: &mut PushEnv) -> Result<&[u8], TaskError> {
+        let frame = env.render(&mut self.renderer)?.to_vec();
+        self.recent.clear();
+        for _ in 0..self.config.frames {
+            self.recent.push_back(frame.clone());
+        }
+        Ok(self.stack())
+    }
+
+    /// The stacked observation after a step of `env`: the oldest frame dropped, the new one last.
+    pub fn observe(&mut self, env: &mut PushEnv) -> Result<&[u8], TaskError> {
+        let frame = env.render(&mut self.renderer)?.to_vec();
+        if self.recent.len() == self.config.frames {
+            self.recent.pop_front();
+        }
+        self.recent.push_back(frame);
+        Ok(self.stack())
+    }
+
+    /// `height × width × 3·frames`, channels-last: pixel (y, x)'s RGB of every frame in turn,
+    /// oldest first.
+    fn stack(&mut self) -> &[u8] {
+        let pixels = self.config.width * self.config.height;
+        self.stacked.resize(self.config.stacked_len(), 0);
+        let depth = 3 * self.recent.len();
+        for (slot, frame) in self.recent.iter().enumerate() {
+            for p in 0..pixels {
+                self.stacked[p * depth + 3 * slot..][..3].copy_from_slice(&frame[3 * p..3 * p + 3]);
+            }
+        }
+        &self.stacked
+    }
+}

@@ -1,0 +1,95 @@
+"""``obs_mode="pixels"``: a ``Dict`` observation of stacked camera frames through the actual
+camera and the proprioception, rendered by MuJoCo's real renderer (Mesa's EGL here).
+
+Run in a child process, as tests/python/test_render.py explains (EGL loaded before torch builds
+an optimizer crashed torch in one process). Without EGL this FAILS unless
+PUSHBENCH_ALLOW_NO_EGL=1 turns it into a skip.
+"""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+CHILD = r"""
+import json, sys
+import gymnasium
+import numpy as np
+import pushbench
+
+try:
+    env = gymnasium.make("pushbench/Push-v1", obs_mode="pixels")
+except RuntimeError as e:
+    print(json.dumps({"error": str(e)}))
+    sys.exit(0)
+
+space = env.observation_space
+assert isinstance(space, gymnasium.spaces.Dict), space
+assert space["pixels"].shape == (64, 64, 9) and space["pixels"].dtype == np.uint8, space
+assert space["state"].shape == (9,) and space["state"].dtype == np.float32, space
+
+from gymnasium.utils.env_checker import check_env as gym_check
+gym_check(env.unwrapped)
+from stable_baselines3.common.env_checker import check_env as sb3_check
+sb3_check(pushbench.PushEnv(obs_mode="pixels", frame_stack=2), warn=True)
+
+def play(condition, seed=7, steps=12, **kw):
+    e = pushbench.PushEnv(obs_mode="pixels", condition=condition, **kw)
+    obs, _ = e.reset(seed=seed)
+    out = [obs]
+    for t in range(steps):
+        obs, *_ = e.step(1 + t % 2)
+        out.append(obs)
+    return out
+
+a, b = play(None), play(None)
+assert all(x["pixels"].tobytes() == y["pixels"].tobytes() and x["state"].tobytes() == y["state"].tobytes() for x, y in zip(a, b)), "same seed, same bytes"
+first = a[0]["pixels"]
+assert all(np.array_equal(first[..., 0:3], first[..., 3 * k:3 * k + 3]) for k in range(3)), "reset fills every slot"
+assert np.array_equal(a[1]["pixels"][..., 3:6], a[0]["pixels"][..., 6:9]), "frames move one slot older each step"
+assert not np.array_equal(a[5]["pixels"][..., 6:9], a[0]["pixels"][..., 6:9]), "the gripper moves in the picture"
+
+state_env = pushbench.PushEnv()
+s, _ = state_env.reset(seed=7)
+idx = pushbench.env.proprio_indices()
+assert a[0]["state"].tobytes() == s[idx].tobytes(), "the proprioception is the state observation's fields"
+
+shifted = play({"camera_translation": [0.02, 0.0, 0.0]})
+assert all(x["state"].tobytes() == y["state"].tobytes() for x, y in zip(a, shifted)), "a camera shift leaves the proprioception"
+assert not np.array_equal(a[0]["pixels"], shifted[0]["pixels"]), "and moves the picture"
+dim = play({"light_diffuse_scale": 0.3, "light_ambient_scale": 0.3})
+assert dim[0]["pixels"].mean() < a[0]["pixels"].mean() - 10, "dim light darkens it"
+
+errors = {}
+for kwargs in [{"obs_mode": "rgb"}, {"obs_mode": "pixels", "frame_stack": 0}, {"obs_mode": "pixels", "pixel_width": 1000},
+               {"obs_mode": "pixels", "pixel_height": 2.5}]:
+    try:
+        pushbench.PushEnv(**kwargs)
+        errors[json.dumps(kwargs)] = "no error"
+    except (ValueError, TypeError) as e:
+        errors[json.dumps(kwargs)] = f"{type(e).__name__}: {e}"
+try:
+    gymnasium.make_vec("pushbench/Push-v1", num_envs=2, obs_mode="pixels")
+    errors["vector"] = "no error"
+except NotImplementedError as e:
+    errors["vector"] = str(e)
+print(json.dumps({"ok": True, "errors": errors}))
+"""
+
+
+def test_pixel_observations_pass_both_checkers_and_see_the_actual_camera():
+    result = subprocess.run([sys.executable, "-c", CHILD], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-4000:]
+    status = json.loads(result.stdout.strip().splitlines()[-1])
+    if "error" in status:
+        if os.environ.get("PUSHBENCH_ALLOW_NO_EGL") == "1":
+            pytest.skip(f"no EGL (PUSHBENCH_ALLOW_NO_EGL=1): {status['error']}")
+        pytest.fail(f"rendering failed: {status['error']} (install Mesa's EGL, or set PUSHBENCH_ALLOW_NO_EGL=1 to skip)")
+    errors = status["errors"]
+    assert errors['{"obs_mode": "rgb"}'].startswith("ValueError: obs_mode must be 'state' or 'pixels'")
+    assert errors['{"obs_mode": "pixels", "frame_stack": 0}'].startswith("ValueError: frame_stack must be at least 1")
+    assert "1000×64 frame does not fit" in errors['{"obs_mode": "pixels", "pixel_width": 1000}'], errors
+    assert errors['{"obs_mode": "pixels", "pixel_height": 2.5}'].startswith("TypeError: pixel_height must be an integer")
+    assert "SyncVectorEnv" in errors["vector"], errors
