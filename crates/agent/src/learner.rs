@@ -183,6 +183,26 @@ pub enum LoggedActions {
     Steps(usize),
 }
 
+/// One environment step as the replay stores it: `obs --action--> next_obs`, tagged with its
+/// provenance (training episode, step in it, training condition).
+#[derive(Debug, Clone, Copy)]
+pub struct StoredStep<'a, A> {
+    /// The observation acted on.
+    pub obs: &'a [f32],
+    /// The action taken.
+    pub action: &'a A,
+    /// Its reward.
+    pub reward: f64,
+    /// The observation after it.
+    pub next_obs: &'a [f32],
+    /// The MDP ended.
+    pub terminated: bool,
+    /// A time limit cut the episode.
+    pub truncated: bool,
+    /// Its provenance.
+    pub tag: Tag,
+}
+
 /// What depends only on the action type (see the module docs). `size` is the number of
 /// actions or the vector's length.
 pub trait ActionKind: 'static {
@@ -225,17 +245,7 @@ pub trait ActionKind: 'static {
     /// An empty buffer.
     fn new_replay(capacity: usize, obs_dim: usize, size: usize) -> Self::Replay;
     /// Stores one transition, tagged.
-    #[allow(clippy::too_many_arguments)]
-    fn push(
-        replay: &mut Self::Replay,
-        obs: &[f32],
-        a: &Self::Owned,
-        reward: f64,
-        next_obs: &[f32],
-        terminated: bool,
-        truncated: bool,
-        tag: Tag,
-    ) -> Result<(), AgentError>;
+    fn push(replay: &mut Self::Replay, step: StoredStep<'_, Self::Owned>) -> Result<(), AgentError>;
     /// Writes the buffer (oldest first); returns `(head, len)`.
     fn write_replay(replay: &Self::Replay, w: &mut TensorWriter) -> (usize, usize);
     /// Reads what [`ActionKind::write_replay`] wrote, at the same buffer indices.
@@ -344,20 +354,11 @@ impl ActionKind for DiscreteActions {
     fn new_replay(capacity: usize, obs_dim: usize, _size: usize) -> ReplayBuffer {
         ReplayBuffer::new(capacity, obs_dim)
     }
-    fn push(
-        replay: &mut ReplayBuffer,
-        obs: &[f32],
-        a: &usize,
-        reward: f64,
-        next_obs: &[f32],
-        terminated: bool,
-        truncated: bool,
-        tag: Tag,
-    ) -> Result<(), AgentError> {
-        replay.push(obs, *a, reward, next_obs, terminated, truncated)?;
+    fn push(replay: &mut ReplayBuffer, s: StoredStep<'_, usize>) -> Result<(), AgentError> {
+        replay.push(s.obs, *s.action, s.reward, s.next_obs, s.terminated, s.truncated)?;
         // Provenance for audit records of sampled batches: (training episode, step in it, its
         // training condition).
-        replay.tag_newest(tag);
+        replay.tag_newest(s.tag);
         Ok(())
     }
     fn write_replay(replay: &ReplayBuffer, w: &mut TensorWriter) -> (usize, usize) {
@@ -442,18 +443,9 @@ impl ActionKind for BoxActions {
     fn new_replay(capacity: usize, obs_dim: usize, size: usize) -> ContinuousReplay {
         ContinuousReplay::new(capacity, obs_dim, size)
     }
-    fn push(
-        replay: &mut ContinuousReplay,
-        obs: &[f32],
-        a: &Vec<f32>,
-        reward: f64,
-        next_obs: &[f32],
-        terminated: bool,
-        truncated: bool,
-        tag: Tag,
-    ) -> Result<(), AgentError> {
-        replay.push(obs, a, reward, next_obs, terminated, truncated)?;
-        replay.tag_newest(tag);
+    fn push(replay: &mut ContinuousReplay, s: StoredStep<'_, Vec<f32>>) -> Result<(), AgentError> {
+        replay.push(s.obs, s.action, s.reward, s.next_obs, s.terminated, s.truncated)?;
+        replay.tag_newest(s.tag);
         Ok(())
     }
     fn write_replay(replay: &ContinuousReplay, w: &mut TensorWriter) -> (usize, usize) {

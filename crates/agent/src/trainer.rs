@@ -36,7 +36,8 @@ use crate::config::Collector;
 use crate::dqn::{Dqn, GreedyPolicy};
 use crate::error::AgentError;
 use crate::learner::{
-    Action, ActionKind, ActionSize, Learner, LearnerConfig, LearnerState, LoggedActions, LoopSettings, Replay,
+    Action, ActionKind, ActionSize, Learner, LearnerConfig, LearnerState, LoggedActions, LoopSettings,
+    Replay, StoredStep,
 };
 use crate::parallel::{Backoff, Crew, SetOnDrop};
 use crate::prioritized::PrioritizedMeta;
@@ -475,16 +476,16 @@ impl<L: Learner> Trainer<L> {
             L::Space::check(&self.action, size)?;
             let step = step_checked(env, L::Space::as_action(&self.action), obs_dim)?;
             let tag = [self.episodes as u32, L::Space::log_steps(&ep.actions, size) as u32, ep.condition];
-            L::Space::push(
-                &mut self.replay,
-                &ep.obs,
-                &self.action,
-                step.reward,
-                &step.obs,
-                step.terminated,
-                step.truncated,
+            let stored = StoredStep {
+                obs: &ep.obs,
+                action: &self.action,
+                reward: step.reward,
+                next_obs: &step.obs,
+                terminated: step.terminated,
+                truncated: step.truncated,
                 tag,
-            )?;
+            };
+            L::Space::push(&mut self.replay, stored)?;
             self.env_steps += 1;
             self.learner.after_env_step(self.env_steps);
             ep.episode_return += step.reward;
@@ -630,16 +631,16 @@ impl<L: Learner> Trainer<L> {
                     None => panic!("the pipelined collector thread stopped before returning round {round}"),
                 };
                 for c in steps {
-                    L::Space::push(
-                        replay,
-                        &c.obs,
-                        &c.action,
-                        c.reward,
-                        &c.next_obs,
-                        c.terminated,
-                        c.truncated,
-                        c.tag,
-                    )?;
+                    let stored = StoredStep {
+                        obs: &c.obs,
+                        action: &c.action,
+                        reward: c.reward,
+                        next_obs: &c.next_obs,
+                        terminated: c.terminated,
+                        truncated: c.truncated,
+                        tag: c.tag,
+                    };
+                    L::Space::push(replay, stored)?;
                     *env_steps += 1;
                     learner.after_env_step(*env_steps);
                     if let Some(end) = c.ended {
