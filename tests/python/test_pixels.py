@@ -1,17 +1,10 @@
 """``obs_mode="pixels"``: a ``Dict`` observation of stacked camera frames through the actual
 camera and the proprioception, rendered by MuJoCo's real renderer (Mesa's EGL here).
 
-Run in a child process, as tests/python/test_render.py explains (EGL loaded before torch builds
-an optimizer crashed torch in one process). Without EGL this FAILS unless
-PUSHBENCH_ALLOW_NO_EGL=1 turns it into a skip.
+Run in a child process (tests/python/rendering.py says why, and what happens without EGL).
 """
 
-import json
-import os
-import subprocess
-import sys
-
-import pytest
+from rendering import run_rendering_child
 
 CHILD = r"""
 import json, sys
@@ -80,14 +73,7 @@ print(json.dumps({"ok": True, "errors": errors}))
 
 
 def test_pixel_observations_pass_both_checkers_and_see_the_actual_camera():
-    result = subprocess.run([sys.executable, "-c", CHILD], capture_output=True, text=True, timeout=300)
-    assert result.returncode == 0, result.stderr[-4000:]
-    status = json.loads(result.stdout.strip().splitlines()[-1])
-    if "error" in status:
-        if os.environ.get("PUSHBENCH_ALLOW_NO_EGL") == "1":
-            pytest.skip(f"no EGL (PUSHBENCH_ALLOW_NO_EGL=1): {status['error']}")
-        pytest.fail(f"rendering failed: {status['error']} (install Mesa's EGL, or set PUSHBENCH_ALLOW_NO_EGL=1 to skip)")
-    errors = status["errors"]
+    errors = run_rendering_child(CHILD)["errors"]
     assert errors['{"obs_mode": "rgb"}'].startswith("ValueError: obs_mode must be 'state' or 'pixels'")
     assert errors['{"obs_mode": "pixels", "frame_stack": 0}'].startswith("ValueError: frame_stack must be at least 1")
     assert "1000×64 frame does not fit" in errors['{"obs_mode": "pixels", "pixel_width": 1000}'], errors

@@ -1,22 +1,12 @@
 """render_mode="rgb_array" returns the overhead camera as an (H, W, 3) uint8 array.
 
 Rendering needs an EGL implementation (Mesa's software EGL on machines without a GPU; `./dev
-test` as root installs it). Where none is available this test FAILS, unless
-PUSHBENCH_ALLOW_NO_EGL=1 is set, which turns it into a skip: a missing renderer must be a
-decision, not an accident.
-
-The frames are rendered in a child process: Mesa's EGL loaded into a process before torch builds
-its first optimizer crashed that process (a segfault inside torch.optim.Adam, torch 2.15), and
-the SB3 test shares this pytest process. (Importing and using torch first, then rendering, works.)
+test` as root installs it); the frames are rendered in a child process (tests/python/rendering.py
+says why, and what happens without EGL).
 """
 
-import json
-import os
-import subprocess
-import sys
-
 import numpy as np
-import pytest
+from rendering import run_rendering_child
 
 CHILD = r"""
 import json, sys
@@ -39,13 +29,7 @@ print(json.dumps({"ok": True}))
 
 def test_render_returns_an_rgb_frame_that_shows_the_scene(tmp_path):
     out = tmp_path / "frames.npy"
-    result = subprocess.run([sys.executable, "-c", CHILD, str(out)], capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stderr
-    status = json.loads(result.stdout.strip().splitlines()[-1])
-    if "error" in status:
-        if os.environ.get("PUSHBENCH_ALLOW_NO_EGL") == "1":
-            pytest.skip(f"no EGL (PUSHBENCH_ALLOW_NO_EGL=1): {status['error']}")
-        pytest.fail(f"rendering failed: {status['error']} (install Mesa's EGL, or set PUSHBENCH_ALLOW_NO_EGL=1 to skip)")
+    run_rendering_child(CHILD, str(out))
     first, moved = np.load(out)
     assert first.shape == (240, 320, 3) and first.dtype == np.uint8
     assert first.std() > 5  # a scene, not a blank buffer
@@ -78,15 +62,7 @@ def test_render_sees_through_the_conditions_actual_camera_and_light(tmp_path):
     picture by the pinhole's pixels (its calibration model only misreads the object in the
     state), and dimmed lights darken the frame and leave the state observation bit-identical."""
     frames_path, obs_path = tmp_path / "frames.npy", tmp_path / "obs.npy"
-    result = subprocess.run(
-        [sys.executable, "-c", VIEW_CHILD, str(frames_path), str(obs_path)], capture_output=True, text=True, timeout=120
-    )
-    assert result.returncode == 0, result.stderr
-    status = json.loads(result.stdout.strip().splitlines()[-1])
-    if "error" in status:
-        if os.environ.get("PUSHBENCH_ALLOW_NO_EGL") == "1":
-            pytest.skip(f"no EGL (PUSHBENCH_ALLOW_NO_EGL=1): {status['error']}")
-        pytest.fail(f"rendering failed: {status['error']} (install Mesa's EGL, or set PUSHBENCH_ALLOW_NO_EGL=1 to skip)")
+    run_rendering_child(VIEW_CHILD, str(frames_path), str(obs_path))
     nominal, shifted, dim = np.load(frames_path).astype(np.int32)
     obs_nominal, _, obs_dim = np.load(obs_path)
 

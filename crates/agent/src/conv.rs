@@ -296,6 +296,35 @@ mod tests {
         v.iter().map(|&x| f64::from(x)).collect()
     }
 
+    /// `[out, ∂W, ∂b, ∂x]` of one forward and backward pass with `d_out` = `r` (through the
+    /// ReLU when `relu`).
+    fn forward_backward(
+        shape: &ConvShape,
+        (w, b, x, r): (&[f32], &[f32], &[f32], &[f32]),
+        batch: usize,
+        relu: bool,
+    ) -> [Vec<f32>; 4] {
+        let mut cols = vec![0.0; batch * shape.positions() * shape.patch_len()];
+        let mut out = vec![0.0; batch * shape.output_len()];
+        conv_forward(shape, w, b, x, batch, &mut cols, &mut out, relu);
+        let mut d_out = r.to_vec();
+        let (mut gw, mut gb) = (vec![0.0; w.len()], vec![0.0; b.len()]);
+        let (mut gx, mut d_cols) = (vec![0.0; x.len()], vec![0.0; cols.len()]);
+        let relu_out = relu.then_some(out.as_slice());
+        conv_backward(
+            shape,
+            w,
+            &cols,
+            batch,
+            relu_out,
+            &mut d_out,
+            &mut gw,
+            &mut gb,
+            Some((&mut gx, &mut d_cols)),
+        );
+        [out, gw, gb, gx]
+    }
+
     #[test]
     fn the_forward_pass_is_the_definition() {
         for shape in shapes() {
@@ -325,23 +354,7 @@ mod tests {
             let (w, b) = (random(shape.weight_len(), 4), random(shape.out_c, 5));
             let x = random(batch * shape.input_len(), 6);
             let r = random(batch * shape.output_len(), 7);
-            let mut cols = vec![0.0; batch * shape.positions() * shape.patch_len()];
-            let mut out = vec![0.0; batch * shape.output_len()];
-            conv_forward(&shape, &w, &b, &x, batch, &mut cols, &mut out, false);
-            let mut d_out = r.clone();
-            let (mut gw, mut gb) = (vec![0.0; w.len()], vec![0.0; b.len()]);
-            let (mut gx, mut d_cols) = (vec![0.0; x.len()], vec![0.0; cols.len()]);
-            conv_backward(
-                &shape,
-                &w,
-                &cols,
-                batch,
-                None,
-                &mut d_out,
-                &mut gw,
-                &mut gb,
-                Some((&mut gx, &mut d_cols)),
-            );
+            let [_, gw, gb, gx] = forward_backward(&shape, (&w, &b, &x, &r), batch, false);
 
             let (w64, b64, x64, r64) = (wide(&w), wide(&b), wide(&x), wide(&r));
             let loss = |w: &[f64], b: &[f64], x: &[f64]| {
@@ -402,24 +415,8 @@ mod tests {
         let x = random(batch * shape.input_len(), 13);
         let r = random(batch * shape.output_len(), 14);
         let run = || {
-            let mut cols = vec![0.0; batch * shape.positions() * shape.patch_len()];
-            let mut out = vec![0.0; batch * shape.output_len()];
-            conv_forward(&shape, &w, &b, &x, batch, &mut cols, &mut out, true);
-            let mut d_out = r.clone();
-            let (mut gw, mut gb) = (vec![0.0; w.len()], vec![0.0; b.len()]);
-            let (mut gx, mut d_cols) = (vec![0.0; x.len()], vec![0.0; cols.len()]);
-            conv_backward(
-                &shape,
-                &w,
-                &cols,
-                batch,
-                Some(&out),
-                &mut d_out,
-                &mut gw,
-                &mut gb,
-                Some((&mut gx, &mut d_cols)),
-            );
-            [out, gw, gb, gx].map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>())
+            forward_backward(&shape, (&w, &b, &x, &r), batch, true)
+                .map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>())
         };
         let alone = run();
         for helpers in [1, 2] {
