@@ -75,10 +75,26 @@ def _check_callable(policy: Any) -> None:
         ) from None
 
 
-def _answer(policy: Callable, obs: np.ndarray, ids: np.ndarray):
-    """``policy(obs, ids)`` split into ``(actions, q_values or None)``; a tuple of another
-    length is a TypeError naming the episodes (both adapters' first step)."""
-    answer = policy(obs, ids)
+_PROPRIO = None
+
+
+def _seen(obs: np.ndarray, pixels: np.ndarray | None):
+    """What the policy observes: the state rows, or with pixels the ``Dict`` observation of
+    ``PushEnv(obs_mode="pixels")``, ``{"pixels": (n, H, W, 3k) uint8, "state": (n, 9)}``."""
+    global _PROPRIO
+    if pixels is None:
+        return obs
+    if _PROPRIO is None:
+        from .env import proprio_indices
+
+        _PROPRIO = proprio_indices()
+    return {"pixels": pixels, "state": np.ascontiguousarray(obs[:, _PROPRIO])}
+
+
+def _answer(policy: Callable, obs: np.ndarray, ids: np.ndarray, pixels: np.ndarray | None = None):
+    """``policy(observation, ids)`` split into ``(actions, q_values or None)``; a tuple of
+    another length is a TypeError naming the episodes (both adapters' first step)."""
+    answer = policy(_seen(obs, pixels), ids)
     if not isinstance(answer, tuple):
         return answer, None
     if len(answer) != 2:
@@ -93,9 +109,9 @@ def _adapter(policy: Callable, n_actions: int, gamma: float | None) -> Callable:
     """Checks each answer of ``policy`` for type and shape and hands Rust exactly
     ``(int64 (n,), float64 (n·A,) or None)``; ranges and NaN are the evaluator's to refuse."""
 
-    def decide(obs: np.ndarray, ids: np.ndarray):
+    def decide(obs: np.ndarray, ids: np.ndarray, pixels: np.ndarray | None = None):
         n = len(ids)
-        answer, q = _answer(policy, obs, ids)
+        answer, q = _answer(policy, obs, ids, pixels)
         actions = np.asarray(answer)
         if actions.dtype.kind not in "iu":
             raise TypeError(
@@ -136,9 +152,9 @@ def _continuous_adapter(policy: Callable, action_dim: int, gamma: float | None) 
     ``(float32 (n·dim,), float64 (n·k,) or None, k)``; non-finite values are the evaluator's to
     refuse (it names the episode)."""
 
-    def decide(obs: np.ndarray, ids: np.ndarray):
+    def decide(obs: np.ndarray, ids: np.ndarray, pixels: np.ndarray | None = None):
         n = len(ids)
-        answer, q = _answer(policy, obs, ids)
+        answer, q = _answer(policy, obs, ids, pixels)
         actions = np.asarray(answer)
         if actions.dtype.kind not in "fiu":
             raise TypeError(
@@ -185,6 +201,10 @@ def evaluate(
     scene: str | os.PathLike | None = None,
     action_set: str = "planar-9",
     overwrite: bool = False,
+    obs_mode: str = "state",
+    pixel_width: int = 64,
+    pixel_height: int = 64,
+    frame_stack: int = 3,
 ) -> dict:
     """Plays ``panel`` with ``policy`` and writes the evaluation directory ``out``.
 
@@ -212,6 +232,12 @@ def evaluate(
             module doc for what its values and B are).
         overwrite: replace a complete evaluation of something else in ``out`` (its files are
             kept in ``out/previous/``).
+        obs_mode: ``"state"`` (``obs`` is the ``(n, 21)`` state) or ``"pixels"``: ``obs`` is
+            then ``PushEnv(obs_mode="pixels")``'s ``Dict`` batched, ``{"pixels": (n, H, W, 3k)
+            uint8, "state": (n, 9) float32}``, each episode's last ``frame_stack`` frames of
+            ``pixel_height × pixel_width`` through its actual camera and its proprioception
+            (needs EGL). The audit log records the state transitions, which the frames are a
+            function of.
 
     Returns:
         metrics.json as a dict.
@@ -240,6 +266,10 @@ def evaluate(
             raise TypeError(f"{field} must be an integer, got {type(value).__name__} {value!r}")
         if value < least:
             raise ValueError(f"{field} must be at least {least}, got {value}")
+    from .env import check_pixel_options
+
+    check_pixel_options(obs_mode, pixel_width, pixel_height, frame_stack)
+    pixels = (int(pixel_width), int(pixel_height), int(frame_stack)) if obs_mode == "pixels" else None
     action_dim = _native.action_dim(action_set)
     if action_dim is None:
         decide = _adapter(policy, len(_native.action_names(action_set)), gamma)
@@ -257,6 +287,7 @@ def evaluate(
         None if scene is None else pathlib.Path(scene),
         action_set,
         bool(overwrite),
+        pixels,
     )
     return json.loads((out / "metrics.json").read_text())
 

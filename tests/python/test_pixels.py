@@ -79,3 +79,59 @@ def test_pixel_observations_pass_both_checkers_and_see_the_actual_camera():
     assert "1000×64 frame does not fit" in errors['{"obs_mode": "pixels", "pixel_width": 1000}'], errors
     assert errors['{"obs_mode": "pixels", "pixel_height": 2.5}'].startswith("TypeError: pixel_height must be an integer")
     assert "SyncVectorEnv" in errors["vector"], errors
+
+
+EVAL_CHILD = r"""
+import json, sys
+import numpy as np
+import pushbench
+
+seen = {}
+
+def policy(obs, ids):
+    assert isinstance(obs, dict) and set(obs) == {"pixels", "state"}, type(obs)
+    assert obs["pixels"].dtype == np.uint8 and obs["pixels"].shape[1:] == (32, 32, 6), obs["pixels"].shape
+    assert obs["state"].dtype == np.float32 and obs["state"].shape[1:] == (9,), obs["state"].shape
+    for i, episode in enumerate(ids):
+        seen.setdefault(int(episode), []).append(obs["pixels"][i].copy())
+    # An action that is a function of the picture only (the newest frame's red channel).
+    return (obs["pixels"][..., 3].astype(np.int64).sum(axis=(1, 2)) % 9).astype(np.int64)
+
+kwargs = dict(name="pixel test", panel="smoke", obs_mode="pixels", pixel_width=32, pixel_height=32, frame_stack=2)
+try:
+    first = pushbench.evaluate(policy, out=sys.argv[1], **kwargs)
+except RuntimeError as e:
+    print(json.dumps({"error": str(e)}))
+    sys.exit(0)
+frames_first = {k: [f.tobytes() for f in v] for k, v in seen.items()}
+seen.clear()
+second = pushbench.evaluate(policy, out=sys.argv[2], **kwargs)
+assert first["conditions"] == second["conditions"], "the same policy and panel give the same metrics"
+assert frames_first == {k: [f.tobytes() for f in v] for k, v in seen.items()}, "and the same pictures"
+
+# Episode 0 (nominal, seed 1000) replayed in PushEnv(obs_mode="pixels") with the actions the
+# policy chose: the evaluator showed the policy exactly the env's own pixel observations.
+env = pushbench.PushEnv(obs_mode="pixels", pixel_width=32, pixel_height=32, frame_stack=2)
+obs, _ = env.reset(seed=1000)
+replayed = [obs["pixels"].tobytes()]
+while True:
+    action = int(np.frombuffer(replayed[-1], np.uint8).reshape(32, 32, 6)[..., 3].astype(np.int64).sum() % 9)
+    obs, _, terminated, truncated, _ = env.step(action)
+    replayed.append(obs["pixels"].tobytes())
+    if terminated or truncated:
+        break
+shown = frames_first[0]
+# Without values the final observation is never shown (the episode ends with its last action).
+assert len(shown) == len(replayed) - 1 and shown == replayed[:-1], (len(shown), len(replayed))
+# Seed 1000 under each condition (episodes 0, 3, 6): friction leaves the first picture as it is
+# (the same state, seen nominally), the camera shift moves it (each episode has its own view).
+assert frames_first[3][0] == frames_first[0][0] and frames_first[6][0] != frames_first[0][0]
+print(json.dumps({"ok": True, "observation": first["provenance"]["observation"],
+                  "episodes": sum(c["episodes"] for c in first["conditions"])}))
+"""
+
+
+def test_a_pixel_policy_is_evaluated_on_the_env_s_own_pixel_observations(tmp_path):
+    status = run_rendering_child(EVAL_CHILD, str(tmp_path / "a"), str(tmp_path / "b"))
+    assert status["observation"] == "pixels 32x32, 2 frames stacked, and proprioception"
+    assert status["episodes"] == 9

@@ -32,6 +32,7 @@ use std::sync::atomic::Ordering;
 
 use gym::{Action, Env};
 use task::PushEnv;
+use task::pixels::{FrameStack, PixelConfig};
 
 use crate::evaluate::{
     Accumulator, CriticValues, EvalOptions, EvalTransition, attach_critic_values, attach_values,
@@ -61,11 +62,18 @@ pub struct BatchDecision {
 
 /// A policy called once per round with every live episode's observation, in any action set.
 pub trait BatchPolicy {
-    /// Decides for `n` observations (`obs` is `n × obs_dim`, row-major). `episodes[i]` is the
-    /// panel episode id of row `i` (`condition × seeds + seed index`). An `Err` stops the
-    /// evaluation and is reported with the episode ids of the batch; an action outside the
-    /// set's space is refused naming its episode.
-    fn decide(&mut self, obs: &[f32], n: usize, episodes: &[u64]) -> Result<BatchDecision, String>;
+    /// Decides for `n` observations (`obs` is `n × obs_dim`, row-major; `pixels`, with
+    /// [`BatchOptions::pixels`], each row's stacked frames, `n × stacked_len` bytes).
+    /// `episodes[i]` is the panel episode id of row `i` (`condition × seeds + seed index`). An
+    /// `Err` stops the evaluation and is reported with the episode ids of the batch; an action
+    /// outside the set's space is refused naming its episode.
+    fn decide(
+        &mut self,
+        obs: &[f32],
+        pixels: Option<&[u8]>,
+        n: usize,
+        episodes: &[u64],
+    ) -> Result<BatchDecision, String>;
     /// A short stable name for tables.
     fn name(&self) -> &str;
 }
@@ -77,11 +85,14 @@ pub struct BatchOptions {
     pub max_live: usize,
     /// γ for the TD targets and realised returns when the policy returns values.
     pub gamma: f64,
+    /// The policy also observes pixels: each episode's last frames through its actual camera,
+    /// stacked (`task::pixels`), rendered on the calling thread by one renderer for all.
+    pub pixels: Option<PixelConfig>,
 }
 
 impl Default for BatchOptions {
     fn default() -> Self {
-        Self { max_live: 1024, gamma: 0.99 }
+        Self { max_live: 1024, gamma: 0.99, pixels: None }
     }
 }
 
@@ -103,6 +114,8 @@ struct Live {
     /// Set once the episode ended: it waits one more round for the values of its final
     /// observation (values mode) before it is finished.
     end: Option<task::EndReason>,
+    /// Its stacked frames, when the policy observes pixels.
+    frames: Option<FrameStack>,
 }
 
 /// Runs every episode of `panel` with a batch policy; `on_episode` sees each finished episode
@@ -133,6 +146,20 @@ pub fn evaluate_batched(
     // from the first answer with values.
     let action_dim = opts.actions.action_dim();
     let mut critics: Option<usize> = None;
+    let new_env = || -> Result<PushEnv, EvalError> {
+        let sim = sim::Sim::load(opts.scene).map_err(task::TaskError::from)?;
+        Ok(PushEnv::with_scene(sim, opts.actions)?)
+    };
+    // One renderer draws every episode's frames (each through its own condition's view).
+    let mut renderer = match batch.pixels {
+        Some(config) => {
+            let env = new_env()?;
+            let renderer = task::pixels::renderer_for(&env, config)?;
+            spare.push(env);
+            Some((renderer, config))
+        }
+        None => None,
+    };
 
     while done < total {
         if opts.cancel.load(Ordering::SeqCst) {
@@ -143,14 +170,19 @@ pub fn evaluate_batched(
             let (c, s) = (next_id / n_seeds, next_id % n_seeds);
             let mut env = match spare.pop() {
                 Some(e) => e,
-                None => {
-                    let sim = sim::Sim::load(opts.scene).map_err(task::TaskError::from)?;
-                    PushEnv::with_scene(sim, opts.actions)?
-                }
+                None => new_env()?,
             };
             let seed = panel.seeds[s];
             let obs = env.reset(seed, &panel.conditions[c])?;
             let start = poses(&env);
+            let frames = match &mut renderer {
+                Some((r, config)) => {
+                    let mut stack = FrameStack::new(*config);
+                    stack.start(env.render(r)?);
+                    Some(stack)
+                }
+                None => None,
+            };
             live.push(Live {
                 id: next_id as u64,
                 condition: c,
@@ -162,6 +194,7 @@ pub fn evaluate_batched(
                 q_rows: Vec::new(),
                 actions: Vec::new(),
                 end: None,
+                frames,
             });
             next_id += 1;
         }
@@ -174,8 +207,13 @@ pub fn evaluate_batched(
         for l in &live {
             obs.extend_from_slice(&l.obs);
         }
+        let pixels: Option<Vec<u8>> = renderer.as_ref().map(|_| {
+            live.iter()
+                .flat_map(|l| l.frames.as_ref().map_or(&[][..], FrameStack::stacked).iter().copied())
+                .collect()
+        });
         let decision = policy
-            .decide(&obs, n, &ids)
+            .decide(&obs, pixels.as_deref(), n, &ids)
             .map_err(|message| EvalError::Policy { episodes: describe(&ids), message })?;
         // Values per row of `q_rows`: one per action (discrete), one per critic (continuous),
         // the same on every call.
@@ -218,7 +256,18 @@ pub fn evaluate_batched(
         }
         // Step every episode still running, on `threads` workers (each episode's result
         // depends on its own env only, so the thread count changes nothing).
+        let stepping: Vec<bool> = live.iter().map(|l| l.end.is_none()).collect();
         step_all(&mut live, taken, threads)?;
+        if let Some((r, _)) = &mut renderer {
+            // The new frame of every episode that stepped (an ended one's final frame too: its
+            // values are asked for once more).
+            for (l, _) in live.iter_mut().zip(&stepping).filter(|(_, s)| **s) {
+                let frame = l.env.render(r)?;
+                if let Some(stack) = &mut l.frames {
+                    stack.push(frame);
+                }
+            }
+        }
 
         // Finish what is complete: without values at once, with values one round after the
         // end (its final row now has Q). Keep the panel order for the audit.
@@ -463,7 +512,13 @@ friction_scale = 0.3
         values: bool,
     }
     impl BatchPolicy for Batch {
-        fn decide(&mut self, obs: &[f32], n: usize, _: &[u64]) -> Result<BatchDecision, String> {
+        fn decide(
+            &mut self,
+            obs: &[f32],
+            _: Option<&[u8]>,
+            n: usize,
+            _: &[u64],
+        ) -> Result<BatchDecision, String> {
             let rows: Vec<&[f32]> = obs.chunks(obs.len() / n).collect();
             let actions: Vec<Vec<f32>> = rows.iter().map(|o| actor(o)).collect();
             let q: Vec<f64> = rows.iter().zip(&actions).flat_map(|(o, a)| critics(o, a)).collect();
@@ -519,7 +574,7 @@ friction_scale = 0.3
             &panel,
             &mut Batch { values },
             &options(threads, &scene, &cancel),
-            &BatchOptions { max_live, gamma: 0.9 },
+            &BatchOptions { max_live, gamma: 0.9, pixels: None },
             &mut |e, _| {
                 eps.push(e.clone());
                 Ok(())

@@ -64,7 +64,13 @@ struct Batched {
     calls: usize,
 }
 impl BatchPolicy for Batched {
-    fn decide(&mut self, obs: &[f32], n: usize, episodes: &[u64]) -> Result<BatchDecision, String> {
+    fn decide(
+        &mut self,
+        obs: &[f32],
+        _: Option<&[u8]>,
+        n: usize,
+        episodes: &[u64],
+    ) -> Result<BatchDecision, String> {
         self.calls += 1;
         let dim = obs.len() / n;
         let mut actions = Vec::with_capacity(n);
@@ -147,7 +153,7 @@ fn batched(
         &panel(),
         &mut policy,
         &options(threads, &scene, &cancel),
-        &BatchOptions { max_live, gamma: 0.9 },
+        &BatchOptions { max_live, gamma: 0.9, pixels: None },
         &mut |e, _| {
             eps.push(e.clone());
             Ok(())
@@ -192,7 +198,7 @@ fn batched_values_equal_a_value_model_giving_the_same_q_through_termination_and_
 /// Answers with whatever the test wants, once.
 struct Wrong(BatchDecision);
 impl BatchPolicy for Wrong {
-    fn decide(&mut self, _: &[f32], _: usize, _: &[u64]) -> Result<BatchDecision, String> {
+    fn decide(&mut self, _: &[f32], _: Option<&[u8]>, _: usize, _: &[u64]) -> Result<BatchDecision, String> {
         Ok(self.0.clone())
     }
     fn name(&self) -> &str {

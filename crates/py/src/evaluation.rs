@@ -39,6 +39,9 @@ struct PyBatchPolicy<'a> {
     name: String,
     /// The set it acts in: which answer the adapter gives.
     actions: ActionSet,
+    /// The pixel observation's size and depth, when the policy observes pixels: `decide` is
+    /// then called as `decide(obs, ids, pixels (n, H, W, 3·k) uint8)`.
+    pixels: Option<task::pixels::PixelConfig>,
     /// The exception the policy raised (or the KeyboardInterrupt seen between rounds).
     raised: Option<PyErr>,
     cancel: &'a AtomicBool,
@@ -50,6 +53,7 @@ impl PyBatchPolicy<'_> {
     fn call<T>(
         &mut self,
         obs: &[f32],
+        pixels: Option<&[u8]>,
         n: usize,
         episodes: &[u64],
         read: impl FnOnce(&Bound<'_, PyAny>) -> PyResult<T>,
@@ -65,7 +69,14 @@ impl PyBatchPolicy<'_> {
             let answer = (|| -> PyResult<T> {
                 let obs_array = PyArray1::from_slice(py, obs).reshape([n, OBS_DIM])?;
                 let ids = PyArray1::from_slice(py, episodes);
-                let out = self.decide.bind(py).call1((obs_array, ids))?;
+                let out = match (self.pixels, pixels) {
+                    (Some(c), Some(bytes)) => {
+                        let frames =
+                            PyArray1::from_slice(py, bytes).reshape([n, c.height, c.width, 3 * c.frames])?;
+                        self.decide.bind(py).call1((obs_array, ids, frames))?
+                    }
+                    _ => self.decide.bind(py).call1((obs_array, ids))?,
+                };
                 read(&out)
             })();
             answer.map_err(|e| {
@@ -89,9 +100,15 @@ fn flat<T: numpy::Element + Copy>(array: &PyReadonlyArray1<'_, T>, what: &str) -
 }
 
 impl BatchPolicy for PyBatchPolicy<'_> {
-    fn decide(&mut self, obs: &[f32], n: usize, episodes: &[u64]) -> Result<BatchDecision, String> {
+    fn decide(
+        &mut self,
+        obs: &[f32],
+        pixels: Option<&[u8]>,
+        n: usize,
+        episodes: &[u64],
+    ) -> Result<BatchDecision, String> {
         let actions_of = self.actions;
-        self.call(obs, n, episodes, |out| match actions_of.action_dim() {
+        self.call(obs, pixels, n, episodes, |out| match actions_of.action_dim() {
             None => {
                 let (actions, q): (PyReadonlyArray1<'_, i64>, Option<PyReadonlyArray1<'_, f64>>) =
                     out.extract()?;
@@ -138,11 +155,11 @@ impl BatchPolicy for PyBatchPolicy<'_> {
 }
 
 /// `_native.evaluate(decide, name, panel, out, gamma, batch_size, threads, scene, action_set,
-/// overwrite)`:
+/// overwrite, pixels)` (`pixels`: `(width, height, frames)` for a policy that observes them):
 /// the panel played by `decide` (see [`PyBatchPolicy`]) into `out`, as `pushbench eval` writes
 /// it. Returns nothing: the Python side reads `out/metrics.json`.
 #[pyfunction]
-#[pyo3(signature = (decide, name, panel, out, gamma, batch_size, threads, scene, action_set, overwrite=false))]
+#[pyo3(signature = (decide, name, panel, out, gamma, batch_size, threads, scene, action_set, overwrite=false, pixels=None))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn evaluate(
     py: Python<'_>,
@@ -156,8 +173,11 @@ pub(crate) fn evaluate(
     scene: Option<PathBuf>,
     action_set: &str,
     overwrite: bool,
+    pixels: Option<(usize, usize, usize)>,
 ) -> PyResult<()> {
     guarded("evaluate", || {
+        let pixels =
+            pixels.map(|(width, height, frames)| task::pixels::PixelConfig { width, height, frames });
         let actions = ActionSet::from_name(action_set).map_err(task_err)?;
         if batch_size == 0 {
             return Err(PyValueError::new_err("batch_size must be at least 1, got 0"));
@@ -184,13 +204,21 @@ pub(crate) fn evaluate(
         let mut provenance = BTreeMap::new();
         provenance.insert("policy".to_string(), name.clone());
         provenance.insert("pushbench_python".to_string(), env!("CARGO_PKG_VERSION").to_string());
+        let observation = match pixels {
+            Some(c) => {
+                format!("pixels {}x{}, {} frames stacked, and proprioception", c.width, c.height, c.frames)
+            }
+            None => "state".to_string(),
+        };
+        provenance.insert("observation".to_string(), observation);
         let cancel = AtomicBool::new(false);
-        let mut policy = PyBatchPolicy { decide, name, actions, raised: None, cancel: &cancel };
+        let mut policy = PyBatchPolicy { decide, name, actions, pixels, raised: None, cancel: &cancel };
         // γ only matters when the policy returns values, and the adapter refuses values
         // without one; the evaluator's default stands in otherwise.
         let batch = eval::BatchOptions {
             max_live: batch_size,
             gamma: gamma.unwrap_or(eval::BatchOptions::default().gamma),
+            pixels,
         };
         let result = py.detach(|| {
             let mut request = runs::BatchedRequest {

@@ -77,7 +77,13 @@ fn the_evaluators_bootstrap_is_the_learners_with_double_q() {
 /// The scripted reference as a batch policy (one instance per panel episode).
 struct ScriptedBatch(std::collections::HashMap<u64, task::ScriptedPolicy>);
 impl eval::BatchPolicy for ScriptedBatch {
-    fn decide(&mut self, obs: &[f32], n: usize, episodes: &[u64]) -> Result<eval::BatchDecision, String> {
+    fn decide(
+        &mut self,
+        obs: &[f32],
+        _: Option<&[u8]>,
+        n: usize,
+        episodes: &[u64],
+    ) -> Result<eval::BatchDecision, String> {
         let d = obs.len() / n;
         let actions = episodes
             .iter()
@@ -110,7 +116,7 @@ fn a_batch_policy_writes_what_the_named_policy_writes() {
     let mut policy = ScriptedBatch(Default::default());
     let mut request = runs::BatchedRequest {
         policy: &mut policy,
-        batch: eval::BatchOptions { max_live: 4, gamma: 0.95 },
+        batch: eval::BatchOptions { max_live: 4, gamma: 0.95, pixels: None },
         actions: task::ActionSet::Planar9,
         run_name: None,
         provenance: &provenance,

@@ -59,51 +59,45 @@ impl PixelConfig {
     }
 }
 
-/// Renders and stacks an episode's frames (see the module docs).
-#[derive(Debug)]
-pub struct PixelObserver {
-    renderer: FrameRenderer,
+/// The last `frames` frames of one episode, stacked (see the module docs). Rendering is the
+/// caller's ([`PixelObserver`] renders with its own renderer; the batched evaluator shares one
+/// renderer among many episodes' stacks).
+#[derive(Debug, Clone)]
+pub struct FrameStack {
     config: PixelConfig,
     /// The last `frames` frames, oldest first.
     recent: VecDeque<Vec<u8>>,
     stacked: Vec<u8>,
 }
 
-impl PixelObserver {
-    /// An observer for `env`'s scene; refused, naming the value, when `frames` is 0 or the
-    /// size does not fit the scene's offscreen buffer, and when no GL context can be made.
-    pub fn new(env: &PushEnv, config: PixelConfig) -> Result<Self, TaskError> {
-        if config.frames == 0 {
-            return Err(TaskError::Pixels("frames must be at least 1, got 0".into()));
-        }
-        let renderer = FrameRenderer::new(env.sim(), config.width, config.height)?;
-        Ok(Self { renderer, config, recent: VecDeque::with_capacity(config.frames), stacked: Vec::new() })
+impl FrameStack {
+    /// An empty stack for frames of `config`'s size.
+    pub fn new(config: PixelConfig) -> Self {
+        Self { config, recent: VecDeque::with_capacity(config.frames), stacked: Vec::new() }
     }
 
-    /// Its size and depth.
-    pub fn config(&self) -> PixelConfig {
-        self.config
-    }
-
-    /// The first stacked observation of an episode `env` was just reset to: its frame in every
-    /// slot.
-    pub fn reset(&mut self, env: &mut PushEnv) -> Result<&[u8], TaskError> {
-        let frame = env.render(&mut self.renderer)?.to_vec();
+    /// An episode's first frame, in every slot; returns the stacked observation.
+    pub fn start(&mut self, frame: &[u8]) -> &[u8] {
         self.recent.clear();
         for _ in 0..self.config.frames {
-            self.recent.push_back(frame.clone());
+            self.recent.push_back(frame.to_vec());
         }
-        Ok(self.stack())
+        self.stack()
     }
 
-    /// The stacked observation after a step of `env`: the oldest frame dropped, the new one last.
-    pub fn observe(&mut self, env: &mut PushEnv) -> Result<&[u8], TaskError> {
-        let frame = env.render(&mut self.renderer)?.to_vec();
+    /// The frame after a step: the oldest dropped, this one last; returns the stacked
+    /// observation.
+    pub fn push(&mut self, frame: &[u8]) -> &[u8] {
         if self.recent.len() == self.config.frames {
             self.recent.pop_front();
         }
-        self.recent.push_back(frame);
-        Ok(self.stack())
+        self.recent.push_back(frame.to_vec());
+        self.stack()
+    }
+
+    /// The current stacked observation (empty before [`FrameStack::start`]).
+    pub fn stacked(&self) -> &[u8] {
+        &self.stacked
     }
 
     /// `height × width × 3·frames`, channels-last: pixel (y, x)'s RGB of every frame in turn,
@@ -111,7 +105,7 @@ impl PixelObserver {
     fn stack(&mut self) -> &[u8] {
         let pixels = self.config.width * self.config.height;
         self.stacked.resize(self.config.stacked_len(), 0);
-        let depth = 3 * self.recent.len();
+        let depth = 3 * self.config.frames;
         for (slot, frame) in self.recent.iter().enumerate() {
             for p in 0..pixels {
                 self.stacked[p * depth + 3 * slot..][..3].copy_from_slice(&frame[3 * p..3 * p + 3]);
@@ -119,4 +113,45 @@ impl PixelObserver {
         }
         &self.stacked
     }
+}
+
+/// Renders and stacks one episode's frames (see the module docs).
+#[derive(Debug)]
+pub struct PixelObserver {
+    renderer: FrameRenderer,
+    stack: FrameStack,
+}
+
+impl PixelObserver {
+    /// An observer for `env`'s scene; refused, naming the value, when `frames` is 0 or the
+    /// size does not fit the scene's offscreen buffer, and when no GL context can be made.
+    pub fn new(env: &PushEnv, config: PixelConfig) -> Result<Self, TaskError> {
+        let renderer = renderer_for(env, config)?;
+        Ok(Self { renderer, stack: FrameStack::new(config) })
+    }
+
+    /// Its size and depth.
+    pub fn config(&self) -> PixelConfig {
+        self.stack.config
+    }
+
+    /// The first stacked observation of an episode `env` was just reset to: its frame in every
+    /// slot.
+    pub fn reset(&mut self, env: &mut PushEnv) -> Result<&[u8], TaskError> {
+        Ok(self.stack.start(env.render(&mut self.renderer)?))
+    }
+
+    /// The stacked observation after a step of `env`: the oldest frame dropped, the new one last.
+    pub fn observe(&mut self, env: &mut PushEnv) -> Result<&[u8], TaskError> {
+        Ok(self.stack.push(env.render(&mut self.renderer)?))
+    }
+}
+
+/// A renderer of `config`'s frame size for `env`'s scene, `config` checked first (0 frames,
+/// a size the offscreen buffer cannot hold, no GL context: named errors).
+pub fn renderer_for(env: &PushEnv, config: PixelConfig) -> Result<FrameRenderer, TaskError> {
+    if config.frames == 0 {
+        return Err(TaskError::Pixels("frames must be at least 1, got 0".into()));
+    }
+    Ok(FrameRenderer::new(env.sim(), config.width, config.height)?)
 }
