@@ -267,6 +267,15 @@ class PushEnv(gymnasium.Env):
             obs = self._pixel_obs(obs, self._pixel_observer().reset(self._native))
         return obs, {"episode_seed": self._episode_seed}
 
+    @property
+    def renderer_identity(self) -> str | None:
+        """Who draws the pixel observations: the GL vendor, renderer and version
+        (``"Mesa/X.org / llvmpipe (…) / 4.5 …"``), part of a pixel result's identity; ``None`` in
+        state mode."""
+        if self.obs_mode != "pixels":
+            return None
+        return self._pixel_observer().gl_identity()
+
     def _pixel_observer(self) -> "_native.NativePixels":
         if self._pixels is None:
             raise RuntimeError("this PushEnv was closed: its pixel renderer is gone; make a new env")

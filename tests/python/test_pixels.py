@@ -126,7 +126,9 @@ assert len(shown) == len(replayed) - 1 and shown == replayed[:-1], (len(shown), 
 # Seed 1000 under each condition (episodes 0, 3, 6): friction leaves the first picture as it is
 # (the same state, seen nominally), the camera shift moves it (each episode has its own view).
 assert frames_first[3][0] == frames_first[0][0] and frames_first[6][0] != frames_first[0][0]
-print(json.dumps({"ok": True, "observation": first["provenance"]["observation"],
+assert env.renderer_identity == first["provenance"]["renderer"], (env.renderer_identity, first["provenance"])
+assert pushbench.PushEnv().renderer_identity is None
+print(json.dumps({"ok": True, "observation": first["provenance"]["observation"], "renderer": first["provenance"]["renderer"],
                   "episodes": sum(c["episodes"] for c in first["conditions"])}))
 """
 
@@ -135,3 +137,4 @@ def test_a_pixel_policy_is_evaluated_on_the_env_s_own_pixel_observations(tmp_pat
     status = run_rendering_child(EVAL_CHILD, str(tmp_path / "a"), str(tmp_path / "b"))
     assert status["observation"] == "pixels 32x32, 2 frames stacked, and proprioception"
     assert status["episodes"] == 9
+    assert len(status["renderer"].split(" / ")) == 3, status["renderer"]  # vendor / renderer / version

@@ -160,6 +160,8 @@ pub fn evaluate_batched(
         }
         None => None,
     };
+    let renderer_identity =
+        renderer.as_mut().map(|(r, _)| r.gl_identity().unwrap_or_else(|| "unknown".into()));
 
     while done < total {
         if opts.cancel.load(Ordering::SeqCst) {
@@ -324,7 +326,13 @@ pub fn evaluate_batched(
     } else {
         (None, None)
     };
-    finish_report(panel, accumulators, done, policy.name().to_string(), opts.actions, gamma, source)
+    let mut report =
+        finish_report(panel, accumulators, done, policy.name().to_string(), opts.actions, gamma, source)?;
+    if let Some(identity) = renderer_identity {
+        // Images are part of what the policy was scored on: who drew them is part of the result.
+        report.provenance.insert("renderer".into(), identity);
+    }
+    Ok(report)
 }
 
 /// Advances every running episode by its action; ended ones (waiting for values) are skipped.

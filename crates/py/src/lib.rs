@@ -411,6 +411,11 @@ impl NativePixels {
         })
     }
 
+    /// Who draws the frames: the GL vendor, renderer and version (`None` if unreadable).
+    fn gl_identity(&mut self) -> PyResult<Option<String>> {
+        guarded("gl_identity", || Ok(self.observer.gl_identity()))
+    }
+
     /// The stacked observation after a step of `env`.
     fn observe<'py>(&mut self, py: Python<'py>, env: &NativeEnv) -> PyResult<Bound<'py, PyBytes>> {
         guarded("pixels observe", || {

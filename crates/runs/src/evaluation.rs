@@ -706,6 +706,11 @@ fn run(
             return Err(RunsError::EvalIncomplete { out: out.clone(), source });
         }
     };
+    // What the evaluator itself recorded (the renderer of a pixel policy's images) beside the
+    // caller's provenance, which wins on a shared key.
+    for (key, value) in std::mem::take(&mut report.provenance) {
+        provenance.entry(key).or_insert(value);
+    }
     report.provenance = provenance;
     eval::output::write_report(out, &report)?;
     if opts.videos > 0

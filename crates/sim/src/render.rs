@@ -132,6 +132,16 @@ impl FrameRenderer {
         &self.view
     }
 
+    /// Who draws the frames: the GL context's vendor, renderer and version strings
+    /// (`Mesa / llvmpipe (LLVM …) / 4.5 …`), part of an image result's identity (another renderer
+    /// may round differently). Draws one frame first, so the context is current. `None` when
+    /// the GL library or its strings cannot be read.
+    pub fn gl_identity(&mut self) -> Option<String> {
+        self.renderer.sync_data(&mut self.visual).ok()?;
+        self.renderer.render().ok()?;
+        gl_strings()
+    }
+
     /// The largest frame `sim`'s scene can render: its offscreen buffer (width, height).
     pub fn max_size(sim: &Sim) -> (usize, usize) {
         let global = &sim.data.model().vis().global;
@@ -181,4 +191,37 @@ impl FrameRenderer {
         self.renderer.render().map_err(|e| SimError::Render(e.to_string()))?;
         self.renderer.rgb_flat().ok_or_else(|| SimError::Render("the renderer produced no RGB frame".into()))
     }
+}
+
+/// `glGetString` of the current context's vendor, renderer and version, joined by " / ".
+fn gl_strings() -> Option<String> {
+    type GetString = unsafe extern "C" fn(u32) -> *const std::ffi::c_char;
+    const NAMES: [u32; 3] = [0x1F00, 0x1F01, 0x1F02]; // GL_VENDOR, GL_RENDERER, GL_VERSION
+    let get = ["libOpenGL.so.0", "libGL.so.1"].into_iter().find_map(|lib| {
+        let lib = std::ffi::CString::new(lib).ok()?;
+        // SAFETY: dlopen and dlsym with NUL-terminated names; a null result is checked. The
+        // library stays loaded (no dlclose): GL was loaded by the renderer already.
+        let symbol = unsafe {
+            let handle = libc::dlopen(lib.as_ptr(), libc::RTLD_NOW | libc::RTLD_NOLOAD);
+            let handle = if handle.is_null() { libc::dlopen(lib.as_ptr(), libc::RTLD_NOW) } else { handle };
+            if handle.is_null() {
+                return None;
+            }
+            libc::dlsym(handle, c"glGetString".as_ptr())
+        };
+        // SAFETY: `glGetString` has this signature in every GL.
+        (!symbol.is_null())
+            .then(|| unsafe { std::mem::transmute::<*mut std::ffi::c_void, GetString>(symbol) })
+    })?;
+    let strings: Option<Vec<String>> = NAMES
+        .iter()
+        .map(|&name| {
+            // SAFETY: called with the renderer's context current (after a frame); a null
+            // result (no context) is checked; the string is NUL-terminated and owned by GL.
+            let text = unsafe { get(name) };
+            (!text.is_null())
+                .then(|| unsafe { std::ffi::CStr::from_ptr(text) }.to_string_lossy().into_owned())
+        })
+        .collect();
+    Some(strings?.join(" / "))
 }

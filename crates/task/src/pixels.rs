@@ -135,6 +135,11 @@ impl PixelObserver {
         self.stack.config
     }
 
+    /// Who draws its frames ([`FrameRenderer::gl_identity`]).
+    pub fn gl_identity(&mut self) -> Option<String> {
+        self.renderer.gl_identity()
+    }
+
     /// The first stacked observation of an episode `env` was just reset to: its frame in every
     /// slot.
     pub fn reset(&mut self, env: &mut PushEnv) -> Result<&[u8], TaskError> {

@@ -214,3 +214,14 @@ fn proprioception_is_the_grippers_own_fields() {
     let nominal = e.reset(3, &Condition::nominal()).unwrap();
     assert_eq!(proprioception(&nominal), p, "a camera offset does not reach it");
 }
+
+/// The renderer names itself (vendor / renderer / version), for an image result's identity.
+#[test]
+fn the_renderer_names_its_gl_vendor_renderer_and_version() {
+    let e = env();
+    let Some(mut r) = renderer(&e, "the_renderer_names_its_gl_vendor_renderer_and_version") else { return };
+    let identity = r.gl_identity().expect("GL strings of a current context");
+    let parts: Vec<&str> = identity.split(" / ").collect();
+    assert!(parts.len() == 3 && parts.iter().all(|p| !p.trim().is_empty()), "{identity}");
+    eprintln!("renderer: {identity}");
+}
