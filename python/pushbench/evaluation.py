@@ -236,8 +236,9 @@ def evaluate(
             then ``PushEnv(obs_mode="pixels")``'s ``Dict`` batched, ``{"pixels": (n, H, W, 3k)
             uint8, "state": (n, 9) float32}``, each episode's last ``frame_stack`` frames of
             ``pixel_height × pixel_width`` through its actual camera and its proprioception
-            (needs EGL). The audit log records the state transitions, which the frames are a
-            function of.
+            (needs EGL). Each audit record adds ``pixels_hash`` and ``next_pixels_hash``, the
+            hash of the frames shown at s and s'; ``provenance["renderer"]`` names the GL
+            renderer that drew them.
 
     Returns:
         metrics.json as a dict.

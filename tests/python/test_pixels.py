@@ -127,6 +127,23 @@ assert len(shown) == len(replayed) - 1 and shown == replayed[:-1], (len(shown), 
 # (the same state, seen nominally), the camera shift moves it (each episode has its own view).
 assert frames_first[3][0] == frames_first[0][0] and frames_first[6][0] != frames_first[0][0]
 assert env.renderer_identity == first["provenance"]["renderer"], (env.renderer_identity, first["provenance"])
+
+# The audit log names the frames each transition was shown (FNV-1a of the stacked bytes) beside
+# the state's obs_hash, which still replays the episode.
+from mcap.reader import make_reader
+
+def fnv1a(data):
+    h = 0xcbf29ce484222325
+    for b in data:
+        h = ((h ^ b) * 0x100000001b3) & 0xFFFFFFFFFFFFFFFF
+    return f"{h:016x}"
+
+with open(sys.argv[1] + "/audit.mcap", "rb") as f:
+    records = [json.loads(m.data) for _, c, m in make_reader(f).iter_messages() if c.topic == "/transitions"]
+episode0 = sorted((r for r in records if r["episode"] == 0), key=lambda r: r["step"])
+assert [r["pixels_hash"] for r in episode0] == [fnv1a(b) for b in replayed[:-1]]
+assert [r["next_pixels_hash"] for r in episode0] == [fnv1a(b) for b in replayed[1:]]
+assert all(len(r["obs_hash"]) == 16 for r in records) and len(records) == sum(c["transitions"] for c in first["conditions"])
 assert pushbench.PushEnv().renderer_identity is None
 print(json.dumps({"ok": True, "observation": first["provenance"]["observation"], "renderer": first["provenance"]["renderer"],
                   "episodes": sum(c["episodes"] for c in first["conditions"])}))

@@ -117,6 +117,15 @@ pub struct TransitionRecord {
     /// distribution at the taken action, whose mean is `online_q` (absent otherwise).
     #[serde(default, skip_serializing_if = "Option::is_none", with = "json_f64_opt")]
     pub value_std: Option<f64>,
+    /// A pixel policy's evaluation: the FNV-1a hash (`gym::stable_hash`, 16 hex digits) of the
+    /// stacked frames it was shown at `s` (absent otherwise). `obs_hash` stays the state's, so
+    /// the log still replays from its seed, condition and actions; the frames are a function of
+    /// that state, the condition and the renderer (`provenance.renderer`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pixels_hash: Option<String>,
+    /// The same for `s'`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub next_pixels_hash: Option<String>,
 }
 
 impl TransitionRecord {
@@ -155,6 +164,7 @@ impl TransitionRecord {
         OptionalFields {
             prioritized: self.priority.is_some() || self.importance_weight.is_some(),
             value_spread: self.value_std.is_some(),
+            pixels: self.pixels_hash.is_some() || self.next_pixels_hash.is_some(),
         }
     }
 
@@ -201,15 +211,19 @@ pub struct OptionalFields {
     pub prioritized: bool,
     /// `value_std` (evaluations of distributional values).
     pub value_spread: bool,
+    /// `pixels_hash` and `next_pixels_hash` (evaluations of pixel policies).
+    pub pixels: bool,
 }
 
 impl OptionalFields {
     /// No optional field.
-    pub const NONE: Self = Self { prioritized: false, value_spread: false };
+    pub const NONE: Self = Self { prioritized: false, value_spread: false, pixels: false };
 
     /// Whether every field `other` holds is declared here.
     pub fn covers(self, other: Self) -> bool {
-        (self.prioritized || !other.prioritized) && (self.value_spread || !other.value_spread)
+        (self.prioritized || !other.prioritized)
+            && (self.value_spread || !other.value_spread)
+            && (self.pixels || !other.pixels)
     }
 
     /// The JSON names of the declared fields, in record order.
@@ -220,6 +234,9 @@ impl OptionalFields {
         }
         if self.value_spread {
             names.push("value_std");
+        }
+        if self.pixels {
+            names.extend(["pixels_hash", "next_pixels_hash"]);
         }
         names
     }

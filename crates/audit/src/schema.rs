@@ -131,11 +131,20 @@ pub fn transition_json_schema_with(optional: OptionalFields) -> Value {
             "value_std",
             "Distributional values: the standard deviation of the predicted return at the taken action (its mean is online_q).",
         ),
+        (
+            "pixels_hash",
+            "A pixel policy's evaluation: FNV-1a hash (16 hex digits) of the stacked frames it was shown at s; obs_hash stays the state's.",
+        ),
+        ("next_pixels_hash", "The same for s'."),
     ];
     for name in optional.names() {
         let (_, text) =
             described.iter().find(|(n, _)| *n == name).expect("every optional field is described");
-        properties[name] = number(text);
+        properties[name] = if name.ends_with("_hash") {
+            json!({"type": "string", "pattern": "^[0-9a-f]{16}$", "description": text})
+        } else {
+            number(text)
+        };
     }
     let required: Vec<Value> = crate::TransitionRecord::FIELD_NAMES.iter().map(|&f| Value::from(f)).collect();
     json!({

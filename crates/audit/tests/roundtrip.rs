@@ -284,13 +284,15 @@ fn the_same_records_give_the_same_compressed_bytes() {
 /// written before they existed, and a writer refuses a record holding an undeclared one.
 #[test]
 fn optional_fields_are_declared_by_the_schema_that_holds_them() {
-    let all = audit::OptionalFields { prioritized: true, value_spread: true };
+    let all = audit::OptionalFields { prioritized: true, value_spread: true, pixels: true };
     let schema = audit::transition_json_schema_with(all);
     let props: Vec<&str> = schema["properties"].as_object().unwrap().keys().map(String::as_str).collect();
     let mut rec = valued_record(3);
     rec.priority = Some(0.25);
     rec.importance_weight = Some(0.5);
     rec.value_std = Some(0.125);
+    rec.pixels_hash = Some(format!("{:016x}", 0x0123_4567_89ab_cdefu64));
+    rec.next_pixels_hash = Some(format!("{:016x}", 0xfedc_ba98_7654_3210u64));
     assert_eq!(rec.optional_fields(), all);
     let value = serde_json::to_value(&rec).unwrap();
     let keys: Vec<&str> = value.as_object().unwrap().keys().map(String::as_str).collect();
@@ -309,7 +311,7 @@ fn optional_fields_are_declared_by_the_schema_that_holds_them() {
     w.finish().unwrap();
     assert_eq!(read_audit(&path).unwrap().transitions, vec![rec.clone()]);
     let path = temp_path("undeclared");
-    let only_per = audit::OptionalFields { prioritized: true, value_spread: false };
+    let only_per = audit::OptionalFields { prioritized: true, value_spread: false, pixels: false };
     let mut w = AuditWriter::create_declaring(&path, &metadata(), only_per).unwrap();
     let err = w.write_transition(&rec, 0).unwrap_err();
     assert!(

@@ -116,6 +116,8 @@ struct Live {
     end: Option<task::EndReason>,
     /// Its stacked frames, when the policy observes pixels.
     frames: Option<FrameStack>,
+    /// The hash of each stacked observation so far (at reset, then after each step).
+    pixel_hashes: Vec<u64>,
 }
 
 /// Runs every episode of `panel` with a batch policy; `on_episode` sees each finished episode
@@ -177,10 +179,11 @@ pub fn evaluate_batched(
             let seed = panel.seeds[s];
             let obs = env.reset(seed, &panel.conditions[c])?;
             let start = poses(&env);
+            let mut pixel_hashes = Vec::new();
             let frames = match &mut renderer {
                 Some((r, config)) => {
                     let mut stack = FrameStack::new(*config);
-                    stack.start(env.render(r)?);
+                    pixel_hashes.push(gym::stable_hash(stack.start(env.render(r)?)));
                     Some(stack)
                 }
                 None => None,
@@ -197,6 +200,7 @@ pub fn evaluate_batched(
                 actions: Vec::new(),
                 end: None,
                 frames,
+                pixel_hashes,
             });
             next_id += 1;
         }
@@ -266,7 +270,7 @@ pub fn evaluate_batched(
             for (l, _) in live.iter_mut().zip(&stepping).filter(|(_, s)| **s) {
                 let frame = l.env.render(r)?;
                 if let Some(stack) = &mut l.frames {
-                    stack.push(frame);
+                    l.pixel_hashes.push(gym::stable_hash(stack.push(frame)));
                 }
             }
         }
@@ -299,6 +303,11 @@ pub fn evaluate_batched(
                 (true, Some(dim)) => {
                     let critic_values = policy_critic_values(&l.q_rows, &l.actions, steps, width, dim);
                     attach_critic_values(&mut l.transitions, critic_values, batch.gamma);
+                }
+            }
+            if l.frames.is_some() {
+                for (t, tr) in l.transitions.iter_mut().enumerate() {
+                    tr.pixels_hash = Some([l.pixel_hashes[t], l.pixel_hashes[t + 1]]);
                 }
             }
             let ep = Episode {

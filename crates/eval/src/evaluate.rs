@@ -222,6 +222,10 @@ pub struct EvalTransition {
     pub values: Option<TransitionValues>,
     /// Poses after the step.
     pub poses: Poses,
+    /// A pixel policy's: [`gym::stable_hash`] of the stacked frames it was shown at `s` and at
+    /// `s'` (the batched evaluator with pixels).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pixels_hash: Option<[u64; 2]>,
 }
 
 impl EvalTransition {
@@ -238,6 +242,7 @@ impl EvalTransition {
             truncated: step.truncated,
             values: None,
             poses: poses(env),
+            pixels_hash: None,
         }
     }
 }

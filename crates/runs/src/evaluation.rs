@@ -349,6 +349,8 @@ fn record(
         priority: None,
         importance_weight: None,
         value_std: v.and_then(|v| v.value_std),
+        pixels_hash: t.pixels_hash.map(|[h, _]| format!("{h:016x}")),
+        next_pixels_hash: t.pixels_hash.map(|[_, h]| format!("{h:016x}")),
     }
 }
 
@@ -660,7 +662,8 @@ fn run(
         // Used only for transitions that carry values, i.e. when the policy returned Q.
         Player::Batched(r) => (Some(r.batch.gamma), Some(eval::BATCH_BOOTSTRAP_SOURCE.to_string()), false),
     };
-    let optional = audit::OptionalFields { prioritized: false, value_spread: spread };
+    let pixels = matches!(&player, Player::Batched(r) if r.batch.pixels.is_some());
+    let optional = audit::OptionalFields { prioritized: false, value_spread: spread, pixels };
     let mut writer = if opts.audit {
         Some(audit::AuditWriter::create_declaring(&audit_path, &meta, optional)?)
     } else {

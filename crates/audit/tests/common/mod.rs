@@ -84,6 +84,8 @@ pub fn valued_record(i: u64) -> TransitionRecord {
         priority: None,
         importance_weight: None,
         value_std: None,
+        pixels_hash: None,
+        next_pixels_hash: None,
     }
 }
 

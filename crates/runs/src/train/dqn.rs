@@ -90,6 +90,8 @@ fn replay_records(
                 priority: view.priorities.map(|p| f64::from(p[i])),
                 importance_weight: view.importance_weights.map(|w| f64::from(w[i])),
                 value_std: None,
+                pixels_hash: None,
+                next_pixels_hash: None,
             }
         })
         .collect()
@@ -229,7 +231,7 @@ impl TrainingRun for DqnRun {
                             meta.insert("source".to_string(), "sampled replay minibatches".to_string());
                             let optional = audit::OptionalFields {
                                 prioritized: config.replay.kind == agent::ReplayKind::Prioritized,
-                                value_spread: false,
+                                ..audit::OptionalFields::NONE
                             };
                             *audit_log =
                                 Some(audit::AuditWriter::create_declaring(&*audit_path, &meta, optional)?);
