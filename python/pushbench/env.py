@@ -19,6 +19,7 @@ run seeded once is reproducible from then on.
 
 from __future__ import annotations
 
+import importlib.util
 from typing import Any
 
 import gymnasium
@@ -53,6 +54,22 @@ def observation_space() -> spaces.Box:
         elif name in ("grip_load", "finger_gap"):
             low[window] = 0.0
     return spaces.Box(low, high, dtype=np.float32)
+
+
+_GL_PREPARED = False
+
+
+def prepare_gl() -> None:
+    """Readies the process for an EGL context: if torch is installed, imports ``torch._dynamo``
+    first, once. Why: Mesa's software EGL (llvmpipe, Mesa 22) loaded into a process before
+    torch's dynamo segfaults that process later, when torch builds its first optimizer (torch
+    2.x); loaded after it, both work. Called before every renderer this package makes."""
+    global _GL_PREPARED
+    if _GL_PREPARED:
+        return
+    _GL_PREPARED = True
+    if importlib.util.find_spec("torch") is not None:
+        import torch._dynamo  # noqa: F401
 
 
 PIXEL_DEFAULTS = {"pixel_width": 64, "pixel_height": 64, "frame_stack": 3}
@@ -237,6 +254,7 @@ class PushEnv(gymnasium.Env):
         self._pixels = None
         if obs_mode == "pixels":
             self._pixel_shape = (int(pixel_height), int(pixel_width), 3 * int(frame_stack))
+            prepare_gl()
             self._pixels = _native.NativePixels(self._native, int(pixel_width), int(pixel_height), int(frame_stack))
             self._proprio = proprio_indices()
             self.observation_space = pixel_observation_space(int(pixel_width), int(pixel_height), int(frame_stack))
@@ -300,6 +318,7 @@ class PushEnv(gymnasium.Env):
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
+            prepare_gl()
             self._renderer = _native.NativeRenderer(self._native, RENDER_WIDTH, RENDER_HEIGHT)
         rgb = self._renderer.render(self._native)
         return np.frombuffer(rgb, dtype=np.uint8).reshape(RENDER_HEIGHT, RENDER_WIDTH, 3)

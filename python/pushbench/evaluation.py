@@ -267,9 +267,11 @@ def evaluate(
             raise TypeError(f"{field} must be an integer, got {type(value).__name__} {value!r}")
         if value < least:
             raise ValueError(f"{field} must be at least {least}, got {value}")
-    from .env import check_pixel_options
+    from .env import check_pixel_options, prepare_gl
 
     check_pixel_options(obs_mode, pixel_width, pixel_height, frame_stack)
+    if obs_mode == "pixels":
+        prepare_gl()
     pixels = (int(pixel_width), int(pixel_height), int(frame_stack)) if obs_mode == "pixels" else None
     action_dim = _native.action_dim(action_set)
     if action_dim is None:

@@ -1,8 +1,9 @@
 """Runs a rendering script in a child process and reads its last line of JSON.
 
-Why a child: Mesa's EGL loaded into a process before torch builds its first optimizer crashed
-that process (a segfault inside torch.optim.Adam, torch 2.15), and the SB3 tests share the
-pytest process. A script that cannot make a GL context prints ``{"error": …}``: then the test
+Why a child: Mesa's EGL loaded into a process before torch's dynamo crashed that process when
+torch built its first optimizer (a segfault inside torch.optim.Adam, torch 2.15). The package now
+orders them (``pushbench.env.prepare_gl``, pinned by test_pixels.py's SB3 test), but a test that
+loads EGL still runs apart, so the pytest process the SB3 tests share never depends on it. A script that cannot make a GL context prints ``{"error": …}``: then the test
 FAILS, unless PUSHBENCH_ALLOW_NO_EGL=1 turns it into a skip (a missing renderer must be a
 decision, not an accident).
 """

@@ -155,3 +155,27 @@ def test_a_pixel_policy_is_evaluated_on_the_env_s_own_pixel_observations(tmp_pat
     assert status["observation"] == "pixels 32x32, 2 frames stacked, and proprioception"
     assert status["episodes"] == 9
     assert len(status["renderer"].split(" / ")) == 3, status["renderer"]  # vendor / renderer / version
+
+
+SB3_CHILD = r"""
+import json
+import gymnasium
+import pushbench
+
+# The pixel env first, then SB3 building its optimizer: the order that segfaulted torch when
+# Mesa's EGL was loaded before torch's dynamo (pushbench.env.prepare_gl orders them).
+try:
+    env = gymnasium.make("pushbench/Push-v1", obs_mode="pixels", pixel_width=36, pixel_height=36, frame_stack=2)
+except RuntimeError as e:
+    print(json.dumps({"error": str(e)}))
+    raise SystemExit(0)
+from stable_baselines3 import DQN
+
+model = DQN("MultiInputPolicy", env, learning_starts=50, buffer_size=300, batch_size=8, seed=0, verbose=0)
+model.learn(120)
+print(json.dumps({"ok": True, "steps": model.num_timesteps}))
+"""
+
+
+def test_sb3_trains_on_pixels_in_the_process_that_made_the_pixel_env():
+    assert run_rendering_child(SB3_CHILD)["steps"] == 120
