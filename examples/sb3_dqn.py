@@ -1,6 +1,12 @@
 """SB3 DQN on pushbench/Push-v1 with the hyperparameters of configs/dqn.toml, scored on a panel.
 
     .venv/bin/python examples/sb3_dqn.py --seed 0 --steps 300000 --out sweeps/out/sb3-dqn/seed-0
+    .venv/bin/python examples/sb3_dqn.py --obs pixels --seed 0 --steps 300000 --out sweeps/out/sb3-dqn-pixels/seed-0
+
+``--obs pixels`` trains on ``PushEnv(obs_mode="pixels")`` (stacked 64 × 64 frames through the
+actual camera, and the proprioception) with SB3's ``MultiInputPolicy`` (its NatureCNN on the
+frames), and is evaluated on the same pixels; ``obs_scale`` then scales the proprioception's
+fields only.
 
 OUT becomes a run directory that `pushbench report` reads like one of its own (run.json,
 config.toml with the SB3 arguments as mapped, metrics.jsonl with the learning curve, model.zip)
@@ -32,6 +38,22 @@ import numpy as np
 import pushbench  # noqa: F401  (registers pushbench/Push-v1)
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
+
+
+class ScaleProprioception(gymnasium.ObservationWrapper):
+    """Multiplies the pixel observation's ``"state"`` (the proprioception) by the
+    ``obs_scale`` values of its fields; the frames pass unchanged."""
+
+    def __init__(self, env: gymnasium.Env, scale) -> None:
+        super().__init__(env)
+        self.scale = np.asarray(scale, dtype=np.float32)[pushbench.env.proprio_indices()]
+        box = env.observation_space["state"]
+        spaces = dict(env.observation_space.spaces)
+        spaces["state"] = gymnasium.spaces.Box(box.low * self.scale, box.high * self.scale, dtype=np.float32)
+        self.observation_space = gymnasium.spaces.Dict(spaces)
+
+    def observation(self, observation):
+        return {"pixels": observation["pixels"], "state": (observation["state"] * self.scale).astype(np.float32)}
 
 
 class ScaleObservation(gymnasium.ObservationWrapper):
@@ -114,7 +136,9 @@ def toml_text(values: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def recorded_config(config: dict, arguments: dict, steps: int, source: pathlib.Path, eval_every: int) -> str:
+def recorded_config(
+    config: dict, arguments: dict, steps: int, source: pathlib.Path, eval_every: int, obs: str = "state"
+) -> str:
     """config.toml of the run: the DQN(...) arguments exactly as passed (the lr schedule as its
     two ends), the input scaling and where they came from."""
     recorded = {k: v for k, v in arguments.items() if k not in ("learning_rate", "policy_kwargs")}
@@ -123,14 +147,16 @@ def recorded_config(config: dict, arguments: dict, steps: int, source: pathlib.P
         recorded["learning_rate_end"] = config["lr_end"]  # linear over the run
     return toml_text({
         "trainer": "stable-baselines3 DQN",
-        "policy": "MlpPolicy",
+        "policy": "MlpPolicy" if obs == "state" else "MultiInputPolicy",
+        "observation": obs,
         "config_source": str(source),
         "total_timesteps": steps,
         "eval_every": eval_every,
         **recorded,
         "net_arch": arguments["policy_kwargs"]["net_arch"],
         "adam_eps": arguments["policy_kwargs"]["optimizer_kwargs"]["eps"],
-        "observation_wrapper": "ScaleObservation(obs_scale)" if config.get("obs_scale") else "none",
+        "observation_wrapper": ("ScaleObservation(obs_scale)" if obs == "state" else "ScaleProprioception(obs_scale)")
+        if config.get("obs_scale") else "none",
         "obs_scale": config.get("obs_scale", []),
     })
 
@@ -138,26 +164,31 @@ def recorded_config(config: dict, arguments: dict, steps: int, source: pathlib.P
 def q_policy(model, scale):
     """``policy(obs, episode_ids)`` for pushbench.evaluate: the model's greedy actions and
     Q-values from one batched forward of ``model.q_net`` on the observations as the model sees
-    them (the wrapper's scaling, then SB3's own preprocessing)."""
+    them (the wrapper's scaling, then SB3's own preprocessing). A pixel observation is a dict:
+    its proprioception is scaled, its frames pass."""
     import torch
 
     def policy(obs, episode_ids):
-        seen = obs * scale if scale is not None else obs
+        if isinstance(obs, dict):
+            state = obs["state"] * scale if scale is not None else obs["state"]
+            seen = {"pixels": obs["pixels"], "state": state.astype(np.float32)}
+        else:
+            seen = (obs * scale if scale is not None else obs).astype(np.float32)
         with torch.no_grad():
-            tensor, _ = model.policy.obs_to_tensor(seen.astype(np.float32))
+            tensor, _ = model.policy.obs_to_tensor(seen)
             q = model.q_net(tensor).cpu().numpy().astype(np.float64)
         return q.argmax(axis=1), q
 
     return policy
 
 
-def tuning_success(model, scale, batch: int) -> float:
+def tuning_success(model, scale, batch: int, obs: str = "state") -> float:
     """Greedy success on the tuning panel (panels/tune.toml: nominal, seeds 2000..2049), played
     by pushbench's evaluator into a scratch directory."""
     with tempfile.TemporaryDirectory(prefix="sb3-curve-") as scratch:
         greedy = q_policy(model, scale)
         metrics = pushbench.evaluate(lambda o, i: greedy(o, i)[0], name="sb3 DQN (curve)", panel="tune",
-                                     out=scratch, batch_size=batch)
+                                     out=scratch, batch_size=batch, obs_mode=obs)
     (nominal,) = metrics["conditions"]
     return nominal["success_rate"]
 
@@ -171,6 +202,8 @@ def main() -> None:
     parser.add_argument("--panel", default="default", help="panel name or .toml path (default: default)")
     parser.add_argument("--eval-every", type=int, default=25_000,
                         help="env steps between learning-curve points on the tuning seeds (0: only at the end)")
+    parser.add_argument("--obs", choices=["state", "pixels"], default="state",
+                        help="the 21-value state (MlpPolicy) or stacked camera frames + proprioception (MultiInputPolicy)")
     parser.add_argument("--torch-threads", type=int, default=1,
                         help="torch intra-op threads (default 1: two seeds run side by side on 2 cores)")
     args = parser.parse_args()
@@ -185,12 +218,13 @@ def main() -> None:
     torch.set_num_threads(args.torch_threads)
     config = tomllib.loads(args.config.read_text())
     arguments = sb3_arguments(config)
-    env = gymnasium.make("pushbench/Push-v1")
+    env = gymnasium.make("pushbench/Push-v1", obs_mode=args.obs)
     scale = None
     if config.get("obs_scale"):
-        env = ScaleObservation(env, config["obs_scale"])
+        env = (ScaleObservation if args.obs == "state" else ScaleProprioception)(env, config["obs_scale"])
         scale = env.scale
-    model = DQN("MlpPolicy", env, seed=args.seed, verbose=0, **arguments)
+    policy_kind = "MlpPolicy" if args.obs == "state" else "MultiInputPolicy"
+    model = DQN(policy_kind, env, seed=args.seed, verbose=0, **arguments)
 
     curve: list[tuple[int, float]] = []
     curve_seconds = 0.0
@@ -202,7 +236,7 @@ def main() -> None:
             nonlocal curve_seconds
             if args.eval_every and self.num_timesteps % args.eval_every == 0:
                 started = time.perf_counter()
-                curve.append((self.num_timesteps, tuning_success(self.model, scale, 1024)))
+                curve.append((self.num_timesteps, tuning_success(self.model, scale, 1024, args.obs)))
                 curve_seconds += time.perf_counter() - started
                 print(f"step {self.num_timesteps:>7}: greedy success {curve[-1][1]:.2f} on the tuning seeds", flush=True)
             return True
@@ -212,15 +246,15 @@ def main() -> None:
     train_seconds = time.perf_counter() - started - curve_seconds
     if not curve or curve[-1][0] != model.num_timesteps:
         started = time.perf_counter()
-        curve.append((model.num_timesteps, tuning_success(model, scale, 1024)))
+        curve.append((model.num_timesteps, tuning_success(model, scale, 1024, args.obs)))
         curve_seconds += time.perf_counter() - started
     args.out.mkdir(parents=True, exist_ok=True)
     model.save(args.out / "model.zip")
-    trainer = f"stable-baselines3 {stable_baselines3.__version__} DQN"
+    trainer = f"stable-baselines3 {stable_baselines3.__version__} DQN" + (" (pixels)" if args.obs == "pixels" else "")
     source = args.config.relative_to(REPO) if args.config.is_relative_to(REPO) else args.config
     pushbench.record_run(
-        args.out, variant="sb3-dqn", seed=args.seed, trainer=trainer,
-        config_toml=recorded_config(config, arguments, args.steps, source, args.eval_every),
+        args.out, variant="sb3-dqn" if args.obs == "state" else "sb3-dqn-pixels", seed=args.seed, trainer=trainer,
+        config_toml=recorded_config(config, arguments, args.steps, source, args.eval_every, args.obs),
         curve=curve,
     )
     print(f"trained {model.num_timesteps} steps in {train_seconds:.1f} s ({model.num_timesteps / train_seconds:.0f} "
@@ -229,8 +263,8 @@ def main() -> None:
 
     started = time.perf_counter()
     metrics = pushbench.evaluate(
-        q_policy(model, scale), name=f"sb3 DQN, seed {args.seed}", panel=args.panel,
-        out=args.out / "eval", gamma=model.gamma,
+        q_policy(model, scale), name=f"sb3 DQN{' (pixels)' if args.obs == 'pixels' else ''}, seed {args.seed}",
+        panel=args.panel, out=args.out / "eval", gamma=model.gamma, obs_mode=args.obs,
     )
     eval_seconds = time.perf_counter() - started
     for c in metrics["conditions"]:

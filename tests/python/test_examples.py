@@ -2,6 +2,7 @@
 
 import importlib.util
 import json
+import os
 import subprocess
 import sys
 import tomllib
@@ -34,6 +35,29 @@ def test_sb3_dqn_example_trains_records_and_evaluates_a_run(repo, tmp_path):
     assert metrics["complete"] and metrics["panel"] == "smoke"
     assert metrics["gamma"] == dqn["gamma"] and metrics["bootstrap_source"] == "policy"
     assert metrics["provenance"]["policy"] == "sb3 DQN, seed 3"
+
+
+def test_sb3_dqn_example_trains_and_evaluates_on_pixels(repo, tmp_path):
+    """``--obs pixels``: SB3's MultiInputPolicy on stacked frames and proprioception, scored by
+    pushbench's evaluator on the same pixels (needs EGL, as every image test)."""
+    result = subprocess.run(
+        [sys.executable, "examples/sb3_dqn.py", "--obs", "pixels", "--steps", "300", "--eval-every", "0",
+         "--seed", "1", "--panel", "smoke", "--out", str(tmp_path)],
+        cwd=repo, capture_output=True, text=True, timeout=300,
+    )
+    if result.returncode != 0 and "EGL" in result.stderr and os.environ.get("PUSHBENCH_ALLOW_NO_EGL") == "1":
+        pytest.skip("no EGL (PUSHBENCH_ALLOW_NO_EGL=1)")
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "evaluated on panel smoke (9 episodes) in" in result.stdout
+    config = tomllib.loads((tmp_path / "config.toml").read_text())
+    assert config["policy"] == "MultiInputPolicy" and config["observation"] == "pixels"
+    assert config["observation_wrapper"] == "ScaleProprioception(obs_scale)"
+    meta = json.loads((tmp_path / "run.json").read_text())
+    assert meta["trainer"].endswith(" DQN (pixels)")
+    metrics = json.loads((tmp_path / "eval" / "metrics.json").read_text())
+    assert metrics["complete"] and metrics["bootstrap_source"] == "policy"
+    assert metrics["provenance"]["observation"].startswith("pixels 64x64, 3 frames")
+    assert len(metrics["provenance"]["renderer"].split(" / ")) == 3
 
 
 def test_cleanrl_dqn_example_runs_on_the_vector_env(repo):
