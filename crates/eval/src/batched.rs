@@ -27,6 +27,13 @@
 //! no smoothing noise and no entropy term (bootstrap source `"policy"` again). The final
 //! observation's extra round supplies the last `B` and its action, which is not stepped.
 
+//!
+//! A policy that observes pixels ([`BatchOptions::pixels`]) is shown, beside each row's state,
+//! the episode's last frames through its own condition's camera and light, stacked
+//! (`task::pixels`). One renderer draws every live episode on the calling thread (an EGL context
+//! stays on the thread that made it; the physics still steps on the worker threads); each
+//! transition keeps the hash of the frames shown at `s` and `s'`.
+
 use std::collections::BTreeMap;
 use std::sync::atomic::Ordering;
 
