@@ -420,23 +420,26 @@ mod tests {
         };
         let alone = run();
         for helpers in [1, 2] {
-            let crew = Crew::new();
+            // A fresh crew each time (a released crew's helpers stop at once), repeated until the
+            // helpers did take parts: on a loaded machine they may not be scheduled in time.
             let mut helped = 0;
-            for _ in 0..20 {
+            for _ in 0..200 {
+                let crew = Crew::new();
                 let shared = std::thread::scope(|scope| {
                     let _release = crew.release_on_drop();
                     for _ in 0..helpers {
                         scope.spawn(|| crew.help());
                     }
+                    std::thread::sleep(std::time::Duration::from_millis(2)); // let them start
                     crew.lead(run)
                 });
                 assert!(shared == alone, "{helpers} helper(s) changed the bytes");
-                helped = crew.parts_helped();
+                helped += crew.parts_helped();
                 if helped > 0 {
                     break;
                 }
             }
-            assert!(helped > 0, "{helpers} helper(s) took no part: the test proved nothing");
+            assert!(helped > 0, "{helpers} helper(s) took no part in 200 tries: the test proved nothing");
         }
     }
 
