@@ -49,6 +49,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from . import _native
+from .env import check_pixel_options, prepare_gl, proprio_indices
 
 __all__ = ["evaluate", "record_run"]
 
@@ -75,20 +76,12 @@ def _check_callable(policy: Any) -> None:
         ) from None
 
 
-_PROPRIO = None
-
-
 def _seen(obs: np.ndarray, pixels: np.ndarray | None):
     """What the policy observes: the state rows, or with pixels the ``Dict`` observation of
     ``PushEnv(obs_mode="pixels")``, ``{"pixels": (n, H, W, 3k) uint8, "state": (n, 9)}``."""
-    global _PROPRIO
     if pixels is None:
         return obs
-    if _PROPRIO is None:
-        from .env import proprio_indices
-
-        _PROPRIO = proprio_indices()
-    return {"pixels": pixels, "state": np.ascontiguousarray(obs[:, _PROPRIO])}
+    return {"pixels": pixels, "state": np.ascontiguousarray(obs[:, proprio_indices()])}
 
 
 def _answer(policy: Callable, obs: np.ndarray, ids: np.ndarray, pixels: np.ndarray | None = None):
@@ -267,8 +260,6 @@ def evaluate(
             raise TypeError(f"{field} must be an integer, got {type(value).__name__} {value!r}")
         if value < least:
             raise ValueError(f"{field} must be at least {least}, got {value}")
-    from .env import check_pixel_options, prepare_gl
-
     check_pixel_options(obs_mode, pixel_width, pixel_height, frame_stack)
     if obs_mode == "pixels":
         prepare_gl()

@@ -14,21 +14,26 @@ import pushbench
 PUBLISHED = "results/collector/runs/collector-pipelined/seed-0"
 
 
+def rust_and_python_metrics(repo, pushbench_bin, tmp_path, checkpoint, policy, name):
+    """metrics.json of `pushbench eval --checkpoint` and of `pushbench.evaluate(policy)` on the
+    smoke panel."""
+    rust_dir = tmp_path / "rust"
+    subprocess.run(
+        [pushbench_bin, "eval", "--checkpoint", checkpoint, "--panel", "panels/smoke.toml", "--out", rust_dir],
+        cwd=repo, check=True, capture_output=True,
+    )
+    py = pushbench.evaluate(
+        policy, name=name, panel="smoke", out=tmp_path / "py", gamma=policy.gamma, action_set=policy.action_set,
+    )
+    return json.loads((rust_dir / "metrics.json").read_text()), py
+
+
 def test_a_published_checkpoint_scores_in_python_as_pushbench_eval_scores_it(repo, pushbench_bin, tmp_path):
     policy = pushbench.load_policy(repo / PUBLISHED)
     sidecar = json.loads((repo / PUBLISHED / "checkpoints" / "step-000300000.json").read_text())
     assert (policy.sha256, policy.step, policy.seed) == (sidecar["sha256"], 300000, 0)
     assert (policy.action_set, policy.gamma) == ("planar-9", 0.95)
-    rust_dir = tmp_path / "rust"
-    subprocess.run(
-        [pushbench_bin, "eval", "--checkpoint", PUBLISHED, "--panel", "panels/smoke.toml", "--out", rust_dir],
-        cwd=repo, check=True, capture_output=True,
-    )
-    py = pushbench.evaluate(
-        policy, name="published DQN seed 0", panel="smoke", out=tmp_path / "py",
-        gamma=policy.gamma, action_set=policy.action_set,
-    )
-    rust = json.loads((rust_dir / "metrics.json").read_text())
+    rust, py = rust_and_python_metrics(repo, pushbench_bin, tmp_path, PUBLISHED, policy, "published DQN seed 0")
     assert [c["condition"] for c in py["conditions"]] == [c["condition"] for c in rust["conditions"]]
     for p, r in zip(py["conditions"], rust["conditions"]):
         # The same actions (so the same episodes) and the same online Q; only the bootstrap
@@ -75,16 +80,7 @@ def test_a_published_actor_critic_scores_in_python_as_pushbench_eval_scores_it(r
     actions, q = policy(obs, np.arange(4, dtype=np.uint64))
     assert actions.shape == (4, 2) and actions.dtype == np.float32 and np.abs(actions).max() <= 1.0
     assert q.shape == (4, 2), "TD3's twin critics"
-    rust_dir = tmp_path / "rust"
-    subprocess.run(
-        [pushbench_bin, "eval", "--checkpoint", TD3, "--panel", "panels/smoke.toml", "--out", rust_dir],
-        cwd=repo, check=True, capture_output=True,
-    )
-    py = pushbench.evaluate(
-        policy, name="published TD3 seed 0", panel="smoke", out=tmp_path / "py",
-        gamma=policy.gamma, action_set=policy.action_set,
-    )
-    rust = json.loads((rust_dir / "metrics.json").read_text())
+    rust, py = rust_and_python_metrics(repo, pushbench_bin, tmp_path, TD3, policy, "published TD3 seed 0")
     for p, r in zip(py["conditions"], rust["conditions"], strict=True):
         # The same actor's actions, so the same episodes; the critics' Q of them is the same.
         for key in ("condition", "episodes", "transitions", "successes", "return_mean", "mean_length", "end_reasons"):

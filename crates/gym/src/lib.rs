@@ -80,14 +80,6 @@ impl ActionSpace {
         self.check(action)?;
         action.index().ok_or_else(|| ActionError::Kind { space: self.to_string(), action: action.describe() })
     }
-
-    /// The values of a checked box action.
-    pub fn vector_of<'a>(&self, action: ActionRef<'a>) -> Result<&'a [f32], ActionError> {
-        self.check(action)?;
-        action
-            .vector()
-            .ok_or_else(|| ActionError::Kind { space: self.to_string(), action: action.describe() })
-    }
 }
 
 impl fmt::Display for ActionSpace {
@@ -130,14 +122,6 @@ impl<'a> ActionRef<'a> {
         match self {
             Self::Index(i) => format!("the action index {i}"),
             Self::Vector(v) => format!("the action vector {v:?}"),
-        }
-    }
-
-    /// An owned copy.
-    pub fn to_owned(self) -> Action {
-        match self {
-            Self::Index(i) => Action::Index(i),
-            Self::Vector(v) => Action::Vector(v.to_vec()),
         }
     }
 }
@@ -335,7 +319,7 @@ mod tests {
         let boxed = ActionSpace::Box { dim: 2, low: -1.0, high: 1.0 };
         assert_eq!(discrete.index_of(ActionRef::Index(2)), Ok(2));
         assert_eq!(discrete.check(ActionRef::Index(3)), Err(ActionError::OutOfRange { index: 3, n: 3 }));
-        assert_eq!(boxed.vector_of(ActionRef::Vector(&[0.5, 2.0])), Ok(&[0.5f32, 2.0][..]));
+        assert_eq!(boxed.check(ActionRef::Vector(&[0.5, 2.0])), Ok(()), "bounds are the env's to clip");
         assert_eq!(boxed.check(ActionRef::Vector(&[0.5])), Err(ActionError::Length { expected: 2, got: 1 }));
         let nan = boxed.check(ActionRef::Vector(&[0.5, f32::NAN])).unwrap_err();
         assert!(matches!(nan, ActionError::NonFinite { index: 1, .. }), "{nan}");
@@ -343,7 +327,7 @@ mod tests {
         assert_eq!(kind, "the action vector [0.5] does not belong to the action space Discrete(3)");
         let kind = boxed.index_of(ActionRef::Index(0)).unwrap_err().to_string();
         assert_eq!(kind, "the action index 0 does not belong to the action space Box(-1, 1, (2,))");
-        assert_eq!(Action::Vector(vec![1.0]).as_ref().to_owned(), Action::Vector(vec![1.0]));
+        assert_eq!(Action::Vector(vec![1.0]).as_ref(), ActionRef::Vector(&[1.0]));
         assert_eq!((discrete.size(), boxed.size()), (3, 2));
     }
 

@@ -57,7 +57,6 @@ pub struct FrameRenderer {
     visual: MjData<Box<MjModel>>,
     camera: usize,
     nominal: NominalLook,
-    view: View,
     width: usize,
     height: usize,
     object_half: [f64; 3],
@@ -97,7 +96,7 @@ impl FrameRenderer {
             .build(model)
             .map_err(|e| SimError::Render(e.to_string()))?;
         let object_half = model.geom_size()[sim.ids.object_geom];
-        Ok(Self { renderer, visual, camera, nominal, view: View::nominal(), width, height, object_half })
+        Ok(Self { renderer, visual, camera, nominal, width, height, object_half })
     }
 
     /// Frames from now on see `view` (the actual camera, the light); an invalid view is an
@@ -123,13 +122,7 @@ impl FrameRenderer {
         let headlight = &mut self.visual.model_vis_mut().headlight;
         headlight.diffuse = n.headlight_diffuse.map(|c| c * view.light_diffuse_scale as f32);
         headlight.ambient = n.headlight_ambient.map(|c| c * view.light_ambient_scale as f32);
-        self.view = *view;
         Ok(())
-    }
-
-    /// The view frames see.
-    pub fn view(&self) -> &View {
-        &self.view
     }
 
     /// Who draws the frames: the GL context's vendor, renderer and version strings

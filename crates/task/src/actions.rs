@@ -27,14 +27,14 @@ pub const fn box_delta(a: [f32; 2]) -> [f64; 2] {
 /// A `planar-box` action checked and clipped to [−1, 1]²: the values applied and whether any
 /// was outside the box. A wrong length or a NaN/infinite value is an error naming it.
 pub fn clip_to_box(action: &[f32]) -> Result<([f32; 2], bool), TaskError> {
-    let [x, y]: [f32; BOX_DIM] = action.try_into().map_err(|_| TaskError::ActionLength {
-        set: ActionSet::PlanarBox.name(),
-        expected: BOX_DIM,
-        got: action.len(),
+    let set = ActionSet::PlanarBox.name();
+    // The one action check (gym's), its errors named for this set.
+    ActionSet::PlanarBox.space().check(gym::ActionRef::Vector(action)).map_err(|e| match e {
+        gym::ActionError::Length { expected, got } => TaskError::ActionLength { set, expected, got },
+        gym::ActionError::NonFinite { index, value } => TaskError::NonFiniteAction { set, index, value },
+        other => TaskError::ActionKind { set, expected: "2 finite values", got: other.to_string() },
     })?;
-    if let Some((index, &value)) = action.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-        return Err(TaskError::NonFiniteAction { set: ActionSet::PlanarBox.name(), index, value });
-    }
+    let (x, y) = (action[0], action[1]); // checked: exactly BOX_DIM values
     let clipped = [x.clamp(-1.0, 1.0), y.clamp(-1.0, 1.0)];
     Ok((clipped, clipped != [x, y]))
 }

@@ -130,11 +130,6 @@ impl PixelObserver {
         Ok(Self { renderer, stack: FrameStack::new(config) })
     }
 
-    /// Its size and depth.
-    pub fn config(&self) -> PixelConfig {
-        self.stack.config
-    }
-
     /// Who draws its frames ([`FrameRenderer::gl_identity`]).
     pub fn gl_identity(&mut self) -> Option<String> {
         self.renderer.gl_identity()

@@ -42,14 +42,19 @@ use rand::Rng;
 
 /// `Ok` when `action` has `action_dim` finite values; else [`AgentError::Shape`] or
 /// [`AgentError::NonFiniteAction`] naming `what` (where the action was given).
+/// The check is [`gym::ActionSpace::check`] on the box `[−1, 1]^action_dim`.
 pub fn check_action(what: &str, action: &[f32], action_dim: usize) -> Result<(), AgentError> {
-    if action.len() != action_dim {
-        return Err(AgentError::shape(format!("{what} action"), action_dim, action.len()));
+    let space = gym::ActionSpace::Box { dim: action_dim, low: -1.0, high: 1.0 };
+    match space.check(gym::ActionRef::Vector(action)) {
+        Ok(()) => Ok(()),
+        Err(gym::ActionError::Length { expected, got }) => {
+            Err(AgentError::shape(format!("{what} action"), expected, got))
+        }
+        Err(gym::ActionError::NonFinite { index, value }) => {
+            Err(AgentError::NonFiniteAction { what: what.to_string(), index, value })
+        }
+        Err(other) => Err(AgentError::Env(other.into())),
     }
-    if let Some((index, &value)) = action.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-        return Err(AgentError::NonFiniteAction { what: what.to_string(), index, value });
-    }
-    Ok(())
 }
 
 /// One standard normal draw by Box–Muller (two uniforms per draw, the sine half discarded, so a
