@@ -135,6 +135,11 @@ impl<'a> TensorReader<'a> {
         Ok(self.view(name, Dtype::U8, Some(&[len]))?.data().to_vec())
     }
 
+    /// A `u8` vector of any length (its length is checked by whoever uses it).
+    pub fn u8_any(&self, name: &str) -> Result<Vec<u8>, AgentError> {
+        Ok(self.view(name, Dtype::U8, None)?.data().to_vec())
+    }
+
     /// Tensors named `prefix + t.name` with the shapes of `like`, in its order.
     pub fn named_like(&self, prefix: &str, like: &[NamedTensor]) -> Result<Vec<NamedTensor>, AgentError> {
         like.iter()

@@ -130,6 +130,19 @@ pub enum AgentError {
         /// Steps into the replayed episode where it diverged.
         step: usize,
     },
+    /// The environment's observations are not what the learner's config declares
+    /// (`observation = "pixels"` against a state environment, or another image size).
+    #[error("the learner expects observations of {learner}, the environment gives {env}")]
+    ObservationLayout {
+        /// The learner's layout, in words.
+        learner: String,
+        /// The environment's.
+        env: String,
+    },
+    /// An image observation that the replay cannot store as frames (a value that is not a byte,
+    /// stacks that are not the previous frames shifted).
+    #[error("{0}")]
+    Pixels(String),
 }
 
 impl AgentError {

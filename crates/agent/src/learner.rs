@@ -18,9 +18,10 @@ use crate::checkpoint::{TensorReader, TensorWriter};
 use crate::config::Collector;
 use crate::continuous::{ContinuousReplay, check_action};
 use crate::error::AgentError;
+use crate::frames::FrameSnapshot;
 use crate::prioritized::PrioritizedMeta;
 use crate::replay::{ReplayBuffer, ReplaySnapshot, TAG_LEN, Tag};
-use gym::ActionRef;
+use gym::{ActionRef, ImageShape, ObsLayout};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -56,6 +57,19 @@ pub trait LearnerConfig: Clone + Debug + Send + Sync + Sized {
     fn to_toml(&self) -> Result<String, AgentError>;
     /// Parses what [`LearnerConfig::to_toml`] wrote.
     fn from_toml(text: &str) -> Result<Self, AgentError>;
+    /// The image its observations end with (`observation = "pixels"`); `None`: a vector.
+    fn image(&self) -> Option<ImageShape> {
+        None
+    }
+    /// What an observation row of `obs_dim` values holds under this config.
+    fn obs_layout(&self, obs_dim: usize) -> ObsLayout {
+        match self.image() {
+            None => ObsLayout::flat(obs_dim),
+            Some(image) => {
+                ObsLayout { vector: obs_dim.saturating_sub(image.stacked_len()), image: Some(image) }
+            }
+        }
+    }
 }
 
 /// The replay buffer of a learner.
@@ -242,8 +256,8 @@ pub trait ActionKind: 'static {
     /// The size the metadata records (an error if it is the other kind's).
     fn size_from_meta(meta: ActionSize) -> Result<usize, AgentError>;
 
-    /// An empty buffer.
-    fn new_replay(capacity: usize, obs_dim: usize, size: usize) -> Self::Replay;
+    /// An empty buffer for observations of `layout`.
+    fn new_replay(capacity: usize, layout: ObsLayout, size: usize) -> Self::Replay;
     /// Stores one transition, tagged.
     fn push(replay: &mut Self::Replay, step: StoredStep<'_, Self::Owned>) -> Result<(), AgentError>;
     /// Writes the buffer (oldest first); returns `(head, len)`.
@@ -252,7 +266,7 @@ pub trait ActionKind: 'static {
     fn read_replay(
         r: &TensorReader<'_>,
         capacity: usize,
-        obs_dim: usize,
+        layout: ObsLayout,
         size: usize,
         head: usize,
         len: usize,
@@ -269,16 +283,37 @@ fn write_snapshot(w: &mut TensorWriter, snap: &ReplaySnapshot, d: usize) {
     w.f32("replay/final_obs", vec![snap.final_obs.len() / d.max(1), d], &snap.final_obs);
     w.f32("replay/tail_next_obs", vec![d], &snap.tail_next_obs);
     w.u32("replay/tags", vec![snap.tags.len()], &snap.tags);
+    if let Some(frames) = &snap.frames {
+        w.u8("replay/frames", vec![frames.frames.len()], &frames.frames);
+        w.u8("replay/frame_starts", vec![frames.starts.len()], &frames.starts);
+        w.u8("replay/final_frames", vec![frames.finals.len()], &frames.finals);
+        w.u8("replay/tail_frame", vec![frames.tail.len()], &frames.tail);
+    }
 }
 
-/// Reads what [`write_snapshot`] wrote, with `actions` for the action column.
+/// Reads what [`write_snapshot`] wrote, with `actions` for the action column; `layout` says
+/// whether frames are stored (their lengths are checked when the buffer is rebuilt).
 fn read_snapshot(
     r: &TensorReader<'_>,
-    d: usize,
+    layout: ObsLayout,
     len: usize,
     actions: Vec<u32>,
 ) -> Result<ReplaySnapshot, AgentError> {
+    let d = if layout.image.is_some() { layout.vector } else { layout.len() };
+    let frames = match layout.image {
+        None => None,
+        Some(_) => {
+            let bytes = |name: &str| r.u8_any(name);
+            Some(FrameSnapshot {
+                frames: bytes("replay/frames")?,
+                starts: bytes("replay/frame_starts")?,
+                finals: bytes("replay/final_frames")?,
+                tail: bytes("replay/tail_frame")?,
+            })
+        }
+    };
     Ok(ReplaySnapshot {
+        frames,
         obs: r.f32("replay/obs", &[len, d])?,
         actions,
         rewards: r.f32("replay/rewards", &[len])?,
@@ -351,8 +386,8 @@ impl ActionKind for DiscreteActions {
             ActionSize::ActionDim(_) => Err(AgentError::Metadata("no `n_actions`".into())),
         }
     }
-    fn new_replay(capacity: usize, obs_dim: usize, _size: usize) -> ReplayBuffer {
-        ReplayBuffer::new(capacity, obs_dim)
+    fn new_replay(capacity: usize, layout: ObsLayout, _size: usize) -> ReplayBuffer {
+        ReplayBuffer::with_layout(capacity, layout)
     }
     fn push(replay: &mut ReplayBuffer, s: StoredStep<'_, usize>) -> Result<(), AgentError> {
         replay.push(s.obs, *s.action, s.reward, s.next_obs, s.terminated, s.truncated)?;
@@ -364,20 +399,21 @@ impl ActionKind for DiscreteActions {
     fn write_replay(replay: &ReplayBuffer, w: &mut TensorWriter) -> (usize, usize) {
         let snap = replay.snapshot();
         let len = snap.actions.len();
-        write_snapshot(w, &snap, replay.obs_dim());
+        // The stored rows' width: the observation, or its vector part with an image.
+        write_snapshot(w, &snap, snap.tail_next_obs.len());
         w.u32("replay/actions", vec![len], &snap.actions);
         (replay.head(), len)
     }
     fn read_replay(
         r: &TensorReader<'_>,
         capacity: usize,
-        obs_dim: usize,
+        layout: ObsLayout,
         _size: usize,
         head: usize,
         len: usize,
     ) -> Result<ReplayBuffer, AgentError> {
-        let snap = read_snapshot(r, obs_dim, len, r.u32("replay/actions", len)?)?;
-        ReplayBuffer::from_snapshot(capacity, obs_dim, head, &snap)
+        let snap = read_snapshot(r, layout, len, r.u32("replay/actions", len)?)?;
+        ReplayBuffer::from_snapshot_with(capacity, layout, head, &snap)
     }
 }
 
@@ -440,8 +476,9 @@ impl ActionKind for BoxActions {
             ActionSize::NActions(_) => Err(AgentError::Metadata("no `action_dim`".into())),
         }
     }
-    fn new_replay(capacity: usize, obs_dim: usize, size: usize) -> ContinuousReplay {
-        ContinuousReplay::new(capacity, obs_dim, size)
+    fn new_replay(capacity: usize, layout: ObsLayout, size: usize) -> ContinuousReplay {
+        // The actor-critics' configs declare no image (their preflight refuses pixels).
+        ContinuousReplay::new(capacity, layout.len(), size)
     }
     fn push(replay: &mut ContinuousReplay, s: StoredStep<'_, Vec<f32>>) -> Result<(), AgentError> {
         replay.push(s.obs, s.action, s.reward, s.next_obs, s.terminated, s.truncated)?;
@@ -458,13 +495,13 @@ impl ActionKind for BoxActions {
     fn read_replay(
         r: &TensorReader<'_>,
         capacity: usize,
-        obs_dim: usize,
+        layout: ObsLayout,
         size: usize,
         head: usize,
         len: usize,
     ) -> Result<ContinuousReplay, AgentError> {
-        let snap = read_snapshot(r, obs_dim, len, vec![0; len])?;
+        let snap = read_snapshot(r, layout, len, vec![0; len])?;
         let actions = r.f32("replay/continuous_actions", &[len, size])?;
-        ContinuousReplay::from_snapshot(capacity, obs_dim, size, head, &snap, &actions)
+        ContinuousReplay::from_snapshot(capacity, layout.len(), size, head, &snap, &actions)
     }
 }

@@ -20,6 +20,7 @@ pub mod conv;
 pub mod distributional;
 pub mod dqn;
 pub mod error;
+pub mod frames;
 pub mod head;
 pub mod layers;
 pub mod learner;

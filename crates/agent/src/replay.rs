@@ -11,8 +11,13 @@
 //! n-step returns are assembled at sampling time by walking forward from the sampled index:
 //! the walk stops at a termination (no bootstrap), at a truncation (bootstrap from the stored
 //! final observation) and at the newest transition (a shorter, still correct, return).
+//!
+//! An observation with an image ([`gym::ObsLayout`]) keeps its vector here and its frames in a
+//! [`FrameStore`], each frame once, as bytes; a sampled row holds the whole observation again.
 
 use crate::error::AgentError;
+use crate::frames::{FrameSnapshot, FrameStore};
+use gym::ObsLayout;
 use rand::Rng;
 
 const NO_SLOT: u32 = u32::MAX;
@@ -28,10 +33,15 @@ pub const TAG_LEN: usize = 3;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReplayBuffer {
+    layout: ObsLayout,
     obs_dim: usize,
+    /// Values of a stored row: the whole observation, or its vector part with an image.
+    row_dim: usize,
     capacity: usize,
-    /// `obs[i]`: the observation at which action `i` was taken.
+    /// `obs[i]`: the observation at which action `i` was taken (its vector part with an image).
     obs: Vec<f32>,
+    /// The frames of image observations.
+    frames: Option<FrameStore>,
     actions: Vec<u32>,
     rewards: Vec<f32>,
     terminated: Vec<bool>,
@@ -40,6 +50,8 @@ pub struct ReplayBuffer {
     final_slot: Vec<u32>,
     final_obs: Vec<f32>,
     free_slots: Vec<u32>,
+    /// Final slots made so far (`final_obs` holds this many rows).
+    slots_made: u32,
     /// Next observation of the newest transition when it did not end its episode.
     tail_next_obs: Vec<f32>,
     /// Caller-chosen provenance of each transition ([`Tag`]), for audit records of sampled
@@ -159,6 +171,8 @@ pub struct ReplaySnapshot {
     /// Tags ([`ReplayBuffer::tag`]), `len × TAG_LEN` values (older state files hold `len × 2`,
     /// without the condition; [`ReplayBuffer::from_snapshot`] reads both).
     pub tags: Vec<u32>,
+    /// The frames of image observations (whose rows above hold only the vector part).
+    pub frames: Option<FrameSnapshot>,
 }
 
 impl ReplayBuffer {
@@ -176,12 +190,31 @@ impl ReplayBuffer {
         (capacity as u64).checked_mul(per_transition)
     }
 
+    /// [`ReplayBuffer::bytes_needed`] for observations of `layout`: the vector part as `f32`,
+    /// each frame once as bytes.
+    pub fn bytes_needed_for(capacity: usize, layout: ObsLayout) -> Option<u64> {
+        let rows = Self::bytes_needed(capacity, layout.vector)?;
+        match layout.image {
+            None => Some(rows),
+            Some(image) => rows.checked_add(FrameStore::bytes_needed(image, capacity)?),
+        }
+    }
+
     /// An empty buffer for `capacity` transitions of `obs_dim`-long observations.
     pub fn new(capacity: usize, obs_dim: usize) -> Self {
+        Self::with_layout(capacity, ObsLayout::flat(obs_dim))
+    }
+
+    /// An empty buffer for `capacity` transitions of observations of `layout`.
+    pub fn with_layout(capacity: usize, layout: ObsLayout) -> Self {
+        let row_dim = if layout.image.is_some() { layout.vector } else { layout.len() };
         Self {
-            obs_dim,
+            layout,
+            obs_dim: layout.len(),
+            row_dim,
             capacity,
-            obs: vec![0.0; capacity * obs_dim],
+            obs: vec![0.0; capacity * row_dim],
+            frames: layout.image.map(|image| FrameStore::new(image, capacity)),
             actions: vec![0; capacity],
             rewards: vec![0.0; capacity],
             terminated: vec![false; capacity],
@@ -189,7 +222,8 @@ impl ReplayBuffer {
             final_slot: vec![NO_SLOT; capacity],
             final_obs: Vec::new(),
             free_slots: Vec::new(),
-            tail_next_obs: vec![0.0; obs_dim],
+            slots_made: 0,
+            tail_next_obs: vec![0.0; row_dim],
             tags: vec![[0; TAG_LEN]; capacity],
             head: 0,
             len: 0,
@@ -234,12 +268,25 @@ impl ReplayBuffer {
         self.obs_dim
     }
 
+    /// What an observation row holds.
+    pub fn layout(&self) -> ObsLayout {
+        self.layout
+    }
+
     fn newest(&self) -> Option<usize> {
         (self.len > 0).then(|| (self.head + self.capacity - 1) % self.capacity)
     }
 
+    /// The stored row of transition `i`: its observation, or the vector part with an image.
     fn row(&self, i: usize) -> &[f32] {
-        &self.obs[i * self.obs_dim..(i + 1) * self.obs_dim]
+        &self.obs[i * self.row_dim..(i + 1) * self.row_dim]
+    }
+
+    /// The frame number of transition `i`'s observation in the [`FrameStore`].
+    fn frame_number(&self, frames: &FrameStore, i: usize) -> u64 {
+        let oldest = if self.len == self.capacity { self.head } else { 0 };
+        let position = (i + self.capacity - oldest) % self.capacity;
+        frames.count() - self.len as u64 + position as u64
     }
 
     /// Stores one transition. `obs` must be the previous transition's `next_obs` unless that one
@@ -262,36 +309,48 @@ impl ReplayBuffer {
         }
         let action = u32::try_from(action)
             .map_err(|_| AgentError::ActionOutOfRange { action, n_actions: u32::MAX as usize })?;
-        if let Some(prev) = self.newest() {
-            let continues = !(self.terminated[prev] || self.truncated[prev]);
-            let same = obs.iter().zip(&self.tail_next_obs).all(|(a, b)| a.to_bits() == b.to_bits());
-            if continues && !same {
+        let v = self.row_dim;
+        let prev = self.newest();
+        let continues = prev.is_some_and(|prev| !(self.terminated[prev] || self.truncated[prev]));
+        if continues {
+            let same = obs[..v].iter().zip(&self.tail_next_obs).all(|(a, b)| a.to_bits() == b.to_bits());
+            if !same {
                 return Err(AgentError::ReplayDiscontinuity);
             }
         }
         let i = self.head;
-        if self.final_slot[i] != NO_SLOT {
-            self.free_slots.push(self.final_slot[i]);
+        // The final slot this transition will take if it ends its episode (a free one, or a
+        // new one past the last), decided before the frames are stored.
+        let ends = terminated || truncated;
+        let reused = if self.final_slot[i] != NO_SLOT { Some(self.final_slot[i]) } else { None };
+        let next_slot = reused.or_else(|| self.free_slots.last().copied()).unwrap_or(self.slots_made);
+        if let Some(frames) = &mut self.frames {
+            frames.push(&obs[v..], &next_obs[v..], continues, ends.then_some(next_slot as usize))?;
+        }
+        if let Some(slot) = reused {
+            self.free_slots.push(slot);
             self.final_slot[i] = NO_SLOT;
         }
-        self.obs[i * d..(i + 1) * d].copy_from_slice(obs);
+        self.obs[i * v..(i + 1) * v].copy_from_slice(&obs[..v]);
         self.actions[i] = action;
         self.rewards[i] = reward as f32;
         self.terminated[i] = terminated;
         self.truncated[i] = truncated;
-        if terminated || truncated {
+        if ends {
             let slot = match self.free_slots.pop() {
                 Some(s) => s,
                 None => {
-                    self.final_obs.resize(self.final_obs.len() + d, 0.0);
-                    (self.final_obs.len() / d - 1) as u32
+                    self.final_obs.resize(self.final_obs.len() + v, 0.0);
+                    self.slots_made += 1;
+                    self.slots_made - 1
                 }
             };
+            debug_assert_eq!(slot, next_slot, "the final slot the frames were stored under");
             let s = slot as usize;
-            self.final_obs[s * d..(s + 1) * d].copy_from_slice(next_obs);
+            self.final_obs[s * v..(s + 1) * v].copy_from_slice(&next_obs[..v]);
             self.final_slot[i] = slot;
         } else {
-            self.tail_next_obs.copy_from_slice(next_obs);
+            self.tail_next_obs.copy_from_slice(&next_obs[..v]);
         }
         self.head = (self.head + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
@@ -299,13 +358,13 @@ impl ReplayBuffer {
         Ok(())
     }
 
-    /// The next observation of transition `i` exactly as the environment returned it.
-    pub fn next_obs_of(&self, i: usize) -> &[f32] {
-        let d = self.obs_dim;
+    /// The stored row of transition `i`'s next observation.
+    fn next_row(&self, i: usize) -> &[f32] {
+        let v = self.row_dim;
         let slot = self.final_slot[i];
         if slot != NO_SLOT {
             let s = slot as usize;
-            &self.final_obs[s * d..(s + 1) * d]
+            &self.final_obs[s * v..(s + 1) * v]
         } else if Some(i) == self.newest() {
             &self.tail_next_obs
         } else {
@@ -313,16 +372,45 @@ impl ReplayBuffer {
         }
     }
 
+    /// Writes transition `i`'s observation into `out` (`obs_dim` values).
+    fn write_obs(&self, i: usize, out: &mut [f32]) {
+        let v = self.row_dim;
+        out[..v].copy_from_slice(self.row(i));
+        if let Some(frames) = &self.frames {
+            frames.write_obs(self.frame_number(frames, i), &mut out[v..]);
+        }
+    }
+
+    /// Writes transition `i`'s next observation into `out` (`obs_dim` values).
+    fn write_next_obs(&self, i: usize, out: &mut [f32]) {
+        let v = self.row_dim;
+        out[..v].copy_from_slice(self.next_row(i));
+        if let Some(frames) = &self.frames {
+            let slot = (self.final_slot[i] != NO_SLOT).then_some(self.final_slot[i] as usize);
+            let newest = Some(i) == self.newest();
+            frames.write_next_obs(self.frame_number(frames, i), slot, newest, &mut out[v..]);
+        }
+    }
+
+    /// The next observation of transition `i` exactly as the environment returned it.
+    pub fn next_obs_of(&self, i: usize) -> Vec<f32> {
+        let mut out = vec![0.0; self.obs_dim];
+        self.write_next_obs(i, &mut out);
+        out
+    }
+
     /// The observation of transition `i` (buffer index).
-    pub fn obs_of(&self, i: usize) -> &[f32] {
-        self.row(i)
+    pub fn obs_of(&self, i: usize) -> Vec<f32> {
+        let mut out = vec![0.0; self.obs_dim];
+        self.write_obs(i, &mut out);
+        out
     }
 
     /// Fills row `r` of `out` with the `n`-step transition starting at buffer index `i`.
     fn fill_row(&self, out: &mut MinibatchRows<'_>, r: usize, n: u32, gamma: f64) {
         let d = self.obs_dim;
         let i = out.indices[r];
-        out.obs[r * d..(r + 1) * d].copy_from_slice(self.row(i));
+        self.write_obs(i, &mut out.obs[r * d..(r + 1) * d]);
         out.actions[r] = self.actions[i] as usize;
         let newest = self.newest();
         let mut idx = i;
@@ -344,7 +432,7 @@ impl ReplayBuffer {
         out.rewards[r] = ret as f32;
         out.discounts[r] = discount as f32;
         out.terminated[r] = if terminated { 1.0 } else { 0.0 };
-        out.next_obs[r * d..(r + 1) * d].copy_from_slice(self.next_obs_of(idx));
+        self.write_next_obs(idx, &mut out.next_obs[r * d..(r + 1) * d]);
     }
 
     /// Uniform sample with replacement of `out.len()` rows (as SB3), `n`-step returns with `gamma`.
@@ -388,7 +476,7 @@ impl ReplayBuffer {
 
     /// The contents, oldest first (slot numbering is not part of the state).
     pub fn snapshot(&self) -> ReplaySnapshot {
-        let d = self.obs_dim;
+        let d = self.row_dim;
         let mut s = ReplaySnapshot {
             obs: Vec::with_capacity(self.len * d),
             actions: Vec::with_capacity(self.len),
@@ -398,6 +486,7 @@ impl ReplayBuffer {
             final_obs: Vec::new(),
             tail_next_obs: self.tail_next_obs.clone(),
             tags: Vec::with_capacity(TAG_LEN * self.len),
+            frames: None,
         };
         for i in self.chronological() {
             s.obs.extend_from_slice(self.row(i));
@@ -407,9 +496,15 @@ impl ReplayBuffer {
             s.truncated.push(u8::from(self.truncated[i]));
             s.tags.extend_from_slice(&self.tags[i]);
             if self.final_slot[i] != NO_SLOT {
-                s.final_obs.extend_from_slice(self.next_obs_of(i));
+                s.final_obs.extend_from_slice(self.next_row(i));
             }
         }
+        s.frames = self.frames.as_ref().map(|frames| {
+            let slots = self
+                .chronological()
+                .filter_map(|i| (self.final_slot[i] != NO_SLOT).then_some(self.final_slot[i] as usize));
+            frames.snapshot(self.len, slots)
+        });
         s
     }
 
@@ -421,6 +516,18 @@ impl ReplayBuffer {
         head: usize,
         snap: &ReplaySnapshot,
     ) -> Result<Self, AgentError> {
+        Self::from_snapshot_with(capacity, ObsLayout::flat(obs_dim), head, snap)
+    }
+
+    /// [`ReplayBuffer::from_snapshot`] for observations of `layout`.
+    pub fn from_snapshot_with(
+        capacity: usize,
+        layout: ObsLayout,
+        head: usize,
+        snap: &ReplaySnapshot,
+    ) -> Result<Self, AgentError> {
+        let mut buf = Self::with_layout(capacity, layout);
+        let obs_dim = buf.row_dim;
         let len = snap.actions.len();
         let check = |what: &str, expected: usize, got: usize| {
             if expected == got { Ok(()) } else { Err(AgentError::shape(what, expected, got)) }
@@ -439,7 +546,19 @@ impl ReplayBuffer {
         }
         let ends = snap.terminated.iter().zip(&snap.truncated).filter(|(a, b)| **a != 0 || **b != 0).count();
         check("replay/final_obs", ends * obs_dim, snap.final_obs.len())?;
-        let mut buf = Self::new(capacity, obs_dim);
+        buf.frames = match (layout.image, &snap.frames) {
+            (None, None) => None,
+            (Some(image), Some(frames)) => {
+                Some(FrameStore::from_snapshot(image, capacity, len, ends, frames)?)
+            }
+            (want, _) => {
+                return Err(AgentError::Metadata(format!(
+                    "replay: the state holds {} frames, the observations {}",
+                    if want.is_some() { "no" } else { "image" },
+                    layout
+                )));
+            }
+        };
         buf.len = len;
         buf.head = head;
         buf.pushed = len as u64;
@@ -461,6 +580,7 @@ impl ReplayBuffer {
             }
         }
         buf.final_obs = snap.final_obs.clone();
+        buf.slots_made = ends as u32;
         Ok(buf)
     }
 
@@ -545,8 +665,8 @@ mod tests {
             let first = (k + 1).saturating_sub(capacity);
             for (j, rec) in ts[first..=k].iter().enumerate() {
                 let i = (first + j) % capacity;
-                assert_eq!(buf.obs_of(i), &rec.0[..]);
-                assert_eq!(buf.next_obs_of(i), &rec.3[..], "transition {} after {} pushes", first + j, k + 1);
+                assert_eq!(buf.obs_of(i), rec.0);
+                assert_eq!(buf.next_obs_of(i), rec.3, "transition {} after {} pushes", first + j, k + 1);
                 if rec.4 || rec.5 {
                     checked_ends += 1;
                 }

@@ -216,7 +216,7 @@ impl<L: Learner> Trainer<L> {
         let config = learner.config().clone();
         let (d, size) = (learner.obs_dim(), learner.action_size());
         Self {
-            replay: L::Space::new_replay(config.replay_capacity(), d, size),
+            replay: L::Space::new_replay(config.replay_capacity(), config.obs_layout(d), size),
             explore_rng: stream_rng(seed, STREAM_EXPLORE),
             replay_rng: stream_rng(seed, STREAM_REPLAY),
             env_steps: 0,
@@ -250,8 +250,14 @@ impl<L: Learner> Trainer<L> {
         // The run's initialisation seed (its draws are overwritten by the saved tensors, but
         // the noise of noisy nets derives from it).
         let mut learner = L::create(&config, d, size, derive_seed(meta.seed, STREAM_INIT))?;
-        let replay =
-            L::Space::read_replay(&r, config.replay_capacity(), d, size, meta.replay_head, meta.replay_len)?;
+        let replay = L::Space::read_replay(
+            &r,
+            config.replay_capacity(),
+            config.obs_layout(d),
+            size,
+            meta.replay_head,
+            meta.replay_len,
+        )?;
         let state = LearnerState {
             gradient_steps: meta.gradient_steps,
             adam_step: meta.adam_step,
@@ -352,6 +358,10 @@ impl<L: Learner> Trainer<L> {
         let (d, size) = (self.learner.obs_dim(), self.learner.action_size());
         if env.obs_dim() != d {
             return Err(AgentError::shape("env obs_dim", d, env.obs_dim()));
+        }
+        let (want, got) = (self.config.obs_layout(d), env.obs_layout());
+        if want != got {
+            return Err(AgentError::ObservationLayout { learner: want.to_string(), env: got.to_string() });
         }
         let env_size = L::Space::size_of(env.action_space())?;
         if env_size != size {

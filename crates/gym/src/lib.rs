@@ -16,6 +16,10 @@
 //!   evaluator, the audit and the Python package each have one path, not a copy per type.
 //! - Observations are `f32` tensors, row-major, of [`Env::observation_shape`] (a flat vector of
 //!   [`Env::obs_dim`] values unless an environment says otherwise, as an image would).
+//! - An observation that holds an image says so in its [`ObsLayout`]: a vector first, then the
+//!   stacked frames' pixels, each a `u8` value carried exactly as an `f32`. One `f32` row per
+//!   observation keeps one path through policies, the trainer and the evaluator; the layout
+//!   tells a replay buffer it may store each frame once, as bytes.
 
 use std::fmt;
 
@@ -194,6 +198,75 @@ pub enum ActionError {
     },
 }
 
+/// The image part of an observation: the last `frames` RGB frames of `height × width` pixels,
+/// stacked along the channels (channels-last, `3 · frames` channels, oldest frame first).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct ImageShape {
+    /// Frame height, pixels.
+    pub height: usize,
+    /// Frame width, pixels.
+    pub width: usize,
+    /// Frames stacked.
+    pub frames: usize,
+}
+
+impl ImageShape {
+    /// Bytes of one RGB frame.
+    pub fn frame_len(&self) -> usize {
+        self.height * self.width * 3
+    }
+
+    /// Values of the stacked image: `height × width × 3 · frames`.
+    pub fn stacked_len(&self) -> usize {
+        self.frame_len() * self.frames
+    }
+
+    /// Channels of the stacked image.
+    pub fn channels(&self) -> usize {
+        3 * self.frames
+    }
+}
+
+/// What an observation row holds: `vector` values, then, with an image, its
+/// [`ImageShape::stacked_len`] pixel values (integers 0..=255 as `f32`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct ObsLayout {
+    /// Leading values that are not pixels (the whole observation without an image).
+    pub vector: usize,
+    /// The image after them, if any.
+    pub image: Option<ImageShape>,
+}
+
+impl ObsLayout {
+    /// A plain vector of `dim` values.
+    pub fn flat(dim: usize) -> Self {
+        Self { vector: dim, image: None }
+    }
+
+    /// Values of one observation row.
+    pub fn len(&self) -> usize {
+        self.vector + self.image.map_or(0, |i| i.stacked_len())
+    }
+
+    /// True when a row holds nothing.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+impl fmt::Display for ObsLayout {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.image {
+            None => write!(f, "a vector of {}", self.vector),
+            Some(i) => write!(
+                f,
+                "a vector of {} and {} stacked {}×{} RGB frames",
+                self.vector, i.frames, i.height, i.width
+            ),
+        }
+    }
+}
+
 /// One transition's outcome, as Gymnasium's `step` returns it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Step<I> {
@@ -230,6 +303,10 @@ pub trait Env {
     /// The shape of every observation tensor, row-major; a flat vector by default.
     fn observation_shape(&self) -> Vec<usize> {
         vec![self.obs_dim()]
+    }
+    /// What an observation row holds; a flat vector of [`Env::obs_dim`] values by default.
+    fn obs_layout(&self) -> ObsLayout {
+        ObsLayout::flat(self.obs_dim())
     }
     /// The space [`Env::step`]'s actions belong to.
     fn action_space(&self) -> ActionSpace;
