@@ -94,11 +94,22 @@ pub struct DqnConfig {
     /// (Ball et al. 2023; PQN). Absent = off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub layer_norm: bool,
+    /// What the network observes: `state` (the environment's observation vector) or `pixels`
+    /// (the stacked frames of the scene's camera and the proprioception beside them,
+    /// docs/push-v1.md §Images; sized by `[pixels]`). Part of a result's identity. Absent =
+    /// `state`.
+    #[serde(default, skip_serializing_if = "Observation::is_state")]
+    pub observation: Observation,
     /// Fixed per-feature multipliers applied to every observation at the network's input
     /// (a non-trainable first layer, part of the checkpoint through this config); empty = none.
-    /// Length must equal the observation length; each value finite and > 0.
+    /// Length must equal the observation length (with pixels: the proprioception's); each
+    /// value finite and > 0.
     #[serde(default)]
     pub obs_scale: Vec<f32>,
+    /// `observation = "pixels"`: the frames, the encoder and the augmentation (absent: the
+    /// defaults of [`PixelSettings`]). Refused with `observation = "state"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pixels: Option<PixelSettings>,
     /// Experience replay.
     #[serde(default)]
     pub replay: ReplayConfig,
@@ -120,6 +131,93 @@ pub struct DqnConfig {
     /// Last: TOML writes arrays of tables after every other key.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub training_conditions: Option<Vec<TrainingCondition>>,
+}
+
+/// What the network observes (the `observation` key).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Observation {
+    /// The environment's observation vector.
+    #[default]
+    State,
+    /// The camera's stacked frames and the proprioception vector.
+    Pixels,
+}
+
+impl Observation {
+    /// `true` for the default.
+    pub fn is_state(&self) -> bool {
+        *self == Observation::State
+    }
+
+    /// The key's value (`state`, `pixels`).
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Observation::State => "state",
+            Observation::Pixels => "pixels",
+        }
+    }
+}
+
+/// The `[pixels]` table: frame size, stack depth, the convolutions in front of the MLP, and
+/// random-shift augmentation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PixelSettings {
+    /// Frame width, pixels (≥ 1; the scene's offscreen buffer bounds it, checked when the
+    /// renderer is made). Default 64.
+    #[serde(default = "default_frame_side")]
+    pub width: usize,
+    /// Frame height, pixels. Default 64.
+    #[serde(default = "default_frame_side")]
+    pub height: usize,
+    /// Frames stacked, oldest first (≥ 1). Default 3.
+    #[serde(default = "default_frames")]
+    pub frames: usize,
+    /// DrQ's random shift (Kostrikov et al. 2020): each sampled image, `s` and `s'` alike, is
+    /// padded by this many pixels (edge pixels repeated) and cropped back at a uniformly random
+    /// offset drawn from the replay stream; 0 = off. DrQ uses 4 for 84-pixel frames.
+    #[serde(default)]
+    pub random_shift: usize,
+    /// The convolutions, each followed by a ReLU; their flattened output joins the
+    /// proprioception at the MLP's input. Default: 16 filters 4×4 stride 2, 32 filters 4×4
+    /// stride 2, 32 filters 3×3 stride 2 (64×64 → 31 → 14 → 6).
+    #[serde(default = "default_conv")]
+    pub conv: Vec<crate::encoder::ConvLayer>,
+}
+
+impl Default for PixelSettings {
+    fn default() -> Self {
+        Self {
+            width: default_frame_side(),
+            height: default_frame_side(),
+            frames: default_frames(),
+            random_shift: 0,
+            conv: default_conv(),
+        }
+    }
+}
+
+impl PixelSettings {
+    /// The stacked image these settings give.
+    pub fn image(&self) -> gym::ImageShape {
+        gym::ImageShape { height: self.height, width: self.width, frames: self.frames }
+    }
+}
+
+fn default_frame_side() -> usize {
+    64
+}
+fn default_frames() -> usize {
+    3
+}
+fn default_conv() -> Vec<crate::encoder::ConvLayer> {
+    use crate::encoder::ConvLayer;
+    vec![
+        ConvLayer { filters: 16, kernel: 4, stride: 2 },
+        ConvLayer { filters: 32, kernel: 4, stride: 2 },
+        ConvLayer { filters: 32, kernel: 3, stride: 2 },
+    ]
 }
 
 /// How the training loop schedules collection against learning (the `collector` key).
@@ -511,7 +609,9 @@ impl Default for DqnConfig {
             v_max: None,
             sigma: None,
             layer_norm: false,
+            observation: Observation::State,
             obs_scale: Vec::new(),
+            pixels: None,
             replay: ReplayConfig::default(),
             target: TargetConfig::default(),
             exploration: ExplorationConfig::default(),
@@ -616,6 +716,42 @@ impl DqnConfig {
         if let Some(c) = &self.training_conditions {
             crate::conditions::validate(c)?;
         }
+        self.validate_pixels()
+    }
+
+    /// The stacked image of `observation = "pixels"`; `None` for state observations.
+    pub fn image(&self) -> Option<gym::ImageShape> {
+        self.pixel_settings().map(|p| p.image())
+    }
+
+    /// The `[pixels]` settings in force (the defaults when the table is absent) with
+    /// `observation = "pixels"`; `None` for state observations.
+    pub fn pixel_settings(&self) -> Option<PixelSettings> {
+        match self.observation {
+            Observation::State => None,
+            Observation::Pixels => Some(self.pixels.clone().unwrap_or_default()),
+        }
+    }
+
+    fn validate_pixels(&self) -> Result<(), AgentError> {
+        let Some(p) = self.pixel_settings() else {
+            return check(
+                self.pixels.is_none(),
+                "pixels",
+                "is set but observation is \"state\" (set observation = \"pixels\")",
+            );
+        };
+        check(p.width > 0, "pixels.width", "must be >= 1")?;
+        check(p.height > 0, "pixels.height", "must be >= 1")?;
+        check(p.frames > 0, "pixels.frames", "must be >= 1")?;
+        check(!p.conv.is_empty(), "pixels.conv", "must list at least one convolution")?;
+        check(
+            p.random_shift <= p.width.min(p.height),
+            "pixels.random_shift",
+            "must not exceed the frame's side",
+        )?;
+        crate::encoder::conv_shapes(p.image(), &p.conv)
+            .map_err(|e| AgentError::InvalidConfig { field: "pixels.conv".into(), reason: e.to_string() })?;
         Ok(())
     }
 
@@ -797,7 +933,8 @@ impl DqnConfig {
     /// it into, and the serialized trainer state), the networks being negligible beside it.
     /// `None` when that overflows `u64`.
     pub fn peak_memory_bytes(&self, obs_dim: usize) -> Option<u64> {
-        crate::replay::ReplayBuffer::bytes_needed(self.buffer_capacity(), obs_dim)?.checked_mul(3)
+        let layout = crate::learner::LearnerConfig::obs_layout(self, obs_dim);
+        crate::replay::ReplayBuffer::bytes_needed_for(self.buffer_capacity(), layout)?.checked_mul(3)
     }
 
     /// Refuses, before anything is allocated, a config whose peak memory
@@ -813,10 +950,18 @@ impl DqnConfig {
             field: field.into(),
             needed: needed.map_or_else(|| "more than 18 EB".into(), human_bytes),
             available: human_bytes(available),
-            detail: format!(
-                "{} transitions of {obs_dim} f32 observations, held 3× at a save",
-                self.buffer_capacity()
-            ),
+            detail: match self.image() {
+                None => format!(
+                    "{} transitions of {obs_dim} f32 observations, held 3× at a save",
+                    self.buffer_capacity()
+                ),
+                Some(i) => format!(
+                    "{} transitions, each frame of {}×{} RGB bytes stored once, held 3× at a save",
+                    self.buffer_capacity(),
+                    i.height,
+                    i.width
+                ),
+            },
         })
     }
 }

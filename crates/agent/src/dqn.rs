@@ -66,6 +66,8 @@ pub struct Dqn<Q: QNetwork = MlpQNetwork> {
     target_probs: Vec<f32>,
     /// Noisy nets: the seed every gradient step's noise derives from ([`noise_seed`]).
     noise_seed: Option<u64>,
+    /// DrQ: the observations' layout and the shift's padding (`pixels.random_shift > 0`).
+    random_shift: Option<(gym::ObsLayout, usize)>,
     /// Q-values of the last exploring action (scratch).
     acting_q: Vec<f32>,
 }
@@ -139,6 +141,9 @@ pub fn mlp_spec(config: &DqnConfig, obs_dim: usize, n_actions: usize) -> MlpSpec
         },
         head: config.head,
         support: config.support().map(|s| Support::new(&s)),
+        encoder: config
+            .pixel_settings()
+            .map(|p| crate::mlp::EncoderSpec { image: p.image(), layers: p.conv }),
     }
 }
 
@@ -157,14 +162,16 @@ impl Dqn<MlpQNetwork> {
         if n_actions == 0 {
             return Err(AgentError::shape("n_actions (must be > 0)", 1, 0));
         }
-        if !config.obs_scale.is_empty() && config.obs_scale.len() != obs_dim {
-            return Err(AgentError::shape(
-                "obs_scale (one multiplier per observation value)",
-                obs_dim,
-                config.obs_scale.len(),
-            ));
+        let vector = crate::learner::LearnerConfig::obs_layout(config, obs_dim).vector;
+        if !config.obs_scale.is_empty() && config.obs_scale.len() != vector {
+            let what = if config.image().is_some() {
+                "obs_scale (one multiplier per proprioception value)"
+            } else {
+                "obs_scale (one multiplier per observation value)"
+            };
+            return Err(AgentError::shape(what, vector, config.obs_scale.len()));
         }
-        let online = MlpQNetwork::new(&mlp_spec(config, obs_dim, n_actions), init_seed);
+        let online = MlpQNetwork::with_encoder(&mlp_spec(config, obs_dim, n_actions), init_seed)?;
         let target = online.clone();
         let mut dqn = Self::from_networks(config, online, target);
         if config.noisy_sigma0().is_some() {
@@ -200,6 +207,10 @@ impl<Q: QNetwork> Dqn<Q> {
             target_probs: vec![0.0; b * online.distribution().map_or(0, |(s, _)| s.len())],
             support: online.distribution().map(|(s, _)| s.clone()),
             noise_seed: None,
+            random_shift: config
+                .pixel_settings()
+                .filter(|p| p.random_shift > 0)
+                .map(|p| (crate::learner::LearnerConfig::obs_layout(config, d), p.random_shift)),
             acting_q: vec![0.0; a],
             online,
             target,
@@ -331,6 +342,12 @@ impl<Q: QNetwork> Dqn<Q> {
             replay.sample_into(rng, n_step, gamma, &mut self.batch);
         } else {
             replay.recent_into(n_step, gamma, &mut self.batch);
+        }
+        // 1b. DrQ: each image of s, then each of s', shifted at random (the replay stream).
+        if let Some((layout, pad)) = self.random_shift {
+            let image = layout.image.expect("random shifts are set for image observations");
+            crate::encoder::random_shift(&mut self.batch.obs, layout.vector, image, pad, rng);
+            crate::encoder::random_shift(&mut self.batch.next_obs, layout.vector, image, pad, rng);
         }
         // 2. Bootstrap value B(s') of each next observation, without gradient. With a target
         // network and the plain max, its pass over s' runs beside the online pass over s.
@@ -694,6 +711,9 @@ impl crate::learner::LearnerConfig for DqnConfig {
     }
     fn preflight(&self, obs_dim: usize, _n_actions: usize) -> Result<(), AgentError> {
         self.check_memory(obs_dim, crate::config::available_memory())
+    }
+    fn image(&self) -> Option<gym::ImageShape> {
+        DqnConfig::image(self)
     }
     fn to_toml(&self) -> Result<String, AgentError> {
         self.to_toml_string()

@@ -333,7 +333,14 @@ mod tests {
                 recent.push_back(frame());
                 let next = stacked(&recent, [e as f32, t as f32 + 1.0]);
                 let end = t + 1 == len;
-                out.push((obs, (e + t) % 4, t as f64, next.clone(), end && e % 2 == 0, end && e % 2 == 1));
+                out.push((
+                    obs,
+                    (e + t) % 4,
+                    t as f64,
+                    next.clone(),
+                    end && e.is_multiple_of(2),
+                    end && !e.is_multiple_of(2),
+                ));
                 obs = next;
             }
             e += 1;

@@ -19,6 +19,7 @@ pub mod continuous;
 pub mod conv;
 pub mod distributional;
 pub mod dqn;
+pub mod encoder;
 pub mod error;
 pub mod frames;
 pub mod head;

@@ -18,6 +18,7 @@
 //! GEMM, so its Q-values can differ from the batched ones in the last bits.
 
 use crate::adam::{Adam, clip_coefficient, global_norm};
+use crate::encoder::{ConvLayer, PixelEncoder};
 use crate::error::AgentError;
 use crate::head::{HeadBuffers, HeadSpec};
 use crate::layers::{NoiseFactors, layer_norm_backward_row, layer_norm_row};
@@ -38,6 +39,10 @@ pub struct LayerLayout {
     /// Offset of the `[fan_out]` bias.
     pub bias_offset: usize,
 }
+
+/// The stream of a network's seed its pixel encoder is drawn from (the MLP's draws stay
+/// those of the seed itself).
+const ENCODER_STREAM: u64 = 0x0065_6e63_6f64_6572;
 
 /// matrixmultiply's sgemm k-block (its `S_KC` default): a product with at most this many terms
 /// per element is summed in one pass of the kernel and added to C once.
@@ -493,6 +498,19 @@ impl Mlp {
     /// product): about the same work for a square hidden layer, and neither packs the other's
     /// operands. The first layer has no `δ_prev`: its weight gradient is split by output units.
     pub fn backward(&self, obs: &[f32], batch: usize, acts: &mut Activations, grads: &mut [f32]) {
+        self.backward_with_input(obs, batch, acts, grads, None);
+    }
+
+    /// [`Mlp::backward`], and with `input_grad` also d loss / d input (`batch × sizes[0]`; a
+    /// pixel encoder in front of the MLP backpropagates it). The parameter gradient is the same.
+    pub fn backward_with_input(
+        &self,
+        obs: &[f32],
+        batch: usize,
+        acts: &mut Activations,
+        grads: &mut [f32],
+        input_grad: Option<&mut [f32]>,
+    ) {
         assert_eq!(grads.len(), self.params.len(), "backward: grads length");
         let Activations { outputs, delta, delta_prev, norm, .. } = acts;
         for (i, l) in self.layers.iter().enumerate().rev() {
@@ -508,6 +526,11 @@ impl Mlp {
                 split([(0, dw_lo, db_lo), (unit_mid, dw_hi, db_hi)], |(first, dw, db)| {
                     self.weight_gradient_units(l, d, input, first, dw, db);
                 });
+                if let Some(input_grad) = input_grad {
+                    assert_eq!(input_grad.len(), batch * l.fan_in, "backward: input gradient length");
+                    // The network's input has no ReLU in front of it.
+                    self.delta_through(l, d, input_grad, None);
+                }
                 break;
             }
             let dp = &mut delta_prev[..batch * l.fan_in];
@@ -725,6 +748,18 @@ pub struct MlpSpec {
     pub head: crate::config::HeadKind,
     /// The values' support (C51, HL-Gauss); `None`: scalar values.
     pub support: Option<crate::distributional::Support>,
+    /// Image observations: the convolutions in front of the MLP ([`crate::encoder`]); the
+    /// vector part is `obs_dim` minus the stacked image, and `input_scale` applies to it alone.
+    pub encoder: Option<EncoderSpec>,
+}
+
+/// The pixel encoder of an [`MlpSpec`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct EncoderSpec {
+    /// The stacked frames.
+    pub image: gym::ImageShape,
+    /// Its convolutions.
+    pub layers: Vec<ConvLayer>,
 }
 
 impl MlpSpec {
@@ -741,6 +776,7 @@ impl MlpSpec {
             trunk: TrunkOptions::default(),
             head: crate::config::HeadKind::Q,
             support: None,
+            encoder: None,
         }
     }
 }
@@ -758,6 +794,35 @@ pub struct MlpQNetwork {
     /// The head over the MLP's output and its buffers (unused by the plain head).
     head: HeadSpec,
     head_bufs: HeadBuffers,
+    /// Image observations: the encoder in front of the MLP, its optimizer and gradient, and
+    /// the MLP's input gradient it backpropagates (see [`crate::encoder`]).
+    encoder: Option<EncoderState>,
+}
+
+#[derive(Debug, Clone)]
+struct EncoderState {
+    net: PixelEncoder,
+    adam: Adam,
+    grads: Vec<f32>,
+    mlp_input_grad: Vec<f32>,
+}
+
+/// The rows the MLP receives for `obs`: the encoder's output, `obs` scaled per feature (both
+/// into `buf`), or `obs` itself.
+fn mlp_input<'a>(
+    encoder: &mut Option<EncoderState>,
+    obs: &'a [f32],
+    batch: usize,
+    scale: &[f32],
+    buf: &'a mut Vec<f32>,
+) -> &'a [f32] {
+    match encoder {
+        Some(e) => {
+            e.net.forward(obs, batch, scale, buf);
+            buf
+        }
+        None => scale_input(obs, scale, buf),
+    }
 }
 
 /// `obs` with `scale` applied per feature (into `buf`), or `obs` itself when there is no scale.
@@ -773,11 +838,43 @@ fn scale_input<'a>(obs: &'a [f32], scale: &[f32], buf: &'a mut Vec<f32>) -> &'a 
 impl MlpQNetwork {
     /// A freshly initialised network (see [`Mlp::new`] for the init).
     pub fn new(spec: &MlpSpec, seed: u64) -> Self {
+        Self::with_encoder(spec, seed).expect("an MlpSpec without an encoder always builds")
+    }
+
+    /// [`MlpQNetwork::new`], with the pixel encoder of `spec.encoder` drawn from its own stream
+    /// of `seed` (refused when its layers do not fit the image or the observation is too short).
+    pub fn with_encoder(spec: &MlpSpec, seed: u64) -> Result<Self, AgentError> {
         let head = HeadSpec { kind: spec.head, n_actions: spec.n_actions, support: spec.support.clone() };
-        let mlp = Mlp::with_options(spec.obs_dim, &spec.hidden, head.raw_width(), seed, spec.trunk);
+        let encoder = match &spec.encoder {
+            None => None,
+            Some(e) => {
+                let vector = spec.obs_dim.checked_sub(e.image.stacked_len()).ok_or_else(|| {
+                    AgentError::shape(
+                        "obs_dim (the vector and the stacked image)",
+                        e.image.stacked_len(),
+                        spec.obs_dim,
+                    )
+                })?;
+                let net = PixelEncoder::new(
+                    vector,
+                    e.image,
+                    &e.layers,
+                    crate::seeding::derive_seed(seed, ENCODER_STREAM),
+                )?;
+                let n = net.params().len();
+                Some(EncoderState {
+                    adam: Adam::new(n, spec.lr, spec.adam_eps),
+                    grads: vec![0.0; n],
+                    mlp_input_grad: Vec::new(),
+                    net,
+                })
+            }
+        };
+        let mlp_in = encoder.as_ref().map_or(spec.obs_dim, |e| e.net.output_dim());
+        let mlp = Mlp::with_options(mlp_in, &spec.hidden, head.raw_width(), seed, spec.trunk);
         let n = mlp.params().len();
         let acts = Activations::new(mlp.sizes(), spec.batch_capacity.max(1));
-        Self {
+        Ok(Self {
             adam: Adam::new(n, spec.lr, spec.adam_eps),
             grads: vec![0.0; n],
             acts,
@@ -786,7 +883,24 @@ impl MlpQNetwork {
             scaled: Vec::new(),
             head,
             head_bufs: HeadBuffers::default(),
-        }
+            encoder,
+        })
+    }
+
+    /// The pixel encoder, for image observations.
+    pub fn encoder(&self) -> Option<&PixelEncoder> {
+        self.encoder.as_ref().map(|e| &e.net)
+    }
+
+    /// The encoder's gradient of the last backward pass (`None` without an encoder).
+    pub fn encoder_gradient(&self) -> Option<&[f32]> {
+        self.encoder.as_ref().map(|e| e.grads.as_slice())
+    }
+
+    /// FLOPs of one update's passes beyond the MLP's: the encoder's forward pass over `s` and
+    /// (for the bootstrap) over `s'`, and its backward pass; 0 without an encoder.
+    pub fn encoder_update_flops(&self, batch: usize) -> u64 {
+        self.encoder().map_or(0, |e| 2 * e.forward_flops(batch) + e.backward_flops(batch))
     }
 
     /// The output head.
@@ -854,8 +968,21 @@ impl MlpQNetwork {
     /// The forward pass a TD step backpropagates through: `obs` scaled (into `scaled`), every
     /// layer's output kept in `acts`.
     fn training_forward(&mut self, obs: &[f32], batch: usize) {
-        let obs = scale_input(obs, &self.input_scale, &mut self.scaled);
+        let obs = mlp_input(&mut self.encoder, obs, batch, &self.input_scale, &mut self.scaled);
         self.mlp.forward_cached(obs, batch, &mut self.acts);
+    }
+
+    /// The MLP's backward pass over its input rows `obs` (and the encoder's, with one).
+    fn backward(&mut self, obs: &[f32], batch: usize) {
+        match &mut self.encoder {
+            None => self.mlp.backward(obs, batch, &mut self.acts, &mut self.grads),
+            Some(e) => {
+                e.mlp_input_grad.resize(batch * self.mlp.sizes[0], 0.0);
+                let input_grad = Some(&mut e.mlp_input_grad[..]);
+                self.mlp.backward_with_input(obs, batch, &mut self.acts, &mut self.grads, input_grad);
+                e.net.backward(&e.mlp_input_grad, batch, &mut e.grads);
+            }
+        }
     }
 
     /// [`MlpQNetwork::loss_and_gradient`] after its forward pass on `obs` was already run (by
@@ -871,9 +998,10 @@ impl MlpQNetwork {
         assert_eq!(targets.len(), batch, "targets length");
         assert_eq!(td_errors.len(), batch, "td_errors length");
         let n_actions = self.n_actions();
-        // The forward pass left the scaled rows in `scaled` (or used `obs` itself).
-        let obs: &[f32] = if self.input_scale.is_empty() { obs } else { &self.scaled };
         assert_eq!(obs.len(), batch * self.obs_dim(), "obs length");
+        // The forward pass left the MLP's input rows in `scaled` (or used `obs` itself).
+        let scaled = std::mem::take(&mut self.scaled);
+        let obs: &[f32] = if self.input_scale.is_empty() && self.encoder.is_none() { obs } else { &scaled };
         if let Some(w) = td.weights {
             assert_eq!(w.len(), batch, "weights length");
         }
@@ -881,7 +1009,8 @@ impl MlpQNetwork {
             self.head.forward(self.acts.output(), batch, &mut self.head_bufs);
             let d_raw = &mut self.acts.delta[..batch * self.head.raw_width()];
             let (loss_sum, q_sum) = self.head.td_loss(&mut self.head_bufs, td, loss, td_errors, d_raw);
-            self.mlp.backward(obs, batch, &mut self.acts, &mut self.grads);
+            self.backward(obs, batch);
+            self.scaled = scaled;
             return ((loss_sum / batch as f64) as f32, (q_sum / batch as f64) as f32, &self.grads);
         }
         let inv_batch = 1.0 / batch as f32;
@@ -909,10 +1038,24 @@ impl MlpQNetwork {
                 }
             }
         }
-        self.mlp.backward(obs, batch, &mut self.acts, &mut self.grads);
+        self.backward(obs, batch);
+        self.scaled = scaled;
         let mean_loss = (loss_sum / batch as f64) as f32;
         let mean_q = (q_sum / batch as f64) as f32;
         (mean_loss, mean_q, &self.grads)
+    }
+
+    /// The encoder's flat values of `tensors` (`None` and no tensors without an encoder).
+    fn import_encoder(&self, tensors: &[NamedTensor], prefix: &str) -> Result<Option<Vec<f32>>, AgentError> {
+        match &self.encoder {
+            Some(e) => e.net.import(tensors, prefix).map(Some),
+            None if tensors.is_empty() => Ok(None),
+            None => Err(AgentError::Metadata(format!(
+                "{} tensors beyond the MLP's (`{}`), and the network has no pixel encoder",
+                tensors.len(),
+                tensors[0].name
+            ))),
+        }
     }
 
     fn check_tensors(&self, tensors: &[NamedTensor], prefix: &str) -> Result<(), AgentError> {
@@ -964,7 +1107,7 @@ fn gather(tensors: &[NamedTensor], n: usize) -> Vec<f32> {
 
 impl QNetwork for MlpQNetwork {
     fn obs_dim(&self) -> usize {
-        self.mlp.sizes[0]
+        self.encoder().map_or(self.mlp.sizes[0], |e| e.obs_dim())
     }
 
     fn n_actions(&self) -> usize {
@@ -974,7 +1117,7 @@ impl QNetwork for MlpQNetwork {
     fn forward(&mut self, obs: &[f32], batch: usize, q: &mut [f32]) {
         let n = batch * self.n_actions();
         assert_eq!(q.len(), n, "forward: output length");
-        let obs = scale_input(obs, &self.input_scale, &mut self.scaled);
+        let obs = mlp_input(&mut self.encoder, obs, batch, &self.input_scale, &mut self.scaled);
         self.mlp.forward_cached(obs, batch, &mut self.acts);
         q.copy_from_slice(self.q_after_forward(batch));
     }
@@ -996,12 +1139,12 @@ impl QNetwork for MlpQNetwork {
         assert_eq!(other_q.len(), n, "forward pair: output length");
         let mine = PairedForward {
             net: &self.mlp,
-            obs: scale_input(obs, &self.input_scale, &mut self.scaled),
+            obs: mlp_input(&mut self.encoder, obs, batch, &self.input_scale, &mut self.scaled),
             acts: &mut self.acts,
         };
         let theirs = PairedForward {
             net: &other.mlp,
-            obs: scale_input(other_obs, &other.input_scale, &mut other.scaled),
+            obs: mlp_input(&mut other.encoder, other_obs, batch, &other.input_scale, &mut other.scaled),
             acts: &mut other.acts,
         };
         Mlp::forward_cached_pair(mine, theirs, batch);
@@ -1018,10 +1161,18 @@ impl QNetwork for MlpQNetwork {
         // The norm is the f64 sum in parameter order (certified from two halves, see
         // `global_norm`); the scaling and Adam are elementwise and run as two parameter ranges,
         // fused in one pass per range.
-        let grad_norm = global_norm(&self.grads);
+        let mut grad_norm = global_norm(&self.grads);
+        if let Some(e) = &self.encoder {
+            // The norm of the MLP's and the encoder's gradients together, from the two norms.
+            grad_norm = f64::from(grad_norm).hypot(f64::from(global_norm(&e.grads))) as f32;
+        }
         let scale = clip_coefficient(grad_norm, settings.max_grad_norm);
         self.adam.lr = settings.lr;
         self.adam.step_split(&mut self.mlp.params, &mut self.grads, scale);
+        if let Some(e) = &mut self.encoder {
+            e.adam.lr = settings.lr;
+            e.adam.step_split(e.net.params_mut(), &mut e.grads, scale);
+        }
         self.parameters_changed();
         TdStepStats { loss, mean_q, grad_norm }
     }
@@ -1047,21 +1198,36 @@ impl QNetwork for MlpQNetwork {
         // Two halves ([`crate::parallel::split`]): the pipelined loop copies the whole network
         // for its collector every round (its noise too, so the collector acts as the learner).
         self.mlp.copy_state_from(&other.mlp);
+        if let (Some(mine), Some(theirs)) = (&mut self.encoder, &other.encoder) {
+            mine.net.params_mut().copy_from_slice(theirs.net.params());
+        }
     }
 
     fn polyak_from(&mut self, other: &Self, tau: f32) {
         polyak_update(&mut self.mlp.params, &other.mlp.params, tau);
+        if let (Some(mine), Some(theirs)) = (&mut self.encoder, &other.encoder) {
+            polyak_update(mine.net.params_mut(), theirs.net.params(), tau);
+        }
         self.parameters_changed();
     }
 
     fn parameters(&self) -> Vec<NamedTensor> {
-        self.export(&self.mlp.params, "")
+        let mut tensors = self.export(&self.mlp.params, "");
+        if let Some(e) = &self.encoder {
+            tensors.extend(e.net.export(e.net.params(), ""));
+        }
+        tensors
     }
 
     fn set_parameters(&mut self, tensors: &[NamedTensor]) -> Result<(), AgentError> {
-        self.check_tensors(tensors, "")?;
-        let flat = gather(tensors, self.mlp.params.len());
+        let (mlp, encoder) = tensors.split_at(self.mlp.tensor_layout().len().min(tensors.len()));
+        self.check_tensors(mlp, "")?;
+        let encoder = self.import_encoder(encoder, "")?;
+        let flat = gather(mlp, self.mlp.params.len());
         self.mlp.params.copy_from_slice(&flat);
+        if let (Some(e), Some(values)) = (&mut self.encoder, encoder) {
+            e.net.params_mut().copy_from_slice(&values);
+        }
         self.parameters_changed();
         Ok(())
     }
@@ -1069,20 +1235,35 @@ impl QNetwork for MlpQNetwork {
     fn optimizer_state(&self) -> (u64, Vec<NamedTensor>) {
         let mut tensors = self.export(self.adam.first_moment(), "adam_m/");
         tensors.extend(self.export(self.adam.second_moment(), "adam_v/"));
+        if let Some(e) = &self.encoder {
+            tensors.extend(e.net.export(e.adam.first_moment(), "adam_m/"));
+            tensors.extend(e.net.export(e.adam.second_moment(), "adam_v/"));
+        }
         (self.adam.step_count(), tensors)
     }
 
     fn set_optimizer_state(&mut self, step: u64, tensors: &[NamedTensor]) -> Result<(), AgentError> {
-        let half = tensors.len() / 2;
-        self.check_tensors(&tensors[..half], "adam_m/")?;
-        self.check_tensors(&tensors[half..], "adam_v/")?;
-        let n = self.mlp.params.len();
-        let (m, v) = (gather(&tensors[..half], n), gather(&tensors[half..], n));
-        if self.adam.set_state(step, &m, &v) {
-            Ok(())
-        } else {
-            Err(AgentError::Metadata("Adam moments have the wrong length".into()))
+        let layers = self.mlp.tensor_layout().len();
+        if tensors.len() < 2 * layers {
+            return Err(AgentError::Metadata(format!(
+                "expected {} Adam tensors, got {}",
+                2 * layers,
+                tensors.len()
+            )));
         }
+        let (mlp, encoder) = tensors.split_at(2 * layers);
+        self.check_tensors(&mlp[..layers], "adam_m/")?;
+        self.check_tensors(&mlp[layers..], "adam_v/")?;
+        let half = encoder.len() / 2;
+        let enc_m = self.import_encoder(&encoder[..half], "adam_m/")?;
+        let enc_v = self.import_encoder(&encoder[half..], "adam_v/")?;
+        let n = self.mlp.params.len();
+        let (m, v) = (gather(&mlp[..layers], n), gather(&mlp[layers..], n));
+        let mut ok = self.adam.set_state(step, &m, &v);
+        if let (Some(e), Some(m), Some(v)) = (&mut self.encoder, enc_m, enc_v) {
+            ok &= e.adam.set_state(step, &m, &v);
+        }
+        if ok { Ok(()) } else { Err(AgentError::Metadata("Adam moments have the wrong length".into())) }
     }
 }
 
@@ -1138,6 +1319,7 @@ mod tests {
             trunk: TrunkOptions::default(),
             head: crate::config::HeadKind::Q,
             support: None,
+            encoder: None,
         };
         let net = MlpQNetwork::new(&spec, 11);
         let mut rng = ChaCha8Rng::seed_from_u64(3);
@@ -1242,6 +1424,7 @@ mod tests {
                 trunk: TrunkOptions::default(),
                 head: crate::config::HeadKind::Q,
                 support: None,
+                encoder: None,
             },
             11,
         );
@@ -1275,6 +1458,7 @@ mod tests {
             trunk: TrunkOptions::default(),
             head: crate::config::HeadKind::Q,
             support: None,
+            encoder: None,
         };
         let b = MlpQNetwork::new(&spec, 99);
         let a0 = a.mlp().params().to_vec();
@@ -1311,6 +1495,7 @@ mod tests {
                 trunk: TrunkOptions::default(),
                 head: crate::config::HeadKind::Q,
                 support: None,
+                encoder: None,
             };
             let mut rng = ChaCha8Rng::seed_from_u64(5);
             let mut draw = |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-2.0..2.0)).collect() };

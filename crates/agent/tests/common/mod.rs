@@ -239,3 +239,80 @@ pub fn rainbow(base: &DqnConfig) -> DqnConfig {
         ..base.clone()
     }
 }
+
+/// [`Chain`] seen only through an image: the vector is one constant value, and each frame is a
+/// 1 × `n` strip whose pixel at the current state is bright (every channel 200 + the step's
+/// parity, so consecutive frames differ), the rest dark; frames stack `frames` deep, oldest
+/// first, the reset frame in every slot. A learner that ignores the image cannot tell the
+/// states apart.
+#[derive(Debug)]
+pub struct ImageChain {
+    pub chain: Chain,
+    pub frames: usize,
+    recent: std::collections::VecDeque<Vec<u8>>,
+}
+
+impl ImageChain {
+    pub fn new(n: usize, time_limit: usize, frames: usize) -> Self {
+        Self { chain: Chain::new(n, time_limit), frames, recent: Default::default() }
+    }
+
+    pub fn image(&self) -> gym::ImageShape {
+        gym::ImageShape { height: 1, width: self.chain.n, frames: self.frames }
+    }
+
+    fn frame(&self) -> Vec<u8> {
+        let mut f = vec![0u8; 3 * self.chain.n];
+        f[3 * self.chain.state..3 * self.chain.state + 3].fill(200 + (self.chain.t % 2) as u8);
+        f
+    }
+
+    fn observation(&self) -> Vec<f32> {
+        let mut obs = vec![0.5];
+        for p in 0..self.chain.n {
+            for frame in &self.recent {
+                obs.extend(frame[3 * p..3 * p + 3].iter().map(|&b| f32::from(b)));
+            }
+        }
+        obs
+    }
+
+    /// The stacked observation of a fresh episode in state `s`.
+    pub fn obs_of(&mut self, s: usize) -> Vec<f32> {
+        self.chain.state = s;
+        self.chain.t = 0;
+        self.recent = std::iter::repeat_n(self.frame(), self.frames).collect();
+        self.observation()
+    }
+}
+
+impl Env for ImageChain {
+    type Condition = ();
+    type Info = ();
+    type Error = TestEnvError;
+
+    fn obs_dim(&self) -> usize {
+        self.obs_layout().len()
+    }
+
+    fn obs_layout(&self) -> gym::ObsLayout {
+        gym::ObsLayout { vector: 1, image: Some(self.image()) }
+    }
+
+    fn action_space(&self) -> gym::ActionSpace {
+        gym::ActionSpace::Discrete { n: 2 }
+    }
+
+    fn reset(&mut self, seed: u64, c: &()) -> Result<Vec<f32>, TestEnvError> {
+        self.chain.reset(seed, c)?;
+        self.recent = std::iter::repeat_n(self.frame(), self.frames).collect();
+        Ok(self.observation())
+    }
+
+    fn step(&mut self, action: ActionRef<'_>) -> Result<Step<()>, TestEnvError> {
+        let step = self.chain.step(action)?;
+        self.recent.pop_front();
+        self.recent.push_back(self.frame());
+        Ok(Step { obs: self.observation(), ..step })
+    }
+}
