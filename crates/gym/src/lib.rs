@@ -317,6 +317,33 @@ pub trait Env {
     fn step(&mut self, action: ActionRef<'_>) -> Result<Step<Self::Info>, Self::Error>;
 }
 
+/// A boxed environment is an environment (`Box<dyn Env<…>>` holds either observation mode of
+/// one task behind one type).
+impl<E: Env + ?Sized> Env for Box<E> {
+    type Condition = E::Condition;
+    type Info = E::Info;
+    type Error = E::Error;
+
+    fn obs_dim(&self) -> usize {
+        (**self).obs_dim()
+    }
+    fn observation_shape(&self) -> Vec<usize> {
+        (**self).observation_shape()
+    }
+    fn obs_layout(&self) -> ObsLayout {
+        (**self).obs_layout()
+    }
+    fn action_space(&self) -> ActionSpace {
+        (**self).action_space()
+    }
+    fn reset(&mut self, seed: u64, condition: &Self::Condition) -> Result<Vec<f32>, Self::Error> {
+        (**self).reset(seed, condition)
+    }
+    fn step(&mut self, action: ActionRef<'_>) -> Result<Step<Self::Info>, Self::Error> {
+        (**self).step(action)
+    }
+}
+
 /// Anything that picks an action from an observation (greedy DQN, an actor-critic's actor,
 /// scripted, random), for either kind of [`ActionSpace`].
 pub trait Policy {

@@ -26,7 +26,7 @@ use mujoco_rs::prelude::{MjData, MjModel};
 pub use error::SimError;
 pub use identity::{SHIPPED_SCENE_SHA256, SceneIdentity};
 #[cfg(feature = "render")]
-pub use render::{FrameRenderer, GHOST_MARGIN, GHOST_RGBA, Ghost};
+pub use render::{FrameRenderer, FrameServer, GHOST_MARGIN, GHOST_RGBA, Ghost};
 pub use scene::SceneIds;
 pub use view::View;
 

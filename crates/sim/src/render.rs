@@ -20,6 +20,8 @@
 use mujoco_rs::prelude::{MjData, MjModel, MjtGeom, MjvCamera};
 use mujoco_rs::renderer::MjRenderer;
 
+use std::sync::mpsc;
+
 use crate::{Sim, SimError, View};
 
 /// How much larger than the object the ghost is drawn, per half-size, m.
@@ -217,4 +219,129 @@ fn gl_strings() -> Option<String> {
         })
         .collect();
     Some(strings?.join(" / "))
+}
+
+/// A [`FrameRenderer`] on a thread of its own: what an environment holds that renders and must
+/// move between threads (the pipelined collector steps it on another core), since a GL context
+/// stays on the thread that made it current. Each frame sends the state's positions and the
+/// view there and waits for the bytes, so frames are the renderer's, byte for byte.
+#[derive(Debug)]
+pub struct FrameServer {
+    requests: Option<mpsc::Sender<Request>>,
+    replies: mpsc::Receiver<Reply>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    frame: Vec<u8>,
+    size: (usize, usize),
+}
+
+#[derive(Debug)]
+enum Request {
+    Frame { view: View, qpos: Vec<f64>, mocap_pos: Vec<[f64; 3]>, mocap_quat: Vec<[f64; 4]> },
+    Identity,
+}
+
+#[derive(Debug)]
+enum Reply {
+    Frame(Result<Vec<u8>, SimError>),
+    Identity(Option<String>),
+}
+
+impl FrameServer {
+    /// A renderer of `width × height` frames of `sim`'s scene (loaded again on its thread from
+    /// the same file), refused as [`FrameRenderer::new`] refuses, before this returns.
+    pub fn new(sim: &Sim, width: usize, height: usize) -> Result<Self, SimError> {
+        let path = sim.path().to_path_buf();
+        let (requests, incoming) = mpsc::channel::<Request>();
+        let (outgoing, replies) = mpsc::channel::<Reply>();
+        let (ready, made) = mpsc::channel::<Result<(), SimError>>();
+        let thread = std::thread::Builder::new()
+            .name("frame-server".into())
+            .spawn(move || {
+                let built = Sim::load(&path)
+                    .and_then(|shadow| Ok((FrameRenderer::new(&shadow, width, height)?, shadow)));
+                let (mut renderer, mut shadow) = match built {
+                    Ok(pair) => {
+                        let _ = ready.send(Ok(()));
+                        pair
+                    }
+                    Err(e) => {
+                        let _ = ready.send(Err(e));
+                        return;
+                    }
+                };
+                for request in incoming {
+                    let reply = match request {
+                        Request::Identity => Reply::Identity(renderer.gl_identity()),
+                        Request::Frame { view, qpos, mocap_pos, mocap_quat } => {
+                            let data = shadow.data_mut();
+                            data.qpos_mut().copy_from_slice(&qpos);
+                            data.mocap_pos_mut().copy_from_slice(&mocap_pos);
+                            data.mocap_quat_mut().copy_from_slice(&mocap_quat);
+                            let frame = renderer.set_view(&view).and_then(|()| renderer.render(&mut shadow));
+                            Reply::Frame(frame.map(<[u8]>::to_vec))
+                        }
+                    };
+                    if outgoing.send(reply).is_err() {
+                        return;
+                    }
+                }
+            })
+            .map_err(|e| SimError::Render(format!("starting the frame-server thread: {e}")))?;
+        let gone = || SimError::Render("the frame-server thread stopped before it was ready".into());
+        made.recv().map_err(|_| gone())??;
+        Ok(Self {
+            requests: Some(requests),
+            replies,
+            thread: Some(thread),
+            frame: Vec::new(),
+            size: (width, height),
+        })
+    }
+
+    /// Frame size (width, height).
+    pub fn size(&self) -> (usize, usize) {
+        self.size
+    }
+
+    fn ask(&self, request: Request) -> Result<Reply, SimError> {
+        let gone = || SimError::Render("the frame-server thread has stopped".into());
+        self.requests.as_ref().ok_or_else(gone)?.send(request).map_err(|_| gone())?;
+        self.replies.recv().map_err(|_| gone())
+    }
+
+    /// The current state of `sim` as `view` sees it: RGB bytes, row-major, top row first
+    /// ([`FrameRenderer::render`] after [`FrameRenderer::set_view`]).
+    pub fn render(&mut self, sim: &Sim, view: &View) -> Result<&[u8], SimError> {
+        let data = &sim.data;
+        let request = Request::Frame {
+            view: *view,
+            qpos: data.qpos().to_vec(),
+            mocap_pos: data.mocap_pos().to_vec(),
+            mocap_quat: data.mocap_quat().to_vec(),
+        };
+        match self.ask(request)? {
+            Reply::Frame(frame) => {
+                self.frame = frame?;
+                Ok(&self.frame)
+            }
+            Reply::Identity(_) => Err(SimError::Render("the frame server answered out of turn".into())),
+        }
+    }
+
+    /// [`FrameRenderer::gl_identity`] of the server's renderer.
+    pub fn gl_identity(&mut self) -> Option<String> {
+        match self.ask(Request::Identity).ok()? {
+            Reply::Identity(identity) => identity,
+            Reply::Frame(_) => None,
+        }
+    }
+}
+
+impl Drop for FrameServer {
+    fn drop(&mut self) {
+        self.requests.take(); // the thread's loop ends with the channel
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
 }

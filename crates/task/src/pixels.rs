@@ -10,10 +10,11 @@
 
 use std::collections::VecDeque;
 
-use sim::FrameRenderer;
+use gym::{ActionRef, Env, ImageShape, ObsLayout, Step};
+use sim::{FrameRenderer, FrameServer};
 
 use crate::obs::{self, ObsField};
-use crate::{PushEnv, TaskError};
+use crate::{Condition, PushEnv, StepInfo, TaskError};
 
 /// The state observation's fields the pixel agent gets beside the image.
 pub const PROPRIO_FIELDS: [&str; 5] = ["grip_pos", "grip_vel", "contact", "grip_load", "finger_gap"];
@@ -53,6 +54,11 @@ impl Default for PixelConfig {
 }
 
 impl PixelConfig {
+    /// The stacked image, as an observation layout names it.
+    pub fn image(&self) -> ImageShape {
+        ImageShape { height: self.height, width: self.width, frames: self.frames }
+    }
+
     /// Bytes of one stacked observation: `height × width × 3·frames`.
     pub fn stacked_len(&self) -> usize {
         self.height * self.width * 3 * self.frames
@@ -150,8 +156,97 @@ impl PixelObserver {
 /// A renderer of `config`'s frame size for `env`'s scene, `config` checked first (0 frames,
 /// a size the offscreen buffer cannot hold, no GL context: named errors).
 pub fn renderer_for(env: &PushEnv, config: PixelConfig) -> Result<FrameRenderer, TaskError> {
+    check_frames(config)?;
+    Ok(FrameRenderer::new(env.sim(), config.width, config.height)?)
+}
+
+fn check_frames(config: PixelConfig) -> Result<(), TaskError> {
     if config.frames == 0 {
         return Err(TaskError::Pixels("frames must be at least 1, got 0".into()));
     }
-    Ok(FrameRenderer::new(env.sim(), config.width, config.height)?)
+    Ok(())
+}
+
+/// push-v1 observed through pixels: each observation is the [`proprioception`] of the state,
+/// then the stacked frames' bytes as `f32` ([`gym::ObsLayout`] says so), rendered through the
+/// actual camera of the episode's condition. Steps, rewards, ends and infos are [`PushEnv`]'s.
+/// Its frames come from a [`FrameServer`], so the environment can move between threads (the
+/// pipelined collector's).
+#[derive(Debug)]
+pub struct PixelPushEnv {
+    env: PushEnv,
+    server: FrameServer,
+    stack: FrameStack,
+    config: PixelConfig,
+}
+
+impl PixelPushEnv {
+    /// `env` seen through `config`'s frames; refused, naming the value, when `frames` is 0 or
+    /// the size does not fit the scene's offscreen buffer, and when no GL context can be made.
+    pub fn new(env: PushEnv, config: PixelConfig) -> Result<Self, TaskError> {
+        check_frames(config)?;
+        let server = FrameServer::new(env.sim(), config.width, config.height)?;
+        Ok(Self { env, server, stack: FrameStack::new(config), config })
+    }
+
+    /// The state environment underneath.
+    pub fn state_env(&self) -> &PushEnv {
+        &self.env
+    }
+
+    /// Who draws its frames ([`FrameRenderer::gl_identity`]).
+    pub fn gl_identity(&mut self) -> Option<String> {
+        self.server.gl_identity()
+    }
+
+    fn frame(&mut self) -> Result<&[u8], TaskError> {
+        let view = self.env.view();
+        Ok(self.server.render(self.env.sim(), &view)?)
+    }
+
+    fn observation(state: &[f32], stacked: &[u8]) -> Vec<f32> {
+        let mut obs = proprioception(state);
+        obs.extend(stacked.iter().map(|&b| f32::from(b)));
+        obs
+    }
+}
+
+impl Env for PixelPushEnv {
+    type Condition = Condition;
+    type Info = StepInfo;
+    type Error = TaskError;
+
+    fn obs_dim(&self) -> usize {
+        self.obs_layout().len()
+    }
+
+    fn obs_layout(&self) -> ObsLayout {
+        ObsLayout { vector: proprio_dim(), image: Some(self.config.image()) }
+    }
+
+    fn action_space(&self) -> gym::ActionSpace {
+        self.env.action_space()
+    }
+
+    fn reset(&mut self, seed: u64, condition: &Condition) -> Result<Vec<f32>, TaskError> {
+        let state = self.env.reset(seed, condition)?;
+        let frame = self.frame()?.to_vec();
+        Ok(Self::observation(&state, self.stack.start(&frame)))
+    }
+
+    fn step(&mut self, action: ActionRef<'_>) -> Result<Step<StepInfo>, TaskError> {
+        let step = self.env.step(action)?;
+        let frame = self.frame()?.to_vec();
+        Ok(Step { obs: Self::observation(&step.obs, self.stack.push(&frame)), ..step })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The pipelined collector steps a training environment on another thread.
+    #[test]
+    fn a_pixel_environment_can_move_between_threads() {
+        fn is_send<T: Send>() {}
+        is_send::<super::PixelPushEnv>();
+    }
 }

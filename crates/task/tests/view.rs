@@ -225,3 +225,46 @@ fn the_renderer_names_its_gl_vendor_renderer_and_version() {
     assert!(parts.len() == 3 && parts.iter().all(|p| !p.trim().is_empty()), "{identity}");
     eprintln!("renderer: {identity}");
 }
+
+/// The pixel environment's observation is the proprioception, then the stacked frames as
+/// `f32`, the frames the renderer draws in this thread byte for byte, on whichever thread the
+/// environment is stepped.
+#[test]
+fn the_pixel_environment_observes_proprioception_and_the_frames_the_renderer_draws() {
+    use task::pixels::{PixelConfig, PixelObserver, PixelPushEnv, proprio_dim, proprioception};
+    let config = PixelConfig { width: 32, height: 24, frames: 2 };
+    let mut pixel_env = match PixelPushEnv::new(env(), config) {
+        Ok(p) => p,
+        Err(err) => {
+            let test = "the_pixel_environment_observes_proprioception_and_the_frames_the_renderer_draws";
+            common::cannot_run(test, "PUSHBENCH_SKIP_VIDEO", &err.to_string());
+            return;
+        }
+    };
+    let mut state_env = env();
+    let mut observer = PixelObserver::new(&state_env, config).unwrap();
+    let layout = pixel_env.obs_layout();
+    assert_eq!((layout.vector, layout.len()), (proprio_dim(), proprio_dim() + 32 * 24 * 6));
+    let condition = Condition { camera_translation: [0.01, -0.01, 0.0], ..Condition::nominal() };
+    let obs = pixel_env.reset(9, &condition).unwrap();
+    let state = state_env.reset(9, &condition).unwrap();
+    let want = |state: &[f32], stacked: &[u8]| {
+        let mut v = proprioception(state);
+        v.extend(stacked.iter().map(|&b| f32::from(b)));
+        v
+    };
+    assert_eq!(obs, want(&state, observer.reset(&mut state_env).unwrap()));
+    // Stepped on another thread, as the pipelined collector does.
+    let (pixel_env, steps) = std::thread::spawn(move || {
+        let steps: Vec<_> = (0..3).map(|_| pixel_env.step(ActionRef::Index(1)).unwrap()).collect();
+        (pixel_env, steps)
+    })
+    .join()
+    .unwrap();
+    for step in steps {
+        let s = state_env.step(ActionRef::Index(1)).unwrap();
+        assert_eq!((step.reward, step.info.end), (s.reward, s.info.end));
+        assert_eq!(step.obs, want(&s.obs, observer.observe(&mut state_env).unwrap()));
+    }
+    assert_eq!(pixel_env.state_env().sim().path(), state_env.sim().path());
+}
