@@ -572,6 +572,7 @@ friction_scale = 0.3
         let actor = crate::Actor {
             policy: &policy,
             values: if values { crate::Values::Critics(&make) } else { crate::Values::None },
+            pixels: None,
         };
         let report = crate::evaluate(
             &panel,

@@ -9,6 +9,10 @@
 //!
 //! Values come through [`ValueModel`], an optional second trait: a policy without values
 //! (scripted, random) gets its value columns marked absent (`None`), never zero.
+//!
+//! A policy that observes pixels ([`Actor::pixels`]) plays [`task::pixels::PixelPushEnv`]: its
+//! observations, and the records' `obs_hash`, are the proprioception and the stacked frames;
+//! everything the metrics read (poses, rewards, events) is the state environment's.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -17,6 +21,7 @@ use std::sync::mpsc;
 
 use gym::{Action, Env, Policy};
 use serde::Serialize;
+use task::pixels::{PixelConfig, PixelPushEnv};
 use task::{ActionSet, Condition, PushEnv, RewardTerms};
 
 use crate::stats::{bootstrap_mean, quantiles, wilson};
@@ -110,6 +115,42 @@ pub struct Actor<'a> {
     pub policy: PolicyFactory<'a>,
     /// Its values, if any.
     pub values: Values<'a>,
+    /// The frames it observes (`None`: the state vector).
+    pub pixels: Option<PixelConfig>,
+}
+
+/// The environment a worker plays: push-v1's state, or seen through pixels.
+#[allow(clippy::large_enum_variant)]
+enum WorkerEnv {
+    State(PushEnv),
+    Pixels(PixelPushEnv),
+}
+
+impl WorkerEnv {
+    fn new(opts: &EvalOptions<'_>, pixels: Option<PixelConfig>) -> Result<Self, EvalError> {
+        let sim = sim::Sim::load(opts.scene).map_err(task::TaskError::from)?;
+        let env = PushEnv::with_scene(sim, opts.actions)?;
+        Ok(match pixels {
+            None => Self::State(env),
+            Some(config) => Self::Pixels(PixelPushEnv::new(env, config)?),
+        })
+    }
+
+    fn state(&self) -> &PushEnv {
+        match self {
+            Self::State(e) => e,
+            Self::Pixels(p) => p.state_env(),
+        }
+    }
+
+    fn observed(
+        &mut self,
+    ) -> &mut dyn Env<Condition = Condition, Info = task::StepInfo, Error = task::TaskError> {
+        match self {
+            Self::State(e) => e,
+            Self::Pixels(p) => p,
+        }
+    }
 }
 
 /// What every transition's values share: γ, where `B` came from, whether they carry a spread.
@@ -381,18 +422,18 @@ struct Played {
 
 /// Plays one episode, `choose` picking each action and `step` applying it.
 fn play_with(
-    env: &mut PushEnv,
+    env: &mut WorkerEnv,
     cond: &Condition,
     seed: u64,
     mut choose: impl FnMut(&[f32]) -> Result<Action, EvalError>,
 ) -> Result<Played, EvalError> {
-    let mut obs = env.reset(seed, cond)?;
-    let start = poses(env);
+    let mut obs = env.observed().reset(seed, cond)?;
+    let start = poses(env.state());
     let (mut all_obs, mut all_next, mut out) = (Vec::new(), Vec::new(), Vec::new());
     let end = loop {
         let a = choose(&obs)?;
-        let s = env.step(a.as_ref())?;
-        out.push(EvalTransition::of(&obs, a, &s, env));
+        let s = env.observed().step(a.as_ref())?;
+        out.push(EvalTransition::of(&obs, a, &s, env.state()));
         all_obs.extend_from_slice(&obs);
         all_next.extend_from_slice(&s.obs);
         if let Some(end) = s.info.end {
@@ -429,7 +470,7 @@ impl Worker {
     /// Plays one episode of `cond` from `seed` and attaches its values, if any.
     fn play(
         &mut self,
-        env: &mut PushEnv,
+        env: &mut WorkerEnv,
         cond: &Condition,
         seed: u64,
         id: u64,
@@ -603,17 +644,22 @@ pub fn evaluate(
     let summary = actor.values.summary();
     let gamma = summary.as_ref().map(|s| s.gamma);
     let source = summary.map(|s| s.bootstrap_source);
+    // A pixel policy's renderer is made once here, so a missing GL context or a frame the
+    // scene cannot hold is one named error before any episode, and the report names who drew.
+    let renderer = match actor.pixels {
+        None => None,
+        Some(_) => match WorkerEnv::new(opts, actor.pixels)? {
+            WorkerEnv::Pixels(mut p) => Some(p.gl_identity().unwrap_or_else(|| "unknown".into())),
+            WorkerEnv::State(_) => None,
+        },
+    };
 
     std::thread::scope(|scope| {
         for _ in 0..opts.threads.max(1) {
             let tx = tx.clone();
             let next = &next;
             scope.spawn(move || {
-                let setup = || -> Result<PushEnv, EvalError> {
-                    let sim = sim::Sim::load(opts.scene).map_err(task::TaskError::from)?;
-                    Ok(PushEnv::with_scene(sim, opts.actions)?)
-                };
-                let mut env = match setup() {
+                let mut env = match WorkerEnv::new(opts, actor.pixels) {
                     Ok(e) => e,
                     Err(e) => {
                         let _ = tx.send(Err(e));
@@ -681,7 +727,12 @@ pub fn evaluate(
         return Err(e);
     }
     let name = (actor.policy)().name().to_string();
-    finish_report(panel, accumulators, done, name, opts.actions, gamma, source)
+    let mut report = finish_report(panel, accumulators, done, name, opts.actions, gamma, source)?;
+    if let (Some(identity), Some(pixels)) = (renderer, actor.pixels) {
+        report.provenance.insert("renderer".into(), identity);
+        report.provenance.insert("observation".into(), pixels.label());
+    }
+    Ok(report)
 }
 
 /// The report from the per-condition accumulators: shared by every way of running a panel, so

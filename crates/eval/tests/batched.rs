@@ -128,7 +128,11 @@ fn per_episode(acts: Acts, values: bool) -> (EvalReport, Vec<eval::Episode>) {
     let mut eps = Vec::new();
     let r = eval::evaluate(
         &panel(),
-        eval::Actor { policy: &policy, values: values.then_some(&make as eval::ValueFactory<'_>).into() },
+        eval::Actor {
+            policy: &policy,
+            values: values.then_some(&make as eval::ValueFactory<'_>).into(),
+            pixels: None,
+        },
         &options(2, &scene, &cancel),
         &mut |e, _| {
             eps.push(e.clone());

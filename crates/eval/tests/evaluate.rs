@@ -36,7 +36,7 @@ fn run(
     let mut episodes = Vec::new();
     let report = evaluate(
         p,
-        eval::Actor { policy, values: values.into() },
+        eval::Actor { policy, values: values.into(), pixels: None },
         &opts,
         &mut |ep, _| {
             episodes.push(ep.clone());
@@ -239,7 +239,7 @@ fn a_cancelled_evaluation_is_incomplete_not_passed_off_as_done() {
     let opts = EvalOptions { threads: 1, scene: &scene, actions: ActionSet::Planar9, cancel: &cancel };
     let err = evaluate(
         &p,
-        eval::Actor { policy: &scripted, values: eval::Values::None },
+        eval::Actor { policy: &scripted, values: eval::Values::None, pixels: None },
         &opts,
         &mut |_, _| Ok(()),
         &mut |_, _| {},
@@ -319,18 +319,18 @@ fn actions_and_values_of_the_other_kind_are_named_errors() {
     let scene = sim::default_scene_path();
     let boxed = EvalOptions { threads: 1, scene: &scene, actions: ActionSet::PlanarBox, cancel: &cancel };
     let scripted_box = || -> Box<dyn Policy + Send> { Box::new(ScriptedPolicy::new(ActionSet::PlanarBox)) };
-    let plain = eval::Actor { policy: &scripted_box, values: eval::Values::None };
+    let plain = eval::Actor { policy: &scripted_box, values: eval::Values::None, pixels: None };
     let r = evaluate(&p, plain, &boxed, &mut |_, _| Ok(()), &mut |_, _| {}).unwrap();
     assert!(r.complete && r.action_set == "planar-box" && r.policy == "scripted");
     assert!(r.conditions.iter().all(|c| c.action_histogram.is_empty() && c.value_bias.is_none()));
 
     let hold = || -> Box<dyn Policy + Send> { Box::new(Hold) };
-    let wrong_kind = eval::Actor { policy: &hold, values: eval::Values::None };
+    let wrong_kind = eval::Actor { policy: &hold, values: eval::Values::None, pixels: None };
     let err = evaluate(&p, wrong_kind, &boxed, &mut |_, _| Ok(()), &mut |_, _| {}).unwrap_err();
     assert!(err.to_string().contains("planar-box") && err.to_string().contains("action id 0"), "{err}");
 
     let make = || -> Box<dyn ValueModel + Send> { Box::new(Affine { c: 0.5, k: 0.0, gamma: 0.9 }) };
-    let q_on_box = eval::Actor { policy: &scripted_box, values: eval::Values::Q(&make) };
+    let q_on_box = eval::Actor { policy: &scripted_box, values: eval::Values::Q(&make), pixels: None };
     let mut episodes = 0;
     let err = evaluate(
         &p,

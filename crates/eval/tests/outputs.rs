@@ -49,7 +49,7 @@ fn report() -> eval::EvalReport {
     let values = || -> Box<dyn ValueModel + Send> { Box::new(Linear) };
     evaluate(
         &panel,
-        eval::Actor { policy: &policy, values: eval::Values::Q(&values) },
+        eval::Actor { policy: &policy, values: eval::Values::Q(&values), pixels: None },
         &opts,
         &mut |_, _| Ok(()),
         &mut |_, _| {},

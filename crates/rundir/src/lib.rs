@@ -274,6 +274,14 @@ pub struct RunMeta {
     /// training conditions existed (they trained on nominal only).
     #[serde(default)]
     pub training_conditions: String,
+    /// What the learner observed, beside the action set part of a result's identity: absent
+    /// for the state vector; `pixels 64×64 RGB, 3 frames` for images.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub observation: Option<String>,
+    /// Who drew an image run's frames: the GL vendor, renderer and version
+    /// (`sim::FrameRenderer::gl_identity`); another renderer may round differently.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub renderer: Option<String>,
 }
 
 /// Which scene produced a result: its path, the hash of its MJCF and every file it references
@@ -827,6 +835,8 @@ mod tests {
             }),
             trainer: "pushbench dqn".into(),
             training_conditions: "nominal".into(),
+            observation: None,
+            renderer: None,
         };
         m.write(&d).unwrap();
         let back = RunMeta::read(&d).unwrap();

@@ -103,6 +103,16 @@ pub enum RunsError {
         #[source]
         source: sim::SimError,
     },
+    /// `--resume` where another renderer draws the frames than drew the run's so far.
+    #[error("{}: the run's frames were drawn by {recorded}, here by {now}; resume it where its renderer is", dir.display())]
+    RendererChanged {
+        /// The run directory.
+        dir: PathBuf,
+        /// The renderer in run.json.
+        recorded: String,
+        /// The renderer here.
+        now: String,
+    },
     /// `--resume` on another scene than the run started on.
     #[error("{}: the run was trained on {recorded}, not on {given}; resume it with its own scene", dir.display())]
     SceneChanged {

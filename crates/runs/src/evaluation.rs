@@ -107,6 +107,8 @@ pub struct EvalRequest<'a> {
     /// Recorded in metrics.json's `provenance` (checkpoint, its hash, …); `commit` and
     /// `panel_path` are added unless given.
     pub provenance: &'a BTreeMap<String, String>,
+    /// The frames the policy observes (`None`: the state vector).
+    pub pixels: Option<task::pixels::PixelConfig>,
 }
 
 impl std::fmt::Debug for EvalRequest<'_> {
@@ -377,6 +379,7 @@ pub fn evaluate(
 ) -> Result<eval::EvalReport, RunsError> {
     let panel = load_panel(opts)?;
     let mut provenance = BTreeMap::new();
+    let mut pixels = None;
     let (actions, checkpoint) = match policy {
         PolicySpec::Checkpoint(path) => {
             let ck = rundir::load_checkpoint(path)?;
@@ -394,6 +397,9 @@ pub fn evaluate(
             let learner = crate::AgentConfig::from_toml_str(&ck.meta.config_toml)
                 .map_err(|source| RunsError::CheckpointNetworks { source })?;
             let trained = learner.action_set(Some(&ck.meta.action_set), "eval")?;
+            if let crate::AgentConfig::Dqn(config) = &learner {
+                pixels = crate::train::pixel_config(config);
+            }
             let actions = match &opts.action_set {
                 Some(name) => {
                     let asked = learner.action_set(Some(name), "eval")?;
@@ -464,6 +470,7 @@ pub fn evaluate(
         actions,
         run_name: run_name.as_deref(),
         provenance: &provenance,
+        pixels,
     };
     run(&panel, Player::PerEpisode(&request), opts, videos, progress, cancel)
 }
@@ -496,6 +503,7 @@ fn evaluate_continuous(
         actions: ActionSet::PlanarBox,
         run_name: Some(&run_name),
         provenance,
+        pixels: None,
     };
     run(panel, Player::PerEpisode(&request), opts, videos, progress, cancel)
 }
@@ -688,7 +696,7 @@ fn run(
     let result = match &mut player {
         Player::PerEpisode(r) => eval::evaluate(
             panel,
-            eval::Actor { policy: r.policy, values: r.values },
+            eval::Actor { policy: r.policy, values: r.values, pixels: r.pixels },
             &eval_opts,
             &mut on_episode,
             &mut on_progress,

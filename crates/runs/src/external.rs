@@ -48,6 +48,8 @@ pub fn record_external_run(dir: &Path, run: &ExternalRun) -> Result<(), RunsErro
         scene: Some(crate::train::scene_record(&run.scene)?),
         trainer: run.trainer.clone(),
         training_conditions: run.training_conditions.clone(),
+        observation: None,
+        renderer: None,
     };
     if let Some(toml) = &run.config_toml {
         rundir::write_atomic(&dir.join(rundir::CONFIG_FILE), toml.as_bytes())?;

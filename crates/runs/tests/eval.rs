@@ -40,6 +40,7 @@ fn a_policy_given_as_a_factory_writes_what_the_named_policy_writes() {
         actions: task::ActionSet::Planar9,
         run_name: None,
         provenance: &provenance,
+        pixels: None,
     };
     let b = runs::evaluate_with(&request, &options(&given), None, &mut runs::Silent, &never).unwrap();
     assert!(a.conditions.len() > 1 && a.conditions.iter().all(|c| c.episodes > 0));

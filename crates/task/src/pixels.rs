@@ -54,6 +54,11 @@ impl Default for PixelConfig {
 }
 
 impl PixelConfig {
+    /// `pixels 64×64 RGB, 3 frames`: how run.json and a report's provenance name it.
+    pub fn label(&self) -> String {
+        format!("pixels {}×{} RGB, {} frames", self.width, self.height, self.frames)
+    }
+
     /// The stacked image, as an observation layout names it.
     pub fn image(&self) -> ImageShape {
         ImageShape { height: self.height, width: self.width, frames: self.frames }

@@ -7,12 +7,12 @@ use std::path::{Path, PathBuf};
 use agent::{AgentError, DqnConfig, TrainEvent, Trainer};
 use rundir::RunMeta;
 use serde_json::json;
-use task::{ActionSet, PushEnv};
+use task::ActionSet;
 
 use super::options::TrainOptions;
 use super::run::{
-    Episodes, EvalSummary, JsonMap, TrainingRun, ended_in_success, greedy_eval, insert_td_error_quantiles,
-    load_scene, mean,
+    DynTaskEnv, Episodes, EvalSummary, JsonMap, Observed, TrainingRun, ended_in_success, greedy_eval,
+    insert_td_error_quantiles, mean, task_env,
 };
 use crate::{AgentConfig, Progress, RunsError};
 
@@ -97,12 +97,30 @@ fn replay_records(
         .collect()
 }
 
+/// The frames a DQN config observes (`observation = "pixels"`), as the task renders them.
+pub(crate) fn pixel_config(config: &DqnConfig) -> Option<task::pixels::PixelConfig> {
+    config.pixel_settings().map(|p| task::pixels::PixelConfig {
+        width: p.width,
+        height: p.height,
+        frames: p.frames,
+    })
+}
+
+/// The observation length a DQN config's runs see: push-v1's state vector, or the
+/// proprioception and the stacked frames.
+pub(crate) fn observed_obs_dim(config: &DqnConfig) -> usize {
+    match pixel_config(config) {
+        None => task::obs::OBS_DIM,
+        Some(p) => task::pixels::proprio_dim() + p.stacked_len(),
+    }
+}
+
 /// The DQN run the driver trains.
 pub(crate) struct DqnRun {
     trainer: Trainer,
     config: DqnConfig,
-    env: PushEnv,
-    eval_env: PushEnv,
+    env: Box<DynTaskEnv>,
+    eval_env: Box<DynTaskEnv>,
     schedule: crate::conditions::TrainingSchedule,
     actions: ActionSet,
     audit_every: u64,
@@ -137,13 +155,19 @@ impl TrainingRun for DqnRun {
         AgentConfig::Dqn(config.clone()).action_set(name, "train")
     }
     fn new_trainer(config: &DqnConfig, actions: ActionSet, seed: u64) -> Result<Trainer, AgentError> {
-        let trainer = Trainer::new(config, task::obs::OBS_DIM, actions.len(), seed)?;
+        let trainer = Trainer::new(config, observed_obs_dim(config), actions.len(), seed)?;
         crate::conditions::check(config)?;
         Ok(trainer)
     }
+    fn observe(config: &DqnConfig, actions: ActionSet, opts: &TrainOptions) -> Result<Observed, RunsError> {
+        match pixel_config(config) {
+            None => Ok(Observed::default()),
+            Some(pixels) => Ok(task_env(opts, actions, Some(pixels))?.1),
+        }
+    }
     fn restart_trainer(config: &DqnConfig, meta: &RunMeta) -> Result<Trainer, RunsError> {
         let n = crate::discrete_action_set(&meta.action_set, "train")?.len();
-        Ok(Trainer::new(config, task::obs::OBS_DIM, n, meta.seed)?)
+        Ok(Trainer::new(config, observed_obs_dim(config), n, meta.seed)?)
     }
     fn open(
         trainer: Trainer,
@@ -157,8 +181,16 @@ impl TrainingRun for DqnRun {
         if trainer.config().training_conditions.is_some() {
             progress.note(&format!("training conditions: {}", meta.training_conditions));
         }
-        let env = PushEnv::with_scene(load_scene(opts)?, actions)?;
-        let eval_env = PushEnv::with_scene(load_scene(opts)?, actions)?;
+        let pixels = pixel_config(trainer.config());
+        let (env, observed) = task_env(opts, actions, pixels)?;
+        let (eval_env, _) = task_env(opts, actions, pixels)?;
+        if observed.renderer != meta.renderer {
+            return Err(RunsError::RendererChanged {
+                dir: dir.to_path_buf(),
+                recorded: meta.renderer.clone().unwrap_or_else(|| "none (a state run)".into()),
+                now: observed.renderer.unwrap_or_else(|| "none".into()),
+            });
+        }
         let run_name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         Ok(DqnRun {
             config: trainer.config().clone(),
@@ -278,7 +310,7 @@ impl TrainingRun for DqnRun {
     }
     fn greedy_eval(&mut self, seeds: u64) -> Result<EvalSummary, RunsError> {
         let mut policy = self.trainer.greedy_policy();
-        greedy_eval(&mut policy, &mut self.eval_env, seeds)
+        greedy_eval(&mut policy, &mut *self.eval_env, seeds)
     }
     fn training_conditions(&self) -> String {
         agent::conditions::describe(self.trainer.config().training_conditions.as_deref())

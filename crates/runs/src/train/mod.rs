@@ -34,6 +34,7 @@ use run::{Episodes, JsonMap, RunTrainer, TrainingRun};
 
 pub use actor_critic::trainer_name as continuous_trainer_name;
 pub use dqn::TRAINER;
+pub(crate) use dqn::pixel_config;
 pub use options::{NewRun, TrainOptions, TrainTarget};
 pub use run::greedy_eval;
 
@@ -100,11 +101,15 @@ fn create_run<R: TrainingRun>(
     refuse_existing_run(&new.out)?;
     let trainer = R::new_trainer(&config, actions, new.seed)
         .map_err(|source| RunsError::Config { path: new.config.clone(), source })?;
+    // A pixel run's renderer is made once here, so no GL context or a frame it cannot hold
+    // refuses the run before its directory exists.
+    let observed = R::observe(&config, actions, opts)?;
     let meta = create_run_dir(
         new,
         opts,
         RunRecord {
             actions,
+            observed,
             trainer: R::trainer_name(&config),
             training_conditions: R::describe_conditions(&config),
             config_toml: &R::config_toml(&config)?,
@@ -241,6 +246,7 @@ fn refuse_existing_run(dir: &Path) -> Result<(), RunsError> {
 /// What a new run directory records of its learner.
 struct RunRecord<'a> {
     actions: ActionSet,
+    observed: run::Observed,
     trainer: String,
     training_conditions: String,
     config_toml: &'a str,
@@ -264,6 +270,8 @@ fn create_run_dir(new: &NewRun, opts: &TrainOptions, record: RunRecord<'_>) -> R
         scene: Some(scene),
         trainer: record.trainer,
         training_conditions: record.training_conditions,
+        observation: record.observed.observation,
+        renderer: record.observed.renderer,
     };
     rundir::write_atomic(&dir.join(rundir::CONFIG_FILE), record.config_toml.as_bytes())?;
     meta.write(dir)?;

@@ -6,10 +6,11 @@
 use std::path::Path;
 
 use agent::AgentError;
-use gym::{Env, Policy};
+use gym::Policy;
 use rundir::RunMeta;
 use serde_json::json;
-use task::{ActionSet, Condition, EndReason, PushEnv, StepInfo};
+use task::pixels::{PixelConfig, PixelPushEnv};
+use task::{ActionSet, Condition, EndReason, PushEnv, StepInfo, TaskError};
 
 use super::options::TrainOptions;
 use crate::{Progress, RunsError};
@@ -27,7 +28,7 @@ pub(crate) type EvalSummary = (f64, f64, f64);
 /// ([`eval::TUNING_SEED_START`], panels/tune.toml), which no published panel uses: what a run
 /// reports while it trains, and what tuning looks at, never touches the seeds it is published
 /// on. Any learner, discrete or continuous: returns (success rate, mean return, mean length).
-pub fn greedy_eval(policy: &mut dyn Policy, env: &mut PushEnv, n: u64) -> Result<EvalSummary, RunsError> {
+pub fn greedy_eval(policy: &mut dyn Policy, env: &mut DynTaskEnv, n: u64) -> Result<EvalSummary, RunsError> {
     let cond = Condition::nominal();
     let (mut wins, mut ret, mut len) = (0u64, 0.0, 0u64);
     let start = eval::TUNING_SEED_START;
@@ -188,6 +189,16 @@ pub(crate) trait TrainingRun: Sized {
     /// cannot run, its replay too large for the memory included.
     fn new_trainer(config: &Self::Config, actions: ActionSet, seed: u64)
     -> Result<Self::Trainer, AgentError>;
+    /// What a new run of `config` observes (`run.json`'s `observation` and `renderer`),
+    /// checked by making its environment once: state runs observe the vector.
+    fn observe(
+        config: &Self::Config,
+        actions: ActionSet,
+        opts: &TrainOptions,
+    ) -> Result<Observed, RunsError> {
+        let _ = (config, actions, opts);
+        Ok(Observed::default())
+    }
     /// The trainer of a run resumed before its first save, from its own config and `run.json`.
     fn restart_trainer(config: &Self::Config, meta: &RunMeta) -> Result<Self::Trainer, RunsError>;
     /// The run around `trainer` in `dir`: its environments (on the run's own action set, checked
@@ -224,6 +235,39 @@ pub(crate) trait TrainingRun: Sized {
     fn env_steps(&self) -> u64 {
         self.trainer().progress().env_steps
     }
+}
+
+/// push-v1 in either observation mode, behind one type.
+pub type DynTaskEnv = dyn gym::Env<Condition = Condition, Info = StepInfo, Error = TaskError> + Send;
+
+/// What a run observes, as `run.json` records it ([`rundir::RunMeta::observation`],
+/// [`rundir::RunMeta::renderer`]); both `None` for the state vector.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub(crate) struct Observed {
+    pub observation: Option<String>,
+    pub renderer: Option<String>,
+}
+
+/// push-v1 on `opts.scene` with `actions`, observed through `pixels`' frames when given, with
+/// what it observes. A pixel environment's renderer names itself, or the run is refused:
+/// the renderer is part of an image result's identity.
+pub(crate) fn task_env(
+    opts: &TrainOptions,
+    actions: ActionSet,
+    pixels: Option<PixelConfig>,
+) -> Result<(Box<DynTaskEnv>, Observed), RunsError> {
+    let env = PushEnv::with_scene(load_scene(opts)?, actions)?;
+    let Some(pixels) = pixels else {
+        return Ok((Box::new(env), Observed::default()));
+    };
+    let mut env = PixelPushEnv::new(env, pixels)?;
+    let renderer = env.gl_identity().ok_or_else(|| {
+        RunsError::from(TaskError::Pixels(
+            "the renderer's GL vendor and renderer strings cannot be read".into(),
+        ))
+    })?;
+    let observed = Observed { observation: Some(pixels.label()), renderer: Some(renderer) };
+    Ok((Box::new(env), observed))
 }
 
 /// Loads `opts.scene`.
