@@ -39,7 +39,14 @@ class CheckpointPolicy:
     def __init__(self, native: "_native.NativeCheckpoint"):
         self._native = native
 
-    def __call__(self, obs: np.ndarray, episode_ids: np.ndarray | None = None):
+    def __call__(self, obs, episode_ids: np.ndarray | None = None):
+        if self.obs_mode == "pixels":
+            obs = self._pixel_rows(obs)
+        elif isinstance(obs, dict):
+            raise ValueError(
+                f"{self.path}: this checkpoint observes the state vector, not a Dict of pixels "
+                "(PushEnv(obs_mode='state'))"
+            )
         obs = np.ascontiguousarray(obs, dtype=np.float32)
         if obs.ndim == 1:
             actions, q = self._native(obs.reshape(1, -1))
@@ -53,6 +60,32 @@ class CheckpointPolicy:
     action_set = property(lambda self: self._native.action_set, doc="the action set it acts in")
     gamma = property(lambda self: self._native.gamma, doc="the discount it was trained with")
     algorithm = property(lambda self: self._native.algorithm, doc="dqn, ddpg, td3 or sac")
+    obs_mode = property(lambda self: self._native.obs_mode, doc="'state' or 'pixels': what it observes")
+    pixels = property(
+        lambda self: self._native.pixels,
+        doc="a pixel checkpoint's (width, height, frames stacked); None for a state one",
+    )
+
+    def _pixel_rows(self, obs) -> np.ndarray:
+        """``PushEnv(obs_mode="pixels")`` observations (one ``Dict`` or a batch of them) as the
+        rows the network reads: the proprioception, then the frames' bytes, channels-last."""
+        if not isinstance(obs, dict) or set(obs) != {"pixels", "state"}:
+            raise ValueError(
+                f"{self.path}: this checkpoint observes pixels: pass PushEnv(obs_mode='pixels') "
+                "observations, a dict of 'pixels' and 'state'"
+            )
+        width, height, frames = self.pixels
+        pixels, state = np.asarray(obs["pixels"]), np.asarray(obs["state"], dtype=np.float32)
+        single = pixels.ndim == 3
+        if single:
+            pixels, state = pixels[None], state[None]
+        if pixels.shape[1:] != (height, width, 3 * frames):
+            raise ValueError(
+                f"{self.path}: pixels of shape {pixels.shape[1:]}; this checkpoint observes "
+                f"{frames} stacked {width}×{height} RGB frames, ({height}, {width}, {3 * frames})"
+            )
+        rows = np.concatenate([state, pixels.reshape(len(pixels), -1).astype(np.float32)], axis=1)
+        return rows[0] if single else rows
 
     def __repr__(self) -> str:
         return f"CheckpointPolicy({str(self.path)!r}, step={self.step}, {self.sha256})"

@@ -261,9 +261,10 @@ def evaluate(
         if value < least:
             raise ValueError(f"{field} must be at least {least}, got {value}")
     check_pixel_options(obs_mode, pixel_width, pixel_height, frame_stack)
+    pixels = (int(pixel_width), int(pixel_height), int(frame_stack)) if obs_mode == "pixels" else None
+    _check_observation_mode(policy, obs_mode, pixels)
     if obs_mode == "pixels":
         prepare_gl()
-    pixels = (int(pixel_width), int(pixel_height), int(frame_stack)) if obs_mode == "pixels" else None
     action_dim = _native.action_dim(action_set)
     if action_dim is None:
         decide = _adapter(policy, len(_native.action_names(action_set)), gamma)
@@ -284,6 +285,26 @@ def evaluate(
         pixels,
     )
     return json.loads((out / "metrics.json").read_text())
+
+
+def _check_observation_mode(policy: Callable, obs_mode: str, pixels: tuple | None) -> None:
+    """Refuses, before anything runs, a policy that says what it observes (a loaded checkpoint's
+    ``obs_mode`` and ``pixels``) when that is not what ``evaluate`` would show it."""
+    wants = getattr(policy, "obs_mode", None)
+    if wants is None:
+        return
+    if wants != obs_mode:
+        raise ValueError(
+            f"the policy observes {wants!r} but obs_mode is {obs_mode!r}: evaluate it with "
+            f"obs_mode={wants!r}"
+            + ("" if wants == "state" else " and its frame size (policy.pixels: width, height, frames)")
+        )
+    trained = getattr(policy, "pixels", None)
+    if pixels is not None and trained is not None and tuple(trained) != pixels:
+        raise ValueError(
+            f"the policy observes frames of (width, height, frames) = {tuple(trained)}, but "
+            f"pixel_width, pixel_height, frame_stack are {pixels}"
+        )
 
 
 def record_run(

@@ -152,7 +152,7 @@ print(json.dumps({"ok": True, "observation": first["provenance"]["observation"],
 
 def test_a_pixel_policy_is_evaluated_on_the_env_s_own_pixel_observations(tmp_path):
     status = run_rendering_child(EVAL_CHILD, str(tmp_path / "a"), str(tmp_path / "b"))
-    assert status["observation"] == "pixels 32x32, 2 frames stacked, and proprioception"
+    assert status["observation"] == "pixels 32×32 RGB, 2 frames stacked, and proprioception"
     assert status["episodes"] == 9
     assert len(status["renderer"].split(" / ")) == 3, status["renderer"]  # vendor / renderer / version
 
@@ -179,3 +179,85 @@ print(json.dumps({"ok": True, "steps": model.num_timesteps}))
 
 def test_sb3_trains_on_pixels_in_the_process_that_made_the_pixel_env():
     assert run_rendering_child(SB3_CHILD)["steps"] == 120
+
+
+PIXEL_CONFIG = """
+total_timesteps = 600
+gamma = 0.95
+batch_size = 16
+hidden = [32]
+learning_starts = 200
+train_freq = 4
+observation = "pixels"
+
+[pixels]
+width = 24
+height = 16
+frames = 2
+conv = [{ filters = 4, kernel = 4, stride = 2 }]
+
+[replay]
+enabled = true
+capacity = 1000
+"""
+
+CHECKPOINT_CHILD = r"""
+import json, subprocess, sys
+import numpy as np
+import pushbench
+
+bin, run, rust, py = sys.argv[1:5]
+policy = pushbench.load_policy(run)
+assert (policy.obs_mode, policy.pixels) == ("pixels", (24, 16, 2)), (policy.obs_mode, policy.pixels)
+errors = {}
+for label, kwargs in [("state", {}), ("size", dict(obs_mode="pixels", pixel_width=32, pixel_height=16, frame_stack=2))]:
+    try:
+        pushbench.evaluate(policy, name="pixel ck", panel="smoke", out=py + "-" + label, gamma=policy.gamma, **kwargs)
+        errors[label] = "no error"
+    except ValueError as e:
+        errors[label] = str(e)
+try:
+    policy(np.zeros((2, 21), np.float32))
+    errors["state rows"] = "no error"
+except ValueError as e:
+    errors["state rows"] = str(e)
+try:
+    got = pushbench.evaluate(policy, name="pixel ck", panel="smoke", out=py, gamma=policy.gamma,
+                             obs_mode="pixels", pixel_width=24, pixel_height=16, frame_stack=2)
+except RuntimeError as e:
+    print(json.dumps({"error": str(e)}))
+    sys.exit(0)
+subprocess.run([bin, "eval", "--checkpoint", run, "--panel", "panels/smoke.toml", "--out", rust], check=True, capture_output=True)
+want = json.load(open(rust + "/metrics.json"))
+keys = ("episodes", "transitions", "successes", "return_mean", "mean_length", "action_histogram", "end_reasons", "mean_max_q")
+same = all(p[k] == r[k] for p, r in zip(got["conditions"], want["conditions"]) for k in keys)
+print(json.dumps({"ok": True, "errors": errors, "same": same,
+                  "observations": [got["provenance"]["observation"], want["provenance"]["observation"]],
+                  "renderers": [got["provenance"]["renderer"], want["provenance"]["renderer"]]}))
+"""
+
+
+def test_a_pixel_checkpoint_scores_in_python_as_pushbench_eval_scores_it_and_refuses_state(repo, pushbench_bin, tmp_path):
+    """A pixel DQN trained by ``pushbench train`` loads with its observation mode; evaluated in
+    state mode, or with another frame size, it is refused before anything runs; on its own
+    frames it plays the same episodes and Q as ``pushbench eval`` (its per-episode evaluator
+    on the pixel environment), under the same renderer."""
+    import subprocess
+
+    config = tmp_path / "pixels.toml"
+    config.write_text(PIXEL_CONFIG)
+    run = tmp_path / "run"
+    subprocess.run(
+        [pushbench_bin, "train", "--config", config, "--seed", "0", "--out", run, "--checkpoint-every", "600", "--eval-seeds", "2"],
+        cwd=repo, check=True, capture_output=True,
+    )
+    status = run_rendering_child(
+        CHECKPOINT_CHILD, str(pushbench_bin), str(run), str(tmp_path / "rust"), str(tmp_path / "py")
+    )
+    errors = status["errors"]
+    assert "the policy observes 'pixels' but obs_mode is 'state'" in errors["state"], errors
+    assert "(24, 16, 2)" in errors["size"] and "(32, 16, 2)" in errors["size"], errors
+    assert "this pixel checkpoint's rows" in errors["state rows"], errors
+    assert status["same"], "the same episodes, actions and Q as pushbench eval"
+    assert status["observations"][0] == status["observations"][1] == "pixels 24×16 RGB, 2 frames stacked, and proprioception"
+    assert status["renderers"][0] == status["renderers"][1]

@@ -73,13 +73,15 @@ pub fn time_updates_for(
     // A prioritized sampler is as wide as the config's buffer; its first 10 000 rows are filled.
     let rows = 10_000;
     let capacity = if config.prioritized().is_some() { config.replay.capacity.max(rows) } else { rows };
-    let mut replay = ReplayBuffer::new(capacity, obs_dim);
-    let mut obs: Vec<f32> = (0..obs_dim).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let layout = crate::learner::LearnerConfig::obs_layout(config, obs_dim);
+    let mut replay = ReplayBuffer::with_layout(capacity, layout);
+    let mut observation = RandomObservations::new(layout);
+    let mut obs = observation.reset(&mut rng);
     for t in 0..rows {
-        let next: Vec<f32> = (0..obs_dim).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let next = observation.step(&mut rng);
         let done = t % 200 == 199;
         replay.push(&obs, rng.random_range(0..n_actions), rng.random_range(-1.0..1.0), &next, false, done)?;
-        obs = next;
+        obs = if done { observation.reset(&mut rng) } else { next };
     }
     for _ in 0..5 {
         dqn.update(&replay, &mut rng);
@@ -105,13 +107,65 @@ pub fn time_updates_for(
 }
 
 /// GEMM FLOPs of one update of the learner `config` describes: [`update_flops`] on its real
-/// output width (the head's), plus an online forward of s' with double-Q.
+/// output width (the head's), plus an online forward of s' with double-Q; with a pixel encoder,
+/// its passes too ([`crate::MlpQNetwork::encoder_update_flops`]).
 pub fn config_update_flops(config: &DqnConfig, obs_dim: usize, n_actions: usize) -> u64 {
     let spec = crate::dqn::mlp_spec(config, obs_dim, n_actions);
-    let head = crate::head::HeadSpec { kind: spec.head, n_actions, support: spec.support };
-    let mlp = Mlp::new(obs_dim, &config.hidden, head.raw_width(), 0);
-    let flops = update_flops_of(&mlp, config.batch_size);
-    if config.double_q { flops + mlp.forward_flops(config.batch_size) } else { flops }
+    let batch = config.batch_size;
+    let Ok(net) = crate::MlpQNetwork::with_encoder(&spec, 0) else { return 0 };
+    let mlp = Mlp::new(net.mlp().sizes()[0], &config.hidden, net.head().raw_width(), 0);
+    let flops = update_flops_of(&mlp, batch) + net.encoder_update_flops(batch);
+    if config.double_q {
+        flops + mlp.forward_flops(batch) + net.encoder().map_or(0, |e| e.forward_flops(batch))
+    } else {
+        flops
+    }
+}
+
+/// Random observations of a layout for the timed replay: vector values uniform in ±1, and with
+/// an image, random frames stacked as an environment stacks them (the replay checks that).
+struct RandomObservations {
+    layout: gym::ObsLayout,
+    frames: std::collections::VecDeque<Vec<u8>>,
+}
+
+impl RandomObservations {
+    fn new(layout: gym::ObsLayout) -> Self {
+        Self { layout, frames: std::collections::VecDeque::new() }
+    }
+
+    fn row<R: Rng>(&self, rng: &mut R) -> Vec<f32> {
+        let mut row: Vec<f32> = (0..self.layout.vector).map(|_| rng.random_range(-1.0..1.0)).collect();
+        if let Some(image) = self.layout.image {
+            for p in 0..image.height * image.width {
+                for frame in &self.frames {
+                    row.extend(frame[3 * p..3 * p + 3].iter().map(|&b| f32::from(b)));
+                }
+            }
+        }
+        row
+    }
+
+    fn frame<R: Rng>(&self, rng: &mut R) -> Vec<u8> {
+        let n = self.layout.image.map_or(0, |i| i.frame_len());
+        (0..n).map(|_| rng.random::<u8>()).collect()
+    }
+
+    fn reset<R: Rng>(&mut self, rng: &mut R) -> Vec<f32> {
+        let first = self.frame(rng);
+        let k = self.layout.image.map_or(0, |i| i.frames);
+        self.frames = std::iter::repeat_n(first, k).collect();
+        self.row(rng)
+    }
+
+    fn step<R: Rng>(&mut self, rng: &mut R) -> Vec<f32> {
+        if self.layout.image.is_some() {
+            let next = self.frame(rng);
+            self.frames.pop_front();
+            self.frames.push_back(next);
+        }
+        self.row(rng)
+    }
 }
 
 /// The learners `pushbench bench agent` times beside plain DQN, one per head, loss and layer

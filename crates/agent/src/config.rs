@@ -1008,6 +1008,36 @@ mod tests {
 
     use super::*;
 
+    /// Each bad `[pixels]` value is refused naming its key; the shipped pixel config parses
+    /// to 64×64 RGB, 3 frames, and its replay's frames are counted once, as bytes.
+    #[test]
+    fn pixel_settings_are_checked_and_their_frames_counted_as_bytes() {
+        let with = |pixels: &str| format!("observation = \"pixels\"\n[pixels]\n{pixels}\n");
+        for (toml, key) in [
+            (with("width = 0"), "pixels.width"),
+            (with("height = 0"), "pixels.height"),
+            (with("frames = 0"), "pixels.frames"),
+            (with("conv = []"), "pixels.conv"),
+            (with("conv = [{ filters = 8, kernel = 65, stride = 1 }]"), "pixels.conv"),
+            (with("random_shift = 65"), "pixels.random_shift"),
+            ("[pixels]\nwidth = 32\n".to_string(), "pixels"),
+        ] {
+            let err = DqnConfig::from_toml_str(&toml).unwrap_err().to_string();
+            assert!(err.contains(key), "{toml}: {err}");
+        }
+        let shipped =
+            DqnConfig::from_toml_file(concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/dqn-pixels.toml"))
+                .unwrap();
+        let image = shipped.image().unwrap();
+        assert_eq!((image.width, image.height, image.frames), (64, 64, 3));
+        let obs_dim = 9 + image.stacked_len();
+        let frame_bytes = (100_000 + 2) * (64 * 64 * 3 + 1);
+        let rows = 100_000 * (9 * 4 + 26);
+        assert_eq!(shipped.peak_memory_bytes(obs_dim), Some(3 * (frame_bytes + rows) as u64));
+        let err = shipped.check_memory(obs_dim, Some(2_000_000_000)).unwrap_err().to_string();
+        assert!(err.contains("each frame of 64×64 RGB bytes stored once"), "{err}");
+    }
+
     #[test]
     fn defaults_are_the_sb3_equivalent_hyperparameters() {
         let c = DqnConfig::from_toml_str("").unwrap();

@@ -897,10 +897,13 @@ impl MlpQNetwork {
         self.encoder.as_ref().map(|e| e.grads.as_slice())
     }
 
-    /// FLOPs of one update's passes beyond the MLP's: the encoder's forward pass over `s` and
-    /// (for the bootstrap) over `s'`, and its backward pass; 0 without an encoder.
+    /// FLOPs of one update's passes beyond the MLP's own: the encoder's forward pass over `s`
+    /// and (for the bootstrap) over `s'`, its backward pass, and the MLP's input gradient at
+    /// its first layer that feeds it; 0 without an encoder.
     pub fn encoder_update_flops(&self, batch: usize) -> u64 {
-        self.encoder().map_or(0, |e| 2 * e.forward_flops(batch) + e.backward_flops(batch))
+        let first = self.mlp.layers()[0];
+        let input_gradient = 2 * (batch * first.fan_in * first.fan_out) as u64;
+        self.encoder().map_or(0, |e| 2 * e.forward_flops(batch) + e.backward_flops(batch) + input_gradient)
     }
 
     /// The output head.

@@ -48,7 +48,9 @@ pub enum BenchCommand {
         envs: usize,
     },
     /// A pixel observation (a frame through the actual camera, stacked) per action vs the
-    /// physics of an action (20 raw mj_step), on the same random episodes.
+    /// physics of an action (20 raw mj_step), on the same random episodes; the pixel DQN's
+    /// update (configs/dqn-pixels.toml) vs its FLOP floor; and its training env steps/s on
+    /// push-v1 vs the physics alone.
     Pixels {
         /// Frame width, pixels.
         #[arg(long, default_value_t = 64)]
@@ -65,6 +67,12 @@ pub enum BenchCommand {
         /// Timed passes (the median is reported).
         #[arg(long, default_value_t = 3)]
         repeats: usize,
+        /// Updates timed of the pixel DQN.
+        #[arg(long, default_value_t = 50)]
+        iters: usize,
+        /// Environment steps of the timed pixel training (after its warm-up).
+        #[arg(long, default_value_t = 2000)]
+        train_steps: u64,
     },
     /// DQN, TD3 and SAC update time vs the GEMM FLOP floor, greedy-action time, and end-to-end
     /// training SPS (DQN; TD3 and SAC on planar-box) vs its floor (20 raw mj_step per env step +
@@ -168,9 +176,13 @@ struct Window {
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Env { actions, repeats, envs } => bench_env(actions, repeats.max(1), envs.max(1)),
-        BenchCommand::Pixels { width, height, frames, actions, repeats } => {
-            bench_pixels(task::pixels::PixelConfig { width, height, frames }, actions.max(10), repeats.max(1))
-        }
+        BenchCommand::Pixels { width, height, frames, actions, repeats, iters, train_steps } => bench_pixels(
+            task::pixels::PixelConfig { width, height, frames },
+            actions.max(10),
+            repeats.max(1),
+            iters.max(5),
+            train_steps,
+        ),
         BenchCommand::Agent { iters, train_steps, config, continuous_configs, continuous_train_steps } => {
             let continuous: Vec<std::path::PathBuf> =
                 continuous_configs.into_iter().filter(|p| !p.is_empty()).map(Into::into).collect();
@@ -226,7 +238,13 @@ fn bench_env(total: usize, repeats: usize, n_envs: usize) -> Result<()> {
     Ok(())
 }
 
-fn bench_pixels(config: task::pixels::PixelConfig, total: usize, repeats: usize) -> Result<()> {
+fn bench_pixels(
+    config: task::pixels::PixelConfig,
+    total: usize,
+    repeats: usize,
+    iters: usize,
+    train_steps: u64,
+) -> Result<()> {
     let runs::bench::PixelRates { physics_s, observe_s } =
         runs::bench::pixel_rates(config, total, repeats).context("bench pixels")?;
     let task::pixels::PixelConfig { width, height, frames } = config;
@@ -242,8 +260,38 @@ fn bench_pixels(config: task::pixels::PixelConfig, total: usize, repeats: usize)
         observe_s * 1e6,
         observe_s / physics_s
     );
+    // The pixel DQN's update (its convolutions in front of the MLP) against its FLOP floor at
+    // the sgemm rate measured now, the encoder's passes counted.
+    let gflops = agent::bench::sgemm_gflops(256, 50);
+    let pixels =
+        agent::DqnConfig::from_toml_file(PIXEL_CONFIG).with_context(|| format!("reading {PIXEL_CONFIG}"))?;
+    let obs_dim = runs::observed_obs_dim(&pixels);
+    let t = agent::bench::time_updates_for(&pixels, obs_dim, ActionSet::Planar9.len(), iters)?;
+    let floor = agent::bench::update_floor_us(t.flops_per_update, gflops);
+    println!(
+        "| pixel DQN update ({PIXEL_CONFIG}, batch {}) | {:.0} | {:.2} × its FLOP floor ({:.0} µs: {:.0} MFLOP at {gflops:.1} GFLOP/s) |",
+        pixels.batch_size,
+        t.us_per_update,
+        t.us_per_update / floor,
+        floor,
+        t.flops_per_update as f64 / 1e6
+    );
+    // The pixel DQN training on push-v1 end to end, against the physics alone.
+    let (cfg, sps) = runs::bench::training_sps(std::path::Path::new(PIXEL_CONFIG), None, |c| {
+        c.learning_starts + 500 + train_steps
+    })?;
+    println!(
+        "| pixel DQN training ({PIXEL_CONFIG}, {} timed env steps) | {:.0} | {:.3} × the physics alone ({:.0} env steps/s) |",
+        cfg.total_timesteps - cfg.learning_starts - 500,
+        1e6 / sps,
+        (1e6 / sps) / (physics_s * 1e6),
+        sps
+    );
     Ok(())
 }
+
+/// The published pixel DQN, timed by `bench pixels`.
+const PIXEL_CONFIG: &str = "configs/dqn-pixels.toml";
 
 fn bench_agent(
     iters: usize,

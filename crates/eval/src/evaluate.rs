@@ -10,9 +10,11 @@
 //! Values come through [`ValueModel`], an optional second trait: a policy without values
 //! (scripted, random) gets its value columns marked absent (`None`), never zero.
 //!
-//! A policy that observes pixels ([`Actor::pixels`]) plays [`task::pixels::PixelPushEnv`]: its
-//! observations, and the records' `obs_hash`, are the proprioception and the stacked frames;
-//! everything the metrics read (poses, rewards, events) is the state environment's.
+//! A policy that observes pixels ([`Actor::pixels`]) plays [`task::pixels::PixelPushEnv`]: it
+//! sees the proprioception and the stacked frames; its records keep `obs_hash` as the state's
+//! (so a log replays from seed, condition and actions as any other) and add the stacked
+//! frames' hash at s and s' (`pixels_hash`), as the batched evaluator's do. Everything the
+//! metrics read (poses, rewards, events) is the state environment's.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -149,6 +151,15 @@ impl WorkerEnv {
         match self {
             Self::State(e) => e,
             Self::Pixels(p) => p,
+        }
+    }
+
+    /// What the audit records of the last reset or step, given what the policy observed: the
+    /// state observation, and with pixels the stacked frames' hash.
+    fn recorded(&self, observed: &[f32]) -> (Vec<f32>, Option<u64>) {
+        match self {
+            Self::State(_) => (observed.to_vec(), None),
+            Self::Pixels(p) => (p.state_obs().to_vec(), Some(gym::stable_hash(p.stacked()))),
         }
     }
 }
@@ -428,18 +439,25 @@ fn play_with(
     mut choose: impl FnMut(&[f32]) -> Result<Action, EvalError>,
 ) -> Result<Played, EvalError> {
     let mut obs = env.observed().reset(seed, cond)?;
+    let (mut state, mut frames) = env.recorded(&obs);
     let start = poses(env.state());
     let (mut all_obs, mut all_next, mut out) = (Vec::new(), Vec::new(), Vec::new());
     let end = loop {
         let a = choose(&obs)?;
-        let s = env.observed().step(a.as_ref())?;
-        out.push(EvalTransition::of(&obs, a, &s, env.state()));
+        let mut s = env.observed().step(a.as_ref())?;
+        // The record is the state's (its obs_hash, next_obs_hash); the policy saw `observed`.
+        let observed = std::mem::take(&mut s.obs);
+        let (next_state, next_frames) = env.recorded(&observed);
+        s.obs = next_state;
+        let mut record = EvalTransition::of(&state, a, &s, env.state());
+        record.pixels_hash = frames.zip(next_frames).map(|(at, next)| [at, next]);
+        out.push(record);
         all_obs.extend_from_slice(&obs);
-        all_next.extend_from_slice(&s.obs);
+        all_next.extend_from_slice(&observed);
         if let Some(end) = s.info.end {
             break end;
         }
-        obs = s.obs;
+        (obs, state, frames) = (observed, s.obs, next_frames);
     };
     Ok(Played { start, transitions: out, end, obs: all_obs, next_obs: all_next })
 }

@@ -51,6 +51,15 @@ pub(crate) struct NativeCheckpoint {
     /// `dqn`, `ddpg`, `td3` or `sac`.
     #[pyo3(get)]
     algorithm: String,
+    /// What the policy observes: `state` or `pixels`.
+    #[pyo3(get)]
+    obs_mode: String,
+    /// Values of one observation row: the state's, or the proprioception's then the frames'.
+    #[pyo3(get)]
+    obs_dim: usize,
+    /// A pixel policy's frames: (width, height, frames stacked); `None` for a state policy.
+    #[pyo3(get)]
+    pixels: Option<(usize, usize, usize)>,
 }
 
 fn bad(path: &std::path::Path, e: impl std::fmt::Display) -> PyErr {
@@ -66,6 +75,7 @@ impl NativeCheckpoint {
                 rundir::load_checkpoint(&path).map_err(|e| PyValueError::new_err(runs::error_chain(&e)))?;
             let learner =
                 runs::AgentConfig::from_toml_str(&ck.meta.config_toml).map_err(|e| bad(&ck.path, e))?;
+            let (mut obs_mode, mut obs_dim, mut pixels) = ("state".to_string(), task::obs::OBS_DIM, None);
             let (acting, gamma, n_actions, algorithm) = match learner {
                 runs::AgentConfig::Continuous(config) => {
                     let policy =
@@ -73,7 +83,10 @@ impl NativeCheckpoint {
                     let name = config.algorithm.name().to_string();
                     (Acting::ActorCritic(Box::new(policy)), config.gamma, task::BOX_DIM, name)
                 }
-                runs::AgentConfig::Dqn(_) => {
+                runs::AgentConfig::Dqn(config) => {
+                    obs_mode = config.observation.as_str().to_string();
+                    obs_dim = runs::observed_obs_dim(&config);
+                    pixels = config.pixel_settings().map(|p| (p.width, p.height, p.frames));
                     let greedy =
                         agent::checkpoint::load_greedy_policy(&ck.bytes).map_err(|e| bad(&ck.path, e))?;
                     let values = runs::DqnValues::from_bytes(&ck.bytes).map_err(|e| bad(&ck.path, e))?;
@@ -99,6 +112,9 @@ impl NativeCheckpoint {
                 action_set: ck.meta.action_set,
                 path: ck.path,
                 n_actions,
+                obs_mode,
+                obs_dim,
+                pixels,
             })
         })
     }
@@ -111,10 +127,16 @@ impl NativeCheckpoint {
     ) -> PyResult<Bound<'py, PyTuple>> {
         let shape = obs.shape();
         let (n, dim) = (shape[0], shape[1]);
-        if dim != task::obs::OBS_DIM {
+        if dim != self.obs_dim {
+            let what = match self.pixels {
+                None => "push-v1 state observations".to_string(),
+                Some((w, h, k)) => format!(
+                    "this pixel checkpoint's rows (the proprioception, then {k} stacked {w}×{h} RGB frames)"
+                ),
+            };
             return Err(PyValueError::new_err(format!(
-                "observations of shape ({n}, {dim}); push-v1 observations are ({n}, {})",
-                task::obs::OBS_DIM
+                "observations of shape ({n}, {dim}); {what} are ({n}, {})",
+                self.obs_dim
             )));
         }
         let flat = obs

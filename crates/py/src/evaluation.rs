@@ -204,12 +204,7 @@ pub(crate) fn evaluate(
         let mut provenance = BTreeMap::new();
         provenance.insert("policy".to_string(), name.clone());
         provenance.insert("pushbench_python".to_string(), env!("CARGO_PKG_VERSION").to_string());
-        let observation = match pixels {
-            Some(c) => {
-                format!("pixels {}x{}, {} frames stacked, and proprioception", c.width, c.height, c.frames)
-            }
-            None => "state".to_string(),
-        };
+        let observation = pixels.map_or_else(|| "state".to_string(), |c| c.label());
         provenance.insert("observation".to_string(), observation);
         let cancel = AtomicBool::new(false);
         let mut policy = PyBatchPolicy { decide, name, actions, pixels, raised: None, cancel: &cancel };

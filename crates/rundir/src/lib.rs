@@ -275,7 +275,8 @@ pub struct RunMeta {
     #[serde(default)]
     pub training_conditions: String,
     /// What the learner observed, beside the action set part of a result's identity: absent
-    /// for the state vector; `pixels 64×64 RGB, 3 frames` for images.
+    /// for the state vector; `pixels 64×64 RGB, 3 frames stacked, and proprioception` for
+    /// images (`task::pixels::PixelConfig::label`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub observation: Option<String>,
     /// Who drew an image run's frames: the GL vendor, renderer and version

@@ -247,8 +247,12 @@ pub fn training_sps(
     }
     let warm = cfg.learning_starts + 500;
     cfg.total_timesteps = total_steps(&cfg).max(warm + 1000);
-    let mut env = PushEnv::new()?;
-    let mut trainer = agent::Trainer::new(&cfg, task::obs::OBS_DIM, ActionSet::Planar9.len(), 0)?;
+    // A pixel config trains on the pixel environment, as `pushbench train` does.
+    let mut env: Box<crate::train::DynTaskEnv> = match crate::pixel_config(&cfg) {
+        None => Box::new(PushEnv::new()?),
+        Some(pixels) => Box::new(task::pixels::PixelPushEnv::new(PushEnv::new()?, pixels)?),
+    };
+    let mut trainer = agent::Trainer::new(&cfg, crate::observed_obs_dim(&cfg), ActionSet::Planar9.len(), 0)?;
     trainer.run_until(&mut env, &Condition::nominal(), warm, |_| {})?;
     let t = Instant::now();
     trainer.run_until(&mut env, &Condition::nominal(), cfg.total_timesteps, |_| {})?;

@@ -670,7 +670,10 @@ fn run(
         // Used only for transitions that carry values, i.e. when the policy returned Q.
         Player::Batched(r) => (Some(r.batch.gamma), Some(eval::BATCH_BOOTSTRAP_SOURCE.to_string()), false),
     };
-    let pixels = matches!(&player, Player::Batched(r) if r.batch.pixels.is_some());
+    let pixels = match &player {
+        Player::Batched(r) => r.batch.pixels.is_some(),
+        Player::PerEpisode(r) => r.pixels.is_some(),
+    };
     let optional = audit::OptionalFields { prioritized: false, value_spread: spread, pixels };
     let mut writer = if opts.audit {
         Some(audit::AuditWriter::create_declaring(&audit_path, &meta, optional)?)

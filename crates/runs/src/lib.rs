@@ -52,7 +52,8 @@ pub fn discrete_action_set(name: &str, what: &'static str) -> Result<task::Actio
 }
 
 pub use train::{
-    NewRun, TRAINER, TrainOptions, TrainTarget, continuous_trainer_name, greedy_eval, scene_record, train,
+    NewRun, TRAINER, TrainOptions, TrainTarget, continuous_trainer_name, greedy_eval, observed_obs_dim,
+    pixel_config, scene_record, train,
 };
 
 /// The git commit this library was built from, `+dirty` if tracked files differed from it at

@@ -54,9 +54,13 @@ impl Default for PixelConfig {
 }
 
 impl PixelConfig {
-    /// `pixels 64×64 RGB, 3 frames`: how run.json and a report's provenance name it.
+    /// `pixels 64×64 RGB, 3 frames stacked, and proprioception`: how run.json and a report's
+    /// provenance name what a pixel policy observes.
     pub fn label(&self) -> String {
-        format!("pixels {}×{} RGB, {} frames", self.width, self.height, self.frames)
+        format!(
+            "pixels {}×{} RGB, {} frames stacked, and proprioception",
+            self.width, self.height, self.frames
+        )
     }
 
     /// The stacked image, as an observation layout names it.
@@ -183,6 +187,8 @@ pub struct PixelPushEnv {
     server: FrameServer,
     stack: FrameStack,
     config: PixelConfig,
+    /// The state observation of the last reset or step (what the audit's `obs_hash` hashes).
+    state: Vec<f32>,
 }
 
 impl PixelPushEnv {
@@ -191,7 +197,7 @@ impl PixelPushEnv {
     pub fn new(env: PushEnv, config: PixelConfig) -> Result<Self, TaskError> {
         check_frames(config)?;
         let server = FrameServer::new(env.sim(), config.width, config.height)?;
-        Ok(Self { env, server, stack: FrameStack::new(config), config })
+        Ok(Self { env, server, stack: FrameStack::new(config), config, state: Vec::new() })
     }
 
     /// The state environment underneath.
@@ -202,6 +208,16 @@ impl PixelPushEnv {
     /// Who draws its frames ([`FrameRenderer::gl_identity`]).
     pub fn gl_identity(&mut self) -> Option<String> {
         self.server.gl_identity()
+    }
+
+    /// The state observation of the last reset or step.
+    pub fn state_obs(&self) -> &[f32] {
+        &self.state
+    }
+
+    /// The stacked frames of the last reset or step (the observation's image, as bytes).
+    pub fn stacked(&self) -> &[u8] {
+        self.stack.stacked()
     }
 
     fn frame(&mut self) -> Result<&[u8], TaskError> {
@@ -236,13 +252,17 @@ impl Env for PixelPushEnv {
     fn reset(&mut self, seed: u64, condition: &Condition) -> Result<Vec<f32>, TaskError> {
         let state = self.env.reset(seed, condition)?;
         let frame = self.frame()?.to_vec();
-        Ok(Self::observation(&state, self.stack.start(&frame)))
+        let obs = Self::observation(&state, self.stack.start(&frame));
+        self.state = state;
+        Ok(obs)
     }
 
     fn step(&mut self, action: ActionRef<'_>) -> Result<Step<StepInfo>, TaskError> {
         let step = self.env.step(action)?;
         let frame = self.frame()?.to_vec();
-        Ok(Step { obs: Self::observation(&step.obs, self.stack.push(&frame)), ..step })
+        let obs = Self::observation(&step.obs, self.stack.push(&frame));
+        self.state = step.obs;
+        Ok(Step { obs, ..step })
     }
 }
 

@@ -98,7 +98,7 @@ fn replay_records(
 }
 
 /// The frames a DQN config observes (`observation = "pixels"`), as the task renders them.
-pub(crate) fn pixel_config(config: &DqnConfig) -> Option<task::pixels::PixelConfig> {
+pub fn pixel_config(config: &DqnConfig) -> Option<task::pixels::PixelConfig> {
     config.pixel_settings().map(|p| task::pixels::PixelConfig {
         width: p.width,
         height: p.height,
@@ -108,7 +108,7 @@ pub(crate) fn pixel_config(config: &DqnConfig) -> Option<task::pixels::PixelConf
 
 /// The observation length a DQN config's runs see: push-v1's state vector, or the
 /// proprioception and the stacked frames.
-pub(crate) fn observed_obs_dim(config: &DqnConfig) -> usize {
+pub fn observed_obs_dim(config: &DqnConfig) -> usize {
     match pixel_config(config) {
         None => task::obs::OBS_DIM,
         Some(p) => task::pixels::proprio_dim() + p.stacked_len(),

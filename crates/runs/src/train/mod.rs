@@ -34,9 +34,9 @@ use run::{Episodes, JsonMap, RunTrainer, TrainingRun};
 
 pub use actor_critic::trainer_name as continuous_trainer_name;
 pub use dqn::TRAINER;
-pub(crate) use dqn::pixel_config;
+pub use dqn::{observed_obs_dim, pixel_config};
 pub use options::{NewRun, TrainOptions, TrainTarget};
-pub use run::greedy_eval;
+pub use run::{DynTaskEnv, greedy_eval};
 
 /// Trains `target` per `opts`; returns the run directory. Any learner: the config file (a new
 /// run's, or a resumed run's `config.toml`) says which ([`AgentConfig`]). Stops at the next
