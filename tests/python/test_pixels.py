@@ -257,7 +257,7 @@ def test_a_pixel_checkpoint_scores_in_python_as_pushbench_eval_scores_it_and_ref
     errors = status["errors"]
     assert "the policy observes 'pixels' but obs_mode is 'state'" in errors["state"], errors
     assert "(24, 16, 2)" in errors["size"] and "(32, 16, 2)" in errors["size"], errors
-    assert "this pixel checkpoint's rows" in errors["state rows"], errors
+    assert "this checkpoint observes pixels: pass PushEnv(obs_mode='pixels') observations" in errors["state rows"], errors
     assert status["same"], "the same episodes, actions and Q as pushbench eval"
     assert status["observations"][0] == status["observations"][1] == "pixels 24×16 RGB, 2 frames stacked, and proprioception"
     assert status["renderers"][0] == status["renderers"][1]
