@@ -98,7 +98,7 @@ fn a_pixel_run_trains_records_its_renderer_and_evaluates_through_the_same_evalua
 
     // The first record: obs_hash the state's at reset, pixels_hash the frames the policy saw
     // beside the proprioception (the first frame in both slots, through the condition's camera).
-    let panel = eval::Panel::load(&root().join("panels/smoke.toml")).unwrap();
+    let panel = eval::Panel::load(root().join("panels/smoke.toml")).unwrap();
     let first = &records[0];
     let condition = panel.conditions.iter().find(|c| c.name == first.condition).unwrap();
     let env = task::PushEnv::with_scene(sim::Sim::load_default().unwrap(), task::ActionSet::Planar9).unwrap();
