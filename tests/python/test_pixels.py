@@ -181,25 +181,7 @@ def test_sb3_trains_on_pixels_in_the_process_that_made_the_pixel_env():
     assert run_rendering_child(SB3_CHILD)["steps"] == 120
 
 
-PIXEL_CONFIG = """
-total_timesteps = 600
-gamma = 0.95
-batch_size = 16
-hidden = [32]
-learning_starts = 200
-train_freq = 4
-observation = "pixels"
 
-[pixels]
-width = 24
-height = 16
-frames = 2
-conv = [{ filters = 4, kernel = 4, stride = 2 }]
-
-[replay]
-enabled = true
-capacity = 1000
-"""
 
 CHECKPOINT_CHILD = r"""
 import json, subprocess, sys
@@ -244,11 +226,10 @@ def test_a_pixel_checkpoint_scores_in_python_as_pushbench_eval_scores_it_and_ref
     on the pixel environment), under the same renderer."""
     import subprocess
 
-    config = tmp_path / "pixels.toml"
-    config.write_text(PIXEL_CONFIG)
+    config = repo / "tests/fixtures/tiny-dqn-pixels.toml"
     run = tmp_path / "run"
     subprocess.run(
-        [pushbench_bin, "train", "--config", config, "--seed", "0", "--out", run, "--checkpoint-every", "600", "--eval-seeds", "2"],
+        [pushbench_bin, "train", "--config", config, "--seed", "0", "--out", run, "--checkpoint-every", "800", "--eval-seeds", "2"],
         cwd=repo, check=True, capture_output=True,
     )
     status = run_rendering_child(

@@ -15,38 +15,10 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").canonicalize().unwrap()
 }
 
-const PIXELS: &str = r#"
-total_timesteps = 800
-gamma = 0.95
-lr = 0.0005
-batch_size = 16
-hidden = [32]
-learning_starts = 200
-train_freq = 4
-gradient_steps = 1
-collector = "pipelined"
-observation = "pixels"
-
-[pixels]
-width = 24
-height = 16
-frames = 2
-random_shift = 2
-conv = [{ filters = 4, kernel = 4, stride = 2 }]
-
-[replay]
-enabled = true
-capacity = 1000
-
-[target]
-kind = "hard"
-period = 200
-
-[exploration]
-start = 1.0
-end = 0.1
-fraction = 0.5
-"#;
+/// The tiny pixel DQN both end-to-end tests train (Rust here, Python in test_pixels.py).
+fn pixels_config() -> String {
+    std::fs::read_to_string(root().join("tests/fixtures/tiny-dqn-pixels.toml")).unwrap()
+}
 
 #[test]
 fn a_pixel_run_trains_records_its_renderer_and_evaluates_through_the_same_evaluator() {
@@ -59,7 +31,7 @@ fn a_pixel_run_trains_records_its_renderer_and_evaluates_through_the_same_evalua
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).unwrap();
     let config = tmp.join("pixels.toml");
-    std::fs::write(&config, PIXELS).unwrap();
+    std::fs::write(&config, pixels_config()).unwrap();
     let run = tmp.join("run");
     let train = runs::TrainOptions {
         eval_every: 800,
@@ -122,7 +94,7 @@ fn a_pixel_run_whose_frames_cannot_be_rendered_is_refused_before_its_directory_e
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).unwrap();
     let config = tmp.join("too-wide.toml");
-    std::fs::write(&config, PIXELS.replace("width = 24", "width = 700")).unwrap();
+    std::fs::write(&config, pixels_config().replace("width = 24", "width = 700")).unwrap();
     let run = tmp.join("run");
     let opts = runs::TrainOptions { scene: root().join(sim::DEFAULT_SCENE), ..runs::TrainOptions::default() };
     let new = runs::NewRun::new(&config, &run);
