@@ -48,7 +48,7 @@ def _register() -> None:
     gymnasium.register(
         id=ENV_ID,
         entry_point="pushbench.env:PushEnv",
-        vector_entry_point="pushbench.vector:PushVecEnv",
+        vector_entry_point="pushbench.vector:make_vector_env",
     )
 
 

@@ -192,7 +192,9 @@ def step_info(raw: tuple, episode_seed: int) -> dict[str, Any]:
         "peak_table_force": peak_table,
         "peak_object_force": peak_object,
         "goal_distance": goal_distance,
-        "episode_seed": episode_seed,
+        # uint64, as seeds are: a SyncVectorEnv batches each info value in an array of its
+        # type, and a drawn seed does not fit int64.
+        "episode_seed": np.uint64(episode_seed),
     }
 
 
@@ -226,7 +228,8 @@ class PushEnv(gymnasium.Env):
     ``step(a)`` returns Gymnasium's 5-tuple; ``info`` has ``reward_terms`` (each term; their sum
     is the reward), ``events``, ``is_success``, ``end_reason`` (``success``, ``object_lost``,
     ``unstable``, ``time_limit`` or ``None``), ``clipped``, the peak forces, ``goal_distance``,
-    ``step`` and ``episode_seed``. The episode ends itself at 100 actions (``truncated``). On
+    ``step`` and ``episode_seed`` (a ``numpy.uint64``). The episode ends itself at 100 actions
+    (``truncated``). On
     ``planar-box`` it also has ``action`` (the float32 values applied, clipped to the box) and
     ``action_clipped``.
     """
@@ -283,7 +286,7 @@ class PushEnv(gymnasium.Env):
         obs = self._native.reset(self._episode_seed, condition, init)
         if self.obs_mode == "pixels":
             obs = self._pixel_obs(obs, self._pixel_observer().reset(self._native))
-        return obs, {"episode_seed": self._episode_seed}
+        return obs, {"episode_seed": np.uint64(self._episode_seed)}
 
     @property
     def renderer_identity(self) -> str | None:

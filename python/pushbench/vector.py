@@ -33,6 +33,28 @@ _COLUMNS = {name: k for k, name in enumerate(_native.VEC_INFO_COLUMNS)}
 _END_NAMES = np.array([*_native.END_REASONS, None], dtype=object)  # code -1 → None
 
 
+def make_vector_env(num_envs: int = 1, obs_mode: str = "state", **kwargs: Any) -> VectorEnv:
+    """What ``gymnasium.make_vec("pushbench/Push-v1", num_envs=…)`` gives: a :class:`PushVecEnv`
+    for the state, or for ``obs_mode="pixels"`` a ``SyncVectorEnv`` of ``num_envs``
+    :class:`pushbench.PushEnv` (``obs_mode="pixels"``, the same keyword arguments) with the
+    same contract: ``SAME_STEP`` autoreset and env ``i`` seeded ``s + i`` by ``reset(seed=s)``.
+    Each env renders its own frames in this thread (a GL context each), so pixels are not
+    stepped in parallel."""
+    if obs_mode != "pixels":
+        return PushVecEnv(num_envs=num_envs, obs_mode=obs_mode, **kwargs)
+    from gymnasium.vector import SyncVectorEnv
+
+    from .env import PushEnv
+
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+    if "num_threads" in kwargs:
+        raise TypeError("num_threads: pixel envs render in the calling thread, one after another")
+    PushEnv(obs_mode="pixels", **kwargs).close()  # a bad option is refused here, by name, once
+    make = lambda: PushEnv(obs_mode="pixels", **kwargs)  # noqa: E731
+    return SyncVectorEnv([make] * int(num_envs), autoreset_mode=AutoresetMode.SAME_STEP)
+
+
 class PushVecEnv(VectorEnv):
     """``num_envs`` push-v1 envs on ``num_threads`` worker threads (default: one per core, at
     most one per env). ``condition`` and ``action_set`` as for :class:`pushbench.PushEnv`;
@@ -51,7 +73,8 @@ class PushVecEnv(VectorEnv):
         if obs_mode != "state":
             raise NotImplementedError(
                 f"PushVecEnv observes the state only (obs_mode={obs_mode!r} asked); for pixels use "
-                "gymnasium.vector.SyncVectorEnv over pushbench.PushEnv(obs_mode='pixels')"
+                "gymnasium.make_vec('pushbench/Push-v1', obs_mode='pixels'), a SyncVectorEnv over "
+                "pushbench.PushEnv(obs_mode='pixels')"
             )
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
             raise TypeError(f"num_envs must be an integer, got {num_envs!r}")

@@ -64,10 +64,32 @@ for kwargs in [{"obs_mode": "rgb"}, {"obs_mode": "pixels", "frame_stack": 0}, {"
     except (ValueError, TypeError) as e:
         errors[json.dumps(kwargs)] = f"{type(e).__name__}: {e}"
 try:
-    gymnasium.make_vec("pushbench/Push-v1", num_envs=2, obs_mode="pixels")
+    pushbench.PushVecEnv(num_envs=2, obs_mode="pixels")
     errors["vector"] = "no error"
 except NotImplementedError as e:
     errors["vector"] = str(e)
+
+# The vector env on pixels: env i plays what PushEnv(obs_mode="pixels") reset with seed s + i
+# plays, and a step that ends an episode resets it in the same step (SAME_STEP).
+vec = gymnasium.make_vec("pushbench/Push-v1", num_envs=2, obs_mode="pixels", pixel_width=32, pixel_height=32, frame_stack=2)
+assert vec.observation_space["pixels"].shape == (2, 32, 32, 6), vec.observation_space
+obs, _ = vec.reset(seed=40)
+for i in range(2):
+    single, _ = pushbench.PushEnv(obs_mode="pixels", pixel_width=32, pixel_height=32, frame_stack=2).reset(seed=40 + i)
+    assert obs["pixels"][i].tobytes() == single["pixels"].tobytes() and obs["state"][i].tobytes() == single["state"].tobytes()
+ended = False
+for t in range(100):
+    obs, reward, terminated, truncated, info = vec.step(np.array([0, 0]))  # hold: the time limit ends both
+    if truncated.any():
+        ended = True
+        assert "final_obs" in info and info["_final_obs"].all(), sorted(info)
+        break
+assert ended, "holding reaches the time limit"
+try:
+    gymnasium.make_vec("pushbench/Push-v1", num_envs=2, obs_mode="pixels", frame_stack=0)
+    errors["vector frames"] = "no error"
+except ValueError as e:
+    errors["vector frames"] = str(e)
 print(json.dumps({"ok": True, "errors": errors}))
 """
 
@@ -79,6 +101,7 @@ def test_pixel_observations_pass_both_checkers_and_see_the_actual_camera():
     assert "1000×64 frame does not fit" in errors['{"obs_mode": "pixels", "pixel_width": 1000}'], errors
     assert errors['{"obs_mode": "pixels", "pixel_height": 2.5}'].startswith("TypeError: pixel_height must be an integer")
     assert "SyncVectorEnv" in errors["vector"], errors
+    assert errors["vector frames"].startswith("frame_stack must be at least 1"), errors
 
 
 EVAL_CHILD = r"""
