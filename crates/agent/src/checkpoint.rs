@@ -243,7 +243,7 @@ pub fn load_greedy_policy(bytes: &[u8]) -> Result<GreedyPolicy<MlpQNetwork>, Age
     let info = checkpoint_info(bytes)?;
     let config = info.config()?;
     let r = TensorReader::open(bytes)?;
-    let mut net = MlpQNetwork::new(&mlp_spec(&config, info.obs_dim, info.n_actions), 0);
+    let mut net = MlpQNetwork::with_encoder(&mlp_spec(&config, info.obs_dim, info.n_actions), 0)?;
     let q = r.named_like("q/", &net.parameters())?;
     net.set_parameters(&q)?;
     Ok(GreedyPolicy::new(net))

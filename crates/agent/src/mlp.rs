@@ -836,7 +836,9 @@ fn scale_input<'a>(obs: &'a [f32], scale: &[f32], buf: &'a mut Vec<f32>) -> &'a 
 }
 
 impl MlpQNetwork {
-    /// A freshly initialised network (see [`Mlp::new`] for the init).
+    /// A freshly initialised network (see [`Mlp::new`] for the init) of a spec without a pixel
+    /// encoder, or with one that fits its observation ([`MlpQNetwork::with_encoder`] says when
+    /// not; code that builds from a file uses that).
     pub fn new(spec: &MlpSpec, seed: u64) -> Self {
         Self::with_encoder(spec, seed).expect("an MlpSpec without an encoder always builds")
     }
