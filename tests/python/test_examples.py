@@ -56,7 +56,7 @@ def test_sb3_dqn_example_trains_and_evaluates_on_pixels(repo, tmp_path):
     assert meta["trainer"].endswith(" DQN (pixels)")
     metrics = json.loads((tmp_path / "eval" / "metrics.json").read_text())
     assert metrics["complete"] and metrics["bootstrap_source"] == "policy"
-    assert metrics["provenance"]["observation"].startswith("pixels 64x64, 3 frames")
+    assert metrics["provenance"]["observation"] == "pixels 64×64 RGB, 3 frames stacked, and proprioception"
     assert len(metrics["provenance"]["renderer"].split(" / ")) == 3
 
 
