@@ -324,7 +324,7 @@ mod tests {
         let d = e.obs_dim();
         let mut total = 0.0;
         for (b, row) in obs.chunks_exact(d).enumerate() {
-            let (mut h, mut w, mut c) = (IMAGE.height, IMAGE.width, IMAGE.channels());
+            let (mut w, mut c) = (IMAGE.width, IMAGE.channels());
             let mut x: Vec<f64> = row[VECTOR..].iter().map(|&p| f64::from(p) / 255.0).collect();
             for (s, &at) in e.shapes.iter().zip(&e.offsets) {
                 let (oh, ow) = (s.out_h(), s.out_w());
@@ -346,10 +346,9 @@ mod tests {
                         }
                     }
                 }
-                (h, w, c) = (oh, ow, s.out_c);
+                (w, c) = (ow, s.out_c);
                 x = y;
             }
-            let _ = h;
             let mut input: Vec<f64> = vec![f64::from(row[0]) * 0.5, f64::from(row[1]) * 2.0];
             input.extend(x);
             let layers = net.mlp().layers();

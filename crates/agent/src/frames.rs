@@ -133,14 +133,27 @@ impl FrameStore {
     /// Writes the stacked image of `sources` (oldest first) into `out`, channels-last, each
     /// byte as an `f32`.
     fn write_stack(&self, sources: impl Iterator<Item = Source>, out: &mut [f32]) {
-        let depth = self.shape.channels();
         assert_eq!(out.len(), self.shape.stacked_len(), "stacked image length");
+        self.for_each_value(sources, |i, b| out[i] = f32::from(b));
+    }
+
+    /// Whether `image` is the stacked image of `sources`, bit for bit (no copy made).
+    fn stack_equals(&self, sources: impl Iterator<Item = Source>, image: &[f32]) -> bool {
+        let mut same = image.len() == self.shape.stacked_len();
+        if same {
+            self.for_each_value(sources, |i, b| same &= f32::from(b).to_bits() == image[i].to_bits());
+        }
+        same
+    }
+
+    /// Calls `visit(index in the stacked image, byte)` for every value of the stack of
+    /// `sources` (oldest first), channels-last: the one place the stacking order is written.
+    fn for_each_value(&self, sources: impl Iterator<Item = Source>, mut visit: impl FnMut(usize, u8)) {
+        let depth = self.shape.channels();
         for (slot, source) in sources.enumerate() {
-            let frame = self.frame(source);
-            for (p, rgb) in frame.chunks_exact(3).enumerate() {
-                let px = &mut out[p * depth + 3 * slot..][..3];
-                for (o, &b) in px.iter_mut().zip(rgb) {
-                    *o = f32::from(b);
+            for (p, rgb) in self.frame(source).chunks_exact(3).enumerate() {
+                for (c, &b) in rgb.iter().enumerate() {
+                    visit(p * depth + 3 * slot + c, b);
                 }
             }
         }
@@ -205,11 +218,8 @@ impl FrameStore {
         self.ring[at * n..][..n].copy_from_slice(&frame);
         self.starts[at] = start;
         let old_tail = std::mem::replace(&mut self.tail, next.clone());
-        let mut stack = vec![0.0; self.shape.stacked_len()];
-        self.write_obs(f, &mut stack);
-        let obs_ok = bits_equal(&stack, obs);
-        self.write_stack(self.next_stack_of(f, Source::Tail), &mut stack);
-        if !(obs_ok && bits_equal(&stack, next_obs)) {
+        let obs_ok = self.stack_equals(self.stack_of(f), obs);
+        if !(obs_ok && self.stack_equals(self.next_stack_of(f, Source::Tail), next_obs)) {
             self.ring[at * n..][..n].copy_from_slice(&old_frame);
             self.starts[at] = old_start;
             self.tail = old_tail;
@@ -280,10 +290,6 @@ impl FrameStore {
         store.tail = snap.tail.clone();
         Ok(store)
     }
-}
-
-fn bits_equal(a: &[f32], b: &[f32]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 #[cfg(test)]

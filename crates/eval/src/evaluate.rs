@@ -154,12 +154,13 @@ impl WorkerEnv {
         }
     }
 
-    /// What the audit records of the last reset or step, given what the policy observed: the
-    /// state observation, and with pixels the stacked frames' hash.
-    fn recorded(&self, observed: &[f32]) -> (Vec<f32>, Option<u64>) {
+    /// For a pixel env, what the audit records of the last reset or step beside what the
+    /// policy observed: the state observation and the stacked frames' hash (`None` for a state
+    /// env, whose records are of what the policy observed).
+    fn recorded(&self) -> Option<(Vec<f32>, u64)> {
         match self {
-            Self::State(_) => (observed.to_vec(), None),
-            Self::Pixels(p) => (p.state_obs().to_vec(), Some(gym::stable_hash(p.stacked()))),
+            Self::State(_) => None,
+            Self::Pixels(p) => Some((p.state_obs().to_vec(), gym::stable_hash(p.stacked()))),
         }
     }
 }
@@ -439,25 +440,31 @@ fn play_with(
     mut choose: impl FnMut(&[f32]) -> Result<Action, EvalError>,
 ) -> Result<Played, EvalError> {
     let mut obs = env.observed().reset(seed, cond)?;
-    let (mut state, mut frames) = env.recorded(&obs);
+    let mut pixels = env.recorded();
     let start = poses(env.state());
     let (mut all_obs, mut all_next, mut out) = (Vec::new(), Vec::new(), Vec::new());
     let end = loop {
         let a = choose(&obs)?;
         let mut s = env.observed().step(a.as_ref())?;
-        // The record is the state's (its obs_hash, next_obs_hash); the policy saw `observed`.
-        let observed = std::mem::take(&mut s.obs);
-        let (next_state, next_frames) = env.recorded(&observed);
-        s.obs = next_state;
-        let mut record = EvalTransition::of(&state, a, &s, env.state());
-        record.pixels_hash = frames.zip(next_frames).map(|(at, next)| [at, next]);
-        out.push(record);
         all_obs.extend_from_slice(&obs);
-        all_next.extend_from_slice(&observed);
+        all_next.extend_from_slice(&s.obs);
+        let next_pixels = env.recorded();
+        let record = match (&pixels, &next_pixels) {
+            (None, _) | (_, None) => EvalTransition::of(&obs, a, &s, env.state()),
+            // A pixel policy's record is the state's (obs_hash, next_obs_hash) and its frames'.
+            (Some((state, at)), Some((next_state, next))) => {
+                let observed = std::mem::replace(&mut s.obs, next_state.clone());
+                let mut record = EvalTransition::of(state, a, &s, env.state());
+                record.pixels_hash = Some([*at, *next]);
+                s.obs = observed;
+                record
+            }
+        };
+        out.push(record);
         if let Some(end) = s.info.end {
             break end;
         }
-        (obs, state, frames) = (observed, s.obs, next_frames);
+        (obs, pixels) = (s.obs, next_pixels);
     };
     Ok(Played { start, transitions: out, end, obs: all_obs, next_obs: all_next })
 }
