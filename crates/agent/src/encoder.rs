@@ -277,11 +277,22 @@ pub fn random_shift<R: Rng>(rows: &mut [f32], vector: usize, image: ImageShape, 
         let (dy, dx) = (rng.random_range(0..=2 * pad), rng.random_range(0..=2 * pad));
         let pixels = &mut row[vector..];
         source.copy_from_slice(pixels);
+        // Source column of x: (x + dx − pad) clamped to 0..w, i.e. the left edge for x < first,
+        // the right edge from `end` on, and one contiguous run between.
+        let first = pad.saturating_sub(dx).min(w);
+        let end = (w + pad).saturating_sub(dx).min(w).max(first);
         for y in 0..h {
             let sy = (y + dy).saturating_sub(pad).min(h - 1);
-            for x in 0..w {
-                let sx = (x + dx).saturating_sub(pad).min(w - 1);
-                pixels[(y * w + x) * c..][..c].copy_from_slice(&source[(sy * w + sx) * c..][..c]);
+            let from = &source[sy * w * c..][..w * c];
+            let to = &mut pixels[y * w * c..][..w * c];
+            for x in 0..first {
+                to[x * c..][..c].copy_from_slice(&from[..c]);
+            }
+            if first < end {
+                to[first * c..end * c].copy_from_slice(&from[(first + dx - pad) * c..(end + dx - pad) * c]);
+            }
+            for x in end..w {
+                to[x * c..][..c].copy_from_slice(&from[(w - 1) * c..]);
             }
         }
     }
@@ -378,19 +389,28 @@ mod tests {
         random_shift(&mut unchanged, 1, image, 0, &mut rng);
         assert_eq!(unchanged, row, "pad 0 is off");
         let mut seen = std::collections::BTreeSet::new();
-        for _ in 0..200 {
-            let mut draw = rng.clone();
-            let (dy, dx) = (draw.random_range(0..=4usize), draw.random_range(0..=4usize));
-            let mut shifted = row.clone();
-            random_shift(&mut shifted, 1, image, 2, &mut rng);
-            seen.insert((dy, dx));
-            assert_eq!(shifted[0], row[0], "the vector is not shifted");
-            let c = image.channels();
-            for y in 0..5 {
-                for x in 0..4 {
-                    let (sy, sx) = ((y + dy).saturating_sub(2).min(4), (x + dx).saturating_sub(2).min(3));
-                    for ch in 0..c {
-                        assert_eq!(shifted[1 + (y * 4 + x) * c + ch], row[1 + (sy * 4 + sx) * c + ch]);
+        // pad 5 is wider than the image: every column comes from an edge or from the run between.
+        for (pad, draws) in [(2usize, 200), (5, 50)] {
+            for _ in 0..draws {
+                let mut draw = rng.clone();
+                let (dy, dx) = (draw.random_range(0..=2 * pad), draw.random_range(0..=2 * pad));
+                let mut shifted = row.clone();
+                random_shift(&mut shifted, 1, image, pad, &mut rng);
+                if pad == 2 {
+                    seen.insert((dy, dx));
+                }
+                assert_eq!(shifted[0], row[0], "the vector is not shifted");
+                let c = image.channels();
+                for y in 0..5 {
+                    for x in 0..4 {
+                        let (sy, sx) = ((y + dy).saturating_sub(pad).min(4), (x + dx).saturating_sub(pad).min(3));
+                        for ch in 0..c {
+                            assert_eq!(
+                                shifted[1 + (y * 4 + x) * c + ch],
+                                row[1 + (sy * 4 + sx) * c + ch],
+                                "pad {pad}, offset ({dy}, {dx}), pixel ({y}, {x})"
+                            );
+                        }
                     }
                 }
             }

@@ -148,12 +148,15 @@ impl FrameStore {
 
     /// Calls `visit(index in the stacked image, byte)` for every value of the stack of
     /// `sources` (oldest first), channels-last: the one place the stacking order is written.
+    /// Pixel by pixel, so the stacked image is visited in memory order.
     fn for_each_value(&self, sources: impl Iterator<Item = Source>, mut visit: impl FnMut(usize, u8)) {
-        let depth = self.shape.channels();
-        for (slot, source) in sources.enumerate() {
-            for (p, rgb) in self.frame(source).chunks_exact(3).enumerate() {
-                for (c, &b) in rgb.iter().enumerate() {
-                    visit(p * depth + 3 * slot + c, b);
+        let frames: Vec<&[u8]> = sources.map(|source| self.frame(source)).collect();
+        let mut i = 0;
+        for p in 0..self.shape.height * self.shape.width {
+            for frame in &frames {
+                for &b in &frame[3 * p..3 * p + 3] {
+                    visit(i, b);
+                    i += 1;
                 }
             }
         }

@@ -61,13 +61,24 @@ impl Default for Crew {
     }
 }
 
-/// Spin a little, then yield: waits are short (a part is tens of µs) but must not starve a
-/// thread that shares the core.
+/// Spin a little, then yield, then sleep: most waits are short (a part of the state network's
+/// update is tens of µs) but must not starve a thread that shares the core, and a long one (a
+/// pixel encoder's part takes milliseconds) should not burn a core in `sched_yield` calls.
 #[derive(Debug, Default)]
-pub struct Backoff(u32);
+pub struct Backoff {
+    spins: u32,
+    yielding_since: Option<std::time::Instant>,
+}
+
+/// Spins before [`Backoff`] yields.
+const SPINS: u32 = 128;
+/// How long [`Backoff`] yields before it sleeps (longer than the state network's waits, so
+/// their timing is as before), and how long each sleep is.
+const YIELD_FOR: std::time::Duration = std::time::Duration::from_millis(2);
+const SLEEP: std::time::Duration = std::time::Duration::from_micros(50);
 
 impl Backoff {
-    /// Waits until `ready()` (spinning, then yielding).
+    /// Waits until `ready()` (spinning, then yielding, then sleeping).
     pub fn until(ready: impl Fn() -> bool) {
         let mut backoff = Self::default();
         while !ready() {
@@ -76,11 +87,16 @@ impl Backoff {
     }
 
     fn wait(&mut self) {
-        if self.0 < 128 {
-            self.0 += 1;
+        if self.spins < SPINS {
+            self.spins += 1;
             std::hint::spin_loop();
-        } else {
+            return;
+        }
+        let since = *self.yielding_since.get_or_insert_with(std::time::Instant::now);
+        if since.elapsed() < YIELD_FOR {
             std::thread::yield_now();
+        } else {
+            std::thread::sleep(SLEEP);
         }
     }
 }
@@ -136,7 +152,7 @@ impl Crew {
 
     /// [`Crew::help`] until `stop()` is true (checked between parts) or [`Crew::release`].
     pub fn help_until(&self, stop: impl Fn() -> bool) {
-        let mut backoff = Backoff(0);
+        let mut backoff = Backoff::default();
         loop {
             // Checked first: a helper that is due elsewhere (the collector's next round) leaves
             // the leader's next phase to the leader.
@@ -161,7 +177,7 @@ impl Crew {
                 if ran.is_err() {
                     return;
                 }
-                backoff = Backoff(0);
+                backoff = Backoff::default();
                 continue;
             }
             backoff.wait();
@@ -214,7 +230,7 @@ impl Crew {
             }
         }
         let expected = self.helped_seen.load(Ordering::Relaxed) + (PARTS - own);
-        let mut backoff = Backoff(0);
+        let mut backoff = Backoff::default();
         while self.helped.load(Ordering::Acquire) < expected {
             backoff.wait();
         }
