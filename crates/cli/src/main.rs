@@ -140,10 +140,29 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_chain(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// An error and its causes, joined by ": ", each cause left out when the message before it
+/// already ends with it (a library error that names its source in its own message).
+fn error_chain(error: &anyhow::Error) -> String {
+    let mut out = String::new();
+    let mut previous = String::new();
+    for cause in error.chain() {
+        let text = cause.to_string();
+        if previous.ends_with(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+        previous = text;
+    }
+    out
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -227,4 +246,20 @@ struct DemoArgs {
     /// Evaluation panel.
     #[arg(long, default_value = "panels/default.toml")]
     panel: std::path::PathBuf,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::error_chain;
+
+    #[test]
+    fn a_cause_the_message_already_names_is_printed_once() {
+        let missing = agent::DqnConfig::from_toml_file("/nonexistent/dqn.toml").unwrap_err();
+        let e = anyhow::Error::new(missing).context("reading /nonexistent/dqn.toml");
+        let text = error_chain(&e);
+        assert_eq!(text.matches("No such file or directory").count(), 1, "{text}");
+        assert!(text.starts_with("reading /nonexistent/dqn.toml: /nonexistent/dqn.toml: "), "{text}");
+        let plain = anyhow::anyhow!("inner").context("outer");
+        assert_eq!(error_chain(&plain), "outer: inner");
+    }
 }

@@ -7,7 +7,12 @@
 //! (`obj_pos_seen`, `obj_yaw_seen`) as a translucent blue ghost box in the scene, and a text
 //! band (`overlay.rs`) with the condition, the step, the action that led to the frame, its Q
 //! (max-Q, or each critic's Q), the reward and TD error of that transition, and the events
-//! (contact, collision, force spike, success). Replaying the log, not the policy, is what films
+//! (contact, collision, force spike, success). A pixel policy perceives no pose, so its videos
+//! show its own view instead of the ghost: its frames re-rendered through the episode's actual
+//! camera and light at its size, stacked as its environment stacked them, and each stack's hash
+//! compared with the one its evaluation logged (the inset's caption says whether they match;
+//! frames depend on the renderer, so another GL renderer may draw them differently).
+//! Replaying the log, not the policy, is what films
 //! continuous policies like discrete ones, and what lets `pushbench video` film any logged
 //! episode after the fact: a log that does not replay to its own hashes is refused.
 //!
@@ -52,6 +57,65 @@ pub struct Studio {
     renderer: sim::FrameRenderer,
     font: Typeface,
     style: Style,
+    /// A pixel policy's own view, re-rendered beside the overhead one (made for the first
+    /// pixel episode, again when an episode's frames differ in size).
+    agent: Option<AgentView>,
+    /// Of the agent's stacks re-rendered so far: how many had a logged hash, how many matched.
+    agent_checked: (usize, usize),
+}
+
+/// What a pixel policy saw: its frames re-rendered through the episode's actual camera and
+/// light at its own size and stacked as its environment stacked them, each stack checked
+/// against the hash its evaluation logged.
+#[derive(Debug)]
+struct AgentView {
+    config: task::pixels::PixelConfig,
+    server: sim::FrameServer,
+    stack: task::pixels::FrameStack,
+    /// The (episode, state) the stack is at, and whether its hash is the log's (`None`:
+    /// nothing logged).
+    at: Option<((u64, usize), Option<bool>)>,
+}
+
+impl AgentView {
+    fn new(config: task::pixels::PixelConfig, replay: &Replay<'_>) -> Result<Self> {
+        let server = sim::FrameServer::new(replay.env().sim(), config.width, config.height)
+            .context("rendering the agent's view")?;
+        Ok(Self { config, server, stack: task::pixels::FrameStack::new(config), at: None })
+    }
+
+    /// Brings the stack to the replay's state: its first frame at reset, then one per action.
+    fn follow(&mut self, replay: &Replay<'_>) -> Result<()> {
+        let (episode, index) = (replay.episode().id, replay.index());
+        if self.at.is_some_and(|(at, _)| at == (episode, index)) {
+            return Ok(());
+        }
+        let env = replay.env();
+        let frame = self.server.render(env.sim(), &env.view()).context("rendering the agent's view")?;
+        let stacked = match self.at {
+            _ if index == 0 => self.stack.start(frame),
+            Some(((e, at), _)) if e == episode && at + 1 == index => self.stack.push(frame),
+            _ => bail!("the agent's view must follow the episode from reset (asked for state {index})"),
+        };
+        let matches = replay.logged_pixels_hash().map(|h| h == format!("{:016x}", gym::stable_hash(stacked)));
+        self.at = Some(((episode, index), matches));
+        Ok(())
+    }
+
+    /// The newest frame of the stack, each pixel a `scale × scale` square.
+    fn newest(&self, scale: usize) -> Image {
+        let (w, h, depth) = (self.config.width, self.config.height, 3 * self.config.frames);
+        let stacked = self.stack.stacked();
+        let mut img = Image::filled(w * scale, h * scale, [0, 0, 0]);
+        for y in 0..h * scale {
+            for x in 0..w * scale {
+                let from = ((y / scale) * w + x / scale) * depth + depth - 3;
+                let to = (y * w * scale + x) * 3;
+                img.rgb[to..to + 3].copy_from_slice(&stacked[from..from + 3]);
+            }
+        }
+        img
+    }
 }
 
 impl Studio {
@@ -61,24 +125,86 @@ impl Studio {
         let sim = sim::Sim::load(scene).with_context(|| format!("loading scene {}", scene.display()))?;
         let renderer =
             sim::FrameRenderer::new(&sim, style.width, style.height).context("no offscreen GL context")?;
-        Ok(Self { renderer, font, style })
+        Ok(Self { renderer, font, style, agent: None, agent_checked: (0, 0) })
+    }
+
+    /// Keeps a pixel policy's view in step with `replay`: called at every state of an episode,
+    /// in order, whether or not that state is drawn. Does nothing for a state policy's log.
+    pub fn follow(&mut self, replay: &Replay<'_>) -> Result<()> {
+        let Some(config) = replay.episode().pixels else { return Ok(()) };
+        if self.agent.as_ref().is_none_or(|a| a.config != config) {
+            self.agent = None;
+            self.agent = Some(AgentView::new(config, replay)?);
+        }
+        let agent = self.agent.as_mut().expect("made above");
+        let before = agent.at;
+        agent.follow(replay)?;
+        if agent.at != before
+            && let Some((_, Some(matched))) = agent.at
+        {
+            self.agent_checked.0 += 1;
+            self.agent_checked.1 += usize::from(matched);
+        }
+        Ok(())
+    }
+
+    /// Of a pixel policy's stacks re-rendered so far, (compared with a logged hash, matched);
+    /// `None` when none had one.
+    pub fn agent_view_checked(&self) -> Option<(usize, usize)> {
+        (self.agent_checked.0 > 0).then_some(self.agent_checked)
     }
 
     /// The current state of `replay` as a frame, with the ghost and the overlay its style asks.
+    /// A pixel policy's log gets its own view as an inset instead of the ghost (it perceives no
+    /// pose: its belief is the image), [`Studio::follow`] first.
     pub fn frame(&mut self, replay: &mut Replay<'_>) -> Result<Image> {
-        let ghost = self.style.ghost.then(|| perceived(replay.obs()));
+        self.follow(replay)?;
+        let pixels = replay.episode().pixels.is_some();
+        let ghost = (self.style.ghost && !pixels).then(|| perceived(replay.obs()));
         let (width, height) = self.renderer.size();
         let rgb = self.renderer.render_with(replay.sim_mut(), ghost)?.to_vec();
         let mut img = Image { width, height, rgb };
+        let px = (width as f32 / 40.0).max(9.0);
+        if let Some(agent) = self.agent.as_ref().filter(|_| pixels) {
+            self.inset(&mut img, agent, px);
+        }
         if self.style.overlay {
-            let px = (width as f32 / 40.0).max(9.0);
             self.font.caption_band(&mut img, px, &overlay_lines(replay), true);
-            if self.style.ghost {
+            if self.style.ghost && !pixels {
                 let legend = [vec![Span::new("blue box: the object pose the policy perceives", BLUE)]];
                 self.font.caption_band(&mut img, px * 0.85, &legend, false);
             }
         }
         Ok(img)
+    }
+
+    /// The agent's newest frame, enlarged to about 40% of the frame's height, framed in white
+    /// at the right edge, captioned with what it is and whether its stack is the log's.
+    fn inset(&self, img: &mut Image, agent: &AgentView, px: f32) {
+        let c = agent.config;
+        let scale = (img.height * 2 / 5 / c.height).min(img.width * 2 / 5 / c.width).max(1);
+        let view = agent.newest(scale);
+        let mut framed = Image::filled(view.width + 4, view.height + 4, WHITE);
+        framed.blit(&view, 2, 2);
+        let x = img.width.saturating_sub(framed.width + 8);
+        let y = img.height.saturating_sub(framed.height) / 2;
+        img.blit(&framed, x, y);
+        let small = px * 0.8;
+        let lh = self.font.line_height(small);
+        let (check, color) = match agent.at.and_then(|(_, m)| m) {
+            Some(true) => ("frames match the log", GREEN),
+            Some(false) => ("frames differ from the log", RED),
+            None => ("no frame hash logged", GREY),
+        };
+        let lines = [
+            vec![Span::new(format!("agent's view {}×{}, newest of {}", c.width, c.height, c.frames), WHITE)],
+            vec![Span::new(check, color)],
+        ];
+        let top = (y + framed.height + 4).min(img.height.saturating_sub(2 * lh));
+        img.darken(x, top, framed.width, 2 * lh, 0.3);
+        for (i, line) in lines.iter().enumerate() {
+            self.font.draw(img, x as f32 + 2.0, (top + i * lh) as f32, small, line);
+        }
     }
 }
 
@@ -272,6 +398,8 @@ pub fn stills(studio: &mut Studio, episode: &LoggedEpisode, stills: &[Still]) ->
     loop {
         if wanted.contains(&replay.index()) {
             found.push((replay.index(), studio.frame(&mut replay)?));
+        } else {
+            studio.follow(&replay)?;
         }
         if !replay.advance()? {
             break;
@@ -419,6 +547,12 @@ pub fn run(args: &VideoArgs) -> Result<()> {
             out.display(),
             episode.id,
             args.audit.display()
+        );
+    }
+    if let Some((compared, matched)) = studio.agent_view_checked() {
+        println!(
+            "agent's view: {matched} of {compared} re-rendered frame stacks match the log's pixels_hash{}",
+            if matched == compared { "" } else { " (frames depend on the GL renderer: compare the log's provenance)" }
         );
     }
     Ok(())

@@ -671,10 +671,13 @@ fn run(
         Player::Batched(r) => (Some(r.batch.gamma), Some(eval::BATCH_BOOTSTRAP_SOURCE.to_string()), false),
     };
     let pixels = match &player {
-        Player::Batched(r) => r.batch.pixels.is_some(),
-        Player::PerEpisode(r) => r.pixels.is_some(),
+        Player::Batched(r) => r.batch.pixels,
+        Player::PerEpisode(r) => r.pixels,
     };
-    let optional = audit::OptionalFields { prioritized: false, value_spread: spread, pixels };
+    if let Some(config) = pixels {
+        meta.extend(config.metadata().map(|(k, v)| (k.to_string(), v)));
+    }
+    let optional = audit::OptionalFields { prioritized: false, value_spread: spread, pixels: pixels.is_some() };
     let mut writer = if opts.audit {
         Some(audit::AuditWriter::create_declaring(&audit_path, &meta, optional)?)
     } else {

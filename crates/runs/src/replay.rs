@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 use audit::TransitionRecord;
 use eval::Panel;
 use gym::Env;
+use task::pixels::PixelConfig;
 use task::{ActionSet, Condition, PushEnv, StepInfo};
 
 use crate::RunsError;
@@ -42,6 +43,7 @@ pub struct AuditLog {
     panel: Panel,
     scene: PathBuf,
     actions: ActionSet,
+    pixels: Option<PixelConfig>,
 }
 
 impl AuditLog {
@@ -96,7 +98,8 @@ impl AuditLog {
                 bad(format!("its metadata has no `{ACTION_SET_KEY}` and its actions fit no set"))
             })?,
         };
-        Ok(Self { path, transitions: file.transitions, metadata: meta, panel, scene, actions })
+        let pixels = task::pixels::PixelConfig::from_metadata(&meta).map_err(bad)?;
+        Ok(Self { path, transitions: file.transitions, metadata: meta, panel, scene, actions, pixels })
     }
 
     /// The log's path.
@@ -163,6 +166,7 @@ impl AuditLog {
             condition,
             actions: self.actions,
             scene: self.scene.clone(),
+            pixels: self.pixels,
             records,
         })
     }
@@ -214,6 +218,8 @@ pub struct LoggedEpisode {
     pub actions: ActionSet,
     /// Scene.
     pub scene: PathBuf,
+    /// The frames its policy observed (a pixel policy's log; `None`: the state vector).
+    pub pixels: Option<PixelConfig>,
     /// Its records, step 0 first.
     pub records: Vec<TransitionRecord>,
 }
@@ -318,6 +324,21 @@ impl<'e> Replay<'e> {
     /// The simulation, to draw.
     pub fn sim_mut(&mut self) -> &mut sim::Sim {
         self.env.sim_mut()
+    }
+
+    /// The environment at this state (its actual camera and light: [`PushEnv::view`]).
+    pub fn env(&self) -> &PushEnv {
+        &self.env
+    }
+
+    /// The log's hash of the frames its pixel policy was shown at this state (`None` for a
+    /// state policy's log, or a record without it).
+    pub fn logged_pixels_hash(&self) -> Option<&str> {
+        let records = &self.episode.records;
+        match records.get(self.index) {
+            Some(rec) => rec.pixels_hash.as_deref(),
+            None => records.last()?.next_pixels_hash.as_deref(),
+        }
     }
 }
 

@@ -72,6 +72,33 @@ impl PixelConfig {
     pub fn stacked_len(&self) -> usize {
         self.height * self.width * 3 * self.frames
     }
+
+    /// The audit log metadata of a pixel policy's evaluation: the frames' width, height and
+    /// count, under [`PixelConfig::METADATA_KEYS`] (what a video needs to re-render its view).
+    pub fn metadata(&self) -> [(&'static str, String); 3] {
+        let [w, h, f] = Self::METADATA_KEYS;
+        [(w, self.width.to_string()), (h, self.height.to_string()), (f, self.frames.to_string())]
+    }
+
+    /// [`PixelConfig::metadata`]'s keys.
+    pub const METADATA_KEYS: [&'static str; 3] = ["pixels_width", "pixels_height", "pixels_frames"];
+
+    /// The frames a log's metadata names: `None` when it has none of the keys (a state policy's
+    /// log), an error naming the key when one is missing or not a whole number ≥ 1.
+    pub fn from_metadata(meta: &std::collections::BTreeMap<String, String>) -> Result<Option<Self>, String> {
+        if Self::METADATA_KEYS.iter().all(|k| !meta.contains_key(*k)) {
+            return Ok(None);
+        }
+        let value = |key: &str| -> Result<usize, String> {
+            let text = meta.get(key).ok_or_else(|| format!("its metadata names pixels but has no `{key}`"))?;
+            text.parse::<usize>()
+                .ok()
+                .filter(|&v| v >= 1)
+                .ok_or_else(|| format!("metadata `{key}` is `{text}`, not a whole number ≥ 1"))
+        };
+        let [w, h, f] = Self::METADATA_KEYS;
+        Ok(Some(Self { width: value(w)?, height: value(h)?, frames: value(f)? }))
+    }
 }
 
 /// The last `frames` frames of one episode, stacked (see the module docs). Rendering is the
