@@ -180,8 +180,9 @@ pub struct PixelSettings {
     #[serde(default)]
     pub random_shift: usize,
     /// The convolutions, each followed by a ReLU; their flattened output joins the
-    /// proprioception at the MLP's input. Default: 16 filters 4×4 stride 2, 32 filters 4×4
-    /// stride 2, 32 filters 3×3 stride 2 (64×64 → 31 → 14 → 6).
+    /// proprioception at the MLP's input. Default configs/dqn-pixels.toml's: 16 filters 4×4
+    /// stride 4 (a patchify stem), 32 filters 3×3 stride 1, 32 filters 3×3 stride 2
+    /// (64×64 → 16 → 14 → 6).
     #[serde(default = "default_conv")]
     pub conv: Vec<crate::encoder::ConvLayer>,
 }
@@ -214,8 +215,8 @@ fn default_frames() -> usize {
 fn default_conv() -> Vec<crate::encoder::ConvLayer> {
     use crate::encoder::ConvLayer;
     vec![
-        ConvLayer { filters: 16, kernel: 4, stride: 2 },
-        ConvLayer { filters: 32, kernel: 4, stride: 2 },
+        ConvLayer { filters: 16, kernel: 4, stride: 4 },
+        ConvLayer { filters: 32, kernel: 3, stride: 1 },
         ConvLayer { filters: 32, kernel: 3, stride: 2 },
     ]
 }

@@ -68,9 +68,9 @@ impl PixelConfig {
         ImageShape { height: self.height, width: self.width, frames: self.frames }
     }
 
-    /// Bytes of one stacked observation: `height × width × 3·frames`.
+    /// Bytes of one stacked observation ([`ImageShape::stacked_len`]).
     pub fn stacked_len(&self) -> usize {
-        self.height * self.width * 3 * self.frames
+        self.image().stacked_len()
     }
 
     /// The audit log metadata of a pixel policy's evaluation: the frames' width, height and
