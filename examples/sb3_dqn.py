@@ -4,9 +4,12 @@
     .venv/bin/python examples/sb3_dqn.py --obs pixels --seed 0 --steps 300000 --out sweeps/out/sb3-dqn-pixels/seed-0
 
 ``--obs pixels`` trains on ``PushEnv(obs_mode="pixels")`` (stacked 64 × 64 frames through the
-actual camera, and the proprioception) with SB3's ``MultiInputPolicy`` (its NatureCNN on the
-frames), and is evaluated on the same pixels; ``obs_scale`` then scales the proprioception's
-fields only.
+actual camera, and the proprioception) with SB3's ``MultiInputPolicy``, and is evaluated on the
+same pixels; ``obs_scale`` then scales the proprioception's fields only. A pixel config
+(configs/dqn-pixels.toml) also sets the frames (``[pixels]`` width, height, frames) and the
+encoder (``conv``: the same convolutions, each with a ReLU, as the Rust pixel DQN's, in
+``ConfigEncoder``); without ``conv`` SB3's NatureCNN reads the frames. DrQ's ``random_shift``
+has no SB3 equivalent: the SB3 run goes without it, and its config.toml says so.
 
 OUT becomes a run directory that `pushbench report` reads like one of its own (run.json,
 config.toml with the SB3 arguments as mapped, metrics.jsonl with the learning curve, model.zip)
@@ -46,7 +49,11 @@ class ScaleProprioception(gymnasium.ObservationWrapper):
 
     def __init__(self, env: gymnasium.Env, scale) -> None:
         super().__init__(env)
-        self.scale = np.asarray(scale, dtype=np.float32)[pushbench.env.proprio_indices()]
+        scale = np.asarray(scale, dtype=np.float32)
+        proprio = pushbench.env.proprio_indices()
+        # A state config's obs_scale has a value per state field, a pixel config's one per
+        # proprioception field.
+        self.scale = scale if scale.shape == (len(proprio),) else scale[proprio]
         box = env.observation_space["state"]
         spaces = dict(env.observation_space.spaces)
         spaces["state"] = gymnasium.spaces.Box(box.low * self.scale, box.high * self.scale, dtype=np.float32)
@@ -116,6 +123,54 @@ def sb3_arguments(config: dict) -> dict:
     )
 
 
+def pixel_env_options(config: dict) -> dict:
+    """``PushEnv``'s pixel arguments for a config: its ``[pixels]`` frames, or the defaults."""
+    pixels = config.get("pixels", {})
+    return dict(
+        obs_mode="pixels",
+        pixel_width=pixels.get("width", 64),    # pixels.width
+        pixel_height=pixels.get("height", 64),  # pixels.height
+        frame_stack=pixels.get("frames", 3),    # pixels.frames
+    )
+
+
+def pixel_policy_kwargs(config: dict) -> dict:
+    """The ``policy_kwargs`` a pixel config adds: its convolutions as the features extractor
+    (``ConfigEncoder``), or nothing (SB3's NatureCNN) when it names none."""
+    conv = config.get("pixels", {}).get("conv")
+    if not conv:
+        return {}
+    return dict(features_extractor_class=config_encoder_class(), features_extractor_kwargs=dict(conv=conv))
+
+
+def config_encoder_class():
+    """``ConfigEncoder``: the Rust pixel DQN's encoder in torch, for SB3's ``MultiInputPolicy``.
+    SB3 gives it the frames channels-first and scaled to [0, 1] (its ``VecTransposeImage`` and
+    image normalisation), as the Rust encoder scales bytes by 1/255; each convolution (no
+    padding) is followed by a ReLU, the output flattened and joined by the proprioception."""
+    import torch
+    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+
+    class ConfigEncoder(BaseFeaturesExtractor):
+        def __init__(self, observation_space, conv):
+            channels, height, width = observation_space["pixels"].shape
+            layers = []
+            for layer in conv:
+                layers += [torch.nn.Conv2d(channels, layer["filters"], layer["kernel"], layer["stride"]),
+                           torch.nn.ReLU()]
+                channels = layer["filters"]
+                height = (height - layer["kernel"]) // layer["stride"] + 1
+                width = (width - layer["kernel"]) // layer["stride"] + 1
+            state = observation_space["state"].shape[0]
+            super().__init__(observation_space, features_dim=channels * height * width + state)
+            self.conv = torch.nn.Sequential(*layers, torch.nn.Flatten())
+
+        def forward(self, observations):
+            return torch.cat([observations["state"], self.conv(observations["pixels"])], dim=1)
+
+    return ConfigEncoder
+
+
 def toml_text(values: dict) -> str:
     """A flat TOML document (scalars, lists, one level of tables) for config.toml."""
     def value(v):
@@ -158,6 +213,12 @@ def recorded_config(
         "observation_wrapper": ("ScaleObservation(obs_scale)" if obs == "state" else "ScaleProprioception(obs_scale)")
         if config.get("obs_scale") else "none",
         "obs_scale": config.get("obs_scale", []),
+        **({} if obs == "state" else {
+            "pixels": pixel_env_options(config) | {
+                "encoder": "ConfigEncoder(pixels.conv)" if config.get("pixels", {}).get("conv") else "NatureCNN",
+                "random_shift": "none (SB3 has no DrQ shift)",
+            },
+        }),
     })
 
 
@@ -182,13 +243,19 @@ def q_policy(model, scale):
     return policy
 
 
-def tuning_success(model, scale, batch: int, obs: str = "state") -> float:
+def observation_options(config: dict, obs: str) -> dict:
+    """``pushbench.evaluate``'s observation arguments for the run: the state, or the config's
+    frames."""
+    return {"obs_mode": "state"} if obs == "state" else pixel_env_options(config)
+
+
+def tuning_success(model, scale, batch: int, observation: dict) -> float:
     """Greedy success on the tuning panel (panels/tune.toml: nominal, seeds 2000..2049), played
     by pushbench's evaluator into a scratch directory."""
     with tempfile.TemporaryDirectory(prefix="sb3-curve-") as scratch:
         greedy = q_policy(model, scale)
         metrics = pushbench.evaluate(lambda o, i: greedy(o, i)[0], name="sb3 DQN (curve)", panel="tune",
-                                     out=scratch, batch_size=batch, obs_mode=obs)
+                                     out=scratch, batch_size=batch, **observation)
     (nominal,) = metrics["conditions"]
     return nominal["success_rate"]
 
@@ -218,7 +285,10 @@ def main() -> None:
     torch.set_num_threads(args.torch_threads)
     config = tomllib.loads(args.config.read_text())
     arguments = sb3_arguments(config)
-    env = gymnasium.make("pushbench/Push-v1", obs_mode=args.obs)
+    if args.obs == "pixels":
+        arguments["policy_kwargs"] |= pixel_policy_kwargs(config)
+    observation = observation_options(config, args.obs)
+    env = gymnasium.make("pushbench/Push-v1", **observation)
     scale = None
     if config.get("obs_scale"):
         env = (ScaleObservation if args.obs == "state" else ScaleProprioception)(env, config["obs_scale"])
@@ -236,7 +306,7 @@ def main() -> None:
             nonlocal curve_seconds
             if args.eval_every and self.num_timesteps % args.eval_every == 0:
                 started = time.perf_counter()
-                curve.append((self.num_timesteps, tuning_success(self.model, scale, 1024, args.obs)))
+                curve.append((self.num_timesteps, tuning_success(self.model, scale, 1024, observation)))
                 curve_seconds += time.perf_counter() - started
                 print(f"step {self.num_timesteps:>7}: greedy success {curve[-1][1]:.2f} on the tuning seeds", flush=True)
             return True
@@ -246,7 +316,7 @@ def main() -> None:
     train_seconds = time.perf_counter() - started - curve_seconds
     if not curve or curve[-1][0] != model.num_timesteps:
         started = time.perf_counter()
-        curve.append((model.num_timesteps, tuning_success(model, scale, 1024, args.obs)))
+        curve.append((model.num_timesteps, tuning_success(model, scale, 1024, observation)))
         curve_seconds += time.perf_counter() - started
     args.out.mkdir(parents=True, exist_ok=True)
     model.save(args.out / "model.zip")
@@ -264,7 +334,7 @@ def main() -> None:
     started = time.perf_counter()
     metrics = pushbench.evaluate(
         q_policy(model, scale), name=f"sb3 DQN{' (pixels)' if args.obs == 'pixels' else ''}, seed {args.seed}",
-        panel=args.panel, out=args.out / "eval", gamma=model.gamma, obs_mode=args.obs,
+        panel=args.panel, out=args.out / "eval", gamma=model.gamma, **observation,
     )
     eval_seconds = time.perf_counter() - started
     for c in metrics["conditions"]:

@@ -30,8 +30,11 @@ config (`algorithm = "ddpg" | "td3" | "sac"`, configs/{ddpg,td3,sac}.toml) it ti
 DDPG/TD3/SAC instead, on both envs' `planar-box` (`pushbench/Push-v1` with
 `action_set="planar-box"`, `PushV1Mujoco(action_set="planar-box")`), the config mapped key by
 key as examples/sb3_continuous.py maps it (DDPG as TD3 with its switches off, which is SB3's
-DDPG). `--train-freq N` replaces the config's `train_freq` (as `pushbench bench train
---train-freq N` does for its own trainer).
+DDPG). With a pixel config (`observation = "pixels"`, configs/dqn-pixels.toml) it times SB3's
+DQN with MultiInputPolicy on `pushbench/Push-v1` alone (the pure-Python env renders no frames),
+on the config's frames and its encoder (examples/sb3_dqn.py's `ConfigEncoder`): `pushbench bench
+pixels` runs it so. `--train-freq N` replaces the config's `train_freq` (as `pushbench bench
+train --train-freq N` does for its own trainer).
 """
 
 import argparse
@@ -68,12 +71,14 @@ def rust_training_sps(config: pathlib.Path, total_steps: int, threads: int) -> f
     return float(found.group(1))
 
 
-def pushbench_env(action_set: str = "planar-9"):
+def pushbench_env(action_set: str = "planar-9", **options):
     """pushbench/Push-v1 as a user makes it (the scene named, so a wheel built in another
-    checkout still reads this one's models/push/scene.xml)."""
+    checkout still reads this one's models/push/scene.xml); `options` are PushEnv's (the pixel
+    observation's)."""
     import gymnasium
 
-    return gymnasium.make("pushbench/Push-v1", scene=str(REPO / "models" / "push" / "scene.xml"), action_set=action_set)
+    return gymnasium.make("pushbench/Push-v1", scene=str(REPO / "models" / "push" / "scene.xml"),
+                          action_set=action_set, **options)
 
 
 def pure_python_env(action_set: str = "planar-9"):
@@ -119,30 +124,39 @@ def load_config(config_path: pathlib.Path, train_freq: int | None = None) -> dic
 
 def sb3_training_sps(config_path: pathlib.Path, measured_steps: int, threads: int, make_env=pushbench_env,
                      train_freq: int | None = None) -> tuple[float, int, str, str]:
-    """SB3's env steps per second (DQN; DDPG/TD3/SAC for such a config, on planar-box) on
+    """SB3's env steps per second (DQN; DDPG/TD3/SAC for such a config, on planar-box; DQN
+    with MultiInputPolicy on the config's frames and encoder for a pixel config) on
     `make_env(action_set)` over `measured_steps` steps after learning_starts + 500 (the window
-    `pushbench bench agent` and `bench train` time); returns (SPS, the run's total steps, the
-    SB3 version, the SB3 class's name)."""
+    `pushbench bench agent`, `bench train` and `bench pixels` time); returns (SPS, the run's
+    total steps, the SB3 version, the SB3 class's name)."""
     import stable_baselines3
     import torch
     from stable_baselines3 import DQN
     from stable_baselines3.common.callbacks import BaseCallback
 
     sys.path.insert(0, str(REPO / "examples"))
-    from sb3_dqn import ScaleObservation, sb3_arguments
+    from sb3_dqn import ScaleObservation, ScaleProprioception, pixel_env_options, pixel_policy_kwargs, sb3_arguments
 
     torch.set_num_threads(threads)
     config = load_config(config_path, train_freq)
     warm = config["learning_starts"] + 500
     total = warm + measured_steps
     continuous = config.get("algorithm", "dqn") in CONTINUOUS
-    env = make_env("planar-box" if continuous else "planar-9")
-    if config.get("obs_scale"):
-        env = ScaleObservation(env, config["obs_scale"])
-    if continuous:
-        model, name = sb3_continuous_model(config, env)
+    if is_pixel_config(config):
+        env = make_env("planar-9", **pixel_env_options(config))
+        if config.get("obs_scale"):
+            env = ScaleProprioception(env, config["obs_scale"])
+        arguments = sb3_arguments(config)
+        arguments["policy_kwargs"] |= pixel_policy_kwargs(config)
+        model, name = DQN("MultiInputPolicy", env, seed=0, verbose=0, **arguments), "DQN"
     else:
-        model, name = DQN("MlpPolicy", env, seed=0, verbose=0, **sb3_arguments(config)), "DQN"
+        env = make_env("planar-box" if continuous else "planar-9")
+        if config.get("obs_scale"):
+            env = ScaleObservation(env, config["obs_scale"])
+        if continuous:
+            model, name = sb3_continuous_model(config, env)
+        else:
+            model, name = DQN("MlpPolicy", env, seed=0, verbose=0, **sb3_arguments(config)), "DQN"
     marks = {}
 
     class Clock(BaseCallback):
@@ -153,6 +167,11 @@ def sb3_training_sps(config_path: pathlib.Path, measured_steps: int, threads: in
 
     model.learn(total_timesteps=total, callback=Clock())
     return measured_steps / (marks[total] - marks[warm]), total, stable_baselines3.__version__, name
+
+
+def is_pixel_config(config: dict) -> bool:
+    """A config whose learner observes pixels (`observation = "pixels"`)."""
+    return config.get("observation", "state") == "pixels"
 
 
 def python_steps(steps: int, seed: int = 0) -> float:
@@ -205,7 +224,10 @@ def main() -> None:
 
     if args.json:
         rates = {}
-        for name, make_env in (("pushbench/Push-v1", pushbench_env), ("push_v1_mujoco", pure_python_env)):
+        envs = [("pushbench/Push-v1", pushbench_env), ("push_v1_mujoco", pure_python_env)]
+        if is_pixel_config(load_config(args.config)):
+            envs = envs[:1]  # the pure-Python push-v1 renders no frames
+        for name, make_env in envs:
             rates[name], total, version, algorithm = sb3_training_sps(
                 args.config, args.sb3_steps, args.threads, make_env, args.train_freq)
         print(json.dumps({"sb3_version": version, "algorithm": algorithm, "torch_threads": args.threads,

@@ -451,14 +451,24 @@ fn a_pixel_policys_video_shows_its_own_view_as_its_evaluation_logged_it() {
     let eval = run.join("eval");
     let o = pushbench(&["eval", "--checkpoint"])
         .arg(&run)
-        .args(["--panel", "panels/smoke.toml", "--videos", "1", "--video-conditions", "camera-shift-2cm", "--out"])
+        .args([
+            "--panel",
+            "panels/smoke.toml",
+            "--videos",
+            "1",
+            "--video-conditions",
+            "camera-shift-2cm",
+            "--out",
+        ])
         .arg(&eval)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let log = eval.join("audit.mcap");
-    let (id, _, _, steps) =
-        episodes(&log).into_iter().find(|e| e.2 == "camera-shift-2cm" && e.1 == 1000).expect("a shifted episode");
+    let (id, _, _, steps) = episodes(&log)
+        .into_iter()
+        .find(|e| e.2 == "camera-shift-2cm" && e.1 == 1000)
+        .expect("a shifted episode");
     assert_eq!(probe(&eval.join("videos/camera-shift-2cm-seed1000.mp4")), format!("640,480,{}", steps + 1));
 
     let o = video(&log, id, &dir.join("shift.mp4"), &[]);
@@ -466,16 +476,14 @@ fn a_pixel_policys_video_shows_its_own_view_as_its_evaluation_logged_it() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let n = steps + 1;
     assert!(
-        stdout.contains(&format!("agent's view: {n} of {n} re-rendered frame stacks match the log's pixels_hash")),
+        stdout.contains(&format!(
+            "agent's view: {n} of {n} re-rendered frame stacks match the log's pixels_hash"
+        )),
         "{stdout}"
     );
     // The inset is drawn: its white frame (2 px around the enlarged view) in the right part.
     let (w, h, rgb) = still(&log, id, &["--frame", "5", "--no-overlay"], &dir.join("shift.png"));
     assert_eq!((w, h), (640, 480));
-    let white = rgb
-        .chunks(3)
-        .enumerate()
-        .filter(|(i, p)| i % w >= w / 2 && *p == [240, 240, 240])
-        .count();
+    let white = rgb.chunks(3).enumerate().filter(|(i, p)| i % w >= w / 2 && *p == [240, 240, 240]).count();
     assert!(white >= 1000, "{white} white frame pixels in the right half");
 }

@@ -60,6 +60,49 @@ def test_sb3_dqn_example_trains_and_evaluates_on_pixels(repo, tmp_path):
     assert len(metrics["provenance"]["renderer"].split(" / ")) == 3
 
 
+def test_a_pixel_configs_frames_and_encoder_reach_sb3(repo, tmp_path):
+    """A pixel config's ``[pixels]`` frames and convolutions are SB3's too: the env renders its
+    size and stack, and ``ConfigEncoder`` is its encoder layer for layer (the Rust encoder's
+    parameter count and feature width), so a side-by-side run trains the same network."""
+    config_path = repo / "tests/fixtures/tiny-dqn-pixels.toml"
+    result = subprocess.run(
+        [sys.executable, "examples/sb3_dqn.py", "--obs", "pixels", "--config", str(config_path), "--steps", "300",
+         "--eval-every", "0", "--seed", "1", "--panel", "smoke", "--out", str(tmp_path)],
+        cwd=repo, capture_output=True, text=True, timeout=300,
+    )
+    if result.returncode != 0 and "EGL" in result.stderr and os.environ.get("PUSHBENCH_ALLOW_NO_EGL") == "1":
+        pytest.skip("no EGL (PUSHBENCH_ALLOW_NO_EGL=1)")
+    assert result.returncode == 0, result.stderr[-3000:]
+    recorded = tomllib.loads((tmp_path / "config.toml").read_text())
+    assert recorded["pixels"] == {"obs_mode": "pixels", "pixel_width": 24, "pixel_height": 16, "frame_stack": 2,
+                                  "encoder": "ConfigEncoder(pixels.conv)",
+                                  "random_shift": "none (SB3 has no DrQ shift)"}
+    metrics = json.loads((tmp_path / "eval" / "metrics.json").read_text())
+    assert metrics["provenance"]["observation"] == "pixels 24×16 RGB, 2 frames stacked, and proprioception"
+
+    sys.path.insert(0, str(repo / "examples"))
+    import torch
+    from sb3_dqn import pixel_policy_kwargs
+    import gymnasium
+
+    config = tomllib.loads(config_path.read_text())
+    (layer,) = config["pixels"]["conv"]
+    space = gymnasium.spaces.Dict({
+        "pixels": gymnasium.spaces.Box(0, 255, (6, 16, 24), dtype=np.uint8),  # channels-first, as SB3 gives it
+        "state": gymnasium.spaces.Box(-np.inf, np.inf, (9,), dtype=np.float32),
+    })
+    kwargs = pixel_policy_kwargs(config)
+    encoder = kwargs["features_extractor_class"](space, **kwargs["features_extractor_kwargs"])
+    k, f = layer["kernel"], layer["filters"]
+    assert sum(p.numel() for p in encoder.parameters()) == k * k * 6 * f + f
+    out_h, out_w = (16 - k) // layer["stride"] + 1, (24 - k) // layer["stride"] + 1
+    assert encoder.features_dim == 9 + f * out_h * out_w
+    sample = {"pixels": torch.rand(2, 6, 16, 24), "state": torch.arange(18, dtype=torch.float32).reshape(2, 9)}
+    features = encoder(sample)
+    assert features.shape == (2, encoder.features_dim)
+    assert torch.equal(features[:, :9], sample["state"]), "the proprioception passes first, unchanged"
+
+
 def test_cleanrl_dqn_example_runs_on_the_vector_env(repo):
     out = run(repo, "examples/cleanrl_dqn.py", "--total-timesteps", "1600", "--num-envs", "4")
     assert out.strip().splitlines()[-1].startswith("done: ")

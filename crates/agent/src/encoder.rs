@@ -403,7 +403,8 @@ mod tests {
                 let c = image.channels();
                 for y in 0..5 {
                     for x in 0..4 {
-                        let (sy, sx) = ((y + dy).saturating_sub(pad).min(4), (x + dx).saturating_sub(pad).min(3));
+                        let (sy, sx) =
+                            ((y + dy).saturating_sub(pad).min(4), (x + dx).saturating_sub(pad).min(3));
                         for ch in 0..c {
                             assert_eq!(
                                 shifted[1 + (y * 4 + x) * c + ch],

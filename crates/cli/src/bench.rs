@@ -50,7 +50,8 @@ pub enum BenchCommand {
     /// A pixel observation (a frame through the actual camera, stacked) per action vs the
     /// physics of an action (20 raw mj_step), on the same random episodes; the pixel DQN's
     /// update (configs/dqn-pixels.toml) vs its FLOP floor; and its training env steps/s on
-    /// push-v1 vs the physics alone.
+    /// push-v1 vs the physics alone and vs SB3's DQN (MultiInputPolicy, the same frames,
+    /// encoder and hyperparameters) on pushbench/Push-v1 with obs_mode="pixels", side by side.
     Pixels {
         /// Frame width, pixels.
         #[arg(long, default_value_t = 64)]
@@ -73,6 +74,15 @@ pub enum BenchCommand {
         /// Environment steps of the timed pixel training (after its warm-up).
         #[arg(long, default_value_t = 2000)]
         train_steps: u64,
+        /// SB3 env steps timed, after learning_starts + 500.
+        #[arg(long, default_value_t = 1000)]
+        sb3_steps: u64,
+        /// Skip the SB3 measurement.
+        #[arg(long)]
+        no_python: bool,
+        /// Python interpreter with pushbench, stable_baselines3 and mujoco (the project venv).
+        #[arg(long, default_value = ".venv/bin/python")]
+        python: std::path::PathBuf,
     },
     /// DQN, TD3 and SAC update time vs the GEMM FLOP floor, greedy-action time, and end-to-end
     /// training SPS (DQN; TD3 and SAC on planar-box) vs its floor (20 raw mj_step per env step +
@@ -176,12 +186,24 @@ struct Window {
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Env { actions, repeats, envs } => bench_env(actions, repeats.max(1), envs.max(1)),
-        BenchCommand::Pixels { width, height, frames, actions, repeats, iters, train_steps } => bench_pixels(
+        BenchCommand::Pixels {
+            width,
+            height,
+            frames,
+            actions,
+            repeats,
+            iters,
+            train_steps,
+            sb3_steps,
+            no_python,
+            python,
+        } => bench_pixels(
             task::pixels::PixelConfig { width, height, frames },
             actions.max(10),
             repeats.max(1),
             iters.max(5),
             train_steps,
+            (!no_python).then_some((python.as_path(), sb3_steps.max(100))),
         ),
         BenchCommand::Agent { iters, train_steps, config, continuous_configs, continuous_train_steps } => {
             let continuous: Vec<std::path::PathBuf> =
@@ -244,6 +266,7 @@ fn bench_pixels(
     repeats: usize,
     iters: usize,
     train_steps: u64,
+    sb3: Option<(&std::path::Path, u64)>,
 ) -> Result<()> {
     let runs::bench::PixelRates { physics_s, observe_s } =
         runs::bench::pixel_rates(config, total, repeats).context("bench pixels")?;
@@ -286,6 +309,38 @@ fn bench_pixels(
         1e6 / sps,
         (1e6 / sps) / (physics_s * 1e6),
         sps
+    );
+    // SB3 on the same pixel env, then pushbench's training again: the peer figure is bracketed
+    // by two of ours, so a change of load shows as a spread. Each at its own default threads
+    // (pushbench: one product thread and the collector's help; torch: every core).
+    let Some((python, sb3_steps)) = sb3 else {
+        println!("(SB3 skipped: --no-python)");
+        return Ok(());
+    };
+    let script = std::path::Path::new("scripts/bench_python.py");
+    if let Some(why) = python_missing(python, script) {
+        println!(
+            "!! SB3 comparison SKIPPED: {why}. No peer figure is printed: none was measured in this run."
+        );
+        return Ok(());
+    }
+    let config = std::path::Path::new(PIXEL_CONFIG);
+    let torch_threads = runs::gemm_threads::cores();
+    let rates = sb3_rates(python, script, config, sb3_steps, torch_threads, None)?;
+    let (_, sps_after) = runs::bench::training_sps(config, None, |c| c.learning_starts + 500 + train_steps)?;
+    let ours = (sps + sps_after) / 2.0;
+    for (env, peer) in &rates.sps {
+        println!(
+            "| SB3 {} {} MultiInputPolicy on {env} (obs_mode=\"pixels\", the same frames, encoder and hyperparameters) | {:.0} | pushbench = {:.2} × SB3 ({peer:.0} env steps/s) |",
+            rates.sb3_version,
+            rates.algorithm.as_deref().unwrap_or("DQN"),
+            1e6 / peer,
+            ours / peer
+        );
+    }
+    println!(
+        "(pushbench before / after SB3: {sps:.0} / {sps_after:.0} env steps/s, their mean in the ratio. SB3: {} env steps timed after learning_starts + 500, {} torch thread(s). This VM is shared: compare ratios, rerun for spread.)",
+        rates.measured_steps, rates.torch_threads
     );
     Ok(())
 }

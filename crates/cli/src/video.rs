@@ -552,7 +552,11 @@ pub fn run(args: &VideoArgs) -> Result<()> {
     if let Some((compared, matched)) = studio.agent_view_checked() {
         println!(
             "agent's view: {matched} of {compared} re-rendered frame stacks match the log's pixels_hash{}",
-            if matched == compared { "" } else { " (frames depend on the GL renderer: compare the log's provenance)" }
+            if matched == compared {
+                ""
+            } else {
+                " (frames depend on the GL renderer: compare the log's provenance)"
+            }
         );
     }
     Ok(())

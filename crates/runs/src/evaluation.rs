@@ -677,7 +677,8 @@ fn run(
     if let Some(config) = pixels {
         meta.extend(config.metadata().map(|(k, v)| (k.to_string(), v)));
     }
-    let optional = audit::OptionalFields { prioritized: false, value_spread: spread, pixels: pixels.is_some() };
+    let optional =
+        audit::OptionalFields { prioritized: false, value_spread: spread, pixels: pixels.is_some() };
     let mut writer = if opts.audit {
         Some(audit::AuditWriter::create_declaring(&audit_path, &meta, optional)?)
     } else {

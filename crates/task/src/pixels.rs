@@ -90,7 +90,8 @@ impl PixelConfig {
             return Ok(None);
         }
         let value = |key: &str| -> Result<usize, String> {
-            let text = meta.get(key).ok_or_else(|| format!("its metadata names pixels but has no `{key}`"))?;
+            let text =
+                meta.get(key).ok_or_else(|| format!("its metadata names pixels but has no `{key}`"))?;
             text.parse::<usize>()
                 .ok()
                 .filter(|&v| v >= 1)
