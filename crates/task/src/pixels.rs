@@ -302,4 +302,20 @@ mod tests {
         fn is_send<T: Send>() {}
         is_send::<super::PixelPushEnv>();
     }
+
+    /// A log's frame size round-trips through its metadata; a state log has none; a partial or
+    /// malformed one is an error naming the key.
+    #[test]
+    fn frame_metadata_round_trips_and_bad_values_name_their_key() {
+        use super::PixelConfig;
+        let config = PixelConfig { width: 24, height: 16, frames: 2 };
+        let mut meta: std::collections::BTreeMap<String, String> =
+            config.metadata().into_iter().map(|(k, v)| (k.to_string(), v)).collect();
+        assert_eq!(PixelConfig::from_metadata(&meta), Ok(Some(config)));
+        assert_eq!(PixelConfig::from_metadata(&Default::default()), Ok(None));
+        meta.insert("pixels_frames".into(), "0".into());
+        assert!(PixelConfig::from_metadata(&meta).unwrap_err().contains("`pixels_frames` is `0`"));
+        meta.remove("pixels_height");
+        assert!(PixelConfig::from_metadata(&meta).unwrap_err().contains("no `pixels_height`"));
+    }
 }
