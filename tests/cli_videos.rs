@@ -353,21 +353,7 @@ fn continuous_policies_get_videos() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let eval = run.join("eval");
-    let mut c = pushbench(&["eval", "--checkpoint"]);
-    c.arg(&run)
-        .args([
-            "--panel",
-            "panels/smoke.toml",
-            "--videos",
-            "1",
-            "--video-conditions",
-            "camera-shift-2cm",
-            "--out",
-        ])
-        .arg(&eval);
-    let o = c.output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let eval = eval_filming_the_shift(&run);
     let log = eval.join("audit.mcap");
     let f = audit::read_audit(&log).unwrap();
     assert!(
@@ -448,22 +434,7 @@ fn a_pixel_policys_video_shows_its_own_view_as_its_evaluation_logged_it() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let eval = run.join("eval");
-    let o = pushbench(&["eval", "--checkpoint"])
-        .arg(&run)
-        .args([
-            "--panel",
-            "panels/smoke.toml",
-            "--videos",
-            "1",
-            "--video-conditions",
-            "camera-shift-2cm",
-            "--out",
-        ])
-        .arg(&eval)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let eval = eval_filming_the_shift(&run);
     let log = eval.join("audit.mcap");
     let (id, _, _, steps) = episodes(&log)
         .into_iter()
@@ -486,4 +457,26 @@ fn a_pixel_policys_video_shows_its_own_view_as_its_evaluation_logged_it() {
     assert_eq!((w, h), (640, 480));
     let white = rgb.chunks(3).enumerate().filter(|(i, p)| i % w >= w / 2 && *p == [240, 240, 240]).count();
     assert!(white >= 1000, "{white} white frame pixels in the right half");
+}
+
+/// `pushbench eval` of the checkpoint in `run` on the smoke panel, filming the first seed of
+/// camera-shift-2cm, into `run/eval` (returned).
+fn eval_filming_the_shift(run: &std::path::Path) -> PathBuf {
+    let eval = run.join("eval");
+    let o = pushbench(&["eval", "--checkpoint"])
+        .arg(run)
+        .args([
+            "--panel",
+            "panels/smoke.toml",
+            "--videos",
+            "1",
+            "--video-conditions",
+            "camera-shift-2cm",
+            "--out",
+        ])
+        .arg(&eval)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    eval
 }

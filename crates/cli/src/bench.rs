@@ -317,13 +317,7 @@ fn bench_pixels(
         println!("(SB3 skipped: --no-python)");
         return Ok(());
     };
-    let script = std::path::Path::new("scripts/bench_python.py");
-    if let Some(why) = python_missing(python, script) {
-        println!(
-            "!! SB3 comparison SKIPPED: {why}. No peer figure is printed: none was measured in this run."
-        );
-        return Ok(());
-    }
+    let Some(script) = sb3_script(python) else { return Ok(()) };
     let config = std::path::Path::new(PIXEL_CONFIG);
     let torch_threads = runs::gemm_threads::cores();
     let rates = sb3_rates(python, script, config, sb3_steps, torch_threads, None)?;
@@ -506,6 +500,21 @@ struct Sb3Rates {
     sps: std::collections::BTreeMap<String, f64>,
 }
 
+/// `scripts/bench_python.py` when `python` can run it; otherwise says why, and no peer figure
+/// is printed.
+fn sb3_script(python: &std::path::Path) -> Option<&'static std::path::Path> {
+    let script = std::path::Path::new("scripts/bench_python.py");
+    match python_missing(python, script) {
+        None => Some(script),
+        Some(why) => {
+            println!(
+                "!! SB3 comparison SKIPPED: {why}. No peer figure is printed: none was measured in this run."
+            );
+            None
+        }
+    }
+}
+
 /// Why the Python part cannot run here, if it cannot (the interpreter, the script or SB3 missing).
 fn python_missing(python: &std::path::Path, script: &std::path::Path) -> Option<String> {
     if !python.exists() {
@@ -607,13 +616,7 @@ fn bench_train(config: &std::path::Path, window: &Window, python: Option<&std::p
         println!("SB3 comparison skipped (--no-python).");
         return Ok(());
     };
-    let script = std::path::Path::new("scripts/bench_python.py");
-    if let Some(why) = python_missing(python, script) {
-        println!(
-            "!! SB3 comparison SKIPPED: {why}. No peer figure is printed: none was measured in this run."
-        );
-        return Ok(());
-    }
+    let Some(script) = sb3_script(python) else { return Ok(()) };
     // Each trainer at its own default: pushbench trains on one product thread (a second does
     // not speed its update up here), torch uses every core.
     let rates = sb3_rates(python, script, config, sb3_steps, torch_threads, train_freq)?;
