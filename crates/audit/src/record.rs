@@ -267,6 +267,12 @@ pub fn obs_hash(obs: &[f32]) -> String {
     format!("{:016x}", gym::hash_f32s(obs))
 }
 
+/// `pixels_hash` of a stacked image's bytes, as a record holds it (16 hex digits of
+/// `gym::stable_hash`).
+pub fn pixels_hash(stacked: &[u8]) -> String {
+    format!("{:016x}", gym::stable_hash(stacked))
+}
+
 /// The JSON value for an `f64`: a number when finite, else the string `"NaN"`, `"Infinity"` or
 /// `"-Infinity"`.
 pub fn f64_to_json(x: f64) -> serde_json::Value {

@@ -311,8 +311,8 @@ fn bench_pixels(
         sps
     );
     // SB3 on the same pixel env, then pushbench's training again: the peer figure is bracketed
-    // by two of ours, so a change of load shows as a spread. Each at its own default threads
-    // (pushbench: one product thread and the collector's help; torch: every core).
+    // by two of ours, so a change of load shows as a spread. Each on every core (pushbench's
+    // products as `bench` commands run them, torch's default).
     let Some((python, sb3_steps)) = sb3 else {
         println!("(SB3 skipped: --no-python)");
         return Ok(());

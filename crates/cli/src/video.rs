@@ -97,21 +97,21 @@ impl AgentView {
             Some(((e, at), _)) if e == episode && at + 1 == index => self.stack.push(frame),
             _ => bail!("the agent's view must follow the episode from reset (asked for state {index})"),
         };
-        let matches = replay.logged_pixels_hash().map(|h| h == format!("{:016x}", gym::stable_hash(stacked)));
+        let matches = replay.logged_pixels_hash().map(|h| h == audit::pixels_hash(stacked));
         self.at = Some(((episode, index), matches));
         Ok(())
     }
 
     /// The newest frame of the stack, each pixel a `scale × scale` square.
     fn newest(&self, scale: usize) -> Image {
-        let (w, h, depth) = (self.config.width, self.config.height, 3 * self.config.frames);
-        let stacked = self.stack.stacked();
+        let (w, h) = (self.config.width, self.config.height);
+        let frame = self.stack.newest().expect("drawn after follow() stacked a frame");
         let mut img = Image::filled(w * scale, h * scale, [0, 0, 0]);
         for y in 0..h * scale {
             for x in 0..w * scale {
-                let from = ((y / scale) * w + x / scale) * depth + depth - 3;
+                let from = ((y / scale) * w + x / scale) * 3;
                 let to = (y * w * scale + x) * 3;
-                img.rgb[to..to + 3].copy_from_slice(&stacked[from..from + 3]);
+                img.rgb[to..to + 3].copy_from_slice(&frame[from..from + 3]);
             }
         }
         img

@@ -138,6 +138,11 @@ impl FrameStack {
         self.stack()
     }
 
+    /// The newest frame (`None` before [`FrameStack::start`]).
+    pub fn newest(&self) -> Option<&[u8]> {
+        self.recent.back().map(Vec::as_slice)
+    }
+
     /// The current stacked observation (empty before [`FrameStack::start`]).
     pub fn stacked(&self) -> &[u8] {
         &self.stacked
