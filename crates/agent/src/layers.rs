@@ -13,58 +13,143 @@ use rand::Rng;
 /// LayerNorm's ε inside the square root (torch's default).
 pub const LAYER_NORM_EPS: f64 = 1e-5;
 
-/// LayerNorm of one row `z` (Ba et al. 2016) in place: `u = g ⊙ (z − μ)/√(σ² + ε) + β` with the
-/// row's mean μ and biased variance σ², then ReLU when `relu`. Keeps the normalised row `x̂` in
-/// `normalized` and `1/√(σ² + ε)` in `inv_std` for [`layer_norm_backward_row`].
-pub fn layer_norm_row(
+/// Rows normalised together by [`layer_norm_rows`] and [`layer_norm_backward_rows`]. Each row's
+/// sums stay its own f64 chain in index order, so the bytes are those of one row at a time; the
+/// group's independent chains keep the floating-point unit busy instead of waiting out one
+/// chain's latency.
+const ROWS_AT_ONCE: usize = 8;
+
+/// LayerNorm (Ba et al. 2016) of each `gain.len()`-wide row of `z` in place:
+/// `u = g ⊙ (z − μ)/√(σ² + ε) + β` with the row's mean μ and biased variance σ², then ReLU when
+/// `relu`. Keeps each row's normalised `x̂` in `normalized` and its `1/√(σ² + ε)` in `inv_std`
+/// (one per row) for [`layer_norm_backward_rows`].
+pub fn layer_norm_rows(
     z: &mut [f32],
     gain: &[f32],
     bias: &[f32],
     normalized: &mut [f32],
-    inv_std: &mut f32,
+    inv_std: &mut [f32],
     relu: bool,
 ) {
-    let n = z.len() as f64;
-    let mean = z.iter().map(|&x| f64::from(x)).sum::<f64>() / n;
-    let var = z.iter().map(|&x| (f64::from(x) - mean).powi(2)).sum::<f64>() / n;
-    let inv = (1.0 / (var + LAYER_NORM_EPS).sqrt()) as f32;
-    let mean = mean as f32;
-    *inv_std = inv;
-    for (((x, h), &g), &b) in z.iter_mut().zip(normalized.iter_mut()).zip(gain).zip(bias) {
-        *h = (*x - mean) * inv;
-        let u = g * *h + b;
-        *x = if relu { u.max(0.0) } else { u };
+    let (width, rows) = (gain.len(), z.len() / gain.len());
+    let grouped = rows / ROWS_AT_ONCE * ROWS_AT_ONCE;
+    let (h_grouped, h_rest) = normalized[..rows * width].split_at_mut(grouped * width);
+    let (s_grouped, s_rest) = inv_std[..rows].split_at_mut(grouped);
+    let (z_grouped, z_rest) = z.split_at_mut(grouped * width);
+    for ((z, h), s) in z_grouped
+        .chunks_exact_mut(ROWS_AT_ONCE * width)
+        .zip(h_grouped.chunks_exact_mut(ROWS_AT_ONCE * width))
+        .zip(s_grouped.chunks_exact_mut(ROWS_AT_ONCE))
+    {
+        norm_group::<ROWS_AT_ONCE>(z, gain, bias, h, s, relu);
+    }
+    for ((z, h), s) in
+        z_rest.chunks_exact_mut(width).zip(h_rest.chunks_exact_mut(width)).zip(s_rest.chunks_exact_mut(1))
+    {
+        norm_group::<1>(z, gain, bias, h, s, relu);
     }
 }
 
-/// Backward of [`layer_norm_row`] (its ReLU already applied to `d`): turns `d` = ∂L/∂u into
-/// ∂L/∂z in place, `∂z = inv_std · (∂x̂ − mean(∂x̂) − x̂ · mean(∂x̂ ⊙ x̂))` with `∂x̂ = g ⊙ ∂u`,
-/// and adds this row's ∂L/∂g = ∂u ⊙ x̂ and ∂L/∂β = ∂u to `grad_gain` and `grad_bias` when given.
-pub fn layer_norm_backward_row(
+/// [`layer_norm_rows`] of `N` consecutive rows.
+fn norm_group<const N: usize>(
+    z: &mut [f32],
+    gain: &[f32],
+    bias: &[f32],
+    normalized: &mut [f32],
+    inv_std: &mut [f32],
+    relu: bool,
+) {
+    let width = gain.len();
+    let n = width as f64;
+    let rows: [&[f32]; N] = std::array::from_fn(|r| &z[r * width..(r + 1) * width]);
+    // Each sum starts from −0.0, as `Iterator::sum` of f64 does.
+    let mut sum = [-0.0f64; N];
+    for j in 0..width {
+        for (s, row) in sum.iter_mut().zip(&rows) {
+            *s += f64::from(row[j]);
+        }
+    }
+    let mean = sum.map(|s| s / n);
+    let mut squares = [-0.0f64; N];
+    for j in 0..width {
+        for ((s, row), &m) in squares.iter_mut().zip(&rows).zip(&mean) {
+            *s += (f64::from(row[j]) - m).powi(2);
+        }
+    }
+    for r in 0..N {
+        let inv = (1.0 / (squares[r] / n + LAYER_NORM_EPS).sqrt()) as f32;
+        let mean = mean[r] as f32;
+        inv_std[r] = inv;
+        let rows = r * width..(r + 1) * width;
+        for (((x, h), &g), &b) in
+            z[rows.clone()].iter_mut().zip(normalized[rows].iter_mut()).zip(gain).zip(bias)
+        {
+            *h = (*x - mean) * inv;
+            let u = g * *h + b;
+            *x = if relu { u.max(0.0) } else { u };
+        }
+    }
+}
+
+/// Backward of [`layer_norm_rows`] (its ReLU already applied to `d`): turns each row of
+/// `d` = ∂L/∂u into ∂L/∂z in place, `∂z = inv_std · (∂x̂ − mean(∂x̂) − x̂ · mean(∂x̂ ⊙ x̂))` with
+/// `∂x̂ = g ⊙ ∂u`, and adds ∂L/∂g = Σ ∂u ⊙ x̂ and ∂L/∂β = Σ ∂u over the rows (in row order) to
+/// `grad_gain` and `grad_bias` when given.
+pub fn layer_norm_backward_rows(
     d: &mut [f32],
     gain: &[f32],
     normalized: &[f32],
-    inv_std: f32,
+    inv_std: &[f32],
     param_grads: Option<(&mut [f32], &mut [f32])>,
 ) {
+    let width = gain.len();
     if let Some((grad_gain, grad_bias)) = param_grads {
-        for (((gg, gb), &du), &h) in
-            grad_gain.iter_mut().zip(grad_bias.iter_mut()).zip(d.iter()).zip(normalized)
-        {
-            *gg += du * h;
-            *gb += du;
+        for (du, h) in d.chunks_exact(width).zip(normalized.chunks_exact(width)) {
+            for (((gg, gb), &du), &h) in grad_gain.iter_mut().zip(grad_bias.iter_mut()).zip(du).zip(h) {
+                *gg += du * h;
+                *gb += du;
+            }
         }
     }
-    let n = d.len() as f64;
-    let (mut mean_dh, mut mean_dh_h) = (0.0f64, 0.0f64);
-    for ((&du, &g), &h) in d.iter().zip(gain).zip(normalized) {
-        let dh = f64::from(du * g);
-        mean_dh += dh;
-        mean_dh_h += dh * f64::from(h);
+    let rows = d.len() / width;
+    let grouped = rows / ROWS_AT_ONCE * ROWS_AT_ONCE;
+    let (h_grouped, h_rest) = normalized[..rows * width].split_at(grouped * width);
+    let (s_grouped, s_rest) = inv_std[..rows].split_at(grouped);
+    let (d_grouped, d_rest) = d.split_at_mut(grouped * width);
+    for ((d, h), s) in d_grouped
+        .chunks_exact_mut(ROWS_AT_ONCE * width)
+        .zip(h_grouped.chunks_exact(ROWS_AT_ONCE * width))
+        .zip(s_grouped.chunks_exact(ROWS_AT_ONCE))
+    {
+        norm_backward_group::<ROWS_AT_ONCE>(d, gain, h, s);
     }
-    let (mean_dh, mean_dh_h) = ((mean_dh / n) as f32, (mean_dh_h / n) as f32);
-    for ((x, &g), &h) in d.iter_mut().zip(gain).zip(normalized) {
-        *x = inv_std * (*x * g - mean_dh - h * mean_dh_h);
+    for ((d, h), s) in
+        d_rest.chunks_exact_mut(width).zip(h_rest.chunks_exact(width)).zip(s_rest.chunks_exact(1))
+    {
+        norm_backward_group::<1>(d, gain, h, s);
+    }
+}
+
+/// [`layer_norm_backward_rows`]' input gradient of `N` consecutive rows.
+fn norm_backward_group<const N: usize>(d: &mut [f32], gain: &[f32], normalized: &[f32], inv_std: &[f32]) {
+    let width = gain.len();
+    let n = width as f64;
+    let rows: [(&[f32], &[f32]); N] =
+        std::array::from_fn(|r| (&d[r * width..(r + 1) * width], &normalized[r * width..(r + 1) * width]));
+    let (mut mean_dh, mut mean_dh_h) = ([0.0f64; N], [0.0f64; N]);
+    for (j, &g) in gain.iter().enumerate() {
+        for ((m, mh), (du, h)) in mean_dh.iter_mut().zip(mean_dh_h.iter_mut()).zip(&rows) {
+            let dh = f64::from(du[j] * g);
+            *m += dh;
+            *mh += dh * f64::from(h[j]);
+        }
+    }
+    for r in 0..N {
+        let (mean_dh, mean_dh_h) = ((mean_dh[r] / n) as f32, (mean_dh_h[r] / n) as f32);
+        let rows = r * width..(r + 1) * width;
+        for ((x, &g), &h) in d[rows.clone()].iter_mut().zip(gain).zip(&normalized[rows]) {
+            *x = inv_std[r] * (*x * g - mean_dh - h * mean_dh_h);
+        }
     }
 }
 
@@ -157,13 +242,13 @@ mod tests {
         };
         let mut z = z0;
         let (mut h, mut inv) = ([0.0f32; 5], 0.0f32);
-        layer_norm_row(&mut z, &gain, &bias, &mut h, &mut inv, false);
+        layer_norm_rows(&mut z, &gain, &bias, &mut h, std::slice::from_mut(&mut inv), false);
         let mean_h: f32 = h.iter().sum::<f32>() / 5.0;
         let var_h: f32 = h.iter().map(|x| (x - mean_h).powi(2)).sum::<f32>() / 5.0;
         assert!(mean_h.abs() < 1e-6 && (var_h - 1.0).abs() < 1e-4, "x̂ has mean 0 and variance 1");
         let mut d = upstream;
         let (mut gg, mut gb) = ([0.0f32; 5], [0.0f32; 5]);
-        layer_norm_backward_row(&mut d, &gain, &h, inv, Some((&mut gg, &mut gb)));
+        layer_norm_backward_rows(&mut d, &gain, &h, &[inv], Some((&mut gg, &mut gb)));
         let z64: Vec<f64> = z0.iter().map(|&x| f64::from(x)).collect();
         for i in 0..5 {
             let step = 1e-6;
@@ -175,6 +260,39 @@ mod tests {
             assert!((f64::from(gg[i]) - f64::from(upstream[i] * h[i])).abs() < 1e-7);
             assert_eq!(gb[i], upstream[i]);
         }
+    }
+
+    /// Rows normalised eight at a time give the bytes of each row alone, forward and backward,
+    /// the parameter gradients' row order included (11 rows: one group of eight and three alone).
+    #[test]
+    fn rows_in_groups_equal_rows_one_at_a_time_bit_for_bit() {
+        use rand::SeedableRng;
+        let (width, rows) = (37, 11);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        let mut draw = |n: usize, scale: f32| -> Vec<f32> {
+            (0..n).map(|_| rng.random_range(-1.0f32..1.0) * scale).collect()
+        };
+        let (z0, gain, bias, up) =
+            (draw(rows * width, 3.0), draw(width, 1.5), draw(width, 0.5), draw(rows * width, 1.0));
+        let run = |rows_per_call: usize| {
+            let (mut z, mut h, mut inv) = (z0.clone(), vec![0.0f32; rows * width], vec![0.0f32; rows]);
+            let (mut d, mut gg, mut gb) = (up.clone(), vec![0.0f32; width], vec![0.0f32; width]);
+            for first in (0..rows).step_by(rows_per_call) {
+                let r = first..(first + rows_per_call).min(rows);
+                let e = r.start * width..r.end * width;
+                layer_norm_rows(
+                    &mut z[e.clone()],
+                    &gain,
+                    &bias,
+                    &mut h[e.clone()],
+                    &mut inv[r.clone()],
+                    true,
+                );
+                layer_norm_backward_rows(&mut d[e.clone()], &gain, &h[e], &inv[r], Some((&mut gg, &mut gb)));
+            }
+            [z, h, inv, d, gg, gb].map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>())
+        };
+        assert_eq!(run(rows), run(1));
     }
 
     #[test]

@@ -21,7 +21,7 @@ use crate::adam::{Adam, clip_coefficient, global_norm};
 use crate::encoder::{ConvLayer, PixelEncoder};
 use crate::error::AgentError;
 use crate::head::{HeadBuffers, HeadSpec};
-use crate::layers::{NoiseFactors, layer_norm_backward_row, layer_norm_row};
+use crate::layers::{NoiseFactors, layer_norm_backward_rows, layer_norm_rows};
 use crate::parallel::{split, split_point};
 use crate::qnet::{NamedTensor, QNetwork, TdBatch, TdSettings, TdStepStats};
 use rand::{Rng, SeedableRng};
@@ -274,33 +274,23 @@ impl Mlp {
         let (gain, bias) = (&self.params[g..g + width], &self.params[g + width..g + 2 * width]);
         let rows = out.len() / width;
         let (normed, inv_std) = norm.rows(i, rows, width);
-        for ((z, h), s) in
-            out.chunks_exact_mut(width).zip(normed.chunks_exact_mut(width)).zip(inv_std.iter_mut())
-        {
-            layer_norm_row(z, gain, bias, h, s, true);
-        }
+        layer_norm_rows(out, gain, bias, normed, inv_std, true);
     }
 
     /// Through hidden layer `i`'s LayerNorm backward, rows of `d` (∂L/∂ its output, ReLU mask
     /// applied) in place; adds its gain and bias gradients into `grads` when given.
-    fn norm_backward(&self, i: usize, d: &mut [f32], norm: &NormCache, mut grads: Option<&mut [f32]>) {
+    fn norm_backward(&self, i: usize, d: &mut [f32], norm: &NormCache, grads: Option<&mut [f32]>) {
         let Some(&g) = self.norm_offsets.get(i) else {
             return;
         };
         let width = self.layers[i].fan_out;
         let gain = &self.params[g..g + width];
-        if let Some(grads) = grads.as_deref_mut() {
-            grads[g..g + 2 * width].fill(0.0);
-        }
-        let (normed, inv_std) = (&norm.normed[i], &norm.inv_std[i]);
-        for (b, row) in d.chunks_exact_mut(width).enumerate() {
-            let h = &normed[b * width..(b + 1) * width];
-            let param_grads = grads.as_deref_mut().map(|gr| {
-                let (gg, gb) = gr[g..g + 2 * width].split_at_mut(width);
-                (gg, gb)
-            });
-            layer_norm_backward_row(row, gain, h, inv_std[b], param_grads);
-        }
+        let param_grads = grads.map(|gr| {
+            let gain_and_bias = &mut gr[g..g + 2 * width];
+            gain_and_bias.fill(0.0);
+            gain_and_bias.split_at_mut(width)
+        });
+        layer_norm_backward_rows(d, gain, &norm.normed[i], &norm.inv_std[i], param_grads);
     }
 
     /// Layer widths `[obs_dim, hidden…, n_outputs]`.

@@ -1,6 +1,7 @@
 //! The bytes training publishes, pinned: short `runs::train` runs on real push-v1 for every
-//! learner and collector (DQN sequential, pipelined, with `[[training_conditions]]`; DDPG, TD3,
-//! SAC on `planar-box`), each file's sha256 compared with `tests/golden/training_bytes.json`.
+//! learner and collector (DQN sequential, pipelined, with `[[training_conditions]]`, with
+//! LayerNorm; DDPG, TD3, SAC on `planar-box`), each file's sha256 compared with
+//! `tests/golden/training_bytes.json`.
 //!
 //! Why: a refactor of the training loop, the learners or the driver must keep the bytes a run
 //! publishes (final checkpoint, resumable trainer state, the deterministic metrics log and, for
@@ -31,6 +32,9 @@ fn tmp(name: &str) -> PathBuf {
 }
 
 const PIPELINED: &str = "collector = \"pipelined\"\n";
+/// LayerNorm after each hidden layer (its batched rows are pinned here, the pipelined helper's
+/// share of them too).
+const LAYER_NORM: &str = "layer_norm = true\n";
 
 const CONDITIONS: &str = "\n[[training_conditions]]\nname = \"nominal\"\nweight = 1\n\
     [[training_conditions]]\nname = \"randomized\"\nweight = 2\n\
@@ -64,6 +68,8 @@ fn cases() -> Vec<(&'static str, String, bool)> {
         ("dqn-pipelined", dqn_config(PIPELINED, ""), true),
         ("dqn-conditions", dqn_config("", CONDITIONS), true),
         ("dqn-conditions-pipelined", dqn_config(PIPELINED, CONDITIONS), false),
+        ("dqn-layernorm", dqn_config(LAYER_NORM, ""), false),
+        ("dqn-layernorm-pipelined", dqn_config(&format!("{LAYER_NORM}{PIPELINED}"), ""), false),
         ("ddpg", continuous_config("ddpg"), false),
         ("td3", continuous_config("td3"), false),
         ("sac", continuous_config("sac"), false),
