@@ -1,4 +1,4 @@
-"""Every IQM published in results/*/table.json is rliable's on the same scores.
+"""Every IQM published in results/*/table.json (and results/*/*/table.json) is rliable's on the same scores.
 
 For each table, each row's scores are read from the evidence the row cites (its runs'
 `eval/metrics.json`, copied beside the table by `pushbench report --publish`): the runs' success
@@ -17,7 +17,8 @@ import pytest
 from rliable import metrics
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
-TABLES = sorted((REPO / "results").glob("*/table.json"))
+# results/NAME/table.json, and a table's companion on another panel (results/pixels/lighting/).
+TABLES = sorted([*(REPO / "results").glob("*/table.json"), *(REPO / "results").glob("*/*/table.json")])
 TOL = 1e-12
 
 

@@ -31,23 +31,22 @@ pub fn layer_norm_rows(
     inv_std: &mut [f32],
     relu: bool,
 ) {
-    let (width, rows) = (gain.len(), z.len() / gain.len());
+    let width = gain.len();
+    for r in row_groups(z.len() / width) {
+        let e = r.start * width..r.end * width;
+        let (z, h, s) = (&mut z[e.clone()], &mut normalized[e], &mut inv_std[r.clone()]);
+        if r.len() == ROWS_AT_ONCE {
+            norm_group::<ROWS_AT_ONCE>(z, gain, bias, h, s, relu);
+        } else {
+            norm_group::<1>(z, gain, bias, h, s, relu);
+        }
+    }
+}
+
+/// Consecutive row ranges covering `rows`: groups of [`ROWS_AT_ONCE`], then the rest one by one.
+fn row_groups(rows: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
     let grouped = rows / ROWS_AT_ONCE * ROWS_AT_ONCE;
-    let (h_grouped, h_rest) = normalized[..rows * width].split_at_mut(grouped * width);
-    let (s_grouped, s_rest) = inv_std[..rows].split_at_mut(grouped);
-    let (z_grouped, z_rest) = z.split_at_mut(grouped * width);
-    for ((z, h), s) in z_grouped
-        .chunks_exact_mut(ROWS_AT_ONCE * width)
-        .zip(h_grouped.chunks_exact_mut(ROWS_AT_ONCE * width))
-        .zip(s_grouped.chunks_exact_mut(ROWS_AT_ONCE))
-    {
-        norm_group::<ROWS_AT_ONCE>(z, gain, bias, h, s, relu);
-    }
-    for ((z, h), s) in
-        z_rest.chunks_exact_mut(width).zip(h_rest.chunks_exact_mut(width)).zip(s_rest.chunks_exact_mut(1))
-    {
-        norm_group::<1>(z, gain, bias, h, s, relu);
-    }
+    (0..grouped).step_by(ROWS_AT_ONCE).map(|r| r..r + ROWS_AT_ONCE).chain((grouped..rows).map(|r| r..r + 1))
 }
 
 /// [`layer_norm_rows`] of `N` consecutive rows.
@@ -111,22 +110,14 @@ pub fn layer_norm_backward_rows(
             }
         }
     }
-    let rows = d.len() / width;
-    let grouped = rows / ROWS_AT_ONCE * ROWS_AT_ONCE;
-    let (h_grouped, h_rest) = normalized[..rows * width].split_at(grouped * width);
-    let (s_grouped, s_rest) = inv_std[..rows].split_at(grouped);
-    let (d_grouped, d_rest) = d.split_at_mut(grouped * width);
-    for ((d, h), s) in d_grouped
-        .chunks_exact_mut(ROWS_AT_ONCE * width)
-        .zip(h_grouped.chunks_exact(ROWS_AT_ONCE * width))
-        .zip(s_grouped.chunks_exact(ROWS_AT_ONCE))
-    {
-        norm_backward_group::<ROWS_AT_ONCE>(d, gain, h, s);
-    }
-    for ((d, h), s) in
-        d_rest.chunks_exact_mut(width).zip(h_rest.chunks_exact(width)).zip(s_rest.chunks_exact(1))
-    {
-        norm_backward_group::<1>(d, gain, h, s);
+    for r in row_groups(d.len() / width) {
+        let e = r.start * width..r.end * width;
+        let (d, h, s) = (&mut d[e.clone()], &normalized[e], &inv_std[r.clone()]);
+        if r.len() == ROWS_AT_ONCE {
+            norm_backward_group::<ROWS_AT_ONCE>(d, gain, h, s);
+        } else {
+            norm_backward_group::<1>(d, gain, h, s);
+        }
     }
 }
 
