@@ -33,8 +33,8 @@ pub use analysis::{
 pub use error::AuditError;
 pub use reader::{AuditFile, Completeness, DamagedRecord, read_audit};
 pub use record::{
-    OptionalFields, RewardTermsRecord, ScenePoses, TransitionRecord, f64_from_json, f64_to_json, obs_hash,
-    pixels_hash, source_kind,
+    OptionalFields, RewardTermsRecord, ScenePoses, TransitionRecord, f64_from_json, f64_to_json, hash_hex,
+    obs_hash, pixels_hash, source_kind,
 };
 pub use schema::{
     GOAL_FRAME, GRIPPER_FRAME, MESSAGE_ENCODING, METADATA_NAME, OBJECT_FRAME, SCENE_SCHEMA_NAME, SCENE_TOPIC,

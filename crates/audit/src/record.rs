@@ -264,13 +264,19 @@ pub struct ScenePoses {
 /// [`gym::hash_f32s`] (FNV-1a 64 over the little-endian bytes of the `f32`s), as lowercase hex.
 /// Same on every platform; `-0.0` and `0.0` (and different NaN payloads) hash differently.
 pub fn obs_hash(obs: &[f32]) -> String {
-    format!("{:016x}", gym::hash_f32s(obs))
+    hash_hex(gym::hash_f32s(obs))
 }
 
 /// `pixels_hash` of a stacked image's bytes, as a record holds it (16 hex digits of
 /// `gym::stable_hash`).
 pub fn pixels_hash(stacked: &[u8]) -> String {
-    format!("{:016x}", gym::stable_hash(stacked))
+    hash_hex(gym::stable_hash(stacked))
+}
+
+/// A 64-bit hash as a record holds it: 16 lowercase hex digits (for hashes computed elsewhere,
+/// e.g. by the batched evaluator).
+pub fn hash_hex(hash: u64) -> String {
+    format!("{hash:016x}")
 }
 
 /// The JSON value for an `f64`: a number when finite, else the string `"NaN"`, `"Infinity"` or

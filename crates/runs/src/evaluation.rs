@@ -318,8 +318,8 @@ fn record(
         condition: cond.name.clone(),
         source: format!("rollout: {}", cond.name),
         // The same hash audit::obs_hash gives for the observation itself.
-        obs_hash: format!("{:016x}", t.obs_hash),
-        next_obs_hash: format!("{:016x}", t.next_obs_hash),
+        obs_hash: audit::hash_hex(t.obs_hash),
+        next_obs_hash: audit::hash_hex(t.next_obs_hash),
         action_id: t.action.index().map(|a| a as u32),
         action_name: t.action.index().map(|a| actions.get(a).map(|a| a.name).unwrap_or("?").to_string()),
         action: t.action.vector().map(|v| v.iter().map(|&x| f64::from(x)).collect()),
@@ -351,8 +351,8 @@ fn record(
         priority: None,
         importance_weight: None,
         value_std: v.and_then(|v| v.value_std),
-        pixels_hash: t.pixels_hash.map(|[h, _]| format!("{h:016x}")),
-        next_pixels_hash: t.pixels_hash.map(|[_, h]| format!("{h:016x}")),
+        pixels_hash: t.pixels_hash.map(|[h, _]| audit::hash_hex(h)),
+        next_pixels_hash: t.pixels_hash.map(|[_, h]| audit::hash_hex(h)),
     }
 }
 

@@ -79,7 +79,7 @@ fn a_pixel_run_trains_records_its_renderer_and_evaluates_through_the_same_evalua
     let obs = gym::Env::reset(&mut pixel_env, first.seed, condition).unwrap();
     assert_eq!(obs.len(), task::pixels::proprio_dim() + 24 * 16 * 6);
     assert_eq!(first.obs_hash, audit::obs_hash(pixel_env.state_obs()), "obs_hash is the state's");
-    let frames = format!("{:016x}", gym::stable_hash(pixel_env.stacked()));
+    let frames = audit::pixels_hash(pixel_env.stacked());
     assert_eq!(first.pixels_hash.as_deref(), Some(frames.as_str()), "pixels_hash is the frames shown");
     assert!(records.iter().all(|r| r.pixels_hash.is_some() && r.next_pixels_hash.is_some()));
 
