@@ -9,14 +9,16 @@
 //! weights, softmax, loss, Adam) and the prioritized sampler are not counted, so the floor is a
 //! lower bound. No timing is asserted in tests.
 
+pub use nn::gemm::{sgemm_gflops, update_floor_us};
+
 use crate::config::DqnConfig;
 use crate::dqn::Dqn;
 use crate::error::AgentError;
 use crate::mlp::Mlp;
-use crate::replay::ReplayBuffer;
 use crate::seeding::stream_rng;
 use gym::Policy;
 use rand::Rng;
+use replay::replay::ReplayBuffer;
 use std::time::Instant;
 
 /// Measured cost of the update and of one greedy action.
@@ -216,7 +218,7 @@ pub fn time_priority_work(
     for t in 0..capacity {
         replay.push(&obs, t % 9, 0.0, &obs, false, t % 200 == 199)?;
     }
-    let mut per = crate::prioritized::PrioritizedReplay::new(capacity, 0.5, 1e-6)?;
+    let mut per = replay::prioritized::PrioritizedReplay::new(capacity, 0.5, 1e-6)?;
     per.sync(&replay);
     let mut indices = vec![0usize; batch];
     let mut weights = vec![0f32; batch];
@@ -226,7 +228,7 @@ pub fn time_priority_work(
         for d in td.iter_mut() {
             *d = rng.random_range(-2.0f32..2.0);
         }
-        per.update_priorities(&indices, &td)
+        Ok(per.update_priorities(&indices, &td)?)
     };
     for _ in 0..5 {
         round(&mut rng)?;
@@ -238,45 +240,6 @@ pub fn time_priority_work(
     let us_per_update = start.elapsed().as_secs_f64() * 1e6 / iters.max(1) as f64;
     std::hint::black_box(&weights);
     Ok(PriorityTiming { us_per_update, iters })
-}
-
-/// Single-threaded sgemm rate in GFLOP/s on an `n × n × n` product (best of `reps`).
-pub fn sgemm_gflops(n: usize, reps: usize) -> f64 {
-    let mut rng = stream_rng(0, 98);
-    let a: Vec<f32> = (0..n * n).map(|_| rng.random_range(-1.0..1.0)).collect();
-    let b: Vec<f32> = (0..n * n).map(|_| rng.random_range(-1.0..1.0)).collect();
-    let mut c = vec![0.0f32; n * n];
-    let mut best = f64::INFINITY;
-    for _ in 0..reps.max(1) {
-        let start = Instant::now();
-        // SAFETY: a, b, c are n×n row-major and c does not alias a or b.
-        unsafe {
-            matrixmultiply::sgemm(
-                n,
-                n,
-                n,
-                1.0,
-                a.as_ptr(),
-                n as isize,
-                1,
-                b.as_ptr(),
-                n as isize,
-                1,
-                0.0,
-                c.as_mut_ptr(),
-                n as isize,
-                1,
-            );
-        }
-        best = best.min(start.elapsed().as_secs_f64());
-        std::hint::black_box(&c);
-    }
-    2.0 * (n as f64).powi(3) / best / 1e9
-}
-
-/// The GEMM floor of one update in µs: `flops / (gflops · 10⁹)`.
-pub fn update_floor_us(flops_per_update: u64, gflops: f64) -> f64 {
-    flops_per_update as f64 / (gflops * 1e9) * 1e6
 }
 
 #[cfg(test)]

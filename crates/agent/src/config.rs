@@ -9,7 +9,7 @@
 
 use crate::conditions::TrainingCondition;
 use crate::error::AgentError;
-use crate::loss::Loss;
+use nn::loss::Loss;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -184,7 +184,7 @@ pub struct PixelSettings {
     /// stride 4 (a patchify stem), 32 filters 3×3 stride 1, 32 filters 3×3 stride 2
     /// (64×64 → 16 → 14 → 6).
     #[serde(default = "default_conv")]
-    pub conv: Vec<crate::encoder::ConvLayer>,
+    pub conv: Vec<nn::encoder::ConvLayer>,
 }
 
 impl Default for PixelSettings {
@@ -212,8 +212,8 @@ fn default_frame_side() -> usize {
 fn default_frames() -> usize {
     3
 }
-fn default_conv() -> Vec<crate::encoder::ConvLayer> {
-    use crate::encoder::ConvLayer;
+fn default_conv() -> Vec<nn::encoder::ConvLayer> {
+    use nn::encoder::ConvLayer;
     vec![
         ConvLayer { filters: 16, kernel: 4, stride: 4 },
         ConvLayer { filters: 32, kernel: 3, stride: 1 },
@@ -751,7 +751,7 @@ impl DqnConfig {
             "pixels.random_shift",
             "must not exceed the frame's side",
         )?;
-        crate::encoder::conv_shapes(p.image(), &p.conv)
+        nn::encoder::conv_shapes(p.image(), &p.conv)
             .map_err(|e| AgentError::InvalidConfig { field: "pixels.conv".into(), reason: e.to_string() })?;
         Ok(())
     }
@@ -935,7 +935,7 @@ impl DqnConfig {
     /// `None` when that overflows `u64`.
     pub fn peak_memory_bytes(&self, obs_dim: usize) -> Option<u64> {
         let layout = crate::learner::LearnerConfig::obs_layout(self, obs_dim);
-        crate::replay::ReplayBuffer::bytes_needed_for(self.buffer_capacity(), layout)?.checked_mul(3)
+        replay::replay::ReplayBuffer::bytes_needed_for(self.buffer_capacity(), layout)?.checked_mul(3)
     }
 
     /// Refuses, before anything is allocated, a config whose peak memory

@@ -5,7 +5,7 @@
 //! one update is. Everything is preallocated at construction (no allocation per update). The
 //! matrix products may use several threads (matrixmultiply splits the rows of each product, so
 //! every sum keeps its order), and the network's products and elementwise passes run as two
-//! fixed parts that a helper thread may take ([`crate::parallel`]): results do not depend on the
+//! fixed parts that a helper thread may take ([`nn::parallel`]): results do not depend on the
 //! thread count or on who helped (tested).
 //!
 //! Target-network synchronisation:
@@ -21,11 +21,11 @@ use crate::distributional::Support;
 use crate::error::AgentError;
 use crate::learner::LearnerState;
 use crate::mlp::{MlpQNetwork, MlpSpec, TrunkOptions};
-use crate::prioritized::PrioritizedReplay;
 use crate::qnet::{QNetwork, TdBatch, TdSettings, argmax};
-use crate::replay::{Minibatch, ReplayBuffer};
 use crate::seeding::derive_seed;
 use rand::Rng;
+use replay::prioritized::PrioritizedReplay;
+use replay::replay::{Minibatch, ReplayBuffer};
 
 /// What one gradient step measured.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -346,8 +346,8 @@ impl<Q: QNetwork> Dqn<Q> {
         // 1b. DrQ: each image of s, then each of s', shifted at random (the replay stream).
         if let Some((layout, pad)) = self.random_shift {
             let image = layout.image.expect("random shifts are set for image observations");
-            crate::encoder::random_shift(&mut self.batch.obs, layout.vector, image, pad, rng);
-            crate::encoder::random_shift(&mut self.batch.next_obs, layout.vector, image, pad, rng);
+            nn::encoder::random_shift(&mut self.batch.obs, layout.vector, image, pad, rng);
+            nn::encoder::random_shift(&mut self.batch.next_obs, layout.vector, image, pad, rng);
         }
         // 2. Bootstrap value B(s') of each next observation, without gradient. With a target
         // network and the plain max, its pass over s' runs beside the online pass over s.
@@ -806,7 +806,7 @@ impl crate::learner::Learner for Dqn<MlpQNetwork> {
         w.named("optim/", &moments);
         let prioritized = self.prioritized.as_ref().map(|per| per.state(replay));
         if let Some(state) = &prioritized {
-            w.u32(crate::prioritized::LEAF_TENSOR, vec![state.leaf_bits.len()], &state.leaf_bits);
+            w.u32(replay::prioritized::LEAF_TENSOR, vec![state.leaf_bits.len()], &state.leaf_bits);
         }
         LearnerState {
             gradient_steps: self.gradient_steps,
@@ -831,8 +831,8 @@ impl crate::learner::Learner for Dqn<MlpQNetwork> {
             let saved = state.prioritized.ok_or_else(|| {
                 AgentError::Metadata("prioritized replay: the state has no sampler state".into())
             })?;
-            let leaf_bits = r.u32(crate::prioritized::LEAF_TENSOR, 2 * replay.len())?;
-            let per_state = crate::prioritized::PrioritizedState { meta: saved, leaf_bits };
+            let leaf_bits = r.u32(replay::prioritized::LEAF_TENSOR, 2 * replay.len())?;
+            let per_state = replay::prioritized::PrioritizedState { meta: saved, leaf_bits };
             self.set_prioritized(PrioritizedReplay::from_state(p.alpha, p.priority_eps, replay, &per_state)?);
         }
         Ok(())
@@ -842,7 +842,7 @@ impl crate::learner::Learner for Dqn<MlpQNetwork> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::replay::ReplayBuffer;
+    use replay::replay::ReplayBuffer;
 
     fn small_config() -> DqnConfig {
         DqnConfig { hidden: vec![8], batch_size: 4, gamma: 0.9, ..DqnConfig::default() }

@@ -156,6 +156,38 @@ impl AgentError {
     }
 }
 
+/// The network toolkit's errors are this crate's, variant for variant: the same messages.
+impl From<nn::NnError> for AgentError {
+    fn from(e: nn::NnError) -> Self {
+        use nn::NnError as N;
+        match e {
+            N::InvalidConfig { field, reason } => Self::InvalidConfig { field, reason },
+            N::SafeTensors(m) => Self::SafeTensors(m),
+            N::MissingTensor(t) => Self::MissingTensor(t),
+            N::TensorMismatch { tensor, expected, found } => Self::TensorMismatch { tensor, expected, found },
+            N::Metadata(m) => Self::Metadata(m),
+        }
+    }
+}
+
+/// The replay crate's errors are this crate's, variant for variant: the same messages.
+impl From<replay::ReplayError> for AgentError {
+    fn from(e: replay::ReplayError) -> Self {
+        use replay::ReplayError as R;
+        match e {
+            R::InvalidConfig { field, reason } => Self::InvalidConfig { field, reason },
+            R::Shape { what, expected, got } => Self::Shape { what, expected, got },
+            R::ActionOutOfRange { action, n_actions } => Self::ActionOutOfRange { action, n_actions },
+            R::NonFiniteAction { what, index, value } => Self::NonFiniteAction { what, index, value },
+            R::Action(e) => Self::Env(e.into()),
+            R::ReplayDiscontinuity => Self::ReplayDiscontinuity,
+            R::PriorityUpdate { row, reason } => Self::PriorityUpdate { row, reason },
+            R::Metadata(m) => Self::Metadata(m),
+            R::Pixels(m) => Self::Pixels(m),
+        }
+    }
+}
+
 impl From<safetensors::SafeTensorError> for AgentError {
     fn from(e: safetensors::SafeTensorError) -> Self {
         Self::SafeTensors(e.to_string())

@@ -9,8 +9,8 @@
 
 use crate::config::HeadKind;
 use crate::distributional::{Support, cross_entropy, softmax};
-use crate::loss::Loss;
 use crate::qnet::TdBatch;
+use nn::loss::Loss;
 
 /// The head's shape: dueling or not, and the values' support (none: one number per action).
 #[derive(Debug, Clone, PartialEq)]

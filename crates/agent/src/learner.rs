@@ -18,12 +18,12 @@ use crate::checkpoint::{TensorReader, TensorWriter};
 use crate::config::Collector;
 use crate::continuous::{ContinuousReplay, check_action};
 use crate::error::AgentError;
-use crate::frames::FrameSnapshot;
-use crate::prioritized::PrioritizedMeta;
-use crate::replay::{ReplayBuffer, ReplaySnapshot, TAG_LEN, Tag};
 use gym::{ActionRef, ImageShape, ObsLayout};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
+use replay::frames::FrameSnapshot;
+use replay::prioritized::PrioritizedMeta;
+use replay::replay::{ReplayBuffer, ReplaySnapshot, TAG_LEN, Tag};
 use serde::{Deserialize, Serialize};
 use std::fmt::Debug;
 
@@ -413,7 +413,7 @@ impl ActionKind for DiscreteActions {
         len: usize,
     ) -> Result<ReplayBuffer, AgentError> {
         let snap = read_snapshot(r, layout, len, r.u32("replay/actions", len)?)?;
-        ReplayBuffer::from_snapshot_with(capacity, layout, head, &snap)
+        Ok(ReplayBuffer::from_snapshot_with(capacity, layout, head, &snap)?)
     }
 }
 
@@ -445,7 +445,7 @@ impl ActionKind for BoxActions {
         }
     }
     fn check(a: &Vec<f32>, size: usize) -> Result<(), AgentError> {
-        check_action("trainer", a, size)
+        Ok(check_action("trainer", a, size)?)
     }
     fn log_push(log: &mut Vec<f32>, a: &Vec<f32>) {
         log.extend_from_slice(a);
@@ -463,7 +463,7 @@ impl ActionKind for BoxActions {
     }
     fn read_log(r: &TensorReader<'_>, logged: LoggedActions, size: usize) -> Result<Vec<f32>, AgentError> {
         match logged {
-            LoggedActions::Steps(steps) => r.f32("episode/actions", &[steps, size]),
+            LoggedActions::Steps(steps) => Ok(r.f32("episode/actions", &[steps, size])?),
             LoggedActions::Actions(_) => Err(AgentError::Metadata("episode: no `steps`".into())),
         }
     }
@@ -502,6 +502,6 @@ impl ActionKind for BoxActions {
     ) -> Result<ContinuousReplay, AgentError> {
         let snap = read_snapshot(r, layout, len, vec![0; len])?;
         let actions = r.f32("replay/continuous_actions", &[len, size])?;
-        ContinuousReplay::from_snapshot(capacity, layout.len(), size, head, &snap, &actions)
+        Ok(ContinuousReplay::from_snapshot(capacity, layout.len(), size, head, &snap, &actions)?)
     }
 }

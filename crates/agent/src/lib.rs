@@ -9,30 +9,25 @@
 //! [`GreedyPolicy`] (evaluation), [`Dqn::audit`] (per-transition TD detail) and [`bench`]
 //! (update timing and the GEMM floor).
 
-pub mod adam;
 pub mod bellman;
 pub mod bench;
 pub mod checkpoint;
 pub mod conditions;
 pub mod config;
 pub mod continuous;
-pub mod conv;
 pub mod distributional;
 pub mod dqn;
-pub mod encoder;
 pub mod error;
-pub mod frames;
 pub mod head;
-pub mod layers;
 pub mod learner;
-pub mod loss;
-pub mod mlp;
-pub mod parallel;
-pub mod prioritized;
+pub mod nets;
 pub mod qnet;
-pub mod replay;
 pub mod seeding;
 pub mod trainer;
+
+/// The network toolkit's and the replay crate's modules, at the paths they had in this crate.
+pub use ::nn::{adam, conv, encoder, layers, loss, parallel};
+pub use ::replay::{frames, prioritized, replay};
 
 pub use conditions::{Always, ConditionSchedule, DrawnCondition, TrainingCondition};
 pub use config::{Collector, DqnConfig, ExplorationConfig, ReplayConfig, ReplayKind, TargetConfig};
@@ -41,6 +36,11 @@ pub use dqn::{Dqn, GreedyPolicy, TransitionAudit, TransitionBatch, UpdateStats, 
 pub use error::AgentError;
 pub use learner::{ActionKind, Learner, LearnerConfig};
 pub use loss::Loss;
-pub use mlp::MlpQNetwork;
+pub use nets::mlp::MlpQNetwork;
+/// The MLP trunk and the Q-network over it, at the path they had in this crate.
+pub mod mlp {
+    pub use crate::nets::mlp::*;
+    pub use nn::mlp::*;
+}
 pub use qnet::QNetwork;
 pub use trainer::{EpisodeSummary, Progress, TrainEvent, Trainer};

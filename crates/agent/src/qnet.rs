@@ -5,18 +5,9 @@
 //! backend implements these and the learner, trainer and checkpoint code stay unchanged.
 
 use crate::error::AgentError;
-use crate::loss::Loss;
+use nn::loss::Loss;
 
-/// A named parameter (or optimizer) tensor, row-major `f32`, named by path (`hidden0/weight`).
-#[derive(Debug, Clone, PartialEq)]
-pub struct NamedTensor {
-    /// Path within the network (`hidden0/weight`, `out/bias`).
-    pub name: String,
-    /// Shape (torch convention: weight `[out, in]`, bias `[out]`).
-    pub shape: Vec<usize>,
-    /// Row-major values.
-    pub data: Vec<f32>,
-}
+pub use nn::tensors::NamedTensor;
 
 /// One TD step's minibatch as the network trains on it.
 #[derive(Debug, Clone, Copy)]

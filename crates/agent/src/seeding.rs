@@ -5,10 +5,7 @@
 //! seeded by SplitMix64 of the run seed and a fixed stream tag; episode seeds are a pure function
 //! of the run seed and the episode index, so they need no state at all.
 
-use crate::error::AgentError;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
+pub use nn::seed::{RngState, derive_seed, splitmix64, stream_rng};
 
 /// Stream tag of the network initialisation.
 pub const STREAM_INIT: u64 = 1;
@@ -24,66 +21,9 @@ pub const STREAM_EPISODES: u64 = 4;
 /// [`crate::conditions::STREAM_CONDITIONS`].)
 pub const STREAM_EVAL_BOOTSTRAP: u64 = 6;
 
-/// SplitMix64 (Steele et al.): a bijective 64-bit mixer.
-pub fn splitmix64(x: u64) -> u64 {
-    let mut z = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
-/// The seed of stream `stream` of run `run_seed`.
-pub fn derive_seed(run_seed: u64, stream: u64) -> u64 {
-    splitmix64(splitmix64(run_seed) ^ splitmix64(stream.wrapping_mul(0x2545_f491_4f6c_dd1d)))
-}
-
 /// The reset seed of training episode `episode` (0-based) of run `run_seed`.
 pub fn episode_seed(run_seed: u64, episode: u64) -> u64 {
     splitmix64(derive_seed(run_seed, STREAM_EPISODES) ^ splitmix64(episode))
-}
-
-/// A ChaCha8 generator for stream `stream` of run `run_seed`.
-pub fn stream_rng(run_seed: u64, stream: u64) -> ChaCha8Rng {
-    ChaCha8Rng::seed_from_u64(derive_seed(run_seed, stream))
-}
-
-/// A ChaCha8 generator's exact position, as strings (JSON has no 128-bit integers).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct RngState {
-    /// The 32-byte key, hex.
-    pub seed_hex: String,
-    /// The stream number.
-    pub stream: u64,
-    /// The word position, decimal.
-    pub word_pos: String,
-}
-
-impl RngState {
-    /// Captures `rng`'s position.
-    pub fn capture(rng: &ChaCha8Rng) -> Self {
-        Self {
-            seed_hex: rng.get_seed().iter().map(|b| format!("{b:02x}")).collect(),
-            stream: rng.get_stream(),
-            word_pos: rng.get_word_pos().to_string(),
-        }
-    }
-
-    /// A generator at exactly the captured position.
-    pub fn restore(&self) -> Result<ChaCha8Rng, AgentError> {
-        let bad = || AgentError::Metadata(format!("malformed RNG state {self:?}"));
-        if self.seed_hex.len() != 64 {
-            return Err(bad());
-        }
-        let mut seed = [0u8; 32];
-        for (i, b) in seed.iter_mut().enumerate() {
-            *b = u8::from_str_radix(&self.seed_hex[2 * i..2 * i + 2], 16).map_err(|_| bad())?;
-        }
-        let pos: u128 = self.word_pos.parse().map_err(|_| bad())?;
-        let mut rng = ChaCha8Rng::from_seed(seed);
-        rng.set_stream(self.stream);
-        rng.set_word_pos(pos);
-        Ok(rng)
-    }
 }
 
 #[cfg(test)]

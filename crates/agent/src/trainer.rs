@@ -15,7 +15,7 @@
 //! [`STREAM_EXPLORE`], replay sampling and every update's noise from [`STREAM_REPLAY`],
 //! networks from [`STREAM_INIT`]; episode seeds from [`episode_seed`].
 //!
-//! Threads: each [`Trainer::run_until`] call leads a [`crate::parallel::Crew`]: the update's split
+//! Threads: each [`Trainer::run_until`] call leads a [`nn::parallel::Crew`]: the update's split
 //! phases may be taken up by the pipelined collector's thread (once its round's steps are done)
 //! and by [`Trainer::set_update_helpers`] threads. None of them changes a byte.
 //!
@@ -39,12 +39,12 @@ use crate::learner::{
     Action, ActionKind, ActionSize, Learner, LearnerConfig, LearnerState, LoggedActions, LoopSettings,
     Replay, StoredStep,
 };
-use crate::parallel::{Backoff, Crew, SetOnDrop};
-use crate::prioritized::PrioritizedMeta;
 use crate::seeding::{
     RngState, STREAM_EXPLORE, STREAM_INIT, STREAM_REPLAY, derive_seed, episode_seed, stream_rng,
 };
+use nn::parallel::{Backoff, Crew, SetOnDrop};
 use rand_chacha::ChaCha8Rng;
+use replay::prioritized::PrioritizedMeta;
 use serde::{Deserialize, Serialize};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -174,7 +174,7 @@ struct StateMeta {
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pending_update: bool,
     /// Prioritized replay: the sampler's state besides its leaves (tensor
-    /// [`crate::prioritized::LEAF_TENSOR`]).
+    /// [`replay::prioritized::LEAF_TENSOR`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     prioritized: Option<PrioritizedMeta>,
 }
@@ -300,7 +300,7 @@ impl<L: Learner> Trainer<L> {
     }
 
     /// Starts `n` threads (for each [`Trainer::run_until`] call) that only take parts of the
-    /// update's products and elementwise passes ([`crate::parallel`]); 0 (the default): none.
+    /// update's products and elementwise passes ([`nn::parallel`]); 0 (the default): none.
     /// The pipelined collector's thread helps anyway once its round's steps are done, so this is
     /// for the sequential collector on an otherwise idle core (a helper spins between updates).
     /// The trained bytes are the same for any `n` (tested).
@@ -713,7 +713,7 @@ impl<L: Learner> Trainer<L> {
             pending_update: self.pending_update,
             prioritized: learner.prioritized,
         };
-        w.finish(serde_json::to_string(&meta).map_err(meta_err)?)
+        Ok(w.finish(serde_json::to_string(&meta).map_err(meta_err)?)?)
     }
 
     /// [`Trainer::state_bytes`] into a file.
@@ -798,7 +798,7 @@ struct Collected<S: ActionKind, I> {
     next_obs: Vec<f32>,
     terminated: bool,
     truncated: bool,
-    tag: crate::replay::Tag,
+    tag: replay::replay::Tag,
     ended: Option<EpisodeSummary<I>>,
 }
 

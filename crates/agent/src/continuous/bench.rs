@@ -7,10 +7,10 @@
 
 use super::config::{Algorithm, ContinuousConfig};
 use super::learner::ActorCritic;
-use super::replay::ContinuousReplay;
 use crate::error::AgentError;
 use crate::seeding::stream_rng;
 use rand::Rng;
+use replay::continuous::ContinuousReplay;
 use std::time::Instant;
 
 /// Measured cost of the update.

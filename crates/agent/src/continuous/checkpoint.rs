@@ -45,7 +45,7 @@ pub fn checkpoint_bytes(learner: &ActorCritic) -> Result<Vec<u8>, AgentError> {
     };
     let mut w = TensorWriter::default();
     learner.write_networks(&mut w);
-    w.finish(serde_json::to_string(&info).map_err(meta_err)?)
+    Ok(w.finish(serde_json::to_string(&info).map_err(meta_err)?)?)
 }
 
 /// Reads a continuous checkpoint's metadata (a DQN checkpoint is refused naming both formats).

@@ -521,7 +521,7 @@ impl ContinuousConfig {
     /// Bytes the replay holds for `obs_dim`/`action_dim` (the shared buffer plus the action
     /// vectors), three times over at a save; `None` on overflow.
     pub fn peak_memory_bytes(&self, obs_dim: usize, action_dim: usize) -> Option<u64> {
-        let shared = crate::replay::ReplayBuffer::bytes_needed(self.replay.capacity, obs_dim)?;
+        let shared = replay::replay::ReplayBuffer::bytes_needed(self.replay.capacity, obs_dim)?;
         let actions = (self.replay.capacity as u64).checked_mul(4 * action_dim as u64)?;
         shared.checked_add(actions)?.checked_mul(3)
     }

@@ -23,15 +23,15 @@
 
 use super::config::{ContinuousConfig, Mechanisms, PolicyKind};
 use super::nets::{Actor, ActorKind, Critic, Trainable, flatten_like};
-use super::replay::ContinuousReplay;
 use super::{check_action, standard_normal};
-use crate::adam::Adam;
 use crate::checkpoint::{TensorReader, TensorWriter};
 use crate::error::AgentError;
 use crate::mlp::polyak_update;
-use crate::replay::Minibatch;
 use crate::seeding::derive_seed;
+use nn::adam::Adam;
 use rand::Rng;
+use replay::continuous::ContinuousReplay;
+use replay::replay::Minibatch;
 
 /// What one gradient step measured.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

@@ -14,11 +14,11 @@
 //! The formulas' derivatives live next to them ([`squashed_gaussian_backward`]), and the
 //! gradient tests check them against f64 finite differences.
 
-use crate::adam::{Adam, clip_by_global_norm};
 use crate::error::AgentError;
-use crate::loss::Loss;
 use crate::mlp::{Activations, Mlp};
 use crate::qnet::NamedTensor;
+use nn::adam::{Adam, clip_by_global_norm};
+use nn::loss::Loss;
 
 /// `½ log 2π`.
 const HALF_LOG_TAU: f32 = 0.918_938_5;

@@ -6,10 +6,26 @@
 //! indexed by the same buffer index (the index a push writes is the buffer's `head` before it)
 //! and gathers them by the sampled rows' `indices`. The shared buffer's action slot holds 0.
 
-use super::check_action;
-use crate::error::AgentError;
+use crate::error::ReplayError;
 use crate::replay::{Minibatch, ReplayBuffer, ReplaySnapshot, Tag};
 use rand::Rng;
+
+/// `Ok` when `action` has `action_dim` finite values; else [`ReplayError::Shape`] or
+/// [`ReplayError::NonFiniteAction`] naming `what` (where the action was given).
+/// The check is [`gym::ActionSpace::check`] on the box `[−1, 1]^action_dim`.
+pub fn check_action(what: &str, action: &[f32], action_dim: usize) -> Result<(), ReplayError> {
+    let space = gym::ActionSpace::Box { dim: action_dim, low: -1.0, high: 1.0 };
+    match space.check(gym::ActionRef::Vector(action)) {
+        Ok(()) => Ok(()),
+        Err(gym::ActionError::Length { expected, got }) => {
+            Err(ReplayError::shape(format!("{what} action"), expected, got))
+        }
+        Err(gym::ActionError::NonFinite { index, value }) => {
+            Err(ReplayError::NonFiniteAction { what: what.to_string(), index, value })
+        }
+        Err(other) => Err(ReplayError::Action(other)),
+    }
+}
 
 /// A [`ReplayBuffer`] with an `action_dim`-long action per transition.
 #[derive(Debug, Clone, PartialEq)]
@@ -64,7 +80,7 @@ impl ContinuousReplay {
         next_obs: &[f32],
         terminated: bool,
         truncated: bool,
-    ) -> Result<(), AgentError> {
+    ) -> Result<(), ReplayError> {
         check_action("replay push", action, self.action_dim)?;
         let i = self.inner.head();
         self.inner.push(obs, 0, reward, next_obs, terminated, truncated)?;
@@ -111,10 +127,10 @@ impl ContinuousReplay {
         head: usize,
         snap: &ReplaySnapshot,
         actions: &[f32],
-    ) -> Result<Self, AgentError> {
+    ) -> Result<Self, ReplayError> {
         let inner = ReplayBuffer::from_snapshot(capacity, obs_dim, head, snap)?;
         if actions.len() != inner.len() * action_dim {
-            return Err(AgentError::shape(
+            return Err(ReplayError::shape(
                 "replay/continuous_actions",
                 inner.len() * action_dim,
                 actions.len(),
@@ -137,7 +153,18 @@ impl ContinuousReplay {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::seeding::stream_rng;
+    use nn::seed::stream_rng;
+
+    #[test]
+    fn check_action_names_length_and_non_finite_values() {
+        assert!(check_action("env step", &[0.5, -1.0], 2).is_ok());
+        let err = check_action("env step", &[0.5], 2).unwrap_err();
+        assert!(matches!(err, ReplayError::Shape { expected: 2, got: 1, .. }), "{err}");
+        let err = check_action("env step", &[0.5, f32::NAN], 2).unwrap_err();
+        assert!(matches!(err, ReplayError::NonFiniteAction { index: 1, .. }), "{err}");
+        assert!(err.to_string().contains("env step"), "{err}");
+        assert!(check_action("x", &[f32::INFINITY, 0.0], 2).is_err());
+    }
 
     #[test]
     fn sampled_actions_belong_to_their_rows_across_wraparound_and_resume() {
@@ -177,9 +204,9 @@ mod tests {
     fn bad_actions_are_refused_before_anything_is_stored() {
         let mut buf = ContinuousReplay::new(4, 1, 2);
         let err = buf.push(&[0.0], &[f32::NAN, 0.0], 0.0, &[1.0], false, false).unwrap_err();
-        assert!(matches!(err, AgentError::NonFiniteAction { index: 0, .. }), "{err}");
+        assert!(matches!(err, ReplayError::NonFiniteAction { index: 0, .. }), "{err}");
         let err = buf.push(&[0.0], &[0.0], 0.0, &[1.0], false, false).unwrap_err();
-        assert!(matches!(err, AgentError::Shape { expected: 2, got: 1, .. }), "{err}");
+        assert!(matches!(err, ReplayError::Shape { expected: 2, got: 1, .. }), "{err}");
         assert!(buf.is_empty());
     }
 }

@@ -15,7 +15,7 @@
 //! An observation with an image ([`gym::ObsLayout`]) keeps its vector here and its frames in a
 //! [`FrameStore`], each frame once, as bytes; a sampled row holds the whole observation again.
 
-use crate::error::AgentError;
+use crate::error::ReplayError;
 use crate::frames::{FrameSnapshot, FrameStore};
 use gym::ObsLayout;
 use rand::Rng;
@@ -25,7 +25,7 @@ const NO_SLOT: u32 = u32::MAX;
 /// A fixed-capacity ring of transitions.
 /// Provenance of a stored transition: (training episode, step within it, training condition
 /// tag). The trainer fills it; the condition tag is what its
-/// [`crate::ConditionSchedule`] returned for the episode (the component index of a
+/// training-condition schedule returned for the episode (the component index of a
 /// `[[training_conditions]]` list, 0 without one).
 pub type Tag = [u32; TAG_LEN];
 /// Values in a [`Tag`].
@@ -290,7 +290,7 @@ impl ReplayBuffer {
     }
 
     /// Stores one transition. `obs` must be the previous transition's `next_obs` unless that one
-    /// ended its episode (else [`AgentError::ReplayDiscontinuity`]).
+    /// ended its episode (else [`ReplayError::ReplayDiscontinuity`]).
     pub fn push(
         &mut self,
         obs: &[f32],
@@ -299,23 +299,23 @@ impl ReplayBuffer {
         next_obs: &[f32],
         terminated: bool,
         truncated: bool,
-    ) -> Result<(), AgentError> {
+    ) -> Result<(), ReplayError> {
         let d = self.obs_dim;
         if obs.len() != d {
-            return Err(AgentError::shape("replay obs", d, obs.len()));
+            return Err(ReplayError::shape("replay obs", d, obs.len()));
         }
         if next_obs.len() != d {
-            return Err(AgentError::shape("replay next_obs", d, next_obs.len()));
+            return Err(ReplayError::shape("replay next_obs", d, next_obs.len()));
         }
         let action = u32::try_from(action)
-            .map_err(|_| AgentError::ActionOutOfRange { action, n_actions: u32::MAX as usize })?;
+            .map_err(|_| ReplayError::ActionOutOfRange { action, n_actions: u32::MAX as usize })?;
         let v = self.row_dim;
         let prev = self.newest();
         let continues = prev.is_some_and(|prev| !(self.terminated[prev] || self.truncated[prev]));
         if continues {
             let same = obs[..v].iter().zip(&self.tail_next_obs).all(|(a, b)| a.to_bits() == b.to_bits());
             if !same {
-                return Err(AgentError::ReplayDiscontinuity);
+                return Err(ReplayError::ReplayDiscontinuity);
             }
         }
         let i = self.head;
@@ -446,11 +446,11 @@ impl ReplayBuffer {
     }
 
     /// Fills every row of `out` from its drawn buffer index, as two row ranges
-    /// ([`crate::parallel::split`]; rows are independent): random reads of the buffer, ≈ 20 µs
-    /// at batch 256 that would otherwise run on one core while the other waits.
+    /// ([`nn::parallel::split`]; rows are independent): random reads of the buffer that would
+    /// otherwise run on one core while the other waits.
     pub(crate) fn fill_rows(&self, out: &mut Minibatch, n_step: u32, gamma: f64) {
-        let mid = crate::parallel::split_point(out.len());
-        crate::parallel::split(out.split_rows(mid, self.obs_dim), |mut rows| {
+        let mid = nn::parallel::split_point(out.len());
+        nn::parallel::split(out.split_rows(mid, self.obs_dim), |mut rows| {
             for r in 0..rows.indices.len() {
                 self.fill_row(&mut rows, r, n_step, gamma);
             }
@@ -515,7 +515,7 @@ impl ReplayBuffer {
         obs_dim: usize,
         head: usize,
         snap: &ReplaySnapshot,
-    ) -> Result<Self, AgentError> {
+    ) -> Result<Self, ReplayError> {
         Self::from_snapshot_with(capacity, ObsLayout::flat(obs_dim), head, snap)
     }
 
@@ -525,12 +525,12 @@ impl ReplayBuffer {
         layout: ObsLayout,
         head: usize,
         snap: &ReplaySnapshot,
-    ) -> Result<Self, AgentError> {
+    ) -> Result<Self, ReplayError> {
         let mut buf = Self::with_layout(capacity, layout);
         let obs_dim = buf.row_dim;
         let len = snap.actions.len();
         let check = |what: &str, expected: usize, got: usize| {
-            if expected == got { Ok(()) } else { Err(AgentError::shape(what, expected, got)) }
+            if expected == got { Ok(()) } else { Err(ReplayError::shape(what, expected, got)) }
         };
         check("replay/obs", len * obs_dim, snap.obs.len())?;
         check("replay/rewards", len, snap.rewards.len())?;
@@ -540,7 +540,7 @@ impl ReplayBuffer {
         let tag_len = if snap.tags.len() == 2 * len && len > 0 { 2 } else { TAG_LEN };
         check("replay/tags", tag_len * len, snap.tags.len())?;
         if len > capacity || head >= capacity.max(1) || (len < capacity && head != len) {
-            return Err(AgentError::Metadata(format!(
+            return Err(ReplayError::Metadata(format!(
                 "replay: len {len}, head {head} inconsistent with capacity {capacity}"
             )));
         }
@@ -552,7 +552,7 @@ impl ReplayBuffer {
                 Some(FrameStore::from_snapshot(image, capacity, len, ends, frames)?)
             }
             (want, _) => {
-                return Err(AgentError::Metadata(format!(
+                return Err(ReplayError::Metadata(format!(
                     "replay: the state holds {} frames, the observations {}",
                     if want.is_some() { "no" } else { "image" },
                     layout
@@ -727,11 +727,14 @@ mod tests {
         buf.push(&[0.0], 0, 0.0, &[1.0], false, false).unwrap();
         assert!(matches!(
             buf.push(&[5.0], 0, 0.0, &[6.0], false, false),
-            Err(AgentError::ReplayDiscontinuity)
+            Err(ReplayError::ReplayDiscontinuity)
         ));
         buf.push(&[1.0], 0, 0.0, &[2.0], false, true).unwrap();
         buf.push(&[7.0], 0, 0.0, &[8.0], false, false).unwrap(); // new episode: any obs
-        assert!(matches!(buf.push(&[1.0, 2.0], 0, 0.0, &[8.0], false, false), Err(AgentError::Shape { .. })));
+        assert!(matches!(
+            buf.push(&[1.0, 2.0], 0, 0.0, &[8.0], false, false),
+            Err(ReplayError::Shape { .. })
+        ));
     }
 
     #[test]

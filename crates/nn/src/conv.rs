@@ -13,8 +13,8 @@
 //! filters for the weight gradient. Every value is the same sum in the same order whichever
 //! thread ran its part, so the bytes do not depend on the thread count.
 
-use crate::error::AgentError;
-use crate::mlp::gemm;
+use crate::error::NnError;
+use crate::gemm::gemm;
 use crate::parallel::{split, split_point};
 
 /// The shape of one convolution layer (square kernel, no padding).
@@ -41,9 +41,9 @@ impl ConvShape {
         out_c: usize,
         kernel: usize,
         stride: usize,
-    ) -> Result<Self, AgentError> {
+    ) -> Result<Self, NnError> {
         let shape = Self { in_h, in_w, in_c, out_c, kernel, stride };
-        let bad = |reason: String| AgentError::InvalidConfig { field: "conv".into(), reason };
+        let bad = |reason: String| NnError::InvalidConfig { field: "conv".into(), reason };
         if [in_h, in_w, in_c, out_c, kernel, stride].contains(&0) {
             return Err(bad(format!("every size must be ≥ 1: {shape:?}")));
         }
@@ -251,7 +251,7 @@ pub fn col2im(shape: &ConvShape, d_cols: &[f32], batch: usize, d_input: &mut [f3
 mod tests {
     use super::*;
     use crate::parallel::Crew;
-    use crate::seeding::stream_rng;
+    use crate::seed::stream_rng;
     use rand::Rng;
 
     /// Two layers' worth of odd sizes: overlapping patches (stride < kernel), a non-square

@@ -1,719 +1,13 @@
-//! A hand-written multilayer perceptron Q-network on `matrixmultiply::sgemm`.
-//!
-//! Why hand-written: the DQN update for the push task is small (24→256→256→9, batch 256), so
-//! framework overhead dominates; one GEMM per product on plain row-major slices is faster than
-//! PyTorch on this machine and bit-reproducible: with matrixmultiply's threading each thread
-//! computes whole rows of a product, so sums keep their order for any thread count. The same
-//! holds one level up: each layer's forward and backward step is two parts with fixed row
-//! boundaries ([`crate::parallel::split`]), which a helper thread may take (the pipelined
-//! collector once its round's steps are done); every output element is the same dot product in
-//! the same order either way, so the bytes do not depend on who ran which part.
-//!
-//! Layout: all parameters live in one flat `Vec<f32>`; layer `l` is a weight `[out, in]`
-//! (torch's `nn.Linear` convention) followed by its bias `[out]`. Hidden layers use ReLU, the head
-//! is linear. Transposes are never materialised: `sgemm` takes row and column strides, so
-//! `X Wᵀ`, `δᵀ X` and `δ W` are each one call on strided views. All activation and gradient
-//! buffers are allocated once (and grown only if a larger batch arrives), so the update's hot
-//! path does not allocate. A single observation (acting) takes a matrix-vector path instead of
-//! GEMM, so its Q-values can differ from the batched ones in the last bits.
-
-use crate::adam::{Adam, clip_coefficient, global_norm};
-use crate::encoder::{ConvLayer, PixelEncoder};
 use crate::error::AgentError;
 use crate::head::{HeadBuffers, HeadSpec};
-use crate::layers::{NoiseFactors, layer_norm_backward_rows, layer_norm_rows};
-use crate::parallel::{split, split_point};
 use crate::qnet::{NamedTensor, QNetwork, TdBatch, TdSettings, TdStepStats};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-
-/// Where one dense layer sits in the flat parameter vector.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct LayerLayout {
-    /// Input width.
-    pub fan_in: usize,
-    /// Output width.
-    pub fan_out: usize,
-    /// Offset of the `[fan_out, fan_in]` weight.
-    pub weight_offset: usize,
-    /// Offset of the `[fan_out]` bias.
-    pub bias_offset: usize,
-}
+use nn::adam::{Adam, clip_coefficient, global_norm};
+use nn::encoder::{ConvLayer, PixelEncoder};
+use nn::mlp::{Activations, Mlp, PairedForward, TrunkOptions, polyak_update};
 
 /// The stream of a network's seed its pixel encoder is drawn from (the MLP's draws stay
 /// those of the seed itself).
 const ENCODER_STREAM: u64 = 0x0065_6e63_6f64_6572;
-
-/// matrixmultiply's sgemm k-block (its `S_KC` default): a product with at most this many terms
-/// per element is summed in one pass of the kernel and added to C once.
-const SGEMM_K_BLOCK: usize = 256;
-
-/// `C ← A·B + β·C` for row-major-or-strided `A` (m×k), `B` (k×n), `C` (m×n), bounds-checked.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn gemm(
-    (m, k, n): (usize, usize, usize),
-    a: &[f32],
-    (rsa, csa): (usize, usize),
-    b: &[f32],
-    (rsb, csb): (usize, usize),
-    beta: f32,
-    c: &mut [f32],
-    (rsc, csc): (usize, usize),
-) {
-    if m == 0 || n == 0 {
-        return;
-    }
-    let last = |rows: usize, cols: usize, rs: usize, cs: usize| (rows - 1) * rs + (cols - 1) * cs;
-    assert!(k == 0 || last(m, k, rsa, csa) < a.len(), "gemm: A out of bounds");
-    assert!(k == 0 || last(k, n, rsb, csb) < b.len(), "gemm: B out of bounds");
-    assert!(last(m, n, rsc, csc) < c.len(), "gemm: C out of bounds");
-    let s = |x: usize| x as isize;
-    // SAFETY: the asserts above keep every strided index sgemm touches inside the slices; `c`
-    // is a unique borrow, so it does not alias `a` or `b`.
-    unsafe {
-        matrixmultiply::sgemm(
-            m,
-            k,
-            n,
-            1.0,
-            a.as_ptr(),
-            s(rsa),
-            s(csa),
-            b.as_ptr(),
-            s(rsb),
-            s(csb),
-            beta,
-            c.as_mut_ptr(),
-            s(rsc),
-            s(csc),
-        );
-    }
-}
-
-/// Dot product with 8 independent partial sums (so it vectorises; fixed order, deterministic).
-fn dot(a: &[f32], b: &[f32]) -> f32 {
-    let mut acc = [0.0f32; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for k in 0..8 {
-            acc[k] += x[k] * y[k];
-        }
-    }
-    let mut tail = 0.0;
-    for (x, y) in ra.iter().zip(rb) {
-        tail += x * y;
-    }
-    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
-}
-
-/// What sits beside the linear layers ([`crate::layers`]); all off is the plain MLP, bit for bit.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct TrunkOptions {
-    /// LayerNorm (with gain and bias) after every hidden linear layer, before its ReLU.
-    pub layer_norm: bool,
-    /// Noisy nets: σ₀ of factorised Gaussian noise on every linear layer (σ starts at
-    /// σ₀/√fan_in); `None`: plain linear layers.
-    pub noisy_sigma0: Option<f32>,
-}
-
-/// Parameters and shape of an MLP `obs_dim → hidden… → n_outputs`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Mlp {
-    sizes: Vec<usize>,
-    layers: Vec<LayerLayout>,
-    params: Vec<f32>,
-    options: TrunkOptions,
-    /// Length of the linear layers' `[W, b]` blocks (the plain MLP's whole vector). After them:
-    /// each hidden layer's LayerNorm gain and bias, then (noisy) each layer's σ blocks, laid out
-    /// as its `[W, b]` blocks at `sigma_offset + weight_offset`.
-    linear_len: usize,
-    /// Offset of hidden layer `l`'s LayerNorm gain (its bias follows), when LayerNorm is on.
-    norm_offsets: Vec<usize>,
-    sigma_offset: usize,
-    /// Noisy nets: each layer's current noise, and `μ + σ ⊙ ε` for every `[W, b]` (what the
-    /// passes read); empty without noise.
-    noise: Vec<NoiseFactors>,
-    effective: Vec<f32>,
-}
-
-impl Mlp {
-    /// PyTorch-style init: weight and bias uniform in ±1/√fan_in, drawn from ChaCha8(`seed`)
-    /// layer by layer (weight row-major, then bias).
-    pub fn new(obs_dim: usize, hidden: &[usize], n_outputs: usize, seed: u64) -> Self {
-        let mut sizes = Vec::with_capacity(hidden.len() + 2);
-        sizes.push(obs_dim);
-        sizes.extend_from_slice(hidden);
-        sizes.push(n_outputs);
-        let mut layers = Vec::with_capacity(sizes.len() - 1);
-        let mut offset = 0;
-        for w in sizes.windows(2) {
-            let (fan_in, fan_out) = (w[0], w[1]);
-            layers.push(LayerLayout {
-                fan_in,
-                fan_out,
-                weight_offset: offset,
-                bias_offset: offset + fan_in * fan_out,
-            });
-            offset += fan_in * fan_out + fan_out;
-        }
-        let mut params = vec![0.0f32; offset];
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        for l in &layers {
-            let bound = 1.0 / (l.fan_in.max(1) as f32).sqrt();
-            let end = l.bias_offset + l.fan_out;
-            for p in &mut params[l.weight_offset..end] {
-                *p = rng.random_range(-bound..bound);
-            }
-        }
-        let linear_len = params.len();
-        Self {
-            sizes,
-            layers,
-            params,
-            options: TrunkOptions::default(),
-            linear_len,
-            norm_offsets: Vec::new(),
-            sigma_offset: linear_len,
-            noise: Vec::new(),
-            effective: Vec::new(),
-        }
-    }
-
-    /// [`Mlp::new`] (the same draws for the linear layers) with `options`' parameters appended:
-    /// LayerNorm gains 1 and biases 0, noisy σ = σ₀/√fan_in for weights and biases (Fortunato
-    /// et al.'s factorised initialisation). The noise starts at zero: the mean weights.
-    pub fn with_options(
-        obs_dim: usize,
-        hidden: &[usize],
-        n_outputs: usize,
-        seed: u64,
-        options: TrunkOptions,
-    ) -> Self {
-        let mut mlp = Self::new(obs_dim, hidden, n_outputs, seed);
-        mlp.options = options;
-        if options.layer_norm {
-            for l in &mlp.layers[..mlp.layers.len() - 1] {
-                mlp.norm_offsets.push(mlp.params.len());
-                mlp.params.extend(std::iter::repeat_n(1.0, l.fan_out));
-                mlp.params.extend(std::iter::repeat_n(0.0, l.fan_out));
-            }
-        }
-        mlp.sigma_offset = mlp.params.len();
-        if let Some(sigma0) = options.noisy_sigma0 {
-            let mut sigma = vec![0.0f32; mlp.linear_len];
-            for l in &mlp.layers {
-                let s = sigma0 / (l.fan_in.max(1) as f32).sqrt();
-                sigma[l.weight_offset..l.bias_offset + l.fan_out].fill(s);
-                mlp.noise.push(NoiseFactors::zero(l.fan_in, l.fan_out));
-            }
-            mlp.params.extend_from_slice(&sigma);
-            mlp.effective = mlp.params[..mlp.linear_len].to_vec();
-        }
-        mlp
-    }
-
-    /// The options the network was built with.
-    pub fn options(&self) -> TrunkOptions {
-        self.options
-    }
-
-    /// The `[W, b]` blocks the passes use: `μ + σ ⊙ ε` with noisy layers, the parameters
-    /// themselves otherwise.
-    fn linear_params(&self) -> &[f32] {
-        if self.noise.is_empty() { &self.params[..self.linear_len] } else { &self.effective }
-    }
-
-    /// Draws new noise for every noisy layer from ChaCha8(`seed`), layer by layer (no-op
-    /// without noise).
-    pub fn resample_noise(&mut self, seed: u64) {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        for f in &mut self.noise {
-            f.resample(&mut rng);
-        }
-        self.refresh_effective();
-    }
-
-    /// Sets every noisy layer's noise to zero: the passes use the mean weights μ.
-    pub fn use_mean_weights(&mut self) {
-        for f in &mut self.noise {
-            f.input.fill(0.0);
-            f.output.fill(0.0);
-        }
-        self.refresh_effective();
-    }
-
-    /// Recomputes the effective weights after the parameters or the noise changed.
-    pub fn refresh_effective(&mut self) {
-        let (linear, sigma) = (&self.params[..self.linear_len], &self.params[self.sigma_offset..]);
-        for (l, f) in self.layers.iter().zip(&self.noise) {
-            let r = l.weight_offset..l.bias_offset + l.fan_out;
-            f.apply(&linear[r.clone()], &sigma[r.clone()], &mut self.effective[r]);
-        }
-    }
-
-    /// Copies `other`'s parameters and noise (same shape and options).
-    fn copy_state_from(&mut self, other: &Self) {
-        let mid = split_point(other.params.len());
-        let (to_lo, to_hi) = self.params.split_at_mut(mid);
-        let (from_lo, from_hi) = other.params.split_at(mid);
-        split([(to_lo, from_lo), (to_hi, from_hi)], |(to, from)| to.copy_from_slice(from));
-        if !self.noise.is_empty() {
-            self.noise.clone_from(&other.noise);
-            self.effective.copy_from_slice(&other.effective);
-        }
-    }
-
-    /// LayerNorm and ReLU over the rows of hidden layer `i`'s linear output (in place), keeping
-    /// `x̂` and `1/σ` per row for the backward pass; ReLU only without LayerNorm.
-    fn finish_hidden(&self, i: usize, out: &mut [f32], norm: &mut NormCache) {
-        let Some(&g) = self.norm_offsets.get(i) else {
-            return;
-        };
-        let width = self.layers[i].fan_out;
-        let (gain, bias) = (&self.params[g..g + width], &self.params[g + width..g + 2 * width]);
-        let rows = out.len() / width;
-        let (normed, inv_std) = norm.rows(i, rows, width);
-        layer_norm_rows(out, gain, bias, normed, inv_std, true);
-    }
-
-    /// Through hidden layer `i`'s LayerNorm backward, rows of `d` (∂L/∂ its output, ReLU mask
-    /// applied) in place; adds its gain and bias gradients into `grads` when given.
-    fn norm_backward(&self, i: usize, d: &mut [f32], norm: &NormCache, grads: Option<&mut [f32]>) {
-        let Some(&g) = self.norm_offsets.get(i) else {
-            return;
-        };
-        let width = self.layers[i].fan_out;
-        let gain = &self.params[g..g + width];
-        let param_grads = grads.map(|gr| {
-            let gain_and_bias = &mut gr[g..g + 2 * width];
-            gain_and_bias.fill(0.0);
-            gain_and_bias.split_at_mut(width)
-        });
-        layer_norm_backward_rows(d, gain, &norm.normed[i], &norm.inv_std[i], param_grads);
-    }
-
-    /// Layer widths `[obs_dim, hidden…, n_outputs]`.
-    pub fn sizes(&self) -> &[usize] {
-        &self.sizes
-    }
-
-    /// Layout of every layer, input to output.
-    pub fn layers(&self) -> &[LayerLayout] {
-        &self.layers
-    }
-
-    /// The flat parameter vector.
-    pub fn params(&self) -> &[f32] {
-        &self.params
-    }
-
-    /// The flat parameter vector, mutable (tests perturb it for finite differences).
-    pub fn params_mut(&mut self) -> &mut [f32] {
-        &mut self.params
-    }
-
-    /// Checkpoint name of layer `l`: `hidden0`, `hidden1`, …, `out`.
-    pub fn layer_name(&self, l: usize) -> String {
-        if l + 1 == self.layers.len() { "out".to_string() } else { format!("hidden{l}") }
-    }
-
-    /// `(name, shape, range in params)` of every tensor, in file order.
-    pub fn tensor_layout(&self) -> Vec<(String, Vec<usize>, std::ops::Range<usize>)> {
-        let mut out = Vec::with_capacity(2 * self.layers.len());
-        for (i, l) in self.layers.iter().enumerate() {
-            let name = self.layer_name(i);
-            out.push((format!("{name}/weight"), vec![l.fan_out, l.fan_in], l.weight_offset..l.bias_offset));
-            out.push((format!("{name}/bias"), vec![l.fan_out], l.bias_offset..l.bias_offset + l.fan_out));
-        }
-        for (i, &g) in self.norm_offsets.iter().enumerate() {
-            let w = self.layers[i].fan_out;
-            let name = self.layer_name(i);
-            out.push((format!("{name}/ln_gain"), vec![w], g..g + w));
-            out.push((format!("{name}/ln_bias"), vec![w], g + w..g + 2 * w));
-        }
-        if !self.noise.is_empty() {
-            for (i, l) in self.layers.iter().enumerate() {
-                let (name, s) = (self.layer_name(i), self.sigma_offset);
-                let (w, b) = (s + l.weight_offset, s + l.bias_offset);
-                out.push((format!("{name}/weight_sigma"), vec![l.fan_out, l.fan_in], w..b));
-                out.push((format!("{name}/bias_sigma"), vec![l.fan_out], b..b + l.fan_out));
-            }
-        }
-        out
-    }
-
-    /// Multiply-adds of one forward pass of `batch` rows, times 2 (FLOPs).
-    pub fn forward_flops(&self, batch: usize) -> u64 {
-        self.layers.iter().map(|l| 2 * (batch * l.fan_in * l.fan_out) as u64).sum()
-    }
-
-    /// FLOPs of one backward pass: `δᵀX` for every layer and `δW` for all but the first.
-    pub fn backward_flops(&self, batch: usize) -> u64 {
-        self.layers
-            .iter()
-            .enumerate()
-            .map(|(i, l)| {
-                let one = 2 * (batch * l.fan_in * l.fan_out) as u64;
-                if i == 0 { one } else { 2 * one }
-            })
-            .sum()
-    }
-
-    /// Forward pass of `batch` rows of `obs`; every layer's output stays in `acts`. Each layer
-    /// runs as two halves of the batch ([`crate::parallel::split`]): rows are independent, so
-    /// the halves compute exactly what one product over the whole batch would.
-    pub fn forward_cached(&self, obs: &[f32], batch: usize, acts: &mut Activations) {
-        assert_eq!(obs.len(), batch * self.sizes[0], "forward: obs length");
-        acts.ensure(&self.sizes, batch);
-        let n_layers = self.layers.len();
-        for (i, l) in self.layers.iter().enumerate() {
-            let (before, rest) = acts.outputs.split_at_mut(i);
-            let input: &[f32] = if i == 0 { obs } else { &before[i - 1][..batch * l.fan_in] };
-            let out = &mut rest[0][..batch * l.fan_out];
-            // With LayerNorm, the hidden layer's ReLU comes after it (`finish_hidden`).
-            let relu = i + 1 < n_layers && !self.options.layer_norm;
-            if batch == 1 {
-                self.layer_forward_one(l, input, out, relu);
-            } else {
-                let mid = split_point(batch);
-                let (in_lo, in_hi) = input.split_at(mid * l.fan_in);
-                let (out_lo, out_hi) = out.split_at_mut(mid * l.fan_out);
-                split([(in_lo, out_lo), (in_hi, out_hi)], |(x, y)| self.layer_forward_rows(l, x, y, relu));
-            }
-            self.finish_hidden(i, out, &mut acts.norm);
-        }
-    }
-
-    /// [`Mlp::forward_cached`] of two networks of the same widths, each on its own batch of
-    /// `batch` rows: layer by layer, one part per network ([`crate::parallel::split`]), each
-    /// layer's whole batch in one product. Why: the DQN update's online pass over `s` and its
-    /// target pass over `s'` are independent, so on two cores each core runs one network's
-    /// layer with no operand packed twice and its activations left in its own cache; every
-    /// row's values are those of `forward_cached` (rows are independent).
-    pub fn forward_cached_pair(first: PairedForward<'_>, second: PairedForward<'_>, batch: usize) {
-        assert_eq!(first.net.sizes, second.net.sizes, "forward pair: the networks' widths differ");
-        if batch == 1 {
-            first.net.forward_cached(first.obs, batch, first.acts);
-            second.net.forward_cached(second.obs, batch, second.acts);
-            return;
-        }
-        assert_eq!(first.obs.len(), batch * first.net.sizes[0], "forward pair: first obs length");
-        assert_eq!(second.obs.len(), batch * second.net.sizes[0], "forward pair: second obs length");
-        first.acts.ensure(&first.net.sizes, batch);
-        second.acts.ensure(&second.net.sizes, batch);
-        let n_layers = first.net.layers.len();
-        for i in 0..n_layers {
-            let parts =
-                [(first.net, first.obs, &mut *first.acts), (second.net, second.obs, &mut *second.acts)];
-            split(parts, |(net, obs, acts)| {
-                let l = &net.layers[i];
-                let relu = i + 1 < n_layers && !net.options.layer_norm;
-                let (before, rest) = acts.outputs.split_at_mut(i);
-                let input: &[f32] = if i == 0 { obs } else { &before[i - 1][..batch * l.fan_in] };
-                let out = &mut rest[0][..batch * l.fan_out];
-                net.layer_forward_rows(l, input, out, relu);
-                net.finish_hidden(i, out, &mut acts.norm);
-            });
-        }
-    }
-
-    /// One observation (acting) through layer `l`: a matrix-vector product; sgemm's packing of
-    /// W would cost more than the product itself.
-    fn layer_forward_one(&self, l: &LayerLayout, input: &[f32], out: &mut [f32], relu: bool) {
-        let params = self.linear_params();
-        out.copy_from_slice(&params[l.bias_offset..l.bias_offset + l.fan_out]);
-        let weight = &params[l.weight_offset..l.bias_offset];
-        for (o, w_row) in out.iter_mut().zip(weight.chunks_exact(l.fan_in)) {
-            *o += dot(w_row, input);
-        }
-        if relu {
-            for x in out.iter_mut() {
-                *x = x.max(0.0);
-            }
-        }
-    }
-
-    /// Rows of a batch through layer `l` (`input` and `out` hold the same rows): bias, one GEMM,
-    /// then ReLU on hidden layers. Used for a batch (>1 row) even when given a single row, so a
-    /// row's values do not depend on where the batch was split.
-    fn layer_forward_rows(&self, l: &LayerLayout, input: &[f32], out: &mut [f32], relu: bool) {
-        let rows = out.len() / l.fan_out;
-        let params = self.linear_params();
-        let bias = &params[l.bias_offset..l.bias_offset + l.fan_out];
-        let weight = &params[l.weight_offset..l.bias_offset];
-        // out[b, o] = bias[o] + Σ_i input[b, i] · W[o, i]: B = Wᵀ as the strided view (1, fan_in).
-        let product = |beta: f32, out: &mut [f32]| {
-            gemm(
-                (rows, l.fan_in, l.fan_out),
-                input,
-                (l.fan_in, 1),
-                weight,
-                (1, l.fan_in),
-                beta,
-                out,
-                (l.fan_out, 1),
-            );
-        };
-        if l.fan_in <= SGEMM_K_BLOCK {
-            // One k-block: sgemm rounds `Σ + bias` once whether the bias is in C (β = 1) or
-            // added after (β = 0, C not read), so the bias joins the ReLU pass instead of a
-            // pass of its own: the same values, one write of the output fewer.
-            product(0.0, out);
-            for row in out.chunks_exact_mut(l.fan_out) {
-                for (x, &b) in row.iter_mut().zip(bias) {
-                    let y = *x + b;
-                    *x = if relu { y.max(0.0) } else { y };
-                }
-            }
-            return;
-        }
-        // Wider inputs take several k-blocks, each added to C in turn: the bias must be in C
-        // from the start for the values to stay the ones this network has always computed.
-        for row in out.chunks_exact_mut(l.fan_out) {
-            row.copy_from_slice(bias);
-        }
-        product(1.0, out);
-        if relu {
-            for x in out.iter_mut() {
-                *x = x.max(0.0);
-            }
-        }
-    }
-
-    /// Backward pass after [`Mlp::forward_cached`] on the same `obs`: `acts.delta` holds
-    /// d loss / d output (`batch × n_outputs`); writes d loss / d params into `grads`.
-    /// Per layer, two parts ([`crate::parallel::split`]): the layer's weight and bias gradient
-    /// (one product, every element's sum over the batch whole and in order), and `δ_prev` (one
-    /// product): about the same work for a square hidden layer, and neither packs the other's
-    /// operands. The first layer has no `δ_prev`: its weight gradient is split by output units.
-    pub fn backward(&self, obs: &[f32], batch: usize, acts: &mut Activations, grads: &mut [f32]) {
-        self.backward_with_input(obs, batch, acts, grads, None);
-    }
-
-    /// [`Mlp::backward`], and with `input_grad` also d loss / d input (`batch × sizes[0]`; a
-    /// pixel encoder in front of the MLP backpropagates it). The parameter gradient is the same.
-    pub fn backward_with_input(
-        &self,
-        obs: &[f32],
-        batch: usize,
-        acts: &mut Activations,
-        grads: &mut [f32],
-        input_grad: Option<&mut [f32]>,
-    ) {
-        assert_eq!(grads.len(), self.params.len(), "backward: grads length");
-        let Activations { outputs, delta, delta_prev, norm, .. } = acts;
-        for (i, l) in self.layers.iter().enumerate().rev() {
-            let input: &[f32] = if i == 0 { obs } else { &outputs[i - 1][..batch * l.fan_in] };
-            self.norm_backward(i, &mut delta[..batch * l.fan_out], norm, Some(&mut *grads));
-            let d = &delta[..batch * l.fan_out];
-            let (dw, db) =
-                grads[l.weight_offset..l.bias_offset + l.fan_out].split_at_mut(l.fan_in * l.fan_out);
-            if i == 0 {
-                let unit_mid = split_point(l.fan_out);
-                let (dw_lo, dw_hi) = dw.split_at_mut(unit_mid * l.fan_in);
-                let (db_lo, db_hi) = db.split_at_mut(unit_mid);
-                split([(0, dw_lo, db_lo), (unit_mid, dw_hi, db_hi)], |(first, dw, db)| {
-                    self.weight_gradient_units(l, d, input, first, dw, db);
-                });
-                if let Some(input_grad) = input_grad {
-                    assert_eq!(input_grad.len(), batch * l.fan_in, "backward: input gradient length");
-                    // The network's input has no ReLU in front of it.
-                    self.delta_through(l, d, input_grad, None);
-                }
-                break;
-            }
-            let dp = &mut delta_prev[..batch * l.fan_in];
-            split([BackwardPart::Weights(dw, db), BackwardPart::Delta(dp)], |part| match part {
-                BackwardPart::Weights(dw, db) => self.weight_gradient_units(l, d, input, 0, dw, db),
-                BackwardPart::Delta(dp) => self.delta_through(l, d, dp, Some(input)),
-            });
-            std::mem::swap(delta, delta_prev);
-        }
-        // Noisy layers: ∂σ = ∂(effective weight) ⊙ ε; ∂μ is the gradient just formed.
-        if !self.noise.is_empty() {
-            let (linear, rest) = grads.split_at_mut(self.sigma_offset);
-            for (l, f) in self.layers.iter().zip(&self.noise) {
-                let r = l.weight_offset..l.bias_offset + l.fan_out;
-                f.sigma_gradient(&linear[r.clone()], &mut rest[r]);
-            }
-        }
-    }
-
-    /// Weight and bias gradient of layer `l` for the output units `first..first + db.len()`:
-    /// `dW[o, i] = Σ_b δ[b, o] · input[b, i]` (into `dw`, those units' rows) and
-    /// `db[o] = Σ_b δ[b, o]`, each sum over the whole batch in batch order.
-    fn weight_gradient_units(
-        &self,
-        l: &LayerLayout,
-        d: &[f32],
-        input: &[f32],
-        first: usize,
-        dw: &mut [f32],
-        db: &mut [f32],
-    ) {
-        let (units, batch) = (db.len(), d.len() / l.fan_out);
-        // A = δᵀ (those units' columns of δ) as the strided view (1, fan_out).
-        gemm(
-            (units, batch, l.fan_in),
-            &d[first..],
-            (1, l.fan_out),
-            input,
-            (l.fan_in, 1),
-            0.0,
-            dw,
-            (l.fan_in, 1),
-        );
-        db.fill(0.0);
-        for row in d.chunks_exact(l.fan_out) {
-            for (g, &x) in db.iter_mut().zip(&row[first..]) {
-                *g += x;
-            }
-        }
-    }
-
-    /// `δ_prev[b, i] = Σ_o δ[b, o] · W[o, i]` for the rows of `d` (layer `l`'s output
-    /// gradient; `dp` the same rows), then, when `relu_input` (those rows of the layer's input,
-    /// the previous layer's ReLU output) is given, through that ReLU: the one home of this step
-    /// for [`Mlp::backward`] and [`Mlp::input_gradient`]. Rows are independent.
-    fn delta_through(&self, l: &LayerLayout, d: &[f32], dp: &mut [f32], relu_input: Option<&[f32]>) {
-        let rows = d.len() / l.fan_out;
-        let weight = &self.linear_params()[l.weight_offset..l.bias_offset];
-        gemm((rows, l.fan_out, l.fan_in), d, (l.fan_out, 1), weight, (l.fan_in, 1), 0.0, dp, (l.fan_in, 1));
-        if let Some(input) = relu_input {
-            // Unconditional store (a select, not a branch) so the mask vectorises; the same
-            // values as `if h <= 0 { g = 0 }`, 20% of an update when it was a branch.
-            for (g, &h) in dp.iter_mut().zip(input) {
-                *g = if h <= 0.0 { 0.0 } else { *g };
-            }
-        }
-    }
-
-    /// FLOPs of [`Mlp::input_gradient`]: one `δW` per layer (the first included).
-    pub fn input_gradient_flops(&self, batch: usize) -> u64 {
-        self.forward_flops(batch)
-    }
-
-    /// d loss / d input after [`Mlp::forward_cached`] on the same batch, with `acts`' output
-    /// gradient ([`Activations::output_grad_mut`]) holding d loss / d output: writes
-    /// `batch × sizes[0]` values into `input_grad`. No parameter gradient is formed (an actor
-    /// update needs ∂Q/∂a of the critic, not the critic's weight gradient), so it costs one
-    /// `δW` product per layer. Consumes the output gradient (the scratch buffers are reused).
-    pub fn input_gradient(&self, batch: usize, acts: &mut Activations, input_grad: &mut [f32]) {
-        assert_eq!(input_grad.len(), batch * self.sizes[0], "input_gradient: output length");
-        let Activations { outputs, delta, delta_prev, norm, .. } = acts;
-        for (i, l) in self.layers.iter().enumerate().rev() {
-            self.norm_backward(i, &mut delta[..batch * l.fan_out], norm, None);
-            let d = &delta[..batch * l.fan_out];
-            if i == 0 {
-                // The network's input has no ReLU in front of it.
-                self.delta_through(l, d, input_grad, None);
-                break;
-            }
-            let input = &outputs[i - 1][..batch * l.fan_in];
-            self.delta_through(l, d, &mut delta_prev[..batch * l.fan_in], Some(input));
-            std::mem::swap(delta, delta_prev);
-        }
-    }
-}
-
-/// Polyak averaging of a target's parameters toward the online ones:
-/// `θ⁻ ← τθ + (1 − τ)θ⁻` elementwise (DQN's `target.kind = "polyak"`, the actor-critics' τ).
-/// Elementwise, so it runs as two index ranges ([`crate::parallel::split`]).
-pub fn polyak_update(target: &mut [f32], online: &[f32], tau: f32) {
-    assert_eq!(target.len(), online.len(), "polyak: parameter count differs");
-    let mid = split_point(target.len());
-    let (t_lo, t_hi) = target.split_at_mut(mid);
-    let (o_lo, o_hi) = online.split_at(mid);
-    split([(t_lo, o_lo), (t_hi, o_hi)], |(target, online)| {
-        for (t, &o) in target.iter_mut().zip(online) {
-            *t = tau * o + (1.0 - tau) * *t;
-        }
-    });
-}
-
-/// One network's side of [`Mlp::forward_cached_pair`]: the network, its (scaled) input rows,
-/// and where its layers' outputs go.
-#[derive(Debug)]
-pub struct PairedForward<'a> {
-    /// The network.
-    pub net: &'a Mlp,
-    /// `batch × sizes[0]` input rows.
-    pub obs: &'a [f32],
-    /// Its activations (the last layer's output is the result).
-    pub acts: &'a mut Activations,
-}
-
-/// One of a hidden layer's two backward parts ([`Mlp::backward`]).
-enum BackwardPart<'a> {
-    /// Its weight and bias gradient.
-    Weights(&'a mut [f32], &'a mut [f32]),
-    /// The gradient at its input, through the previous layer's ReLU.
-    Delta(&'a mut [f32]),
-}
-
-/// Per-layer outputs and backward scratch for batches up to a capacity.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Activations {
-    capacity: usize,
-    outputs: Vec<Vec<f32>>,
-    delta: Vec<f32>,
-    delta_prev: Vec<f32>,
-    norm: NormCache,
-}
-
-/// What LayerNorm's backward pass needs per hidden layer: `x̂` and `1/σ` of every row (grown
-/// to the largest batch once; empty without LayerNorm).
-#[derive(Debug, Clone, Default, PartialEq)]
-struct NormCache {
-    normed: Vec<Vec<f32>>,
-    inv_std: Vec<Vec<f32>>,
-}
-
-impl NormCache {
-    fn rows(&mut self, layer: usize, rows: usize, width: usize) -> (&mut [f32], &mut [f32]) {
-        if self.normed.len() <= layer {
-            self.normed.resize(layer + 1, Vec::new());
-            self.inv_std.resize(layer + 1, Vec::new());
-        }
-        if self.normed[layer].len() < rows * width {
-            self.normed[layer].resize(rows * width, 0.0);
-            self.inv_std[layer].resize(rows, 0.0);
-        }
-        (&mut self.normed[layer][..rows * width], &mut self.inv_std[layer][..rows])
-    }
-}
-
-impl Activations {
-    /// Buffers for batches of up to `batch` rows of a net with layer widths `sizes`.
-    pub fn new(sizes: &[usize], batch: usize) -> Self {
-        let mut a = Self::default();
-        a.ensure(sizes, batch);
-        a
-    }
-
-    fn ensure(&mut self, sizes: &[usize], batch: usize) {
-        if batch <= self.capacity && self.outputs.len() + 1 == sizes.len() {
-            return;
-        }
-        let cap = batch.max(self.capacity);
-        let widest = sizes.iter().copied().max().unwrap_or(0);
-        self.outputs = sizes[1..].iter().map(|&w| vec![0.0; cap * w]).collect();
-        self.delta = vec![0.0; cap * widest];
-        self.delta_prev = vec![0.0; cap * widest];
-        self.capacity = cap;
-    }
-
-    /// Output of the last layer (row-major, `batch × n_outputs`, first `batch` rows valid).
-    pub fn output(&self) -> &[f32] {
-        self.outputs.last().map_or(&[], Vec::as_slice)
-    }
-
-    /// d loss / d output, to be filled before [`Mlp::backward`].
-    pub fn output_grad_mut(&mut self) -> &mut [f32] {
-        &mut self.delta
-    }
-}
 
 /// Construction parameters of an [`MlpQNetwork`].
 #[derive(Debug, Clone, PartialEq)]
@@ -738,7 +32,7 @@ pub struct MlpSpec {
     pub head: crate::config::HeadKind,
     /// The values' support (C51, HL-Gauss); `None`: scalar values.
     pub support: Option<crate::distributional::Support>,
-    /// Image observations: the convolutions in front of the MLP ([`crate::encoder`]); the
+    /// Image observations: the convolutions in front of the MLP ([`nn::encoder`]); the
     /// vector part is `obs_dim` minus the stacked image, and `input_scale` applies to it alone.
     pub encoder: Option<EncoderSpec>,
 }
@@ -785,7 +79,7 @@ pub struct MlpQNetwork {
     head: HeadSpec,
     head_bufs: HeadBuffers,
     /// Image observations: the encoder in front of the MLP, its optimizer and gradient, and
-    /// the MLP's input gradient it backpropagates (see [`crate::encoder`]).
+    /// the MLP's input gradient it backpropagates (see [`nn::encoder`]).
     encoder: Option<EncoderState>,
 }
 
@@ -851,7 +145,7 @@ impl MlpQNetwork {
                     vector,
                     e.image,
                     &e.layers,
-                    crate::seeding::derive_seed(seed, ENCODER_STREAM),
+                    nn::seed::derive_seed(seed, ENCODER_STREAM),
                 )?;
                 let n = net.params().len();
                 Some(EncoderState {
@@ -943,7 +237,7 @@ impl MlpQNetwork {
         obs: &[f32],
         actions: &[usize],
         targets: &[f32],
-        loss: crate::loss::Loss,
+        loss: nn::loss::Loss,
         td_errors: &mut [f32],
     ) -> (f32, f32, &[f32]) {
         self.batch_loss_and_gradient(&TdBatch::scalar(obs, actions, targets), loss, td_errors)
@@ -953,7 +247,7 @@ impl MlpQNetwork {
     pub fn batch_loss_and_gradient(
         &mut self,
         batch: &TdBatch<'_>,
-        loss: crate::loss::Loss,
+        loss: nn::loss::Loss,
         td_errors: &mut [f32],
     ) -> (f32, f32, &[f32]) {
         self.training_forward(batch.obs, batch.actions.len());
@@ -972,7 +266,7 @@ impl MlpQNetwork {
         match &mut self.encoder {
             None => self.mlp.backward(obs, batch, &mut self.acts, &mut self.grads),
             Some(e) => {
-                e.mlp_input_grad.resize(batch * self.mlp.sizes[0], 0.0);
+                e.mlp_input_grad.resize(batch * self.mlp.sizes()[0], 0.0);
                 let input_grad = Some(&mut e.mlp_input_grad[..]);
                 self.mlp.backward_with_input(obs, batch, &mut self.acts, &mut self.grads, input_grad);
                 e.net.backward(&e.mlp_input_grad, batch, &mut e.grads);
@@ -985,7 +279,7 @@ impl MlpQNetwork {
     fn loss_and_gradient_after_forward(
         &mut self,
         td: &TdBatch<'_>,
-        loss: crate::loss::Loss,
+        loss: nn::loss::Loss,
         td_errors: &mut [f32],
     ) -> (f32, f32, &[f32]) {
         let (obs, actions, targets) = (td.obs, td.actions, td.targets);
@@ -1002,7 +296,7 @@ impl MlpQNetwork {
         }
         if !self.head.is_plain() {
             self.head.forward(self.acts.output(), batch, &mut self.head_bufs);
-            let d_raw = &mut self.acts.delta[..batch * self.head.raw_width()];
+            let d_raw = &mut self.acts.output_grad_mut()[..batch * self.head.raw_width()];
             let (loss_sum, q_sum) = self.head.td_loss(&mut self.head_bufs, td, loss, td_errors, d_raw);
             self.backward(obs, batch);
             self.scaled = scaled;
@@ -1011,9 +305,8 @@ impl MlpQNetwork {
         let inv_batch = 1.0 / batch as f32;
         let mut loss_sum = 0.0f64;
         let mut q_sum = 0.0f64;
-        let Activations { outputs, delta, .. } = &mut self.acts;
-        let q = &outputs[outputs.len() - 1][..batch * n_actions];
-        let d = &mut delta[..batch * n_actions];
+        let (q, d) = self.acts.output_and_grad_mut();
+        let (q, d) = (&q[..batch * n_actions], &mut d[..batch * n_actions]);
         d.fill(0.0);
         for (b, ((&a, &y), err)) in actions.iter().zip(targets).zip(td_errors.iter_mut()).enumerate() {
             assert!(a < n_actions, "action {a} out of range");
@@ -1043,7 +336,7 @@ impl MlpQNetwork {
     /// The encoder's flat values of `tensors` (`None` and no tensors without an encoder).
     fn import_encoder(&self, tensors: &[NamedTensor], prefix: &str) -> Result<Option<Vec<f32>>, AgentError> {
         match &self.encoder {
-            Some(e) => e.net.import(tensors, prefix).map(Some),
+            Some(e) => Ok(e.net.import(tensors, prefix).map(Some)?),
             None if tensors.is_empty() => Ok(None),
             None => Err(AgentError::Metadata(format!(
                 "{} tensors beyond the MLP's (`{}`), and the network has no pixel encoder",
@@ -1102,7 +395,7 @@ fn gather(tensors: &[NamedTensor], n: usize) -> Vec<f32> {
 
 impl QNetwork for MlpQNetwork {
     fn obs_dim(&self) -> usize {
-        self.encoder().map_or(self.mlp.sizes[0], |e| e.obs_dim())
+        self.encoder().map_or(self.mlp.sizes()[0], |e| e.obs_dim())
     }
 
     fn n_actions(&self) -> usize {
@@ -1163,7 +456,7 @@ impl QNetwork for MlpQNetwork {
         }
         let scale = clip_coefficient(grad_norm, settings.max_grad_norm);
         self.adam.lr = settings.lr;
-        self.adam.step_split(&mut self.mlp.params, &mut self.grads, scale);
+        self.adam.step_split(self.mlp.params_mut(), &mut self.grads, scale);
         if let Some(e) = &mut self.encoder {
             e.adam.lr = settings.lr;
             e.adam.step_split(e.net.params_mut(), &mut e.grads, scale);
@@ -1190,7 +483,7 @@ impl QNetwork for MlpQNetwork {
     }
 
     fn copy_from(&mut self, other: &Self) {
-        // Two halves ([`crate::parallel::split`]): the pipelined loop copies the whole network
+        // Two halves ([`nn::parallel::split`]): the pipelined loop copies the whole network
         // for its collector every round (its noise too, so the collector acts as the learner).
         self.mlp.copy_state_from(&other.mlp);
         if let (Some(mine), Some(theirs)) = (&mut self.encoder, &other.encoder) {
@@ -1199,7 +492,7 @@ impl QNetwork for MlpQNetwork {
     }
 
     fn polyak_from(&mut self, other: &Self, tau: f32) {
-        polyak_update(&mut self.mlp.params, &other.mlp.params, tau);
+        polyak_update(self.mlp.params_mut(), other.mlp.params(), tau);
         if let (Some(mine), Some(theirs)) = (&mut self.encoder, &other.encoder) {
             polyak_update(mine.net.params_mut(), theirs.net.params(), tau);
         }
@@ -1207,7 +500,7 @@ impl QNetwork for MlpQNetwork {
     }
 
     fn parameters(&self) -> Vec<NamedTensor> {
-        let mut tensors = self.export(&self.mlp.params, "");
+        let mut tensors = self.export(self.mlp.params(), "");
         if let Some(e) = &self.encoder {
             tensors.extend(e.net.export(e.net.params(), ""));
         }
@@ -1218,8 +511,8 @@ impl QNetwork for MlpQNetwork {
         let (mlp, encoder) = tensors.split_at(self.mlp.tensor_layout().len().min(tensors.len()));
         self.check_tensors(mlp, "")?;
         let encoder = self.import_encoder(encoder, "")?;
-        let flat = gather(mlp, self.mlp.params.len());
-        self.mlp.params.copy_from_slice(&flat);
+        let flat = gather(mlp, self.mlp.params().len());
+        self.mlp.params_mut().copy_from_slice(&flat);
         if let (Some(e), Some(values)) = (&mut self.encoder, encoder) {
             e.net.params_mut().copy_from_slice(&values);
         }
@@ -1252,7 +545,7 @@ impl QNetwork for MlpQNetwork {
         let half = encoder.len() / 2;
         let enc_m = self.import_encoder(&encoder[..half], "adam_m/")?;
         let enc_v = self.import_encoder(&encoder[half..], "adam_v/")?;
-        let n = self.mlp.params.len();
+        let n = self.mlp.params().len();
         let (m, v) = (gather(&mlp[..layers], n), gather(&mlp[layers..], n));
         let mut ok = self.adam.set_state(step, &m, &v);
         if let (Some(e), Some(m), Some(v)) = (&mut self.encoder, enc_m, enc_v) {
@@ -1265,7 +558,9 @@ impl QNetwork for MlpQNetwork {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::loss::Loss;
+    use nn::loss::Loss;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
 
     /// Straightforward f64 forward pass (loops, no GEMM) of the same parameters.
     fn reference_q(mlp: &Mlp, params: &[f64], obs: &[f64]) -> Vec<f64> {
@@ -1370,8 +665,8 @@ mod tests {
         b.forward(&obs, 4, &mut qb);
         assert_eq!(qa, qb);
         let (mut ea, mut eb) = (vec![0.0; 4], vec![0.0; 4]);
-        let ga = a.loss_and_gradient(&pre, &actions, &targets, crate::loss::Loss::Huber, &mut ea).2.to_vec();
-        let gb = b.loss_and_gradient(&obs, &actions, &targets, crate::loss::Loss::Huber, &mut eb).2.to_vec();
+        let ga = a.loss_and_gradient(&pre, &actions, &targets, nn::loss::Loss::Huber, &mut ea).2.to_vec();
+        let gb = b.loss_and_gradient(&obs, &actions, &targets, nn::loss::Loss::Huber, &mut eb).2.to_vec();
         assert_eq!(ga, gb);
         assert_eq!(ea, eb);
     }
@@ -1538,7 +833,7 @@ mod tests {
             };
             let want = bits(&unpaired);
             assert_eq!(bits(&paired(&mut online.clone(), &mut target.clone())), want, "batch {batch}, alone");
-            let crew = crate::parallel::Crew::new();
+            let crew = nn::parallel::Crew::new();
             let got = std::thread::scope(|scope| {
                 let _release = crew.release_on_drop();
                 scope.spawn(|| crew.help());
@@ -1547,46 +842,6 @@ mod tests {
             assert_eq!(bits(&got), want, "batch {batch}, with a helper");
         }
     }
-    /// The bias added after the product (fan-in within one sgemm k-block) gives the bytes of
-    /// the bias placed in C first, as every layer computed it before: for hidden and output
-    /// layers, the published widths and odd ones.
-    #[test]
-    fn the_bias_after_the_product_is_the_bias_in_c() {
-        for (obs_dim, hidden, n_actions, rows) in [(21, vec![256, 256], 9, 256), (23, vec![255, 7], 1, 37)] {
-            let net = Mlp::new(obs_dim, &hidden, n_actions, 3);
-            let mut rng = ChaCha8Rng::seed_from_u64(8);
-            let mut x: Vec<f32> = (0..rows * obs_dim).map(|_| rng.random_range(-3.0..3.0)).collect();
-            for (i, l) in net.layers().iter().enumerate() {
-                let relu = i + 1 < net.layers().len();
-                let mut fused = vec![f32::NAN; rows * l.fan_out]; // β = 0 must not read C
-                net.layer_forward_rows(l, &x, &mut fused, relu);
-                let mut in_c: Vec<f32> = net.params[l.bias_offset..l.bias_offset + l.fan_out]
-                    .iter()
-                    .copied()
-                    .cycle()
-                    .take(rows * l.fan_out)
-                    .collect();
-                let weight = &net.params[l.weight_offset..l.bias_offset];
-                gemm(
-                    (rows, l.fan_in, l.fan_out),
-                    &x,
-                    (l.fan_in, 1),
-                    weight,
-                    (1, l.fan_in),
-                    1.0,
-                    &mut in_c,
-                    (l.fan_out, 1),
-                );
-                if relu {
-                    in_c.iter_mut().for_each(|v| *v = v.max(0.0));
-                }
-                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                assert_eq!(bits(&fused), bits(&in_c), "layer {i} of {hidden:?}");
-                x = fused;
-            }
-        }
-    }
-
     /// f64 reference of a network with LayerNorm, noisy layers (at their current noise), a
     /// dueling C51 head and importance weights: the weighted mean cross-entropy of a batch.
     fn reference_categorical_loss(net: &MlpQNetwork, params: &[f64], batch: &TdBatch<'_>) -> f64 {
@@ -1599,8 +854,8 @@ mod tests {
         for (b, &action) in batch.actions.iter().enumerate() {
             let mut x: Vec<f64> = batch.obs[b * d..(b + 1) * d].iter().map(|&v| f64::from(v)).collect();
             for (i, l) in mlp.layers().iter().enumerate() {
-                let f = &mlp.noise[i];
-                let sig = |off: usize| params[mlp.sigma_offset + off];
+                let f = &mlp.noise()[i];
+                let sig = |off: usize| params[mlp.sigma_offset() + off];
                 let mut z = vec![0.0; l.fan_out];
                 for (o, zo) in z.iter_mut().enumerate() {
                     let eo = f64::from(f.output[o]);
@@ -1612,10 +867,10 @@ mod tests {
                     *zo = acc;
                 }
                 if i + 1 < n {
-                    let g = mlp.norm_offsets[i];
+                    let g = mlp.norm_offsets()[i];
                     let m = z.iter().sum::<f64>() / z.len() as f64;
                     let v = z.iter().map(|t| (t - m).powi(2)).sum::<f64>() / z.len() as f64;
-                    let inv = 1.0 / (v + crate::layers::LAYER_NORM_EPS).sqrt();
+                    let inv = 1.0 / (v + nn::layers::LAYER_NORM_EPS).sqrt();
                     for (o, zo) in z.iter_mut().enumerate() {
                         let u = params[g + o] * (*zo - m) * inv + params[g + l.fan_out + o];
                         *zo = u.max(0.0);
@@ -1658,7 +913,7 @@ mod tests {
         net.resample_noise(9);
         // Gains and biases away from their 1 / 0 start, so their gradients are exercised.
         let mut rng = ChaCha8Rng::seed_from_u64(2);
-        for g in net.mlp.norm_offsets.clone() {
+        for g in net.mlp.norm_offsets().to_vec() {
             for p in &mut net.mlp.params_mut()[g..g + 12] {
                 *p += rng.random_range(-0.3..0.3);
             }
@@ -1681,7 +936,7 @@ mod tests {
         let params: Vec<f64> = net.mlp().params().iter().map(|&p| f64::from(p)).collect();
         let base = reference_categorical_loss(&net, &params, &batch);
         assert!((base - f64::from(value)).abs() < 1e-5, "loss {value} vs reference {base}");
-        let sigma_start = net.mlp.sigma_offset;
+        let sigma_start = net.mlp.sigma_offset();
         assert!(grads[sigma_start..].iter().any(|g| g.abs() > 1e-4), "σ gradients are formed");
         let (h, mut worst) = (1e-6, 0.0f64);
         for i in 0..params.len() {
@@ -1705,7 +960,7 @@ mod tests {
         };
         let (mut plain, mut noisy) = (MlpQNetwork::new(&plain_spec, 11), MlpQNetwork::new(&noisy_spec, 11));
         noisy.resample_noise(3);
-        assert!(noisy.mlp.noise.iter().all(|f| f.input.iter().all(|&e| e != 0.0)), "noise is drawn");
+        assert!(noisy.mlp.noise().iter().all(|f| f.input.iter().all(|&e| e != 0.0)), "noise is drawn");
         let (_, obs, actions, targets) = small_problem();
         // No clip: the global norm would include the σ gradients. One step: after it σ has
         // trained away from 0 (its gradient ∂W ⊙ ε is not 0).

@@ -147,7 +147,7 @@ fn norm_backward_group<const N: usize>(d: &mut [f32], gain: &[f32], normalized: 
 /// Fortunato et al.'s `f(x) = sign(x) √|x|` of a standard normal draw: one factor of the
 /// factorised noise.
 pub fn noise_factor<R: Rng>(rng: &mut R) -> f32 {
-    let x = crate::continuous::standard_normal(rng);
+    let x = crate::init::standard_normal(rng);
     x.signum() * x.abs().sqrt()
 }
 

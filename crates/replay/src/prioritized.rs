@@ -12,7 +12,7 @@
 //! then a pure function of its leaves, so a tree rebuilt from saved leaves has the same bits and
 //! a resumed run draws exactly what the uninterrupted run would have drawn.
 
-use crate::error::AgentError;
+use crate::error::ReplayError;
 use crate::replay::{Minibatch, ReplayBuffer};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -170,21 +170,21 @@ impl PrioritizedReplay {
     /// An empty sampler for a buffer of `capacity` slots with priority exponent `alpha` (0 =
     /// uniform) and priority offset `priority_eps` (so no transition's priority is 0).
     /// Errors name the config fields `replay.alpha` and `replay.priority_eps`.
-    pub fn new(capacity: usize, alpha: f64, priority_eps: f64) -> Result<Self, AgentError> {
+    pub fn new(capacity: usize, alpha: f64, priority_eps: f64) -> Result<Self, ReplayError> {
         if !(alpha.is_finite() && alpha >= 0.0) {
-            return Err(AgentError::config(
+            return Err(ReplayError::config(
                 "replay.alpha",
                 format!("must be a finite number ≥ 0, got {alpha}"),
             ));
         }
         if !(priority_eps.is_finite() && priority_eps > 0.0) {
-            return Err(AgentError::config(
+            return Err(ReplayError::config(
                 "replay.priority_eps",
                 format!("must be a finite number > 0, got {priority_eps}"),
             ));
         }
         if capacity == 0 {
-            return Err(AgentError::config("replay.capacity", "must be at least 1"));
+            return Err(ReplayError::config("replay.capacity", "must be at least 1"));
         }
         Ok(Self { tree: SumTree::new(capacity), max_priority: 1.0, seen: 0, alpha, priority_eps })
     }
@@ -292,9 +292,9 @@ impl PrioritizedReplay {
     /// row by row (a repeated index keeps its last row's), and raises the maximum priority to
     /// `p`. A mismatched length, an index outside the buffer or a TD error that is not finite is
     /// an error and changes nothing.
-    pub fn update_priorities(&mut self, indices: &[usize], td_errors: &[f32]) -> Result<(), AgentError> {
+    pub fn update_priorities(&mut self, indices: &[usize], td_errors: &[f32]) -> Result<(), ReplayError> {
         if indices.len() != td_errors.len() {
-            return Err(AgentError::shape("priority update td_errors", indices.len(), td_errors.len()));
+            return Err(ReplayError::shape("priority update td_errors", indices.len(), td_errors.len()));
         }
         let cap = self.tree.capacity();
         for (row, (&i, &delta)) in indices.iter().zip(td_errors).enumerate() {
@@ -307,7 +307,7 @@ impl PrioritizedReplay {
             } else {
                 continue;
             };
-            return Err(AgentError::PriorityUpdate { row, reason });
+            return Err(ReplayError::PriorityUpdate { row, reason });
         }
         for (&i, &delta) in indices.iter().zip(td_errors) {
             let p = self.priority(delta);
@@ -342,17 +342,17 @@ impl PrioritizedReplay {
     /// [`ReplayBuffer::from_snapshot`] (whose push count restarts at its `len`; the sampler's
     /// count is restored relative to it). `alpha` and `priority_eps` come from the run's config.
     /// A state that does not fit the buffer, or holds a negative or non-finite leaf, is a
-    /// [`AgentError::Metadata`] error.
+    /// [`ReplayError::Metadata`] error.
     pub fn from_state(
         alpha: f64,
         priority_eps: f64,
         replay: &ReplayBuffer,
         state: &PrioritizedState,
-    ) -> Result<Self, AgentError> {
+    ) -> Result<Self, ReplayError> {
         let mut per = Self::new(replay.capacity(), alpha, priority_eps)?;
         let len = replay.len();
         if state.leaf_bits.len() != 2 * len {
-            return Err(AgentError::Metadata(format!(
+            return Err(ReplayError::Metadata(format!(
                 "{LEAF_TENSOR}: {} words for {len} stored transitions (expected {})",
                 state.leaf_bits.len(),
                 2 * len
@@ -362,7 +362,7 @@ impl PrioritizedReplay {
         for (i, w) in state.leaf_bits.chunks_exact(2).enumerate() {
             let p = f64::from_bits(u64::from(w[0]) | (u64::from(w[1]) << 32));
             if !(p.is_finite() && p >= 0.0) {
-                return Err(AgentError::Metadata(format!(
+                return Err(ReplayError::Metadata(format!(
                     "{LEAF_TENSOR}: leaf {i} is {p}, not a finite number ≥ 0"
                 )));
             }
@@ -370,12 +370,12 @@ impl PrioritizedReplay {
         }
         let max_priority = f64::from_bits(state.meta.max_priority_bits);
         if !(max_priority.is_finite() && max_priority >= 1.0) {
-            return Err(AgentError::Metadata(format!(
+            return Err(ReplayError::Metadata(format!(
                 "prioritized replay: max priority {max_priority} is not a finite number ≥ 1"
             )));
         }
         if state.meta.pending > len as u64 {
-            return Err(AgentError::Metadata(format!(
+            return Err(ReplayError::Metadata(format!(
                 "prioritized replay: {} unsynced pushes but {len} stored transitions",
                 state.meta.pending
             )));
@@ -390,7 +390,7 @@ impl PrioritizedReplay {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::checkpoint::{TensorReader, TensorWriter};
+    use nn::tensors::{TensorReader, TensorWriter};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
@@ -595,15 +595,15 @@ mod tests {
             per.update_priorities(&[2], &[f32::INFINITY]),
         ];
         for (e, row) in bad.into_iter().zip([1, 1, 0]) {
-            assert!(matches!(e, Err(AgentError::PriorityUpdate { row: r, .. }) if r == row), "row {row}");
+            assert!(matches!(e, Err(ReplayError::PriorityUpdate { row: r, .. }) if r == row), "row {row}");
         }
-        assert!(matches!(per.update_priorities(&[0, 1], &[1.0]), Err(AgentError::Shape { .. })));
+        assert!(matches!(per.update_priorities(&[0, 1], &[1.0]), Err(ReplayError::Shape { .. })));
         assert_eq!(per, before);
         for (a, e, field) in
             [(-1.0, 0.1, "replay.alpha"), (f64::NAN, 0.1, "replay.alpha"), (0.6, 0.0, "replay.priority_eps")]
         {
             let err = PrioritizedReplay::new(4, a, e).unwrap_err();
-            assert!(matches!(&err, AgentError::InvalidConfig { field: f, .. } if f == field), "{err}");
+            assert!(matches!(&err, ReplayError::InvalidConfig { field: f, .. } if f == field), "{err}");
         }
     }
 
@@ -688,7 +688,7 @@ mod tests {
             [(short, "words"), (nan, "leaf 3"), (pending, "unsynced"), (low_max, "max priority")]
         {
             let err = PrioritizedReplay::from_state(0.6, 1e-3, &replay, &bad).unwrap_err();
-            assert!(matches!(&err, AgentError::Metadata(m) if m.contains(what)), "{err}");
+            assert!(matches!(&err, ReplayError::Metadata(m) if m.contains(what)), "{err}");
         }
     }
 }
