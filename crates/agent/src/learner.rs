@@ -14,18 +14,48 @@
 //! run's bytes stay a function of config and seed; an [`Learner::Acting`] synced from the
 //! learner acts exactly as the learner would.
 
-use crate::checkpoint::{TensorReader, TensorWriter};
-use crate::config::Collector;
-use crate::continuous::{ContinuousReplay, check_action};
 use crate::error::AgentError;
 use gym::{ActionRef, ImageShape, ObsLayout};
+use nn::tensors::{TensorReader, TensorWriter};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
+use replay::continuous::{ContinuousReplay, check_action};
 use replay::frames::FrameSnapshot;
 use replay::prioritized::PrioritizedMeta;
 use replay::replay::{ReplayBuffer, ReplaySnapshot, TAG_LEN, Tag};
 use serde::{Deserialize, Serialize};
 use std::fmt::Debug;
+
+/// How the training loop schedules collection against learning (the `collector` key).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Collector {
+    /// One thread: each round's `train_freq` environment steps, then its gradient steps, each
+    /// round acting with the parameters of every update before it.
+    #[default]
+    Sequential,
+    /// Two threads: round r's gradient steps run while round r + 1's environment steps are
+    /// collected, acting with the parameters from before round r's updates (one round of policy
+    /// lag); the new transitions enter replay after both finish, so round r's updates sample
+    /// exactly what the sequential loop's would. Same config and seed → same bytes, whatever
+    /// the thread timing.
+    Pipelined,
+}
+
+impl Collector {
+    /// `true` for the default.
+    pub fn is_sequential(&self) -> bool {
+        *self == Collector::Sequential
+    }
+}
+
+/// `MemAvailable` of `/proc/meminfo` in bytes (Linux); `None` where it cannot be read.
+pub fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    kib.checked_mul(1024)
+}
 
 /// What the loop reads of a config.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,46 +1,48 @@
-//! DQN for any [`gym::Env`]: a hand-written MLP Q-network, replay, learner, trainer,
-//! checkpoints and benches.
+//! Value-based learners for any [`gym::Env`]: the learner trait and the one training loop, the
+//! Q-networks, DQN with its stabilizers and the actor-critics, checkpoints and benches.
 //!
-//! Why a crate of its own, depending only on `gym`: the learner is tested on small MDPs whose
-//! true Q is known, and the same code then trains push-v1; nothing here knows about MuJoCo.
+//! Why a crate of its own, depending only on `gym`, `nn` and `replay`: every learner is tested
+//! on small MDPs whose true Q is known, and the same code then trains push-v1; nothing here
+//! knows about MuJoCo.
 //!
-//! Entry points: [`DqnConfig`] (TOML), [`Trainer`] (the one loop and resume, over any
-//! [`Learner`]: DQN, or the actor-critics of [`continuous`]), [`checkpoint`] (network files),
-//! [`GreedyPolicy`] (evaluation), [`Dqn::audit`] (per-transition TD detail) and [`bench`]
-//! (update timing and the GEMM floor).
+//! The files import one way: [`learner`] (the seam: [`Learner`], [`LearnerConfig`],
+//! [`ActionKind`]) ← [`trainer`] (the one loop, [`Trainer`], which knows no concrete learner) ←
+//! the learners, each a module: [`dqn`] and [`actor_critic`]; [`nets`] holds the Q-networks they
+//! build on; [`registry`] is the list of learners, the one place that names them all.
 
-pub mod bellman;
-pub mod bench;
-pub mod checkpoint;
+pub mod actor_critic;
 pub mod conditions;
-pub mod config;
-pub mod continuous;
-pub mod distributional;
 pub mod dqn;
 pub mod error;
-pub mod head;
 pub mod learner;
 pub mod nets;
-pub mod qnet;
 pub mod seeding;
 pub mod trainer;
 
 /// The network toolkit's and the replay crate's modules, at the paths they had in this crate.
 pub use ::nn::{adam, conv, encoder, layers, loss, parallel};
 pub use ::replay::{frames, prioritized, replay};
+/// `actor_critic` under the name it had (it names an action space, not a family of learners).
+pub use actor_critic as continuous;
+/// The DQN's and the networks' modules, at the paths they had before the learners had modules.
+pub use dqn::{bellman, bench, checkpoint, config};
+pub use nets::{distributional, head, qnet};
 
+pub use actor_critic::{ActorCritic, ContinuousConfig, ContinuousTrainer};
 pub use conditions::{Always, ConditionSchedule, DrawnCondition, TrainingCondition};
-pub use config::{Collector, DqnConfig, ExplorationConfig, ReplayConfig, ReplayKind, TargetConfig};
-pub use continuous::{ActorCritic, ContinuousConfig, ContinuousTrainer};
-pub use dqn::{Dqn, GreedyPolicy, TransitionAudit, TransitionBatch, UpdateStats, UpdateView};
+pub use config::{ExplorationConfig, ReplayConfig, ReplayKind, TargetConfig};
+pub use dqn::{
+    Dqn, DqnConfig, DqnTrainer, GreedyPolicy, TransitionAudit, TransitionBatch, UpdateStats, UpdateView,
+};
 pub use error::AgentError;
-pub use learner::{ActionKind, Learner, LearnerConfig};
-pub use loss::Loss;
+pub use learner::{ActionKind, Collector, Learner, LearnerConfig};
 pub use nets::mlp::MlpQNetwork;
+pub use nn::Loss;
+pub use qnet::QNetwork;
+pub use trainer::{EpisodeSummary, Progress, TrainEvent, Trainer};
+
 /// The MLP trunk and the Q-network over it, at the path they had in this crate.
 pub mod mlp {
     pub use crate::nets::mlp::*;
     pub use nn::mlp::*;
 }
-pub use qnet::QNetwork;
-pub use trainer::{EpisodeSummary, Progress, TrainEvent, Trainer};

@@ -30,27 +30,22 @@
 //! the config (TOML) and the episode's actions are the JSON value of the single `pushbench`
 //! metadata key.
 
-use crate::checkpoint::{TensorReader, TensorWriter};
 use crate::conditions::ConditionSchedule;
-use crate::config::Collector;
-use crate::dqn::{Dqn, GreedyPolicy};
 use crate::error::AgentError;
 use crate::learner::{
-    Action, ActionKind, ActionSize, Learner, LearnerConfig, LearnerState, LoggedActions, LoopSettings,
-    Replay, StoredStep,
+    Action, ActionKind, ActionSize, Collector, Learner, LearnerConfig, LearnerState, LoggedActions,
+    LoopSettings, Replay, StoredStep,
 };
 use crate::seeding::{
     RngState, STREAM_EXPLORE, STREAM_INIT, STREAM_REPLAY, derive_seed, episode_seed, stream_rng,
 };
 use nn::parallel::{Backoff, Crew, SetOnDrop};
+use nn::tensors::{TensorReader, TensorWriter};
 use rand_chacha::ChaCha8Rng;
 use replay::prioritized::PrioritizedMeta;
 use serde::{Deserialize, Serialize};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-
-/// Format tag of DQN trainer-state files.
-pub const TRAINER_STATE_FORMAT: &str = "pushbench-dqn-trainer-state-v1";
 
 /// A finished training episode, with the info of the step that ended it (`I`: the env's
 /// [`gym::Env::Info`]; push-v1's says how the task ended it, success or otherwise).
@@ -76,7 +71,7 @@ pub struct EpisodeSummary<I = ()> {
 
 /// What [`Trainer::run_until`] reports to its callback as it goes.
 #[derive(Debug)]
-pub enum TrainEvent<'a, L: Learner + 'a = Dqn, I = ()> {
+pub enum TrainEvent<'a, L: Learner + 'a, I = ()> {
     /// An episode ended.
     EpisodeEnd(EpisodeSummary<I>),
     /// A gradient step was done.
@@ -118,7 +113,7 @@ struct EpisodeInProgress<S: ActionKind> {
 
 /// Training state and loop of learner `L` (DQN by default).
 #[derive(Debug, Clone)]
-pub struct Trainer<L: Learner = Dqn> {
+pub struct Trainer<L: Learner> {
     config: L::Config,
     seed: u64,
     learner: L,
@@ -296,7 +291,7 @@ impl<L: Learner> Trainer<L> {
 
     /// [`Trainer::from_state_bytes`] from a file.
     pub fn load_state(path: impl AsRef<std::path::Path>) -> Result<Self, AgentError> {
-        Self::from_state_bytes(&crate::checkpoint::read_file(path)?)
+        Self::from_state_bytes(&read_file(path)?)
     }
 
     /// Starts `n` threads (for each [`Trainer::run_until`] call) that only take parts of the
@@ -718,30 +713,20 @@ impl<L: Learner> Trainer<L> {
 
     /// [`Trainer::state_bytes`] into a file.
     pub fn save_state(&self, path: impl AsRef<std::path::Path>) -> Result<(), AgentError> {
-        crate::checkpoint::write_file(path, &self.state_bytes()?)
+        write_file(path, &self.state_bytes()?)
     }
 }
 
-impl Trainer<Dqn> {
-    /// The learner.
-    pub fn dqn(&self) -> &Dqn {
-        &self.learner
-    }
+/// Writes `bytes` to `path` with `rundir::write_atomic` (a temporary file beside it, synced,
+/// renamed into place): a save cut short leaves the previous file, never half of a new one.
+pub fn write_file(path: impl AsRef<std::path::Path>, bytes: &[u8]) -> Result<(), AgentError> {
+    Ok(rundir::write_atomic(path.as_ref(), bytes)?)
+}
 
-    /// The learner, mutable (tests and audits).
-    pub fn dqn_mut(&mut self) -> &mut Dqn {
-        &mut self.learner
-    }
-
-    /// ε that the next ε-greedy step uses.
-    pub fn epsilon(&self) -> f64 {
-        self.config.epsilon_at(self.env_steps)
-    }
-
-    /// A greedy policy over a copy of the current online network (for evaluation).
-    pub fn greedy_policy(&self) -> GreedyPolicy {
-        self.learner.greedy_policy()
-    }
+/// Reads `path`, with the path in the error.
+pub fn read_file(path: impl AsRef<std::path::Path>) -> Result<Vec<u8>, AgentError> {
+    let path = path.as_ref();
+    std::fs::read(path).map_err(|source| AgentError::Io { path: path.display().to_string(), source })
 }
 
 impl<S: ActionKind> EpisodeInProgress<S> {

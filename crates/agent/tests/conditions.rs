@@ -6,7 +6,7 @@ mod common;
 use std::sync::{Arc, Mutex};
 
 use agent::conditions::{TrainingCondition, draw};
-use agent::{AgentError, ConditionSchedule, DqnConfig, ExplorationConfig, Trainer};
+use agent::{AgentError, ConditionSchedule, DqnConfig, DqnTrainer, ExplorationConfig};
 use common::{Chain, TestEnvError};
 use gym::{Env, Step};
 
@@ -85,7 +85,7 @@ fn schedule(c: &DqnConfig, seed: u64) -> Drawn {
 }
 
 /// Each replay row's condition tag is the one drawn for its episode.
-fn assert_replay_tags_match(t: &Trainer, s: &Drawn) {
+fn assert_replay_tags_match(t: &DqnTrainer, s: &Drawn) {
     let r = t.replay();
     assert!(r.len() > 100);
     for i in 0..r.len() {
@@ -101,7 +101,7 @@ fn episode_conditions_do_not_depend_on_episode_lengths() {
     let mut seen = Vec::new();
     for time_limit in [9, 3] {
         let (mut e, resets) = env(time_limit);
-        let mut t = Trainer::for_env(&c, &e, 9).unwrap();
+        let mut t = DqnTrainer::for_env(&c, &e, 9).unwrap();
         t.run_until_scheduled(&mut e, &s, TOTAL, |_| {}).unwrap();
         let resets = resets.lock().unwrap().clone();
         for (i, got) in resets.iter().enumerate() {
@@ -121,11 +121,11 @@ fn resume_keeps_each_episodes_condition_and_the_bytes() {
     let c = config();
     let s = schedule(&c, 4);
     let (mut e, straight_resets) = env(9);
-    let mut straight = Trainer::for_env(&c, &e, 4).unwrap();
+    let mut straight = DqnTrainer::for_env(&c, &e, 4).unwrap();
     straight.run_until_scheduled(&mut e, &s, TOTAL, |_| {}).unwrap();
 
     let (mut e, first_resets) = env(9);
-    let mut first = Trainer::for_env(&c, &e, 4).unwrap();
+    let mut first = DqnTrainer::for_env(&c, &e, 4).unwrap();
     let mut k = 1111;
     first.run_until_scheduled(&mut e, &s, k, |_| {}).unwrap();
     while first.episode_steps() < 2 {
@@ -135,7 +135,7 @@ fn resume_keeps_each_episodes_condition_and_the_bytes() {
     let in_progress = first.progress().episodes;
     let saved = first.state_bytes().unwrap();
     let (mut e2, resumed_resets) = env(9);
-    let mut resumed = <Trainer>::from_state_bytes(&saved).unwrap();
+    let mut resumed = <DqnTrainer>::from_state_bytes(&saved).unwrap();
     resumed.run_until_scheduled(&mut e2, &s, TOTAL, |_| {}).unwrap();
     assert_eq!(resumed.state_bytes().unwrap(), straight.state_bytes().unwrap(), "resume changed the bytes");
     assert_replay_tags_match(&resumed, &s);
@@ -155,7 +155,7 @@ fn resume_keeps_each_episodes_condition_and_the_bytes() {
         }
     }
     let (mut e3, _) = env(9);
-    let mut other = Trainer::for_env(&c, &e3, 4).unwrap();
+    let mut other = DqnTrainer::for_env(&c, &e3, 4).unwrap();
     other.run_until_scheduled(&mut e3, &AllC, TOTAL, |_| {}).unwrap();
     assert_ne!(other.state_bytes().unwrap(), straight.state_bytes().unwrap());
 }

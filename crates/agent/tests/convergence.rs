@@ -2,7 +2,7 @@
 mod common;
 
 use agent::config::ValueKind;
-use agent::{Collector, DqnConfig, ExplorationConfig, Loss, QNetwork, TargetConfig, Trainer};
+use agent::{Collector, DqnConfig, DqnTrainer, ExplorationConfig, Loss, QNetwork, TargetConfig};
 use common::Chain;
 
 /// Trains the chain below with `collector`; returns the worst |Q − Q*|, the table of values
@@ -32,7 +32,7 @@ fn fit_chain_with(
         ..DqnConfig::default()
     });
     let mut env = Chain::new(5, 12);
-    let mut trainer = Trainer::for_env(&config, &env, 7).unwrap();
+    let mut trainer = DqnTrainer::for_env(&config, &env, 7).unwrap();
     let mut episodes = 0;
     let progress = trainer
         .run_until(&mut env, &(), u64::MAX, |e| {

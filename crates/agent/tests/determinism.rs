@@ -3,7 +3,7 @@
 mod common;
 
 use agent::config::ValueKind;
-use agent::{DqnConfig, ExplorationConfig, QNetwork, TargetConfig, Trainer};
+use agent::{DqnConfig, DqnTrainer, ExplorationConfig, QNetwork, TargetConfig};
 use common::Chain;
 
 const TOTAL: u64 = 3000;
@@ -63,7 +63,7 @@ fn configs() -> Vec<DqnConfig> {
 fn lr_schedule_reaches_the_optimizer() {
     let weights = |config: &DqnConfig| {
         let mut env = Chain::new(6, 9);
-        let mut t = Trainer::for_env(config, &env, 5).unwrap();
+        let mut t = DqnTrainer::for_env(config, &env, 5).unwrap();
         t.run_until(&mut env, &(), TOTAL, |_| {}).unwrap();
         t.dqn().online().parameters()
     };
@@ -75,13 +75,13 @@ fn lr_schedule_reaches_the_optimizer() {
 
 fn straight(config: &DqnConfig, seed: u64) -> (Vec<u8>, Vec<u8>) {
     let mut env = Chain::new(6, 9);
-    let mut t = Trainer::for_env(config, &env, seed).unwrap();
+    let mut t = DqnTrainer::for_env(config, &env, seed).unwrap();
     t.run_until(&mut env, &(), TOTAL, |_| {}).unwrap();
     (t.checkpoint_bytes().unwrap(), t.state_bytes().unwrap())
 }
 
 /// Runs to `from` steps, then one step at a time until at least 2 steps into an episode.
-fn run_into_an_episode(t: &mut Trainer, env: &mut Chain, from: u64) -> u64 {
+fn run_into_an_episode(t: &mut DqnTrainer, env: &mut Chain, from: u64) -> u64 {
     let mut k = from;
     t.run_until(env, &(), k, |_| {}).unwrap();
     while t.episode_steps() < 2 {
@@ -112,13 +112,13 @@ fn resume_from_saved_state_is_byte_identical() {
     for config in configs() {
         let (want_ckpt, want_state) = straight(&config, 5);
         let mut env = Chain::new(6, 9);
-        let mut first = Trainer::for_env(&config, &env, 5).unwrap();
+        let mut first = DqnTrainer::for_env(&config, &env, 5).unwrap();
         let k = run_into_an_episode(&mut first, &mut env, 1237);
         assert!(first.episode_steps() >= 2 && k < 1300, "the interruption falls inside an episode");
         let saved = first.state_bytes().unwrap();
         drop(first);
         let mut fresh_env = Chain::new(6, 9);
-        let mut resumed = <Trainer>::from_state_bytes(&saved).unwrap();
+        let mut resumed = <DqnTrainer>::from_state_bytes(&saved).unwrap();
         assert_eq!(resumed.state_bytes().unwrap(), saved, "load → save is the identity");
         resumed.run_until(&mut fresh_env, &(), 2000, |_| {}).unwrap();
         // Save and resume a second time, through a file.
@@ -128,7 +128,7 @@ fn resume_from_saved_state_is_byte_identical() {
             config.n_step
         ));
         resumed.save_state(&path).unwrap();
-        let mut again = <Trainer>::load_state(&path).unwrap();
+        let mut again = <DqnTrainer>::load_state(&path).unwrap();
         std::fs::remove_file(&path).unwrap();
         let progress = again.run_until(&mut Chain::new(6, 9), &(), u64::MAX, |_| {}).unwrap();
         assert!(progress.finished);
@@ -142,9 +142,9 @@ fn resume_from_saved_state_is_byte_identical() {
 fn resume_on_a_different_env_is_an_error() {
     let config = &configs()[0];
     let mut env = Chain::new(6, 9);
-    let mut t = Trainer::for_env(config, &env, 5).unwrap();
+    let mut t = DqnTrainer::for_env(config, &env, 5).unwrap();
     run_into_an_episode(&mut t, &mut env, 1237);
-    let mut resumed = <Trainer>::from_state_bytes(&t.state_bytes().unwrap()).unwrap();
+    let mut resumed = <DqnTrainer>::from_state_bytes(&t.state_bytes().unwrap()).unwrap();
     // Same sizes, but episodes end after 2 steps: the replayed episode cannot be reproduced.
     let err = resumed.run_until(&mut Chain::new(6, 2), &(), 2000, |_| {}).unwrap_err();
     assert!(matches!(err, agent::AgentError::EnvReplayMismatch { .. }), "{err}");
@@ -157,7 +157,7 @@ fn resume_on_a_different_env_is_an_error() {
 fn effective_config_merges_only_configs_that_train_the_same_weights() {
     let weights = |config: &DqnConfig| {
         let mut env = Chain::new(6, 9);
-        let mut t = Trainer::for_env(config, &env, 3).unwrap();
+        let mut t = DqnTrainer::for_env(config, &env, 3).unwrap();
         t.run_until(&mut env, &(), TOTAL, |_| {}).unwrap();
         t.dqn().online().parameters()
     };

@@ -1,7 +1,7 @@
 //! Maximisation bias: the plain max bootstrap overestimates, double-Q much less.
 mod common;
 
-use agent::{DqnConfig, Loss, TargetConfig, Trainer, TransitionBatch};
+use agent::{DqnConfig, DqnTrainer, Loss, TargetConfig, TransitionBatch};
 use common::MaxBias;
 
 /// Mean over the last two thirds of training of (B(s'=B) for the A → B transition, mean_a Q(A, a)).
@@ -22,7 +22,7 @@ fn measure(double_q: bool, seed: u64) -> (f64, f64) {
         ..DqnConfig::default()
     };
     let mut env = MaxBias::new(n_actions, 1.0);
-    let mut trainer = Trainer::for_env(&config, &env, seed).unwrap();
+    let mut trainer = DqnTrainer::for_env(&config, &env, seed).unwrap();
     let (mut boot, mut q_a, mut n) = (0.0, 0.0, 0.0);
     for k in 1..=60 {
         trainer.run_until(&mut env, &(), k * 100, |_| {}).unwrap();

@@ -7,7 +7,7 @@ mod common;
 
 use agent::parallel::Crew;
 use agent::replay::ReplayBuffer;
-use agent::{Collector, Dqn, DqnConfig, ExplorationConfig, QNetwork, TargetConfig, Trainer};
+use agent::{Collector, Dqn, DqnConfig, DqnTrainer, ExplorationConfig, QNetwork, TargetConfig};
 use common::Chain;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -126,7 +126,7 @@ fn an_update_split_across_threads_is_bit_identical() {
 
 fn trained_state(config: &DqnConfig, helpers: usize) -> Vec<u8> {
     let mut env = Chain::new(6, 9);
-    let mut t = Trainer::for_env(config, &env, 5).unwrap();
+    let mut t = DqnTrainer::for_env(config, &env, 5).unwrap();
     t.set_update_helpers(helpers);
     // In chunks, as the CLI runs it (each call leads its own crew).
     for limit in [333, 800, u64::MAX] {
@@ -218,7 +218,7 @@ fn collector_failures_reach_the_caller() {
     let config = config(Collector::Pipelined, TargetConfig::Hard { period: 50 }, false);
     for panic in [false, true] {
         let mut env = Failing { chain: Chain::new(6, 9), steps: 0, fail_at: 700, panic };
-        let mut t = Trainer::for_env(&config, &env, 5).unwrap();
+        let mut t = DqnTrainer::for_env(&config, &env, 5).unwrap();
         t.set_update_helpers(1);
         let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             t.run_until(&mut env, &(), u64::MAX, |_| {}).map(|p| p.env_steps)

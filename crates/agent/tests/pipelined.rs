@@ -10,7 +10,7 @@ mod common;
 use agent::qnet::argmax;
 use agent::replay::ReplayBuffer;
 use agent::seeding::{STREAM_EXPLORE, STREAM_INIT, STREAM_REPLAY, derive_seed, episode_seed, stream_rng};
-use agent::{Collector, Dqn, DqnConfig, ExplorationConfig, QNetwork, TargetConfig, Trainer};
+use agent::{Collector, Dqn, DqnConfig, DqnTrainer, ExplorationConfig, QNetwork, TargetConfig};
 use common::Chain;
 use gym::Env;
 use rand::Rng;
@@ -100,11 +100,11 @@ fn reference(config: &DqnConfig, lag: bool) -> Vec<agent::qnet::NamedTensor> {
 
 fn trained(config: &DqnConfig, chunks: &[u64]) -> Vec<agent::qnet::NamedTensor> {
     let mut env = Chain::new(6, 9);
-    let mut t = Trainer::for_env(config, &env, SEED).unwrap();
+    let mut t = DqnTrainer::for_env(config, &env, SEED).unwrap();
     for &k in chunks {
         t.run_until(&mut env, &(), k, |_| {}).unwrap();
         // Through the saved state at every chunk boundary (pending updates included).
-        t = Trainer::from_state_bytes(&t.state_bytes().unwrap()).unwrap();
+        t = DqnTrainer::from_state_bytes(&t.state_bytes().unwrap()).unwrap();
         env = Chain::new(6, 9);
     }
     assert!(t.run_until(&mut env, &(), u64::MAX, |_| {}).unwrap().finished);
@@ -167,7 +167,7 @@ fn episode_ends_carry_their_last_steps_info() {
         let cfg = config(collector);
         let mut env = Stamped { chain: Chain::new(6, 9), t: 0 };
         let (d, n) = (env.obs_dim(), env.action_space().size());
-        let mut trainer = Trainer::new(&cfg, d, n, SEED).unwrap();
+        let mut trainer = DqnTrainer::new(&cfg, d, n, SEED).unwrap();
         let mut ends = Vec::new();
         trainer
             .run_until(&mut env, &(), u64::MAX, |ev| {

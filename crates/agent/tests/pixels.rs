@@ -6,7 +6,7 @@ mod common;
 
 use agent::config::{Observation, PixelSettings};
 use agent::encoder::ConvLayer;
-use agent::{DqnConfig, ExplorationConfig, QNetwork, TargetConfig, Trainer};
+use agent::{DqnConfig, DqnTrainer, ExplorationConfig, QNetwork, TargetConfig};
 use common::ImageChain;
 
 const N: usize = 6;
@@ -40,7 +40,7 @@ fn config(total: u64, random_shift: usize) -> DqnConfig {
 fn the_pixel_network_learns_a_chain_it_can_only_see() {
     let config = config(4000, 0);
     let mut env = ImageChain::new(N, 12, 2);
-    let mut trainer = Trainer::for_env(&config, &env, 3).unwrap();
+    let mut trainer = DqnTrainer::for_env(&config, &env, 3).unwrap();
     trainer.run_until(&mut env, &(), u64::MAX, |_| {}).unwrap();
     let net = trainer.dqn_mut().online_mut();
     let mut q = [0.0f32; 2];
@@ -64,22 +64,22 @@ fn a_resumed_pixel_run_equals_a_straight_one_byte_for_byte() {
     let config = config(1200, 1);
     let straight = {
         let mut env = ImageChain::new(N, 12, 2);
-        let mut t = Trainer::for_env(&config, &env, 8).unwrap();
+        let mut t = DqnTrainer::for_env(&config, &env, 8).unwrap();
         t.run_until(&mut env, &(), u64::MAX, |_| {}).unwrap();
         (t.checkpoint_bytes().unwrap(), t.state_bytes().unwrap())
     };
     let mut env = ImageChain::new(N, 12, 2);
-    let mut first = Trainer::for_env(&config, &env, 8).unwrap();
+    let mut first = DqnTrainer::for_env(&config, &env, 8).unwrap();
     first.run_until(&mut env, &(), 777, |_| {}).unwrap();
     let state = first.state_bytes().unwrap();
-    let mut resumed = Trainer::from_state_bytes(&state).unwrap();
+    let mut resumed = DqnTrainer::from_state_bytes(&state).unwrap();
     let mut env = ImageChain::new(N, 12, 2);
     resumed.run_until(&mut env, &(), u64::MAX, |_| {}).unwrap();
     assert_eq!(resumed.checkpoint_bytes().unwrap(), straight.0, "checkpoint");
     assert_eq!(resumed.state_bytes().unwrap(), straight.1, "trainer state, replay frames included");
     // The shift is drawn: without it the same seed trains other weights.
     let mut env = ImageChain::new(N, 12, 2);
-    let mut unshifted = Trainer::for_env(&self::config(1200, 0), &env, 8).unwrap();
+    let mut unshifted = DqnTrainer::for_env(&self::config(1200, 0), &env, 8).unwrap();
     unshifted.run_until(&mut env, &(), u64::MAX, |_| {}).unwrap();
     assert_ne!(unshifted.dqn().online().parameters(), resumed.dqn().online().parameters());
 }
@@ -88,12 +88,12 @@ fn a_resumed_pixel_run_equals_a_straight_one_byte_for_byte() {
 fn observation_modes_must_match_the_environment() {
     let env = ImageChain::new(N, 12, 2);
     let state = DqnConfig { total_timesteps: 100, ..DqnConfig::default() };
-    let mut t = Trainer::for_env(&state, &env, 0).unwrap();
+    let mut t = DqnTrainer::for_env(&state, &env, 0).unwrap();
     let err = t.run_until(&mut ImageChain::new(N, 12, 2), &(), 10, |_| {}).unwrap_err().to_string();
     assert!(err.contains("expects observations of a vector of 37, the environment gives a vector of 1 and 2 stacked 1×6 RGB frames"), "{err}");
     let mut chain = common::Chain::new(N, 12);
     let pixels = config(100, 0);
-    let err = match Trainer::for_env(&pixels, &chain, 0) {
+    let err = match DqnTrainer::for_env(&pixels, &chain, 0) {
         Err(e) => e.to_string(),
         Ok(mut t) => t.run_until(&mut chain, &(), 10, |_| {}).unwrap_err().to_string(),
     };

@@ -1,7 +1,7 @@
 //! Bootstrapping from the online net oscillates and grows; a target network keeps it bounded.
 mod common;
 
-use agent::{DqnConfig, Loss, QNetwork, TargetConfig, Trainer};
+use agent::{DqnConfig, DqnTrainer, Loss, QNetwork, TargetConfig};
 use common::TwoState;
 
 /// (max |Q| at init, max |Q| seen over training) for Tsitsiklis & Van Roy's w → 2w pair.
@@ -26,8 +26,8 @@ fn run_with(target: TargetConfig, layer_norm: bool, seed: u64) -> (f32, f32) {
         ..DqnConfig::default()
     };
     let mut env = TwoState::new(20);
-    let mut trainer = Trainer::for_env(&config, &env, seed).unwrap();
-    let max_abs_q = |t: &mut Trainer| {
+    let mut trainer = DqnTrainer::for_env(&config, &env, seed).unwrap();
+    let max_abs_q = |t: &mut DqnTrainer| {
         let mut q = [0.0f32; 2];
         t.dqn_mut().online_mut().forward(&[1.0, 2.0], 2, &mut q);
         q[0].abs().max(q[1].abs())

@@ -110,7 +110,7 @@ fn a_distribution_collapsed_to_nominal_trains_the_same_bytes() {
     let named = "\n[[training_conditions]]\nname = \"nominal\"\n";
     let degenerate = "\n[[training_conditions]]\nname = \"nominal\"\nweight = 3\n\
                       friction_scale = { min = 1.0, max = 1.0 }\ncamera_translation = [0.0, 0.0, 0.0]\n";
-    let state = |run: &Path| <agent::Trainer>::load_state(run.join(rundir::TRAINER_STATE_FILE)).unwrap();
+    let state = |run: &Path| <agent::DqnTrainer>::load_state(run.join(rundir::TRAINER_STATE_FILE)).unwrap();
     let want = state(&plain);
     let want_metrics = std::fs::read(plain.join("metrics.jsonl")).unwrap();
     let want_audit = audit_rows(&plain);

@@ -2,7 +2,7 @@
 //! finite differences, and a pixel network's checkpoint and training with a helper thread.
 
 use crate::nets::mlp::{EncoderSpec, MlpQNetwork, MlpSpec};
-use crate::qnet::QNetwork;
+use crate::nets::qnet::QNetwork;
 use gym::ImageShape;
 use nn::encoder::ConvLayer;
 use nn::loss::Loss;
@@ -117,7 +117,7 @@ fn gradient_through_the_encoder_matches_f64_finite_differences() {
 #[test]
 fn a_pixel_network_checkpoints_and_trains_the_same_with_a_helper_thread() {
     let (obs, actions, targets) = batch();
-    let settings = crate::qnet::TdSettings { loss: Loss::Huber, max_grad_norm: 1.0, lr: 1e-2 };
+    let settings = crate::nets::qnet::TdSettings { loss: Loss::Huber, max_grad_norm: 1.0, lr: 1e-2 };
     let train = |helped: bool| {
         let mut net = network();
         let crew = Crew::new();
@@ -129,7 +129,11 @@ fn a_pixel_network_checkpoints_and_trains_the_same_with_a_helper_thread() {
             crew.lead(|| {
                 for _ in 0..5 {
                     let mut td = vec![0.0; 4];
-                    net.td_step(&crate::qnet::TdBatch::scalar(&obs, &actions, &targets), &settings, &mut td);
+                    net.td_step(
+                        &crate::nets::qnet::TdBatch::scalar(&obs, &actions, &targets),
+                        &settings,
+                        &mut td,
+                    );
                 }
             });
         });

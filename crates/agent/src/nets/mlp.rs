@@ -1,6 +1,6 @@
 use crate::error::AgentError;
-use crate::head::{HeadBuffers, HeadSpec};
-use crate::qnet::{NamedTensor, QNetwork, TdBatch, TdSettings, TdStepStats};
+use crate::nets::head::{HeadBuffers, HeadSpec};
+use crate::nets::qnet::{NamedTensor, QNetwork, TdBatch, TdSettings, TdStepStats};
 use nn::adam::{Adam, clip_coefficient, global_norm};
 use nn::encoder::{ConvLayer, PixelEncoder};
 use nn::mlp::{Activations, Mlp, PairedForward, TrunkOptions, polyak_update};
@@ -29,9 +29,9 @@ pub struct MlpSpec {
     /// LayerNorm and noisy layers.
     pub trunk: TrunkOptions,
     /// The output head: `q` or `dueling`.
-    pub head: crate::config::HeadKind,
+    pub head: crate::dqn::config::HeadKind,
     /// The values' support (C51, HL-Gauss); `None`: scalar values.
-    pub support: Option<crate::distributional::Support>,
+    pub support: Option<crate::nets::distributional::Support>,
     /// Image observations: the convolutions in front of the MLP ([`nn::encoder`]); the
     /// vector part is `obs_dim` minus the stacked image, and `input_scale` applies to it alone.
     pub encoder: Option<EncoderSpec>,
@@ -58,7 +58,7 @@ impl MlpSpec {
             batch_capacity,
             input_scale: Vec::new(),
             trunk: TrunkOptions::default(),
-            head: crate::config::HeadKind::Q,
+            head: crate::dqn::config::HeadKind::Q,
             support: None,
             encoder: None,
         }
@@ -470,7 +470,7 @@ impl QNetwork for MlpQNetwork {
         Some(if self.head.is_plain() { self.acts.output() } else { &self.head_bufs.q })
     }
 
-    fn distribution(&self) -> Option<(&crate::distributional::Support, &[f32])> {
+    fn distribution(&self) -> Option<(&crate::nets::distributional::Support, &[f32])> {
         self.head.support.as_ref().map(|s| (s, self.head_bufs.probs.as_slice()))
     }
 
@@ -607,7 +607,7 @@ mod tests {
             batch_capacity: 4,
             input_scale: vec![],
             trunk: TrunkOptions::default(),
-            head: crate::config::HeadKind::Q,
+            head: crate::dqn::config::HeadKind::Q,
             support: None,
             encoder: None,
         };
@@ -712,7 +712,7 @@ mod tests {
                 batch_capacity: 1,
                 input_scale: vec![],
                 trunk: TrunkOptions::default(),
-                head: crate::config::HeadKind::Q,
+                head: crate::dqn::config::HeadKind::Q,
                 support: None,
                 encoder: None,
             },
@@ -746,7 +746,7 @@ mod tests {
             batch_capacity: 4,
             input_scale: vec![],
             trunk: TrunkOptions::default(),
-            head: crate::config::HeadKind::Q,
+            head: crate::dqn::config::HeadKind::Q,
             support: None,
             encoder: None,
         };
@@ -783,7 +783,7 @@ mod tests {
                     vec![]
                 },
                 trunk: TrunkOptions::default(),
-                head: crate::config::HeadKind::Q,
+                head: crate::dqn::config::HeadKind::Q,
                 support: None,
                 encoder: None,
             };
@@ -895,8 +895,8 @@ mod tests {
 
     #[test]
     fn layer_norm_noisy_dueling_c51_gradient_matches_f64_finite_differences() {
-        use crate::config::{HeadKind, SupportSettings, ValueKind};
-        let support = crate::distributional::Support::new(&SupportSettings {
+        use crate::dqn::config::{HeadKind, SupportSettings, ValueKind};
+        let support = crate::nets::distributional::Support::new(&SupportSettings {
             kind: ValueKind::C51,
             points: 5,
             v_min: -1.0,

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use agent::{AgentError, DqnConfig, TrainEvent, Trainer};
+use agent::{AgentError, DqnConfig, DqnTrainer, TrainEvent};
 use rundir::RunMeta;
 use serde_json::json;
 use task::ActionSet;
@@ -117,7 +117,7 @@ pub fn observed_obs_dim(config: &DqnConfig) -> usize {
 
 /// The DQN run the driver trains.
 pub(crate) struct DqnRun {
-    trainer: Trainer,
+    trainer: DqnTrainer,
     config: DqnConfig,
     env: Box<DynTaskEnv>,
     eval_env: Box<DynTaskEnv>,
@@ -135,7 +135,7 @@ pub(crate) struct DqnRun {
 }
 
 impl TrainingRun for DqnRun {
-    type Trainer = Trainer;
+    type Trainer = DqnTrainer;
     type Config = DqnConfig;
 
     fn trainer_name(_config: &DqnConfig) -> String {
@@ -154,8 +154,8 @@ impl TrainingRun for DqnRun {
     fn action_set(config: &DqnConfig, name: Option<&str>) -> Result<ActionSet, RunsError> {
         AgentConfig::Dqn(config.clone()).action_set(name, "train")
     }
-    fn new_trainer(config: &DqnConfig, actions: ActionSet, seed: u64) -> Result<Trainer, AgentError> {
-        let trainer = Trainer::new(config, observed_obs_dim(config), actions.len(), seed)?;
+    fn new_trainer(config: &DqnConfig, actions: ActionSet, seed: u64) -> Result<DqnTrainer, AgentError> {
+        let trainer = DqnTrainer::new(config, observed_obs_dim(config), actions.len(), seed)?;
         crate::conditions::check(config)?;
         Ok(trainer)
     }
@@ -165,12 +165,12 @@ impl TrainingRun for DqnRun {
             Some(pixels) => Ok(task_env(opts, actions, Some(pixels))?.1),
         }
     }
-    fn restart_trainer(config: &DqnConfig, meta: &RunMeta) -> Result<Trainer, RunsError> {
+    fn restart_trainer(config: &DqnConfig, meta: &RunMeta) -> Result<DqnTrainer, RunsError> {
         let n = crate::discrete_action_set(&meta.action_set, "train")?.len();
-        Ok(Trainer::new(config, observed_obs_dim(config), n, meta.seed)?)
+        Ok(DqnTrainer::new(config, observed_obs_dim(config), n, meta.seed)?)
     }
     fn open(
-        trainer: Trainer,
+        trainer: DqnTrainer,
         meta: &RunMeta,
         dir: &Path,
         opts: &TrainOptions,
@@ -211,7 +211,7 @@ impl TrainingRun for DqnRun {
         })
     }
 
-    fn trainer(&self) -> &Trainer {
+    fn trainer(&self) -> &DqnTrainer {
         &self.trainer
     }
     fn total_timesteps(&self) -> u64 {

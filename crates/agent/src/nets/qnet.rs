@@ -102,7 +102,7 @@ pub trait QNetwork {
     }
     /// Distributional values: the support and the probabilities of the last forward pass
     /// (`batch × n_actions × K`, action-major per row); `None` for scalar values.
-    fn distribution(&self) -> Option<(&crate::distributional::Support, &[f32])> {
+    fn distribution(&self) -> Option<(&crate::nets::distributional::Support, &[f32])> {
         None
     }
     /// Noisy nets: draws new noise from `seed` for every noisy layer (no-op without noise).

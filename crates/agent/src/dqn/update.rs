@@ -14,15 +14,15 @@
 //! - `target.kind = "polyak"`: `θ⁻ ← τθ + (1 − τ)θ⁻` after every gradient step (in [`Dqn::update`]).
 //! - `target.kind = "none"`: targets bootstrap from the online net itself.
 
-use crate::bellman::{double_bootstrap, max_bootstrap};
-use crate::checkpoint::{TensorReader, TensorWriter, read_network_tensors, write_network_tensors};
-use crate::config::{DqnConfig, TargetConfig};
-use crate::distributional::Support;
+use super::policy::GreedyPolicy;
+use crate::dqn::bellman::{double_bootstrap, max_bootstrap};
+use crate::dqn::config::{DqnConfig, TargetConfig};
 use crate::error::AgentError;
-use crate::learner::LearnerState;
-use crate::mlp::{MlpQNetwork, MlpSpec, TrunkOptions};
-use crate::qnet::{QNetwork, TdBatch, TdSettings, argmax};
+use crate::nets::distributional::Support;
+use crate::nets::mlp::{MlpQNetwork, MlpSpec};
+use crate::nets::qnet::{QNetwork, TdBatch, TdSettings, argmax};
 use crate::seeding::derive_seed;
+use nn::mlp::TrunkOptions;
 use rand::Rng;
 use replay::prioritized::PrioritizedReplay;
 use replay::replay::{Minibatch, ReplayBuffer};
@@ -43,33 +43,33 @@ pub struct UpdateStats {
 /// The DQN learner over any [`QNetwork`].
 #[derive(Debug, Clone)]
 pub struct Dqn<Q: QNetwork = MlpQNetwork> {
-    config: DqnConfig,
-    online: Q,
-    target: Option<Q>,
-    batch: Minibatch,
-    q_next_online: Vec<f32>,
-    q_next_target: Vec<f32>,
-    bootstrap: Vec<f32>,
-    targets: Vec<f32>,
-    td_errors: Vec<f32>,
-    gradient_steps: u64,
+    pub(super) config: DqnConfig,
+    pub(super) online: Q,
+    pub(super) target: Option<Q>,
+    pub(super) batch: Minibatch,
+    pub(super) q_next_online: Vec<f32>,
+    pub(super) q_next_target: Vec<f32>,
+    pub(super) bootstrap: Vec<f32>,
+    pub(super) targets: Vec<f32>,
+    pub(super) td_errors: Vec<f32>,
+    pub(super) gradient_steps: u64,
     /// Environment steps taken so far (from [`Dqn::after_env_step`]): the learning-rate clock.
-    env_steps: u64,
+    pub(super) env_steps: u64,
     /// Prioritized replay's sampler beside the trainer's buffer, and the batch's importance
     /// weights (`None`: uniform replay).
-    prioritized: Option<PrioritizedReplay>,
-    importance_weights: Vec<f32>,
-    priorities: Vec<f32>,
+    pub(super) prioritized: Option<PrioritizedReplay>,
+    pub(super) importance_weights: Vec<f32>,
+    pub(super) priorities: Vec<f32>,
     /// Distributional values: the support, the bootstrap's actions and the batch's target
     /// probabilities (`batch × K`).
-    support: Option<Support>,
-    target_probs: Vec<f32>,
+    pub(super) support: Option<Support>,
+    pub(super) target_probs: Vec<f32>,
     /// Noisy nets: the seed every gradient step's noise derives from ([`noise_seed`]).
-    noise_seed: Option<u64>,
+    pub(super) noise_seed: Option<u64>,
     /// DrQ: the observations' layout and the shift's padding (`pixels.random_shift > 0`).
-    random_shift: Option<(gym::ObsLayout, usize)>,
+    pub(super) random_shift: Option<(gym::ObsLayout, usize)>,
     /// Q-values of the last exploring action (scratch).
-    acting_q: Vec<f32>,
+    pub(super) acting_q: Vec<f32>,
 }
 
 /// Stream tag of noisy nets' noise, derived from the learner's initialisation seed.
@@ -121,7 +121,7 @@ impl UpdateView<'_> {
         } else {
             &self.q_next_target[i * a..(i + 1) * a]
         };
-        crate::qnet::argmax(row)
+        crate::nets::qnet::argmax(row)
     }
 }
 
@@ -143,7 +143,7 @@ pub fn mlp_spec(config: &DqnConfig, obs_dim: usize, n_actions: usize) -> MlpSpec
         support: config.support().map(|s| Support::new(&s)),
         encoder: config
             .pixel_settings()
-            .map(|p| crate::mlp::EncoderSpec { image: p.image(), layers: p.conv }),
+            .map(|p| crate::nets::mlp::EncoderSpec { image: p.image(), layers: p.conv }),
     }
 }
 
@@ -432,7 +432,7 @@ impl<Q: QNetwork> Dqn<Q> {
             return;
         };
         let (a, k) = (self.online.n_actions(), support.len());
-        if support.kind == crate::config::ValueKind::HlGauss {
+        if support.kind == crate::dqn::config::ValueKind::HlGauss {
             for (y, m) in self.targets.iter().zip(self.target_probs.chunks_exact_mut(k)) {
                 support.hl_gauss_target(*y, m);
             }
@@ -620,31 +620,6 @@ fn td_targets(batch: &Minibatch, bootstrap: &[f32], targets: &mut [f32]) {
     }
 }
 
-/// Greedy evaluation policy over a Q-network.
-#[derive(Debug, Clone)]
-pub struct GreedyPolicy<Q: QNetwork = MlpQNetwork> {
-    net: Q,
-    q: Vec<f32>,
-}
-
-impl<Q: QNetwork> GreedyPolicy<Q> {
-    /// Acts greedily with `net`.
-    pub fn new(net: Q) -> Self {
-        let q = vec![0.0; net.n_actions()];
-        Self { net, q }
-    }
-
-    /// Q-values of the last observation acted on.
-    pub fn last_q_values(&self) -> &[f32] {
-        &self.q
-    }
-
-    /// The network.
-    pub fn network(&self) -> &Q {
-        &self.net
-    }
-}
-
 impl<Q: QNetwork + Clone> Dqn<Q> {
     /// A greedy policy over a copy of the online network.
     /// Noisy nets act with the mean weights here: greedy evaluation is of the mean network.
@@ -652,190 +627,6 @@ impl<Q: QNetwork + Clone> Dqn<Q> {
         let mut net = self.online.clone();
         net.use_mean_weights();
         GreedyPolicy::new(net)
-    }
-}
-
-impl<Q: QNetwork> gym::Policy for GreedyPolicy<Q> {
-    /// `argmax_a Q(obs, a)`; an observation of another length than the network's is an error.
-    fn act(&mut self, obs: &[f32]) -> Result<gym::Action, String> {
-        if obs.len() != self.net.obs_dim() {
-            return Err(AgentError::shape("observation", self.net.obs_dim(), obs.len()).to_string());
-        }
-        self.net.forward(obs, 1, &mut self.q);
-        Ok(gym::Action::Index(argmax(&self.q)))
-    }
-
-    fn name(&self) -> &str {
-        "dqn"
-    }
-}
-
-/// What the pipelined collector acts with: a copy of the online network and the ε schedule.
-#[derive(Debug, Clone)]
-pub struct DqnActing<Q: QNetwork = MlpQNetwork> {
-    net: Q,
-    q: Vec<f32>,
-    config: DqnConfig,
-}
-
-/// ε-greedy on `net` after `env_steps` steps: uniform with probability ε, else the argmax.
-fn epsilon_greedy<Q: QNetwork>(
-    config: &DqnConfig,
-    env_steps: u64,
-    rng: &mut rand_chacha::ChaCha8Rng,
-    net: &mut Q,
-    q: &mut [f32],
-    obs: &[f32],
-) -> usize {
-    if rng.random::<f64>() < config.epsilon_at(env_steps) {
-        rng.random_range(0..q.len())
-    } else {
-        net.forward(obs, 1, q);
-        argmax(q)
-    }
-}
-
-impl crate::learner::LearnerConfig for DqnConfig {
-    type Learner = Dqn<MlpQNetwork>;
-    fn settings(&self) -> crate::learner::LoopSettings {
-        crate::learner::LoopSettings {
-            total_timesteps: self.total_timesteps,
-            learning_starts: self.learning_starts,
-            train_freq: self.train_freq,
-            gradient_steps: u64::from(self.gradient_steps),
-            collector: self.collector,
-        }
-    }
-    fn replay_capacity(&self) -> usize {
-        self.buffer_capacity()
-    }
-    fn preflight(&self, obs_dim: usize, _n_actions: usize) -> Result<(), AgentError> {
-        self.check_memory(obs_dim, crate::config::available_memory())
-    }
-    fn image(&self) -> Option<gym::ImageShape> {
-        DqnConfig::image(self)
-    }
-    fn to_toml(&self) -> Result<String, AgentError> {
-        self.to_toml_string()
-    }
-    fn from_toml(text: &str) -> Result<Self, AgentError> {
-        Self::from_toml_str(text)
-    }
-}
-
-impl crate::learner::Learner for Dqn<MlpQNetwork> {
-    type Space = crate::learner::DiscreteActions;
-    type Config = DqnConfig;
-    type Acting = DqnActing;
-    type Stats = UpdateStats;
-    type View<'a> = UpdateView<'a>;
-    const STATE_FORMAT: &'static str = crate::trainer::TRAINER_STATE_FORMAT;
-
-    fn create(
-        config: &DqnConfig,
-        obs_dim: usize,
-        n_actions: usize,
-        init_seed: u64,
-    ) -> Result<Self, AgentError> {
-        Self::new(config, obs_dim, n_actions, init_seed)
-    }
-    fn config(&self) -> &DqnConfig {
-        &self.config
-    }
-    fn obs_dim(&self) -> usize {
-        self.online.obs_dim()
-    }
-    fn action_size(&self) -> usize {
-        self.online.n_actions()
-    }
-    fn explore(
-        &mut self,
-        env_steps: u64,
-        rng: &mut rand_chacha::ChaCha8Rng,
-        obs: &[f32],
-        out: &mut usize,
-    ) -> Result<(), AgentError> {
-        *out = epsilon_greedy(&self.config, env_steps, rng, &mut self.online, &mut self.acting_q, obs);
-        Ok(())
-    }
-    fn acting(&self) -> DqnActing {
-        DqnActing { net: self.online.clone(), q: self.acting_q.clone(), config: self.config.clone() }
-    }
-    fn sync_acting(&self, acting: &mut DqnActing) {
-        acting.net.copy_from(&self.online);
-    }
-    fn explore_acting(
-        acting: &mut DqnActing,
-        env_steps: u64,
-        rng: &mut rand_chacha::ChaCha8Rng,
-        obs: &[f32],
-        out: &mut usize,
-    ) -> Result<(), AgentError> {
-        *out = epsilon_greedy(&acting.config, env_steps, rng, &mut acting.net, &mut acting.q, obs);
-        Ok(())
-    }
-    fn after_env_step(&mut self, env_steps: u64) {
-        Dqn::after_env_step(self, env_steps);
-    }
-    fn can_update(&self, replay: &ReplayBuffer) -> bool {
-        Dqn::can_update(self, replay)
-    }
-    fn update<F: FnOnce()>(
-        &mut self,
-        replay: &ReplayBuffer,
-        rng: &mut rand_chacha::ChaCha8Rng,
-        after_forward: F,
-    ) -> UpdateStats {
-        self.update_with(replay, rng, after_forward)
-    }
-    fn last_td_errors(&self) -> &[f32] {
-        &self.td_errors
-    }
-    fn last_view(&self) -> UpdateView<'_> {
-        self.last_update()
-    }
-    fn gradient_steps(&self) -> u64 {
-        self.gradient_steps
-    }
-    fn checkpoint_bytes(&self) -> Result<Vec<u8>, AgentError> {
-        crate::checkpoint::checkpoint_bytes(self)
-    }
-    fn write_state(&self, replay: &ReplayBuffer, w: &mut TensorWriter) -> LearnerState {
-        write_network_tensors(w, self);
-        let (adam_step, moments) = self.online.optimizer_state();
-        w.named("optim/", &moments);
-        let prioritized = self.prioritized.as_ref().map(|per| per.state(replay));
-        if let Some(state) = &prioritized {
-            w.u32(replay::prioritized::LEAF_TENSOR, vec![state.leaf_bits.len()], &state.leaf_bits);
-        }
-        LearnerState {
-            gradient_steps: self.gradient_steps,
-            adam_step: Some(adam_step),
-            adam_steps: None,
-            prioritized: prioritized.map(|s| s.meta),
-        }
-    }
-    fn read_state(
-        &mut self,
-        r: &TensorReader<'_>,
-        state: LearnerState,
-        replay: &ReplayBuffer,
-    ) -> Result<(), AgentError> {
-        read_network_tensors(r, self)?;
-        let (_, like) = self.online.optimizer_state();
-        let moments = r.named_like("optim/", &like)?;
-        let adam_step = state.adam_step.ok_or_else(|| AgentError::Metadata("no `adam_step`".into()))?;
-        self.online.set_optimizer_state(adam_step, &moments)?;
-        self.set_gradient_steps(state.gradient_steps);
-        if let Some(p) = self.config.prioritized() {
-            let saved = state.prioritized.ok_or_else(|| {
-                AgentError::Metadata("prioritized replay: the state has no sampler state".into())
-            })?;
-            let leaf_bits = r.u32(replay::prioritized::LEAF_TENSOR, 2 * replay.len())?;
-            let per_state = replay::prioritized::PrioritizedState { meta: saved, leaf_bits };
-            self.set_prioritized(PrioritizedReplay::from_state(p.alpha, p.priority_eps, replay, &per_state)?);
-        }
-        Ok(())
     }
 }
 

@@ -11,12 +11,12 @@
 
 pub use nn::gemm::{sgemm_gflops, update_floor_us};
 
-use crate::config::DqnConfig;
 use crate::dqn::Dqn;
+use crate::dqn::config::DqnConfig;
 use crate::error::AgentError;
-use crate::mlp::Mlp;
 use crate::seeding::stream_rng;
 use gym::Policy;
+use nn::mlp::Mlp;
 use rand::Rng;
 use replay::replay::ReplayBuffer;
 use std::time::Instant;

@@ -7,9 +7,9 @@
 //! ([`ContinuousConfig::mechanisms`]), so DDPG is TD3 with its switches off and the sweep
 //! machinery can ablate any one of them on the same code path.
 //!
-//! What is shared with DQN, not copied: the [`crate::mlp::Mlp`] backend (plus its input
+//! What is shared with DQN, not copied: the [`nn::mlp::Mlp`] backend (plus its input
 //! gradient, which the actor update needs for ∂Q/∂a), [`nn::adam::Adam`] and gradient
-//! clipping, Polyak averaging ([`crate::mlp::polyak_update`]), the replay buffer's storage,
+//! clipping, Polyak averaging ([`nn::mlp::polyak_update`]), the replay buffer's storage,
 //! n-step walk and sampling ([`ContinuousReplay`] keeps only the action vectors beside it),
 //! the seeding streams and RNG state capture, the safetensors reader/writer, the MSE loss.
 //!
@@ -22,19 +22,16 @@ pub mod checkpoint;
 pub mod config;
 pub mod learner;
 pub mod nets;
+pub mod update;
 
 pub use checkpoint::{
     CONTINUOUS_CHECKPOINT_FORMAT, CONTINUOUS_STATE_FORMAT, CheckpointActor, load_checkpoint_actor,
 };
 pub use config::{Algorithm, ContinuousConfig, DdpgConfig, Mechanisms, PolicyKind, SacConfig, Td3Config};
-pub use learner::{ActorCritic, ContinuousAudit, ContinuousUpdateStats};
+pub use learner::{ContinuousEvent, ContinuousTrainer};
 pub use nets::{Actor, ActorKind, Critic};
 pub use replay::ContinuousReplay;
-
-/// The one training loop ([`crate::Trainer`]) over an actor-critic.
-pub type ContinuousTrainer = crate::trainer::Trainer<ActorCritic>;
-/// What [`ContinuousTrainer::run_until`] reports as it goes.
-pub type ContinuousEvent<'a, I = ()> = crate::trainer::TrainEvent<'a, ActorCritic, I>;
+pub use update::{ActorCritic, ContinuousAudit, ContinuousUpdateStats};
 
 /// The box-action check and the normal draw, at the paths they had here.
 pub use nn::init::standard_normal;

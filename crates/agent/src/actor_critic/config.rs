@@ -12,7 +12,7 @@
 //! noise 0.2 clipped at 0.5, delay 2; SAC: learned α from 1.0 to a target entropy of −|A|.
 
 use crate::conditions::TrainingCondition;
-use crate::config::Collector;
+use crate::dqn::config::Collector;
 use crate::error::AgentError;
 use serde::{Deserialize, Serialize};
 use std::path::Path;

@@ -15,10 +15,10 @@
 //! gradient tests check them against f64 finite differences.
 
 use crate::error::AgentError;
-use crate::mlp::{Activations, Mlp};
-use crate::qnet::NamedTensor;
+use crate::nets::qnet::NamedTensor;
 use nn::adam::{Adam, clip_by_global_norm};
 use nn::loss::Loss;
+use nn::mlp::{Activations, Mlp};
 
 /// `½ log 2π`.
 const HALF_LOG_TAU: f32 = 0.918_938_5;
@@ -100,7 +100,7 @@ impl Trainable {
         eps: f32,
         batch: usize,
         seed: u64,
-        trunk: crate::mlp::TrunkOptions,
+        trunk: nn::mlp::TrunkOptions,
     ) -> Self {
         let mlp = Mlp::with_options(n_in, hidden, n_out, seed, trunk);
         let n = mlp.params().len();
@@ -215,7 +215,7 @@ impl Critic {
         obs_scale: &[f32],
         seed: u64,
     ) -> Self {
-        let trunk = crate::mlp::TrunkOptions::default();
+        let trunk = nn::mlp::TrunkOptions::default();
         Self::with_trunk(obs_dim, action_dim, hidden, lr, adam_eps, batch_capacity, obs_scale, seed, trunk)
     }
 
@@ -230,7 +230,7 @@ impl Critic {
         batch_capacity: usize,
         obs_scale: &[f32],
         seed: u64,
-        trunk: crate::mlp::TrunkOptions,
+        trunk: nn::mlp::TrunkOptions,
     ) -> Self {
         Self {
             net: Trainable::new(obs_dim + action_dim, hidden, 1, lr, adam_eps, batch_capacity, seed, trunk),
@@ -390,7 +390,7 @@ impl Actor {
                 adam_eps,
                 batch_capacity,
                 seed,
-                crate::mlp::TrunkOptions::default(),
+                nn::mlp::TrunkOptions::default(),
             ),
             kind,
             obs_dim,

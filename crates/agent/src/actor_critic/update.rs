@@ -23,14 +23,15 @@
 
 use super::config::{ContinuousConfig, Mechanisms, PolicyKind};
 use super::nets::{Actor, ActorKind, Critic, Trainable, flatten_like};
-use super::{check_action, standard_normal};
-use crate::checkpoint::{TensorReader, TensorWriter};
 use crate::error::AgentError;
-use crate::mlp::polyak_update;
 use crate::seeding::derive_seed;
 use nn::adam::Adam;
+use nn::init::standard_normal;
+use nn::mlp::polyak_update;
+use nn::tensors::{TensorReader, TensorWriter};
 use rand::Rng;
 use replay::continuous::ContinuousReplay;
+use replay::continuous::check_action;
 use replay::replay::Minibatch;
 
 /// What one gradient step measured.
@@ -72,7 +73,7 @@ pub struct ContinuousAudit {
 
 /// Scratch for the bootstrap of `n` next observations.
 #[derive(Debug, Clone)]
-struct BootstrapScratch {
+pub(super) struct BootstrapScratch {
     next_actions: Vec<f32>,
     next_log_probs: Vec<f32>,
     eps: Vec<f32>,
@@ -95,30 +96,30 @@ impl BootstrapScratch {
 /// DDPG, TD3 or SAC (see the module docs).
 #[derive(Debug, Clone)]
 pub struct ActorCritic {
-    config: ContinuousConfig,
-    mech: Mechanisms,
-    obs_dim: usize,
-    action_dim: usize,
-    actor: Actor,
-    actor_target: Option<Actor>,
-    critics: Vec<Critic>,
-    critic_targets: Vec<Critic>,
-    log_alpha: f32,
-    alpha_adam: Adam,
-    batch: Minibatch,
-    actions: Vec<f32>,
-    boot: BootstrapScratch,
-    targets: Vec<f32>,
-    td_errors: Vec<Vec<f32>>,
-    pi_actions: Vec<f32>,
-    pi_log_probs: Vec<f32>,
-    pi_eps: Vec<f32>,
-    q_pi: Vec<Vec<f32>>,
-    weights: Vec<Vec<f32>>,
-    dq_da: Vec<f32>,
-    dl_da: Vec<f32>,
-    dl_dlogp: Vec<f32>,
-    gradient_steps: u64,
+    pub(super) config: ContinuousConfig,
+    pub(super) mech: Mechanisms,
+    pub(super) obs_dim: usize,
+    pub(super) action_dim: usize,
+    pub(super) actor: Actor,
+    pub(super) actor_target: Option<Actor>,
+    pub(super) critics: Vec<Critic>,
+    pub(super) critic_targets: Vec<Critic>,
+    pub(super) log_alpha: f32,
+    pub(super) alpha_adam: Adam,
+    pub(super) batch: Minibatch,
+    pub(super) actions: Vec<f32>,
+    pub(super) boot: BootstrapScratch,
+    pub(super) targets: Vec<f32>,
+    pub(super) td_errors: Vec<Vec<f32>>,
+    pub(super) pi_actions: Vec<f32>,
+    pub(super) pi_log_probs: Vec<f32>,
+    pub(super) pi_eps: Vec<f32>,
+    pub(super) q_pi: Vec<Vec<f32>>,
+    pub(super) weights: Vec<Vec<f32>>,
+    pub(super) dq_da: Vec<f32>,
+    pub(super) dl_da: Vec<f32>,
+    pub(super) dl_dlogp: Vec<f32>,
+    pub(super) gradient_steps: u64,
 }
 
 fn nonzero(what: &str, n: usize) -> Result<(), AgentError> {
@@ -177,7 +178,7 @@ impl ActorCritic {
                     b,
                     scale,
                     derive_seed(init_seed, 1 + i as u64),
-                    crate::mlp::TrunkOptions { layer_norm: config.layer_norm, noisy_sigma0: None },
+                    nn::mlp::TrunkOptions { layer_norm: config.layer_norm, noisy_sigma0: None },
                 )
             })
             .collect();
@@ -631,7 +632,13 @@ impl ActorCritic {
 
 /// The collecting action of `actor` under `policy` for one checked observation (one home for
 /// the learner and its pipelined copy).
-fn explore_with<R: Rng>(actor: &mut Actor, policy: PolicyKind, obs: &[f32], rng: &mut R, out: &mut [f32]) {
+pub(super) fn explore_with<R: Rng>(
+    actor: &mut Actor,
+    policy: PolicyKind,
+    obs: &[f32],
+    rng: &mut R,
+    out: &mut [f32],
+) {
     match policy {
         PolicyKind::Deterministic { exploration_noise } => {
             actor.mean_action(obs, 1, out);
@@ -650,133 +657,8 @@ fn explore_with<R: Rng>(actor: &mut Actor, policy: PolicyKind, obs: &[f32], rng:
 /// What the pipelined collector acts with: a copy of the online actor.
 #[derive(Debug, Clone)]
 pub struct ContinuousActing {
-    actor: Actor,
-    policy: PolicyKind,
-}
-
-impl crate::learner::LearnerConfig for ContinuousConfig {
-    type Learner = ActorCritic;
-    fn settings(&self) -> crate::learner::LoopSettings {
-        crate::learner::LoopSettings {
-            total_timesteps: self.total_timesteps,
-            learning_starts: self.learning_starts,
-            train_freq: self.train_freq,
-            gradient_steps: self.gradient_steps,
-            collector: self.collector,
-        }
-    }
-    fn replay_capacity(&self) -> usize {
-        self.replay.capacity
-    }
-    fn preflight(&self, obs_dim: usize, action_dim: usize) -> Result<(), AgentError> {
-        self.validate()?;
-        self.check_memory(obs_dim, action_dim, crate::config::available_memory())
-    }
-    fn to_toml(&self) -> Result<String, AgentError> {
-        self.to_toml_string()
-    }
-    fn from_toml(text: &str) -> Result<Self, AgentError> {
-        Self::from_toml_str(text)
-    }
-}
-
-impl crate::learner::Learner for ActorCritic {
-    type Space = crate::learner::BoxActions;
-    type Config = ContinuousConfig;
-    type Acting = ContinuousActing;
-    type Stats = ContinuousUpdateStats;
-    /// The minibatch, its stored actions and targets ([`ActorCritic::last_batch`]).
-    type View<'a> = (&'a Minibatch, &'a [f32], &'a [f32]);
-    const STATE_FORMAT: &'static str = super::CONTINUOUS_STATE_FORMAT;
-
-    fn create(
-        config: &ContinuousConfig,
-        obs_dim: usize,
-        action_dim: usize,
-        init_seed: u64,
-    ) -> Result<Self, AgentError> {
-        Self::new(config, obs_dim, action_dim, init_seed)
-    }
-    fn config(&self) -> &ContinuousConfig {
-        &self.config
-    }
-    fn obs_dim(&self) -> usize {
-        self.obs_dim
-    }
-    fn action_size(&self) -> usize {
-        self.action_dim
-    }
-    fn explore(
-        &mut self,
-        _env_steps: u64,
-        rng: &mut rand_chacha::ChaCha8Rng,
-        obs: &[f32],
-        out: &mut Vec<f32>,
-    ) -> Result<(), AgentError> {
-        self.explore_action(obs, rng, out)
-    }
-    fn acting(&self) -> ContinuousActing {
-        ContinuousActing { actor: self.actor.clone(), policy: self.mech.policy }
-    }
-    fn sync_acting(&self, acting: &mut ContinuousActing) {
-        acting.actor.net_mut().mlp.params_mut().copy_from_slice(self.actor.net().mlp.params());
-    }
-    fn explore_acting(
-        acting: &mut ContinuousActing,
-        _env_steps: u64,
-        rng: &mut rand_chacha::ChaCha8Rng,
-        obs: &[f32],
-        out: &mut Vec<f32>,
-    ) -> Result<(), AgentError> {
-        explore_with(&mut acting.actor, acting.policy, obs, rng, out);
-        Ok(())
-    }
-    fn can_update(&self, replay: &ContinuousReplay) -> bool {
-        ActorCritic::can_update(self, replay)
-    }
-    fn update<F: FnOnce()>(
-        &mut self,
-        replay: &ContinuousReplay,
-        rng: &mut rand_chacha::ChaCha8Rng,
-        after_forward: F,
-    ) -> ContinuousUpdateStats {
-        // No phase here is shared with a helper first: the collector may step at once.
-        after_forward();
-        ActorCritic::update(self, replay, rng)
-    }
-    fn last_td_errors(&self) -> &[f32] {
-        &self.td_errors[0]
-    }
-    fn last_view(&self) -> Self::View<'_> {
-        self.last_batch()
-    }
-    fn gradient_steps(&self) -> u64 {
-        self.gradient_steps
-    }
-    fn checkpoint_bytes(&self) -> Result<Vec<u8>, AgentError> {
-        super::checkpoint::checkpoint_bytes(self)
-    }
-    fn write_state(&self, _replay: &ContinuousReplay, w: &mut TensorWriter) -> crate::learner::LearnerState {
-        self.write_networks(w);
-        let adam_steps = self.write_optimizers(w);
-        crate::learner::LearnerState {
-            gradient_steps: self.gradient_steps,
-            adam_steps: Some(adam_steps),
-            ..Default::default()
-        }
-    }
-    fn read_state(
-        &mut self,
-        r: &TensorReader<'_>,
-        state: crate::learner::LearnerState,
-        _replay: &ContinuousReplay,
-    ) -> Result<(), AgentError> {
-        self.read_networks(r)?;
-        let steps = state.adam_steps.ok_or_else(|| AgentError::Metadata("no `adam_steps`".into()))?;
-        self.read_optimizers(r, &steps)?;
-        self.set_gradient_steps(state.gradient_steps);
-        Ok(())
-    }
+    pub(super) actor: Actor,
+    pub(super) policy: PolicyKind,
 }
 
 fn mean(x: &[f32]) -> f32 {

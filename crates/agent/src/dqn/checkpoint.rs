@@ -10,13 +10,12 @@
 //! because the safetensors crate writes that map in hash order: with one key the file bytes are
 //! a pure function of the contents, which the determinism tests rely on.
 
-use crate::config::DqnConfig;
+use crate::dqn::config::DqnConfig;
 use crate::dqn::{Dqn, GreedyPolicy, mlp_spec};
 use crate::error::AgentError;
-use crate::mlp::MlpQNetwork;
-use crate::qnet::QNetwork;
+use crate::nets::mlp::MlpQNetwork;
+use crate::nets::qnet::QNetwork;
 use serde::{Deserialize, Serialize};
-use std::path::Path;
 
 pub use nn::tensors::{METADATA_KEY, TensorReader, TensorWriter};
 /// Format tag of network checkpoints.
@@ -115,18 +114,6 @@ pub fn load_greedy_policy(bytes: &[u8]) -> Result<GreedyPolicy<MlpQNetwork>, Age
     let q = r.named_like("q/", &net.parameters())?;
     net.set_parameters(&q)?;
     Ok(GreedyPolicy::new(net))
-}
-
-/// Writes `bytes` to `path` with `rundir::write_atomic` (a temporary file beside it, synced,
-/// renamed into place): a save cut short leaves the previous file, never half of a new one.
-pub fn write_file(path: impl AsRef<Path>, bytes: &[u8]) -> Result<(), AgentError> {
-    Ok(rundir::write_atomic(path.as_ref(), bytes)?)
-}
-
-/// Reads `path`, with the path in the error.
-pub fn read_file(path: impl AsRef<Path>) -> Result<Vec<u8>, AgentError> {
-    let path = path.as_ref();
-    std::fs::read(path).map_err(|source| AgentError::Io { path: path.display().to_string(), source })
 }
 
 #[cfg(test)]

@@ -8,9 +8,9 @@
 //! `episode/actions`.
 
 use super::config::ContinuousConfig;
-use super::learner::ActorCritic;
-use crate::checkpoint::{TensorReader, TensorWriter};
+use super::update::ActorCritic;
 use crate::error::AgentError;
+use nn::tensors::{TensorReader, TensorWriter};
 use serde::{Deserialize, Serialize};
 
 /// Format tag of continuous trainer-state files.

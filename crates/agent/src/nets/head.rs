@@ -7,10 +7,28 @@
 //! alike. The plain head never enters here: its values are the MLP's output, untouched, so the
 //! published DQN's bytes do not depend on this code.
 
-use crate::config::HeadKind;
-use crate::distributional::{Support, cross_entropy, softmax};
-use crate::qnet::TdBatch;
+use crate::nets::distributional::{Support, cross_entropy, softmax};
+use crate::nets::qnet::TdBatch;
 use nn::loss::Loss;
+use serde::{Deserialize, Serialize};
+
+/// The output head (`head`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HeadKind {
+    /// One linear output (or distribution) per action.
+    #[default]
+    Q,
+    /// V + A − mean A.
+    Dueling,
+}
+
+impl HeadKind {
+    /// `true` for the default.
+    pub fn is_q(&self) -> bool {
+        *self == HeadKind::Q
+    }
+}
 
 /// The head's shape: dueling or not, and the values' support (none: one number per action).
 #[derive(Debug, Clone, PartialEq)]
@@ -190,7 +208,7 @@ impl HeadBuffers {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::{SupportSettings, ValueKind};
+    use crate::dqn::config::{SupportSettings, ValueKind};
 
     fn dueling(n_actions: usize, support: Option<Support>) -> HeadSpec {
         HeadSpec { kind: HeadKind::Dueling, n_actions, support }

@@ -1,4 +1,4 @@
-//! Timing of one TD3 and one SAC update against the GEMM floor (as [`crate::bench`] for DQN).
+//! Timing of one TD3 and one SAC update against the GEMM floor (as [`crate::dqn::bench`] for DQN).
 //!
 //! Why: the issue asks for µs per gradient step at [256, 256], batch 256, beside its FLOP
 //! floor (target ≤ 1.5×). An update's FLOPs are [`ActorCritic::cycle_flops`] over its
@@ -6,7 +6,7 @@
 //! the floor is a lower bound). No timing is asserted in tests.
 
 use super::config::{Algorithm, ContinuousConfig};
-use super::learner::ActorCritic;
+use super::update::ActorCritic;
 use crate::error::AgentError;
 use crate::seeding::stream_rng;
 use rand::Rng;
@@ -82,7 +82,7 @@ pub fn time_continuous_updates_for(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mlp::Mlp;
+    use nn::mlp::Mlp;
 
     #[test]
     fn flop_count_of_the_td3_and_sac_cycles() {

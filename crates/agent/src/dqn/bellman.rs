@@ -47,7 +47,7 @@ pub fn max_bootstrap(q_target_next: &[f32]) -> f32 {
 /// Double-Q bootstrap (van Hasselt et al. 2016): the online net picks the action, the target
 /// net values it: `Q_target(s', argmax_a Q_online(s', a))`.
 pub fn double_bootstrap(q_online_next: &[f32], q_target_next: &[f32]) -> f32 {
-    q_target_next[crate::qnet::argmax(q_online_next)]
+    q_target_next[crate::nets::qnet::argmax(q_online_next)]
 }
 
 #[cfg(test)]

@@ -6,7 +6,53 @@
 //! functions. Both represent a value as probabilities on fixed points; the value the project
 //! reports (greedy action, every Q in the audit, the TD error) is the distribution's mean.
 
-use crate::config::{SupportSettings, ValueKind};
+use serde::{Deserialize, Serialize};
+
+/// The value representation (`value`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ValueKind {
+    /// One number per action, regressed with `loss`.
+    #[default]
+    Scalar,
+    /// C51's categorical distribution and projected target.
+    C51,
+    /// HL-Gauss histogram, cross-entropy on a Gaussian around the scalar target.
+    HlGauss,
+}
+
+impl ValueKind {
+    /// `true` for the default.
+    pub fn is_scalar(&self) -> bool {
+        *self == ValueKind::Scalar
+    }
+}
+
+impl ValueKind {
+    /// The TOML spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            ValueKind::Scalar => "scalar",
+            ValueKind::C51 => "c51",
+            ValueKind::HlGauss => "hl_gauss",
+        }
+    }
+}
+
+/// A distributional value's support with its defaults filled in ([`crate::DqnConfig::support`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SupportSettings {
+    /// C51 or HL-Gauss.
+    pub kind: ValueKind,
+    /// Atoms (C51) or bins (HL-Gauss).
+    pub points: usize,
+    /// Lower end.
+    pub v_min: f64,
+    /// Upper end.
+    pub v_max: f64,
+    /// HL-Gauss σ (0 for C51).
+    pub sigma: f64,
+}
 
 /// The fixed points of a distributional value and how its targets are built.
 #[derive(Debug, Clone, PartialEq)]

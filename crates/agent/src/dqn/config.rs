@@ -9,6 +9,10 @@
 
 use crate::conditions::TrainingCondition;
 use crate::error::AgentError;
+/// The loop's and the networks' settings, at the paths they had when every key lived here.
+pub use crate::learner::{Collector, available_memory};
+pub use crate::nets::distributional::{SupportSettings, ValueKind};
+pub use crate::nets::head::HeadKind;
 use nn::loss::Loss;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -221,29 +225,6 @@ fn default_conv() -> Vec<nn::encoder::ConvLayer> {
     ]
 }
 
-/// How the training loop schedules collection against learning (the `collector` key).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Collector {
-    /// One thread: each round's `train_freq` environment steps, then its gradient steps, each
-    /// round acting with the parameters of every update before it.
-    #[default]
-    Sequential,
-    /// Two threads: round r's gradient steps run while round r + 1's environment steps are
-    /// collected, acting with the parameters from before round r's updates (one round of policy
-    /// lag); the new transitions enter replay after both finish, so round r's updates sample
-    /// exactly what the sequential loop's would. Same config and seed → same bytes, whatever
-    /// the thread timing.
-    Pipelined,
-}
-
-impl Collector {
-    /// `true` for the default.
-    pub fn is_sequential(&self) -> bool {
-        *self == Collector::Sequential
-    }
-}
-
 /// Replay buffer settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -293,44 +274,6 @@ impl ReplayKind {
     }
 }
 
-/// The output head (`head`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum HeadKind {
-    /// One linear output (or distribution) per action.
-    #[default]
-    Q,
-    /// V + A − mean A.
-    Dueling,
-}
-
-impl HeadKind {
-    /// `true` for the default.
-    pub fn is_q(&self) -> bool {
-        *self == HeadKind::Q
-    }
-}
-
-/// The value representation (`value`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ValueKind {
-    /// One number per action, regressed with `loss`.
-    #[default]
-    Scalar,
-    /// C51's categorical distribution and projected target.
-    C51,
-    /// HL-Gauss histogram, cross-entropy on a Gaussian around the scalar target.
-    HlGauss,
-}
-
-impl ValueKind {
-    /// `true` for the default.
-    pub fn is_scalar(&self) -> bool {
-        *self == ValueKind::Scalar
-    }
-}
-
 /// The prioritized replay's settings with their defaults filled in ([`DqnConfig::prioritized`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PrioritySettings {
@@ -342,21 +285,6 @@ pub struct PrioritySettings {
     pub beta_end: f64,
     /// ε of p = |δ| + ε.
     pub priority_eps: f64,
-}
-
-/// A distributional value's support with its defaults filled in ([`DqnConfig::support`]).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SupportSettings {
-    /// C51 or HL-Gauss.
-    pub kind: ValueKind,
-    /// Atoms (C51) or bins (HL-Gauss).
-    pub points: usize,
-    /// Lower end.
-    pub v_min: f64,
-    /// Upper end.
-    pub v_max: f64,
-    /// HL-Gauss σ (0 for C51).
-    pub sigma: f64,
 }
 
 /// How the bootstrap network follows the online network.
@@ -628,17 +556,6 @@ const DEFAULT_PRIORITY: PrioritySettings =
 
 /// C51's 51 atoms, also HL-Gauss's default bin count.
 const DEFAULT_SUPPORT_POINTS: usize = 51;
-
-impl ValueKind {
-    /// The TOML spelling.
-    pub fn name(self) -> &'static str {
-        match self {
-            ValueKind::Scalar => "scalar",
-            ValueKind::C51 => "c51",
-            ValueKind::HlGauss => "hl_gauss",
-        }
-    }
-}
 
 fn check(ok: bool, field: &str, reason: &str) -> Result<(), AgentError> {
     if ok { Ok(()) } else { Err(AgentError::config(field, reason)) }
@@ -965,14 +882,6 @@ impl DqnConfig {
             },
         })
     }
-}
-
-/// `MemAvailable` of `/proc/meminfo` in bytes (Linux); `None` where it cannot be read.
-pub fn available_memory() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    kib.checked_mul(1024)
 }
 
 /// Bytes for a person: `8.4 TB`, `512.0 MB` (decimal units).
