@@ -204,7 +204,9 @@ def scan_file(file: str, module: tuple[str, ...], text: str, modules: dict) -> l
                 refs.append(Reference(file, current, p, True, is_pub))
             i = end
             continue
-        if path_start.match(text, i):
+        if path_start.match(text, i) or re.match(r"[a-z_][a-z0-9_]*\s*::\s*[A-Za-z_]", text[i : i + 80]):
+            # `crate::…`, `super::…`, `self::…`, or `name::…` (a child module's path in code:
+            # resolved only if `name` is a module declared here, see `absolute`).
             paths, end = parse_use_tree(text, i, [])
             for p in paths:
                 refs.append(Reference(file, current, p, False, False))
@@ -226,9 +228,9 @@ def absolute(ref: Reference, modules: dict) -> tuple[str, ...] | None:
                 base = base[:-1]
             p = p[1:]
         return tuple(base + p)
-    # 2018-edition relative paths: a child module of the current module, in a `use`.
+    # 2018-edition relative paths: a child module of the current module.
     mod = modules.get(tuple(base))
-    if ref.is_use and mod and p[0] in mod.children:
+    if mod and p[0] in mod.children:
         return tuple(base + p)
     return None
 

@@ -16,6 +16,7 @@ pub mod dqn;
 pub mod error;
 pub mod learner;
 pub mod nets;
+pub mod registry;
 pub mod seeding;
 pub mod trainer;
 
@@ -39,6 +40,7 @@ pub use learner::{ActionKind, Collector, Learner, LearnerConfig};
 pub use nets::mlp::MlpQNetwork;
 pub use nn::Loss;
 pub use qnet::QNetwork;
+pub use registry::{ActionSpaceKind, AgentConfig};
 pub use trainer::{EpisodeSummary, Progress, TrainEvent, Trainer};
 
 /// The MLP trunk and the Q-network over it, at the path they had in this crate.

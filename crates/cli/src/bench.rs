@@ -31,6 +31,7 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Subcommand, ValueEnum};
+use runs::AgentConfigExt;
 use task::ActionSet;
 
 #[derive(Subcommand, Debug)]
@@ -231,8 +232,8 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
                 torch_threads: torch_threads.map_or_else(runs::gemm_threads::cores, |t| t as usize),
             };
             match runs::AgentConfig::from_toml_file(&config)? {
-                runs::AgentConfig::Dqn(_) => bench_train(&config, &window, python),
-                runs::AgentConfig::Continuous(cfg) => bench_train_continuous(&config, cfg, &window, python),
+                runs::AgentConfig::ActorCritic(cfg) => bench_train_continuous(&config, cfg, &window, python),
+                _ => bench_train(&config, &window, python),
             }
         }
         BenchCommand::Floor { config, iters, physics_actions } => {
@@ -437,8 +438,8 @@ fn bench_agent(
         let box_physics_us = runs::bench::raw_physics_seconds(&box_episodes, 2000)? * 1e6;
         for path in continuous_configs {
             let ccfg = match runs::AgentConfig::from_toml_file(path)? {
-                runs::AgentConfig::Continuous(c) => c,
-                runs::AgentConfig::Dqn(_) => {
+                runs::AgentConfig::ActorCritic(c) => c,
+                _ => {
                     bail!("--continuous-configs: {} is a DQN config, not DDPG/TD3/SAC", path.display())
                 }
             };

@@ -18,7 +18,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
-use crate::guarded;
+use crate::errors::guarded;
 
 /// What a checkpoint acts with.
 enum Acting {
@@ -77,7 +77,7 @@ impl NativeCheckpoint {
                 runs::AgentConfig::from_toml_str(&ck.meta.config_toml).map_err(|e| bad(&ck.path, e))?;
             let (mut obs_mode, mut obs_dim, mut pixels) = ("state".to_string(), task::obs::OBS_DIM, None);
             let (acting, gamma, n_actions, algorithm) = match learner {
-                runs::AgentConfig::Continuous(config) => {
+                runs::AgentConfig::ActorCritic(config) => {
                     let policy =
                         agent::continuous::load_checkpoint_actor(&ck.bytes).map_err(|e| bad(&ck.path, e))?;
                     let name = config.algorithm.name().to_string();

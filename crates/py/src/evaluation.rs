@@ -24,7 +24,8 @@ use pyo3::prelude::*;
 use task::ActionSet;
 use task::obs::OBS_DIM;
 
-use crate::{data, guarded, task_err};
+use crate::data;
+use crate::errors::{guarded, task_err};
 
 /// A Python callable as an [`eval::BatchPolicy`].
 ///

@@ -19,9 +19,9 @@
 
 mod checkpoint;
 mod data;
+mod errors;
 mod evaluation;
 
-use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::{Mutex, MutexGuard};
 
 use gym::{Env, Step};
@@ -31,6 +31,8 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 use task::obs::OBS_DIM;
 use task::{ActionSet, Condition, EndReason, PushEnv, Start, StepInfo, TaskError};
+
+use errors::{guarded, sim_err_to_py, task_err};
 
 /// Event names in the order [`events_tuple`] returns them (the fields of `task::Events`).
 const EVENT_NAMES: [&str; 5] = ["success", "collision_onset", "force_spike_onset", "object_lost", "unstable"];
@@ -49,51 +51,6 @@ fn vec_info_columns() -> Vec<String> {
     names.extend(["clipped", "peak_table_force", "peak_object_force", "goal_distance"].map(String::from));
     debug_assert_eq!(names.len(), VEC_INFO_LEN);
     names
-}
-
-/// Runs `f`, turning a Rust panic into a `RuntimeError` that says where it happened.
-fn guarded<T>(what: &str, f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
-    match catch_unwind(AssertUnwindSafe(f)) {
-        Ok(result) => result,
-        Err(payload) => {
-            let message = payload
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| payload.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "(no message)".into());
-            Err(PyRuntimeError::new_err(format!(
-                "pushbench internal error in {what} (a Rust panic): {message}"
-            )))
-        }
-    }
-}
-
-/// Maps a task error to the Python exception a caller expects for it.
-fn task_err(e: TaskError) -> PyErr {
-    let message = e.to_string();
-    match e {
-        TaskError::ActionOutOfRange { .. }
-        | TaskError::ActionKind { .. }
-        | TaskError::ActionLength { .. }
-        | TaskError::NonFiniteAction { .. }
-        | TaskError::InvalidCondition { .. }
-        | TaskError::Pixels(_)
-        | TaskError::UnknownActionSet(_) => PyValueError::new_err(message),
-        TaskError::NotReset | TaskError::EpisodeOver(_) => PyRuntimeError::new_err(message),
-        TaskError::Sim(sim_err) => sim_err_to_py(sim_err),
-    }
-}
-
-fn sim_err_to_py(e: sim::SimError) -> PyErr {
-    let message = e.to_string();
-    match e {
-        sim::SimError::Load { .. }
-        | sim::SimError::MissingElement { .. }
-        | sim::SimError::BadElement { .. }
-        | sim::SimError::InvalidParameter { .. }
-        | sim::SimError::FrameSize { .. } => PyValueError::new_err(message),
-        sim::SimError::MujocoVersion { .. } | sim::SimError::Render(_) => PyRuntimeError::new_err(message),
-    }
 }
 
 fn lock<'a>(m: &'a Mutex<PushEnv>, what: &str) -> PyResult<MutexGuard<'a, PushEnv>> {

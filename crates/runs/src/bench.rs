@@ -7,6 +7,7 @@
 //! CI speed check) must get the same numbers without parsing a table. Nothing here asserts a
 //! time; the ratios are made by whoever prints them, from figures of one run.
 
+use crate::AgentConfigExt;
 use std::time::Instant;
 
 use gym::{ActionRef, Env, Policy};
@@ -248,7 +249,7 @@ pub fn training_sps(
     let warm = cfg.learning_starts + 500;
     cfg.total_timesteps = total_steps(&cfg).max(warm + 1000);
     // A pixel config trains on the pixel environment, as `pushbench train` does.
-    let mut env: Box<crate::train::DynTaskEnv> = match crate::pixel_config(&cfg) {
+    let mut env: Box<crate::train::DynTaskEnv> = match crate::pixel_config(cfg.pixel_settings()) {
         None => Box::new(PushEnv::new()?),
         Some(pixels) => Box::new(task::pixels::PixelPushEnv::new(PushEnv::new()?, pixels)?),
     };
@@ -280,22 +281,10 @@ pub fn measure_floor(
     iters: usize,
     physics_actions: usize,
 ) -> Result<Floor, RunsError> {
-    let (set, update_us) = match AgentConfig::from_toml_file(config)? {
-        AgentConfig::Dqn(cfg) => {
-            let t =
-                agent::bench::time_updates_for(&cfg, task::obs::OBS_DIM, ActionSet::Planar9.len(), iters)?;
-            (ActionSet::Planar9, t.us_per_update)
-        }
-        AgentConfig::Continuous(cfg) => {
-            let t = agent::continuous::bench::time_continuous_updates_for(
-                &cfg,
-                task::obs::OBS_DIM,
-                task::BOX_DIM,
-                iters,
-            )?;
-            (ActionSet::PlanarBox, t.us_per_update)
-        }
-    };
+    let config = AgentConfig::from_toml_file(config)?;
+    let set = config.natural_action_set();
+    let action_size = if set.is_continuous() { task::BOX_DIM } else { set.len() };
+    let update_us = config.time_update_us(task::obs::OBS_DIM, action_size, iters)?;
     let episodes = record_random_episodes(set, physics_actions)?;
     let physics_us = raw_physics_seconds(&episodes, physics_actions)? * 1e6;
     Ok(Floor { gemm_threads: crate::gemm_threads::in_effect(), physics_us, update_us })

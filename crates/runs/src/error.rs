@@ -3,6 +3,16 @@
 
 use std::path::{Path, PathBuf};
 
+/// A cell on disk that is not what the grid asks for; carried by [`RunsError::StaleCells`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StaleCell {
+    /// Its directory (`OUT/cells/VARIANT/seed-N`).
+    pub dir: PathBuf,
+    /// Why: the keys that differ (`lr: 0.00025 in the cell, 0.001 in the grid`), or that its
+    /// variant or seed is not in the grid.
+    pub reasons: Vec<String>,
+}
+
 /// Everything a driver can fail with.
 #[derive(Debug, thiserror::Error)]
 pub enum RunsError {
@@ -297,7 +307,7 @@ pub enum RunsError {
         /// The sweep output directory.
         out: PathBuf,
         /// The stale cells, with why.
-        cells: Vec<crate::sweep::StaleCell>,
+        cells: Vec<StaleCell>,
     },
     /// A stale cell to move aside is held by another process (its `.lock`).
     #[error("cell {} is being run by another process (it holds .lock); refusing to move it aside", dir.display())]

@@ -17,6 +17,7 @@
 //! interruption leaves the previous result whole, never a mix. A directory without a complete
 //! evaluation is evaluated in place, as before.
 
+use crate::AgentConfigExt;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
@@ -397,9 +398,7 @@ pub fn evaluate(
             let learner = crate::AgentConfig::from_toml_str(&ck.meta.config_toml)
                 .map_err(|source| RunsError::CheckpointNetworks { source })?;
             let trained = learner.action_set(Some(&ck.meta.action_set), "eval")?;
-            if let crate::AgentConfig::Dqn(config) = &learner {
-                pixels = crate::train::pixel_config(config);
-            }
+            pixels = crate::train::pixel_config(learner.pixel_settings());
             let actions = match &opts.action_set {
                 Some(name) => {
                     let asked = learner.action_set(Some(name), "eval")?;
@@ -414,7 +413,7 @@ pub fn evaluate(
                 }
                 None => trained,
             };
-            if let crate::AgentConfig::Continuous(_) = learner {
+            if learner.action_space() == crate::ActionSpaceKind::Box {
                 return evaluate_continuous(
                     &panel,
                     &ck.bytes,

@@ -27,7 +27,7 @@ pub mod replay;
 mod sweep;
 mod train;
 
-pub use agent_config::AgentConfig;
+pub use agent_config::{ActionSpaceKind, AgentConfig, AgentConfigExt};
 pub use error::{RunsError, error_chain};
 pub use evaluation::{
     BatchedRequest, DqnValues, EvalOptions, EvalRequest, PolicySpec, VideoJob, VideoRecorder, evaluate,

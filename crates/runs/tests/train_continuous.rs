@@ -8,6 +8,7 @@
 
 mod support;
 
+use runs::AgentConfigExt;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 

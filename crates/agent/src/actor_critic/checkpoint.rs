@@ -79,6 +79,16 @@ impl CheckpointActor {
     }
 }
 
+impl gym::Policy for CheckpointActor {
+    fn act(&mut self, obs: &[f32]) -> Result<gym::Action, String> {
+        gym::Policy::act(&mut self.learner, obs)
+    }
+
+    fn name(&self) -> &str {
+        gym::Policy::name(&self.learner)
+    }
+}
+
 /// A [`CheckpointActor`] shaped by the checkpoint's own metadata.
 pub fn load_checkpoint_actor(bytes: &[u8]) -> Result<CheckpointActor, AgentError> {
     let info = checkpoint_info(bytes)?;

@@ -7,8 +7,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use rundir::CellState;
 
+use super::options::{SweepOptions, executable, read_status, write_cell};
+use super::spec::{Cell, Sweep};
 use super::timing::{CellTiming, SweepTiming, WorkSource, try_reap};
-use super::{Cell, Sweep, SweepOptions, executable, read_status, write_cell};
 use crate::error::io;
 use crate::{Finish, Progress, RunsError, Unit};
 

@@ -4,7 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
-use super::{Sweep, SweepOptions};
+use super::options::SweepOptions;
+use super::spec::Sweep;
 use crate::error::io;
 use crate::{Progress, RunsError};
 

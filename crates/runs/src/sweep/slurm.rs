@@ -4,7 +4,8 @@
 use std::path::Path;
 use std::process::Command;
 
-use super::{Cell, Sweep, SweepOptions, SweepOutcome, executable};
+use super::options::{SweepOptions, SweepOutcome, executable};
+use super::spec::{Cell, Sweep};
 use crate::RunsError;
 use crate::error::io;
 

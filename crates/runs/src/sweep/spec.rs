@@ -16,6 +16,7 @@
 //! replaces the base's table whole: the keys of one kind mean nothing to another. Arrays
 //! (`training_conditions`, `hidden`) replace whole.
 
+use crate::AgentConfigExt;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -250,10 +251,7 @@ impl Sweep {
             let at = format!("variant {name} (base config {})", base_path.display());
             let text = toml::to_string(&table).map_err(|e| ctx_by(at.clone(), e.into()))?;
             let config = AgentConfig::from_toml_str(&text).map_err(|e| ctx_by(at.clone(), e.into()))?;
-            let conditions = match &config {
-                AgentConfig::Dqn(c) => c.training_conditions.as_deref(),
-                AgentConfig::Continuous(c) => c.training_conditions.as_deref(),
-            };
+            let conditions = config.training_conditions();
             crate::conditions::check_list(conditions).map_err(|e| ctx_by(at.clone(), e.into()))?;
             let action_set =
                 config.action_set(set_name.as_deref(), "sweep").map_err(|e| ctx_by(at.clone(), e.into()))?;
@@ -450,11 +448,11 @@ mod tests {
                 // 2 × 2 × 2 switches of configs/td3.toml, none the same run as another.
                 assert_eq!(sweep.variants.len(), 8, "{:?}", names(sweep));
                 let base = AgentConfig::from_toml_file(&r.join("configs/td3.toml")).unwrap();
-                let AgentConfig::Continuous(base) = base else { panic!("configs/td3.toml is TD3") };
+                let AgentConfig::ActorCritic(base) = base else { panic!("configs/td3.toml is TD3") };
                 let mut corners = std::collections::BTreeSet::new();
                 for v in &sweep.variants {
                     assert_eq!(v.action_set, ActionSet::PlanarBox, "{}", v.name);
-                    let AgentConfig::Continuous(c) = &v.config else { panic!("{} is not TD3", v.name) };
+                    let AgentConfig::ActorCritic(c) = &v.config else { panic!("{} is not TD3", v.name) };
                     let td3 = c.td3.as_ref().expect("[td3]");
                     let base_td3 = base.td3.as_ref().expect("[td3]");
                     corners.insert((td3.twin_critics, td3.target_smoothing, td3.policy_delay));
@@ -470,7 +468,7 @@ mod tests {
                 }
                 assert_eq!(corners.len(), 8, "every corner of the cube");
                 let ddpg_like = sweep.variants.iter().find(|v| v.name == "twin-off_smoothing-off_delay-1");
-                let AgentConfig::Continuous(c) = &ddpg_like.expect("the all-off corner").config else {
+                let AgentConfig::ActorCritic(c) = &ddpg_like.expect("the all-off corner").config else {
                     panic!()
                 };
                 let td3 = c.td3.as_ref().unwrap();
@@ -494,7 +492,7 @@ mod tests {
     fn dqn(v: &Variant) -> &agent::DqnConfig {
         match &v.config {
             AgentConfig::Dqn(c) => c,
-            AgentConfig::Continuous(_) => panic!("{} is not a DQN variant", v.name),
+            AgentConfig::ActorCritic(_) => panic!("{} is not a DQN variant", v.name),
         }
     }
 
@@ -550,7 +548,7 @@ mod tests {
             assert!(s.labels.contains_key(&v.name), "{} has no readable label", v.name);
             match &v.config {
                 AgentConfig::Dqn(c) => assert_eq!(c.collector, agent::Collector::Sequential, "{}", v.name),
-                AgentConfig::Continuous(c) => assert_eq!(c.train_freq, 4, "{}", v.name),
+                AgentConfig::ActorCritic(c) => assert_eq!(c.train_freq, 4, "{}", v.name),
             }
         }
         let labels: Vec<&str> = s.variants.iter().map(|v| s.labels[&v.name].as_str()).collect();
@@ -562,7 +560,7 @@ mod tests {
     fn a_nested_patch_keeps_the_base_tables_other_keys() {
         let s =
             td3_sweep("nested", "{ label = \"one\", patch = { td3 = { twin_critics = false } } }").unwrap();
-        let AgentConfig::Continuous(mut expected) =
+        let AgentConfig::ActorCritic(mut expected) =
             AgentConfig::from_toml_file(&root().join("configs/td3.toml")).unwrap()
         else {
             panic!("configs/td3.toml is TD3")
@@ -570,7 +568,7 @@ mod tests {
         let td3 = expected.td3.as_mut().unwrap();
         assert!(td3.twin_critics, "the base has twin critics on, so the patch changes something");
         td3.twin_critics = false;
-        assert_eq!(s.variants[0].config, AgentConfig::Continuous(expected));
+        assert_eq!(s.variants[0].config, AgentConfig::ActorCritic(expected));
     }
 
     /// A patch table with a `kind` key is a tagged choice: it replaces the base's table whole.
@@ -633,7 +631,7 @@ mod tests {
         let got: Vec<(&str, ActionSet)> =
             s.variants.iter().map(|v| (v.config.algorithm(), v.action_set)).collect();
         assert_eq!(got, [("dqn", ActionSet::Planar9), ("sac", ActionSet::PlanarBox)]);
-        let AgentConfig::Continuous(sac) = &s.variants[1].config else { panic!() };
+        let AgentConfig::ActorCritic(sac) = &s.variants[1].config else { panic!() };
         assert_eq!(sac.gamma, 0.9);
         let two = format!(
             "{body}[[axis]]\nname = \"m\"\nvalue = [{{ label = \"td3\", base_config = \"ROOT/configs/td3.toml\" }}]\n"

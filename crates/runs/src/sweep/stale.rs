@@ -10,23 +10,15 @@
 //! sweep last ran, and each cell's `cell.json` its identity, so that the report can list stale
 //! cells from the directory alone.
 
+use crate::AgentConfigExt;
 use std::path::{Path, PathBuf};
 
 use rundir::Identity;
 
 use super::spec::{Sweep, Variant};
+use crate::error::StaleCell;
 use crate::error::io;
 use crate::{AgentConfig, RunsError};
-
-/// A cell on disk that is not what the grid asks for.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct StaleCell {
-    /// Its directory (`OUT/cells/VARIANT/seed-N`).
-    pub dir: PathBuf,
-    /// Why: the keys that differ (`lr: 0.00025 in the cell, 0.001 in the grid`), or that its
-    /// variant or seed is not in the grid.
-    pub reasons: Vec<String>,
-}
 
 /// What every cell of a grid shares: the panel's hash and the scene's.
 #[derive(Debug)]

@@ -7,6 +7,7 @@
 //! The training audit log (`--audit-every`) is DQN's: its records are DQN's transitions
 //! (action ids, per-action Q values). A continuous run writes none and says so once.
 
+use crate::AgentConfigExt;
 use std::path::Path;
 
 use agent::AgentError;
@@ -61,7 +62,7 @@ impl TrainingRun for ActorCriticRun {
         agent::conditions::describe(config.training_conditions.as_deref())
     }
     fn action_set(config: &ContinuousConfig, name: Option<&str>) -> Result<ActionSet, RunsError> {
-        AgentConfig::Continuous(config.clone()).action_set(name, "train")
+        AgentConfig::ActorCritic(config.clone()).action_set(name, "train")
     }
     fn new_trainer(
         config: &ContinuousConfig,
@@ -83,7 +84,7 @@ impl TrainingRun for ActorCriticRun {
         progress: &mut dyn Progress,
     ) -> Result<Self, RunsError> {
         // The run's own set, checked again: a run.json edited to a discrete set is refused.
-        AgentConfig::Continuous(trainer.config().clone()).action_set(Some(&meta.action_set), "train")?;
+        AgentConfig::ActorCritic(trainer.config().clone()).action_set(Some(&meta.action_set), "train")?;
         if opts.audit_every > 0 {
             progress.note(&format!(
                 "the training audit log (--audit-every) is written for DQN runs only; this {} run writes none",

@@ -2,6 +2,7 @@
 //! `losses/q_values`, `losses/grad_norm`, `charts/epsilon`), its training conditions, and the
 //! training audit log (`train-audit-from-STEP.mcap`: rows of sampled minibatches).
 
+use crate::AgentConfigExt;
 use std::path::{Path, PathBuf};
 
 use agent::{AgentError, DqnConfig, DqnTrainer, TrainEvent};
@@ -97,19 +98,15 @@ fn replay_records(
         .collect()
 }
 
-/// The frames a DQN config observes (`observation = "pixels"`), as the task renders them.
-pub fn pixel_config(config: &DqnConfig) -> Option<task::pixels::PixelConfig> {
-    config.pixel_settings().map(|p| task::pixels::PixelConfig {
-        width: p.width,
-        height: p.height,
-        frames: p.frames,
-    })
+/// The frames a learner observes (`observation = "pixels"`), as the task renders them.
+pub fn pixel_config(settings: Option<agent::config::PixelSettings>) -> Option<task::pixels::PixelConfig> {
+    settings.map(|p| task::pixels::PixelConfig { width: p.width, height: p.height, frames: p.frames })
 }
 
 /// The observation length a DQN config's runs see: push-v1's state vector, or the
 /// proprioception and the stacked frames.
 pub fn observed_obs_dim(config: &DqnConfig) -> usize {
-    match pixel_config(config) {
+    match pixel_config(config.pixel_settings()) {
         None => task::obs::OBS_DIM,
         Some(p) => task::pixels::proprio_dim() + p.stacked_len(),
     }
@@ -160,7 +157,7 @@ impl TrainingRun for DqnRun {
         Ok(trainer)
     }
     fn observe(config: &DqnConfig, actions: ActionSet, opts: &TrainOptions) -> Result<Observed, RunsError> {
-        match pixel_config(config) {
+        match pixel_config(config.pixel_settings()) {
             None => Ok(Observed::default()),
             Some(pixels) => Ok(task_env(opts, actions, Some(pixels))?.1),
         }
@@ -181,7 +178,7 @@ impl TrainingRun for DqnRun {
         if trainer.config().training_conditions.is_some() {
             progress.note(&format!("training conditions: {}", meta.training_conditions));
         }
-        let pixels = pixel_config(trainer.config());
+        let pixels = pixel_config(trainer.config().pixel_settings());
         let (env, observed) = task_env(opts, actions, pixels)?;
         let (eval_env, _) = task_env(opts, actions, pixels)?;
         if observed.renderer != meta.renderer {

@@ -20,6 +20,7 @@ mod dqn;
 mod options;
 mod run;
 
+use crate::AgentConfigExt;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -57,7 +58,7 @@ pub fn train(
     };
     match config {
         AgentConfig::Dqn(config) => train_run::<dqn::DqnRun>(target, config, opts, progress, cancel),
-        AgentConfig::Continuous(config) => {
+        AgentConfig::ActorCritic(config) => {
             train_run::<actor_critic::ActorCriticRun>(target, config, opts, progress, cancel)
         }
     }
