@@ -156,6 +156,11 @@ impl AgentError {
     }
 }
 
+/// `Ok` when `ok`, else [`AgentError::InvalidConfig`] naming `field`: one config check.
+pub(crate) fn require(ok: bool, field: &str, reason: &str) -> Result<(), AgentError> {
+    if ok { Ok(()) } else { Err(AgentError::config(field, reason)) }
+}
+
 /// The network toolkit's errors are this crate's, variant for variant: the same messages.
 impl From<nn::NnError> for AgentError {
     fn from(e: nn::NnError) -> Self {

@@ -72,6 +72,76 @@ pub struct LoopSettings {
     pub collector: Collector,
 }
 
+/// The keys every learner's config spells out for the loop and its update, read once for
+/// their checks and for the loop's settings (each config keeps its own defaults and TOML
+/// layout, so its files keep their bytes).
+#[derive(Debug, Clone, Copy)]
+pub struct CommonKeys<'a> {
+    /// `total_timesteps`.
+    pub total_timesteps: u64,
+    /// `gamma`.
+    pub gamma: f64,
+    /// `adam_eps`.
+    pub adam_eps: f64,
+    /// `batch_size`.
+    pub batch_size: usize,
+    /// `learning_starts`.
+    pub learning_starts: u64,
+    /// `train_freq`.
+    pub train_freq: u64,
+    /// `gradient_steps`.
+    pub gradient_steps: u64,
+    /// `n_step`.
+    pub n_step: u32,
+    /// `max_grad_norm`.
+    pub max_grad_norm: f64,
+    /// `obs_scale`.
+    pub obs_scale: &'a [f32],
+    /// `collector`.
+    pub collector: Collector,
+    /// `[[training_conditions]]`.
+    pub training_conditions: Option<&'a [crate::conditions::TrainingCondition]>,
+}
+
+impl CommonKeys<'_> {
+    /// Refuses a value out of its range, naming the key as spelled in TOML.
+    pub fn validate(&self) -> Result<(), AgentError> {
+        let require = crate::error::require;
+        require(self.total_timesteps > 0, "total_timesteps", "must be > 0")?;
+        require((0.0..=1.0).contains(&self.gamma), "gamma", "must be in [0, 1]")?;
+        require(self.adam_eps.is_finite() && self.adam_eps > 0.0, "adam_eps", "must be finite and > 0")?;
+        require(self.batch_size > 0, "batch_size", "must be > 0")?;
+        require(
+            self.obs_scale.iter().all(|s| s.is_finite() && *s > 0.0),
+            "obs_scale",
+            "every multiplier must be finite and > 0",
+        )?;
+        require(
+            self.max_grad_norm > 0.0 && !self.max_grad_norm.is_nan(),
+            "max_grad_norm",
+            "must be > 0 (inf disables clipping)",
+        )?;
+        require(self.train_freq > 0, "train_freq", "must be > 0")?;
+        require(self.gradient_steps > 0, "gradient_steps", "must be > 0")?;
+        require(self.n_step > 0, "n_step", "must be >= 1")?;
+        if let Some(c) = self.training_conditions {
+            crate::conditions::validate(c)?;
+        }
+        Ok(())
+    }
+
+    /// What the loop reads of them.
+    pub fn settings(&self) -> LoopSettings {
+        LoopSettings {
+            total_timesteps: self.total_timesteps,
+            learning_starts: self.learning_starts,
+            train_freq: self.train_freq,
+            gradient_steps: self.gradient_steps,
+            collector: self.collector,
+        }
+    }
+}
+
 /// A learner's config, as the loop and the state file need it.
 pub trait LearnerConfig: Clone + Debug + Send + Sync + Sized {
     /// The learner it configures (so `Trainer::new(&config, …)` needs no type annotation).
@@ -103,7 +173,7 @@ pub trait LearnerConfig: Clone + Debug + Send + Sync + Sized {
 }
 
 /// The replay buffer of a learner.
-pub type Replay<L> = <<L as Learner>::Space as ActionKind>::Replay;
+pub type LearnerReplay<L> = <<L as Learner>::Space as ActionKind>::Replay;
 /// One owned action of a learner.
 pub type Action<L> = <<L as Learner>::Space as ActionKind>::Owned;
 
@@ -164,12 +234,12 @@ pub trait Learner: Clone + Debug + Send + Sized {
     /// Called after each stored environment step with the step count (DQN's hard target sync).
     fn after_env_step(&mut self, _env_steps: u64) {}
     /// True when `replay` can provide a minibatch.
-    fn can_update(&self, replay: &Replay<Self>) -> bool;
+    fn can_update(&self, replay: &LearnerReplay<Self>) -> bool;
     /// One gradient step; `after_forward` is called once, when a helper may stop helping with
     /// the forward passes (the pipelined collector then steps the environment).
     fn update<F: FnOnce()>(
         &mut self,
-        replay: &Replay<Self>,
+        replay: &LearnerReplay<Self>,
         rng: &mut ChaCha8Rng,
         after_forward: F,
     ) -> Self::Stats;
@@ -184,13 +254,13 @@ pub trait Learner: Clone + Debug + Send + Sized {
     fn checkpoint_bytes(&self) -> Result<Vec<u8>, AgentError>;
     /// Writes its networks and optimizer state (and anything beside `replay` it keeps) into
     /// a trainer-state file; returns its part of the metadata.
-    fn write_state(&self, replay: &Replay<Self>, w: &mut TensorWriter) -> LearnerState;
+    fn write_state(&self, replay: &LearnerReplay<Self>, w: &mut TensorWriter) -> LearnerState;
     /// Reads what [`Learner::write_state`] wrote into a freshly created learner.
     fn read_state(
         &mut self,
         r: &TensorReader<'_>,
         state: LearnerState,
-        replay: &Replay<Self>,
+        replay: &LearnerReplay<Self>,
     ) -> Result<(), AgentError>;
 }
 

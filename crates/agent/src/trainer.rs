@@ -33,8 +33,8 @@
 use crate::conditions::ConditionSchedule;
 use crate::error::AgentError;
 use crate::learner::{
-    Action, ActionKind, ActionSize, Collector, Learner, LearnerConfig, LearnerState, LoggedActions,
-    LoopSettings, Replay, StoredStep,
+    Action, ActionKind, ActionSize, Collector, Learner, LearnerConfig, LearnerReplay, LearnerState,
+    LoggedActions, LoopSettings, StoredStep,
 };
 use crate::seeding::{
     RngState, STREAM_EXPLORE, STREAM_INIT, STREAM_REPLAY, derive_seed, episode_seed, stream_rng,
@@ -85,7 +85,7 @@ pub enum TrainEvent<'a, L: Learner + 'a, I = ()> {
         /// The minibatch and what the learner computed from it.
         view: L::View<'a>,
         /// The buffer it was sampled from (for the rows' tags).
-        replay: &'a Replay<L>,
+        replay: &'a LearnerReplay<L>,
     },
 }
 
@@ -117,7 +117,7 @@ pub struct Trainer<L: Learner> {
     config: L::Config,
     seed: u64,
     learner: L,
-    replay: Replay<L>,
+    replay: LearnerReplay<L>,
     explore_rng: ChaCha8Rng,
     replay_rng: ChaCha8Rng,
     env_steps: u64,
@@ -314,7 +314,7 @@ impl<L: Learner> Trainer<L> {
     }
 
     /// The replay buffer.
-    pub fn replay(&self) -> &Replay<L> {
+    pub fn replay(&self) -> &LearnerReplay<L> {
         &self.replay
     }
 
@@ -530,7 +530,7 @@ impl<L: Learner> Trainer<L> {
     /// called once the first update's forward passes are done.
     fn train_round<I, F: FnMut(TrainEvent<'_, L, I>)>(
         learner: &mut L,
-        replay: &Replay<L>,
+        replay: &LearnerReplay<L>,
         replay_rng: &mut ChaCha8Rng,
         gradient_steps: u64,
         env_steps: u64,
@@ -755,7 +755,7 @@ fn round_trains<L: Learner>(
     settings: &LoopSettings,
     env_steps: u64,
     learner: &L,
-    replay: &Replay<L>,
+    replay: &LearnerReplay<L>,
 ) -> bool {
     env_steps > settings.learning_starts
         && env_steps.is_multiple_of(settings.train_freq)
@@ -802,7 +802,7 @@ type RoundResult<S, I> = std::thread::Result<Result<Vec<Collected<S, I>>, AgentE
 
 /// Between the pipelined loop and its collector thread. Rounds are numbered from 1; each
 /// counter holds the last round that reached that point, so waits are on atomics (spinning,
-/// then yielding: a round is ≈ 1 ms) and the mutexes are never contended.
+/// then yielding: a round is short) and the mutexes are never contended.
 struct Handoff<S: ActionKind, I> {
     order: Mutex<Option<RoundOrder>>,
     result: Mutex<Option<RoundResult<S, I>>>,

@@ -129,8 +129,8 @@ impl AdamRule {
 /// Global L2 norm of the gradient: `√(Σ g²)` with the sum in f64, in parameter order, rounded to
 /// f32 ([`ordered_norm`]: the definition, which every trained byte depends on).
 ///
-/// Why it is not simply that loop: an f64 sum in order is one long dependency chain, ≈ 45 µs for
-/// a [256, 256] network, and on one thread while the other core waits. So the squares are summed
+/// Why it is not simply that loop: an f64 sum in order is one long dependency chain, on one
+/// thread while the other core waits. So the squares are summed
 /// in two halves ([`crate::parallel::split`]), each in eight lanes, and the f32 result is
 /// *certified* to be the ordered one ([`certified_norm`]): every square is exact in f64, so any
 /// two summation orders of them agree to a bound known in advance, and when no f32 rounding

@@ -1,9 +1,10 @@
-//! A hand-written multilayer perceptron Q-network on `matrixmultiply::sgemm`.
+//! A hand-written multilayer perceptron trunk on [`crate::gemm::gemm`].
 //!
-//! Why hand-written: the DQN update for the push task is small (24→256→256→9, batch 256), so
-//! framework overhead dominates; one GEMM per product on plain row-major slices is faster than
-//! PyTorch on this machine and bit-reproducible: with matrixmultiply's threading each thread
-//! computes whole rows of a product, so sums keep their order for any thread count. The same
+//! Why hand-written: the networks value learners train here are small, so framework overhead
+//! would dominate; one GEMM per product on plain row-major slices has none, and it is
+//! bit-reproducible: with matrixmultiply's threading each thread computes whole rows of a
+//! product, so sums keep their order for any thread count (`pushbench bench agent` measures
+//! the update against its FLOP floor). The same
 //! holds one level up: each layer's forward and backward step is two parts with fixed row
 //! boundaries ([`crate::parallel::split`]), which a helper thread may take (the pipelined
 //! collector once its round's steps are done); every output element is the same dot product in

@@ -61,9 +61,9 @@ impl Default for Crew {
     }
 }
 
-/// Spin a little, then yield, then sleep: most waits are short (a part of the state network's
-/// update is tens of µs) but must not starve a thread that shares the core, and a long one (a
-/// pixel encoder's part takes milliseconds) should not burn a core in `sched_yield` calls.
+/// Spin a little, then yield, then sleep: most waits are short (a part of a small network's
+/// update) but must not starve a thread that shares the core, and a long one (a pixel
+/// encoder's part) should not burn a core in `sched_yield` calls.
 #[derive(Debug, Default)]
 pub struct Backoff {
     spins: u32,

@@ -1,7 +1,7 @@
 //! Timing of one TD3 and one SAC update against the GEMM floor (as [`crate::dqn::bench`] for DQN).
 //!
-//! Why: the issue asks for µs per gradient step at [256, 256], batch 256, beside its FLOP
-//! floor (target ≤ 1.5×). An update's FLOPs are [`ActorCritic::cycle_flops`] over its
+//! Why: an update's speed is only meaningful beside what the machine's matrix multiply allows,
+//! measured in the same run. An update's FLOPs are [`ActorCritic::cycle_flops`] over its
 //! `policy_delay`-update cycle ÷ the delay (GEMMs only: elementwise work is not counted, so
 //! the floor is a lower bound). No timing is asserted in tests.
 

@@ -12,8 +12,8 @@
 //! noise 0.2 clipped at 0.5, delay 2; SAC: learned α from 1.0 to a target entropy of −|A|.
 
 use crate::conditions::TrainingCondition;
-use crate::dqn::config::Collector;
 use crate::error::AgentError;
+use crate::learner::{Collector, CommonKeys};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -301,9 +301,7 @@ impl Mechanisms {
     }
 }
 
-fn check(ok: bool, field: &str, reason: &str) -> Result<(), AgentError> {
-    if ok { Ok(()) } else { Err(AgentError::config(field, reason)) }
-}
+use crate::error::require as check;
 
 const SECTIONS: [Algorithm; 3] = [Algorithm::Ddpg, Algorithm::Td3, Algorithm::Sac];
 
@@ -385,31 +383,15 @@ impl ContinuousConfig {
     /// Checks every value's range and that only the algorithm's table is present; the error
     /// names the first offending field.
     pub fn validate(&self) -> Result<(), AgentError> {
-        check(self.total_timesteps > 0, "total_timesteps", "must be > 0")?;
-        check((0.0..=1.0).contains(&self.gamma), "gamma", "must be in [0, 1]")?;
+        self.common().validate()?;
         check(self.actor_lr.is_finite() && self.actor_lr > 0.0, "actor_lr", "must be finite and > 0")?;
         check(self.critic_lr.is_finite() && self.critic_lr > 0.0, "critic_lr", "must be finite and > 0")?;
-        check(self.adam_eps.is_finite() && self.adam_eps > 0.0, "adam_eps", "must be finite and > 0")?;
-        check(self.batch_size > 0, "batch_size", "must be > 0")?;
         for (field, hidden) in [("actor_hidden", &self.actor_hidden), ("critic_hidden", &self.critic_hidden)]
         {
             check(!hidden.is_empty(), field, "must list at least one layer")?;
             check(hidden.iter().all(|&h| h > 0), field, "every width must be > 0")?;
         }
         check(self.tau > 0.0 && self.tau <= 1.0, "tau", "must be in (0, 1]")?;
-        check(self.train_freq > 0, "train_freq", "must be > 0")?;
-        check(self.gradient_steps > 0, "gradient_steps", "must be > 0")?;
-        check(self.n_step > 0, "n_step", "must be >= 1")?;
-        check(
-            self.max_grad_norm > 0.0 && !self.max_grad_norm.is_nan(),
-            "max_grad_norm",
-            "must be > 0 (inf disables clipping)",
-        )?;
-        check(
-            self.obs_scale.iter().all(|s| s.is_finite() && *s > 0.0),
-            "obs_scale",
-            "every multiplier must be finite and > 0",
-        )?;
         check(self.replay.capacity > 0, "replay.capacity", "must be > 0")?;
         let present = [self.ddpg.is_some(), self.td3.is_some(), self.sac.is_some()];
         for (section, here) in SECTIONS.into_iter().zip(present) {
@@ -447,10 +429,25 @@ impl ContinuousConfig {
                 "must be finite and > log_std_min",
             )?;
         }
-        if let Some(c) = &self.training_conditions {
-            crate::conditions::validate(c)?;
-        }
         Ok(())
+    }
+
+    /// The keys every learner's config spells out ([`CommonKeys`]).
+    pub fn common(&self) -> CommonKeys<'_> {
+        CommonKeys {
+            total_timesteps: self.total_timesteps,
+            gamma: self.gamma,
+            adam_eps: self.adam_eps,
+            batch_size: self.batch_size,
+            learning_starts: self.learning_starts,
+            train_freq: self.train_freq,
+            gradient_steps: self.gradient_steps,
+            n_step: self.n_step,
+            max_grad_norm: self.max_grad_norm,
+            obs_scale: &self.obs_scale,
+            collector: self.collector,
+            training_conditions: self.training_conditions.as_deref(),
+        }
     }
 
     /// The switches for an `action_dim`-dimensional action box.

@@ -22,13 +22,7 @@ pub type ContinuousEvent<'a, I = ()> = TrainEvent<'a, ActorCritic, I>;
 impl LearnerConfig for ContinuousConfig {
     type Learner = ActorCritic;
     fn settings(&self) -> LoopSettings {
-        LoopSettings {
-            total_timesteps: self.total_timesteps,
-            learning_starts: self.learning_starts,
-            train_freq: self.train_freq,
-            gradient_steps: self.gradient_steps,
-            collector: self.collector,
-        }
+        self.common().settings()
     }
     fn replay_capacity(&self) -> usize {
         self.replay.capacity

@@ -9,6 +9,7 @@
 
 use crate::conditions::TrainingCondition;
 use crate::error::AgentError;
+use crate::learner::CommonKeys;
 /// The loop's and the networks' settings, at the paths they had when every key lived here.
 pub use crate::learner::{Collector, available_memory};
 pub use crate::nets::distributional::{SupportSettings, ValueKind};
@@ -557,9 +558,7 @@ const DEFAULT_PRIORITY: PrioritySettings =
 /// C51's 51 atoms, also HL-Gauss's default bin count.
 const DEFAULT_SUPPORT_POINTS: usize = 51;
 
-fn check(ok: bool, field: &str, reason: &str) -> Result<(), AgentError> {
-    if ok { Ok(()) } else { Err(AgentError::config(field, reason)) }
-}
+use crate::error::require as check;
 
 fn in_unit_interval(x: f64) -> bool {
     (0.0..=1.0).contains(&x)
@@ -591,29 +590,13 @@ impl DqnConfig {
 
     /// Checks every value's range; the error names the first offending field.
     pub fn validate(&self) -> Result<(), AgentError> {
-        check(self.total_timesteps > 0, "total_timesteps", "must be > 0")?;
-        check(in_unit_interval(self.gamma), "gamma", "must be in [0, 1]")?;
+        self.common().validate()?;
         check(self.lr.is_finite() && self.lr > 0.0, "lr", "must be finite and > 0")?;
         if let Some(end) = self.lr_end {
             check(end.is_finite() && end >= 0.0, "lr_end", "must be finite and >= 0")?;
         }
-        check(self.adam_eps.is_finite() && self.adam_eps > 0.0, "adam_eps", "must be finite and > 0")?;
-        check(self.batch_size > 0, "batch_size", "must be > 0")?;
         check(!self.hidden.is_empty(), "hidden", "must list at least one layer")?;
         check(self.hidden.iter().all(|&h| h > 0), "hidden", "every width must be > 0")?;
-        check(
-            self.obs_scale.iter().all(|s| s.is_finite() && *s > 0.0),
-            "obs_scale",
-            "every multiplier must be finite and > 0",
-        )?;
-        check(
-            self.max_grad_norm > 0.0 && !self.max_grad_norm.is_nan(),
-            "max_grad_norm",
-            "must be > 0 (inf disables clipping)",
-        )?;
-        check(self.train_freq > 0, "train_freq", "must be > 0")?;
-        check(self.gradient_steps > 0, "gradient_steps", "must be > 0")?;
-        check(self.n_step > 0, "n_step", "must be >= 1")?;
         if self.replay.enabled {
             check(self.replay.capacity > 0, "replay.capacity", "must be > 0")?;
         }
@@ -631,10 +614,25 @@ impl DqnConfig {
         check(in_unit_interval(e.start), "exploration.start", "must be in [0, 1]")?;
         check(in_unit_interval(e.end), "exploration.end", "must be in [0, 1]")?;
         check(in_unit_interval(e.fraction), "exploration.fraction", "must be in [0, 1]")?;
-        if let Some(c) = &self.training_conditions {
-            crate::conditions::validate(c)?;
-        }
         self.validate_pixels()
+    }
+
+    /// The keys every learner's config spells out ([`CommonKeys`]).
+    pub fn common(&self) -> CommonKeys<'_> {
+        CommonKeys {
+            total_timesteps: self.total_timesteps,
+            gamma: self.gamma,
+            adam_eps: self.adam_eps,
+            batch_size: self.batch_size,
+            learning_starts: self.learning_starts,
+            train_freq: self.train_freq,
+            gradient_steps: u64::from(self.gradient_steps),
+            n_step: self.n_step,
+            max_grad_norm: self.max_grad_norm,
+            obs_scale: &self.obs_scale,
+            collector: self.collector,
+            training_conditions: self.training_conditions.as_deref(),
+        }
     }
 
     /// The stacked image of `observation = "pixels"`; `None` for state observations.

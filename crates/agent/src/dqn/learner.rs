@@ -54,13 +54,7 @@ fn epsilon_greedy<Q: QNetwork>(
 impl LearnerConfig for DqnConfig {
     type Learner = Dqn<MlpQNetwork>;
     fn settings(&self) -> crate::learner::LoopSettings {
-        crate::learner::LoopSettings {
-            total_timesteps: self.total_timesteps,
-            learning_starts: self.learning_starts,
-            train_freq: self.train_freq,
-            gradient_steps: u64::from(self.gradient_steps),
-            collector: self.collector,
-        }
+        self.common().settings()
     }
     fn replay_capacity(&self) -> usize {
         self.buffer_capacity()
