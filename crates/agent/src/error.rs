@@ -79,6 +79,10 @@ pub enum AgentError {
         /// The length it got.
         got: usize,
     },
+    /// A replay buffer refused a transition, a priority update or a frame ([`replay::ReplayError`]:
+    /// what no code of this crate raises itself).
+    #[error(transparent)]
+    Replay(replay::ReplayError),
     /// An environment whose action space is not the kind its learner acts in (a box given to
     /// DQN, a discrete space to an actor-critic).
     #[error("the environment's action space is {got}; this learner needs {expected}")]
@@ -106,20 +110,6 @@ pub enum AgentError {
         /// Its value.
         value: f32,
     },
-    /// A transition's observation is not the previous transition's next observation, although
-    /// the previous one did not end the episode: the replay buffer would store a wrong next state.
-    #[error("replay: transition does not continue the previous one (obs differs from its next_obs)")]
-    ReplayDiscontinuity,
-    /// A priority update for prioritized replay names a transition outside the buffer or holds
-    /// a TD error that is not a finite number (it would corrupt the sum tree); nothing is
-    /// changed.
-    #[error("prioritized replay: priority update row {row}: {reason}")]
-    PriorityUpdate {
-        /// The row of the update (position in the indices / TD errors given).
-        row: usize,
-        /// What is wrong with it.
-        reason: String,
-    },
     /// The environment returned an error.
     #[error("environment: {0}")]
     Env(#[source] Box<dyn std::error::Error + Send + Sync>),
@@ -139,10 +129,6 @@ pub enum AgentError {
         /// The environment's.
         env: String,
     },
-    /// An image observation that the replay cannot store as frames (a value that is not a byte,
-    /// stacks that are not the previous frames shifted).
-    #[error("{0}")]
-    Pixels(String),
 }
 
 impl AgentError {
@@ -185,10 +171,8 @@ impl From<replay::ReplayError> for AgentError {
             R::ActionOutOfRange { action, n_actions } => Self::ActionOutOfRange { action, n_actions },
             R::NonFiniteAction { what, index, value } => Self::NonFiniteAction { what, index, value },
             R::Action(e) => Self::Env(e.into()),
-            R::ReplayDiscontinuity => Self::ReplayDiscontinuity,
-            R::PriorityUpdate { row, reason } => Self::PriorityUpdate { row, reason },
             R::Metadata(m) => Self::Metadata(m),
-            R::Pixels(m) => Self::Pixels(m),
+            e @ (R::ReplayDiscontinuity | R::PriorityUpdate { .. } | R::Pixels(_)) => Self::Replay(e),
         }
     }
 }

@@ -103,6 +103,29 @@ pub struct CommonKeys<'a> {
     pub training_conditions: Option<&'a [crate::conditions::TrainingCondition]>,
 }
 
+/// A config's [`CommonKeys`], read from the fields of the same names (the one list of them);
+/// `gradient_steps` is given, as the configs store it in different widths.
+#[macro_export]
+#[doc(hidden)]
+macro_rules! common_keys {
+    ($config:expr, $gradient_steps:expr) => {
+        $crate::learner::CommonKeys {
+            total_timesteps: $config.total_timesteps,
+            gamma: $config.gamma,
+            adam_eps: $config.adam_eps,
+            batch_size: $config.batch_size,
+            learning_starts: $config.learning_starts,
+            train_freq: $config.train_freq,
+            gradient_steps: $gradient_steps,
+            n_step: $config.n_step,
+            max_grad_norm: $config.max_grad_norm,
+            obs_scale: &$config.obs_scale,
+            collector: $config.collector,
+            training_conditions: $config.training_conditions.as_deref(),
+        }
+    };
+}
+
 impl CommonKeys<'_> {
     /// Refuses a value out of its range, naming the key as spelled in TOML.
     pub fn validate(&self) -> Result<(), AgentError> {

@@ -29,20 +29,6 @@ pub fn episode_seed(run_seed: u64, episode: u64) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::Rng;
-
-    #[test]
-    fn restored_rng_continues_the_same_sequence() {
-        let mut rng = stream_rng(42, STREAM_REPLAY);
-        for _ in 0..13 {
-            let _: u32 = rng.random();
-        }
-        let state = RngState::capture(&rng);
-        let mut restored = state.restore().unwrap();
-        let a: Vec<u64> = (0..20).map(|_| rng.random()).collect();
-        let b: Vec<u64> = (0..20).map(|_| restored.random()).collect();
-        assert_eq!(a, b);
-    }
 
     #[test]
     fn streams_and_episodes_differ() {

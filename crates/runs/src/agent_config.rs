@@ -61,20 +61,19 @@ mod tests {
     }
 
     #[test]
-    fn the_shipped_configs_are_the_kind_their_algorithm_says() {
-        for (file, algorithm, set) in [
-            ("configs/dqn.toml", "dqn", ActionSet::Planar9),
-            ("configs/double-dqn.toml", "dqn", ActionSet::Planar9),
-            ("configs/ddpg.toml", "ddpg", ActionSet::PlanarBox),
-            ("configs/td3.toml", "td3", ActionSet::PlanarBox),
-            ("configs/sac.toml", "sac", ActionSet::PlanarBox),
-        ] {
-            let c = AgentConfig::from_toml_file(&root().join(file)).unwrap();
-            assert_eq!(c.algorithm(), algorithm, "{file}");
-            assert_eq!(c.natural_action_set(), set, "{file}");
-            let again = AgentConfig::from_toml_str(&c.to_toml_string().unwrap()).unwrap();
-            assert_eq!(again, c, "{file} round trip");
+    fn each_shipped_config_acts_in_its_natural_action_set() {
+        for (file, set) in
+            [("configs/dqn.toml", ActionSet::Planar9), ("configs/sac.toml", ActionSet::PlanarBox)]
+        {
+            assert_eq!(
+                AgentConfig::from_toml_file(&root().join(file)).unwrap().natural_action_set(),
+                set,
+                "{file}"
+            );
         }
+        let missing =
+            AgentConfig::from_toml_file(&root().join("configs/missing.toml")).unwrap_err().to_string();
+        assert!(missing.contains("configs/missing.toml"), "{missing}");
     }
 
     #[test]

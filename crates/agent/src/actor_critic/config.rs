@@ -434,20 +434,7 @@ impl ContinuousConfig {
 
     /// The keys every learner's config spells out ([`CommonKeys`]).
     pub fn common(&self) -> CommonKeys<'_> {
-        CommonKeys {
-            total_timesteps: self.total_timesteps,
-            gamma: self.gamma,
-            adam_eps: self.adam_eps,
-            batch_size: self.batch_size,
-            learning_starts: self.learning_starts,
-            train_freq: self.train_freq,
-            gradient_steps: self.gradient_steps,
-            n_step: self.n_step,
-            max_grad_norm: self.max_grad_norm,
-            obs_scale: &self.obs_scale,
-            collector: self.collector,
-            training_conditions: self.training_conditions.as_deref(),
-        }
+        crate::common_keys!(self, self.gradient_steps)
     }
 
     /// The switches for an `action_dim`-dimensional action box.

@@ -619,20 +619,7 @@ impl DqnConfig {
 
     /// The keys every learner's config spells out ([`CommonKeys`]).
     pub fn common(&self) -> CommonKeys<'_> {
-        CommonKeys {
-            total_timesteps: self.total_timesteps,
-            gamma: self.gamma,
-            adam_eps: self.adam_eps,
-            batch_size: self.batch_size,
-            learning_starts: self.learning_starts,
-            train_freq: self.train_freq,
-            gradient_steps: u64::from(self.gradient_steps),
-            n_step: self.n_step,
-            max_grad_norm: self.max_grad_norm,
-            obs_scale: &self.obs_scale,
-            collector: self.collector,
-            training_conditions: self.training_conditions.as_deref(),
-        }
+        crate::common_keys!(self, u64::from(self.gradient_steps))
     }
 
     /// The stacked image of `observation = "pixels"`; `None` for state observations.
