@@ -100,13 +100,17 @@ impl runs::VideoRecorder for Videos {
     }
 }
 
-/// Evaluates `policy` per `opts`, with bars and videos.
+/// Evaluates `policy` per `opts`, with bars and videos; its figures also go to
+/// `OUT/tensorboard/` (`runs::tensorboard::write_eval`).
 pub fn evaluate(
     policy: &runs::PolicySpec,
     opts: &runs::EvalOptions,
     cancel: &AtomicBool,
 ) -> Result<eval::EvalReport> {
-    Ok(runs::evaluate(policy, opts, Some(&Videos), &mut crate::progress::Bars::default(), cancel)?)
+    let report = runs::evaluate(policy, opts, Some(&Videos), &mut crate::progress::Bars::default(), cancel)?;
+    // The panel's figures as TensorBoard scalars at the checkpoint's step.
+    runs::tensorboard::write_eval(&report, &opts.out)?;
+    Ok(report)
 }
 
 /// Runs the evaluation; returns the report (also written to `args.out`).

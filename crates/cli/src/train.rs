@@ -61,6 +61,10 @@ pub struct TrainArgs {
     /// environment.
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Write no TensorBoard event files (by default RUN/tensorboard/ mirrors metrics.jsonl and
+    /// timing.jsonl: `tensorboard --logdir runs`).
+    #[arg(long)]
+    pub no_tensorboard: bool,
 }
 
 impl TrainArgs {
@@ -88,6 +92,7 @@ impl TrainArgs {
             scene: self.scene.clone(),
             audit_every: self.audit_every,
             audit_rows: self.audit_rows,
+            tensorboard: !self.no_tensorboard,
         }
     }
 }

@@ -355,6 +355,19 @@ pub enum RunsError {
         #[source]
         source: Box<report::ReportError>,
     },
+    /// Writing or reading a TensorBoard event file.
+    #[error(transparent)]
+    TensorBoard(#[from] tfevents::TfEventsError),
+    /// A line of a run's JSON log that does not parse.
+    #[error("{}: line {line}: {message}", path.display())]
+    LogLine {
+        /// The log.
+        path: PathBuf,
+        /// Its line number, from 1.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
 }
 
 impl From<report::ReportError> for RunsError {

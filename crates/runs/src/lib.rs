@@ -25,6 +25,7 @@ pub mod gemm_threads;
 mod progress;
 pub mod replay;
 mod sweep;
+pub mod tensorboard;
 mod train;
 
 pub use agent_config::AgentConfig;

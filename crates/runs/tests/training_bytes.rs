@@ -91,6 +91,7 @@ fn train_and_hash(name: &str, config_text: &str, audit: bool) -> BTreeMap<String
         audit_every: if audit { 500 } else { 0 },
         audit_rows: 16,
         scene: root().join(sim::DEFAULT_SCENE),
+        tensorboard: true,
     };
     let target = runs::TrainTarget::New(runs::NewRun { seed: 11, ..runs::NewRun::new(&config, &out) });
     runs::train(&target, &opts, &mut runs::Silent, &AtomicBool::new(false))

@@ -9,6 +9,8 @@
 //!   (no wall-clock values: a resumed run writes the same bytes); `timing.jsonl` — `charts/SPS`.
 //! - `checkpoints/step-NNNNNNNNN.safetensors` + `.json` sidecar (config, versions, commit, step,
 //!   sha256) and `checkpoints/latest.json`.
+//! - `tensorboard/`: the logs' scalars as a TensorBoard event file (unless
+//!   [`TrainOptions::tensorboard`] is off; [`crate::tensorboard`]).
 //! - `trainer_state.safetensors` + `trainer_state.json`: everything resume needs (networks,
 //!   Adam moments, replay, RNGs, counters) and the byte length of the logs at that point.
 //!
@@ -131,7 +133,7 @@ fn drive<R: TrainingRun>(
     cancel: &AtomicBool,
 ) -> Result<PathBuf, RunsError> {
     let total = run.total_timesteps();
-    let mut logs = RunLogs::open(&dir)?;
+    let mut logs = RunLogs::open(&dir, opts.tensorboard)?;
     progress.begin(Unit::Steps, total, run.env_steps());
     rundir::write_status(&dir, RunState::Running, run.env_steps(), total)?;
 
@@ -363,16 +365,17 @@ fn save<R: TrainingRun>(dir: &Path, run: &R, meta: &RunMeta, logs: &mut RunLogs)
     Ok(())
 }
 
-/// `metrics.jsonl` and `timing.jsonl`, open for appending.
+/// `metrics.jsonl` and `timing.jsonl`, open for appending, and the event file that mirrors them.
 struct RunLogs {
     metrics_path: PathBuf,
     timing_path: PathBuf,
     metrics: std::fs::File,
     timing: std::fs::File,
+    board: Option<crate::tensorboard::TrainBoard>,
 }
 
 impl RunLogs {
-    fn open(dir: &Path) -> Result<Self, RunsError> {
+    fn open(dir: &Path, tensorboard: bool) -> Result<Self, RunsError> {
         let open_append = |path: &Path| -> Result<std::fs::File, RunsError> {
             std::fs::OpenOptions::new().create(true).append(true).open(path).map_err(io("opening", path))
         };
@@ -383,19 +386,25 @@ impl RunLogs {
             timing: open_append(&timing_path)?,
             metrics_path,
             timing_path,
+            board: tensorboard.then(|| crate::tensorboard::TrainBoard::open(dir)).transpose()?,
         })
     }
 
     fn metrics_line(&mut self, line: &serde_json::Value) -> Result<(), RunsError> {
-        writeln!(self.metrics, "{line}").map_err(io("writing", &self.metrics_path))
+        writeln!(self.metrics, "{line}").map_err(io("writing", &self.metrics_path))?;
+        self.board.as_mut().map_or(Ok(()), |b| b.line(line))
     }
 
     fn timing_line(&mut self, line: &serde_json::Value) -> Result<(), RunsError> {
-        writeln!(self.timing, "{line}").map_err(io("writing", &self.timing_path))
+        writeln!(self.timing, "{line}").map_err(io("writing", &self.timing_path))?;
+        self.board.as_mut().map_or(Ok(()), |b| b.line(line))
     }
 
-    /// Syncs both logs; returns their lengths (metrics, timing).
+    /// Syncs both logs (and the event file); returns their lengths (metrics, timing).
     fn sync(&mut self) -> Result<(u64, u64), RunsError> {
+        if let Some(b) = self.board.as_mut() {
+            b.sync()?;
+        }
         let len = |f: &mut std::fs::File, path: &Path| -> Result<u64, RunsError> {
             f.sync_all().map_err(io("syncing", path))?;
             Ok(f.metadata().map_err(io("reading the length of", path))?.len())

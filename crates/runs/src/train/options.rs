@@ -73,6 +73,9 @@ pub struct TrainOptions {
     pub audit_every: u64,
     /// Rows of each audited minibatch written to the log.
     pub audit_rows: usize,
+    /// Mirror the logs' scalars into `tensorboard/` as a TensorBoard event file
+    /// ([`crate::tensorboard`]).
+    pub tensorboard: bool,
 }
 
 impl Default for TrainOptions {
@@ -85,6 +88,7 @@ impl Default for TrainOptions {
             scene: PathBuf::from(sim::DEFAULT_SCENE),
             audit_every: 1000,
             audit_rows: 16,
+            tensorboard: true,
         }
     }
 }
