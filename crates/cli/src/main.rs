@@ -5,6 +5,7 @@ mod auditcmd;
 mod bench;
 mod contact;
 mod evalcmd;
+mod export;
 mod overlay;
 mod progress;
 mod reportcmd;
@@ -103,6 +104,9 @@ enum Command {
     /// Measure speed against floors measured in the same run.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
+    /// Write an evaluation's audit log in another tool's format: `rosbag2` (a ROS 2 bag).
+    #[command(subcommand)]
+    Export(export::ExportCommand),
 }
 
 /// What `command` does, for the thread policy (`runs::gemm_threads`, its one home).
@@ -181,6 +185,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::SweepCell(args) => sweep::run_cell(&args, interrupt_flag()),
         Command::Report(args) => reportcmd::run(&args),
         Command::Video(args) => video::run(&args),
+        Command::Export(cmd) => export::run(&cmd),
     }
 }
 

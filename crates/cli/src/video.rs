@@ -210,14 +210,8 @@ impl Studio {
 
 /// The pose the robot perceives, from its observation.
 pub fn perceived(obs: &[f32]) -> sim::Ghost {
-    let pos = task::obs::field("obj_pos_seen").expect("push-v1 field");
-    let yaw = task::obs::field("obj_yaw_seen").expect("push-v1 field");
-    let p = task::obs::values(obs, &pos);
-    let y = task::obs::values(obs, &yaw);
-    sim::Ghost {
-        pos: [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])],
-        yaw: f64::from(y[0]).atan2(f64::from(y[1])),
-    }
+    let (pos, yaw) = runs::export::perceived(obs);
+    sim::Ghost { pos, yaw }
 }
 
 /// `+0.0123`: a signed value for the overlay.

@@ -355,6 +355,9 @@ pub enum RunsError {
         #[source]
         source: Box<report::ReportError>,
     },
+    /// Writing a ROS 2 bag.
+    #[error(transparent)]
+    Bag(#[from] rosbag2::BagError),
     /// Writing or reading a TensorBoard event file.
     #[error(transparent)]
     TensorBoard(#[from] tfevents::TfEventsError),

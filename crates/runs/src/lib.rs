@@ -20,6 +20,7 @@ pub mod bench;
 pub mod conditions;
 mod error;
 mod evaluation;
+pub mod export;
 mod external;
 pub mod gemm_threads;
 mod progress;

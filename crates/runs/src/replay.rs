@@ -187,7 +187,7 @@ fn infer_action_set(records: &[TransitionRecord]) -> Option<ActionSet> {
 }
 
 /// `1000-1004, 1010`: ids as ranges, for messages.
-fn id_ranges(ids: &[u64]) -> String {
+pub(crate) fn id_ranges(ids: &[u64]) -> String {
     let mut sorted = ids.to_vec();
     sorted.sort_unstable();
     let mut parts = Vec::new();
