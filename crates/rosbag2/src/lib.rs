@@ -5,7 +5,8 @@
 //! storage `mcap`, time span, topics with their types and counts, the files, and
 //! `custom_data`, free key/values) and one MCAP file, `NAME_0.mcap`: header profile `ros2`,
 //! one schema per message type (encoding `ros2msg`, the `.msg` definitions, [`msgs`]), one
-//! channel per topic (message encoding `cdr`), messages as little-endian CDR ([`cdr`]).
+//! channel per topic (message encoding `cdr`), messages as little-endian CDR ([`cdr`]), in
+//! zstd-compressed chunks.
 //!
 //! Why hand-written: the five message types need a few dozen lines of CDR; a ROS client
 //! library would need a ROS install.
@@ -117,7 +118,9 @@ impl BagWriter {
         let file = File::create(&path).map_err(io("creating", &path))?;
         let w = mcap::WriteOptions::new()
             .profile("ros2")
-            .compression(None)
+            .compression(Some(mcap::Compression::Zstd))
+            // One thread: the bytes then depend only on the content.
+            .compression_threads(0)
             .library(format!("pushbench-rosbag2/{}", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
             .map_err(|source| BagError::Mcap { path: path.clone(), source })?;
