@@ -99,12 +99,17 @@ impl runs::export::FrameSource for Camera {
 pub fn run(cmd: &ExportCommand) -> Result<()> {
     let ExportCommand::Rosbag2(args) = cmd;
     let opts = runs::export::ExportOptions {
-        source: ReplaySource { audit: args.audit.clone(), panel: args.panel.clone(), scene: args.scene.clone() },
+        source: ReplaySource {
+            audit: args.audit.clone(),
+            panel: args.panel.clone(),
+            scene: args.scene.clone(),
+        },
         out: args.out.clone(),
         episodes: parse_ids(&args.episodes)?,
     };
     let mut camera = Camera { renderer: None };
-    let frames: Option<&mut dyn runs::export::FrameSource> = if args.images { Some(&mut camera) } else { None };
+    let frames: Option<&mut dyn runs::export::FrameSource> =
+        if args.images { Some(&mut camera) } else { None };
     let summary = runs::export::export_rosbag2(&opts, frames)
         .with_context(|| format!("exporting {} to {}", args.audit.display(), args.out.display()))?;
     let messages: u64 = summary.bag.messages.values().sum();

@@ -146,7 +146,11 @@ impl BagWriter {
             Some(&id) => id,
             None => {
                 let err = self.mcap_err();
-                let id = self.mcap.0.add_schema(msg_type.name, "ros2msg", msg_type.schema().as_bytes()).map_err(err)?;
+                let id = self
+                    .mcap
+                    .0
+                    .add_schema(msg_type.name, "ros2msg", msg_type.schema().as_bytes())
+                    .map_err(err)?;
                 self.schemas.insert(msg_type.name, id);
                 id
             }
@@ -192,8 +196,11 @@ impl BagWriter {
             custom_data: &self.custom_data,
         });
         let meta_path = self.dir.join("metadata.yaml");
-        std::fs::write(&meta_path, yaml)
-            .map_err(|source| BagError::Io { action: "writing", path: meta_path.clone(), source })?;
+        std::fs::write(&meta_path, yaml).map_err(|source| BagError::Io {
+            action: "writing",
+            path: meta_path.clone(),
+            source,
+        })?;
         Ok(BagSummary {
             dir: self.dir.clone(),
             messages: self.topics.iter().map(|t| (t.name.clone(), t.count)).collect(),

@@ -70,7 +70,12 @@ fn header(c: &mut Cdr, stamp_ns: u64, frame_id: &str) {
 }
 
 /// A `geometry_msgs/msg/PoseStamped`: `position` (m) and `orientation` (`x, y, z, w`).
-pub fn pose_stamped(stamp_ns: u64, frame_id: &str, position: [f64; 3], orientation_xyzw: [f64; 4]) -> Vec<u8> {
+pub fn pose_stamped(
+    stamp_ns: u64,
+    frame_id: &str,
+    position: [f64; 3],
+    orientation_xyzw: [f64; 4],
+) -> Vec<u8> {
     let mut c = Cdr::new();
     header(&mut c, stamp_ns, frame_id);
     for v in position.into_iter().chain(orientation_xyzw) {

@@ -47,7 +47,10 @@ pub const REWARD_LABEL: &str = "reward,progress,reach,success,collision,force_sp
 pub trait FrameSource {
     /// The state `replay` is at, through its episode's actual camera: (width, height, RGB
     /// bytes, rows top first).
-    fn frame(&mut self, replay: &mut Replay<'_>) -> Result<(u32, u32, Vec<u8>), Box<dyn std::error::Error + Send + Sync>>;
+    fn frame(
+        &mut self,
+        replay: &mut Replay<'_>,
+    ) -> Result<(u32, u32, Vec<u8>), Box<dyn std::error::Error + Send + Sync>>;
 }
 
 /// What to export.
@@ -90,7 +93,10 @@ pub fn export_rosbag2(
     result
 }
 
-fn write_bag(opts: &ExportOptions, mut frames: Option<&mut dyn FrameSource>) -> Result<ExportSummary, RunsError> {
+fn write_bag(
+    opts: &ExportOptions,
+    mut frames: Option<&mut dyn FrameSource>,
+) -> Result<ExportSummary, RunsError> {
     let log = AuditLog::open(&opts.source)?;
     let all = log.episodes();
     let ids: Vec<u64> = match &opts.episodes {
@@ -122,18 +128,27 @@ fn write_bag(opts: &ExportOptions, mut frames: Option<&mut dyn FrameSource>) -> 
     let period_ns = control_period_ns(log.scene())?;
 
     let mut bag = BagWriter::create(&opts.out)?;
-    let with_values = episodes.iter().flat_map(|e| &e.records).any(|r| r.q_all.is_some() || r.critic_q.is_some());
+    let with_values =
+        episodes.iter().flat_map(|e| &e.records).any(|r| r.q_all.is_some() || r.critic_q.is_some());
     let t = Topics {
         gripper: bag.add_topic("/pushbench/gripper/pose", msgs::POSE_STAMPED)?,
         object: bag.add_topic("/pushbench/object/pose", msgs::POSE_STAMPED)?,
         seen: bag.add_topic("/pushbench/object/pose_seen", msgs::POSE_STAMPED)?,
         goal: bag.add_topic("/pushbench/goal/pose", msgs::POSE_STAMPED)?,
-        values: if with_values { Some(bag.add_topic("/pushbench/values", msgs::FLOAT32_MULTI_ARRAY)?) } else { None },
+        values: if with_values {
+            Some(bag.add_topic("/pushbench/values", msgs::FLOAT32_MULTI_ARRAY)?)
+        } else {
+            None
+        },
         action: bag.add_topic("/pushbench/action", msgs::FLOAT32_MULTI_ARRAY)?,
         reward: bag.add_topic("/pushbench/reward", msgs::FLOAT32_MULTI_ARRAY)?,
         events: bag.add_topic("/pushbench/events", msgs::STRING)?,
         condition: bag.add_topic("/pushbench/condition", msgs::STRING)?,
-        image: if frames.is_some() { Some(bag.add_topic("/pushbench/camera/image", msgs::IMAGE)?) } else { None },
+        image: if frames.is_some() {
+            Some(bag.add_topic("/pushbench/camera/image", msgs::IMAGE)?)
+        } else {
+            None
+        },
     };
 
     let mut start_ns = 0u64;
@@ -178,7 +193,8 @@ fn write_bag(opts: &ExportOptions, mut frames: Option<&mut dyn FrameSource>) -> 
             };
             bag.write(t.action, at, &action)?;
             let terms = rec.terms.unwrap_or_default();
-            let reward = [rec.reward, terms.progress, terms.reach, terms.success, terms.collision, terms.force_spike];
+            let reward =
+                [rec.reward, terms.progress, terms.reach, terms.success, terms.collision, terms.force_spike];
             bag.write(t.reward, at, &msgs::float32_multi_array(REWARD_LABEL, &f32s(&reward)))?;
             if let (Some(topic), Some(frames)) = (t.image, frames.as_deref_mut()) {
                 let (w, h, rgb) = frames.frame(&mut replay).map_err(|e| RunsError::ReplayInput {
@@ -206,7 +222,8 @@ fn write_bag(opts: &ExportOptions, mut frames: Option<&mut dyn FrameSource>) -> 
     bag.set_custom_data("pushbench.episodes", &serde_json::Value::Array(spans).to_string());
     bag.set_custom_data("pushbench.audit", &log.path().display().to_string());
     bag.set_custom_data("pushbench.control_period_ns", &period_ns.to_string());
-    for key in ["spec_version", "mujoco_version", "panel_hash", "checkpoint_sha256", "policy", "scene_sha256"] {
+    for key in ["spec_version", "mujoco_version", "panel_hash", "checkpoint_sha256", "policy", "scene_sha256"]
+    {
         if let Some(v) = log.metadata().get(key) {
             bag.set_custom_data(&format!("pushbench.{key}"), v);
         }
@@ -244,6 +261,7 @@ pub fn perceived(obs: &[f32]) -> ([f64; 3], f64) {
 
 /// One action's simulated duration on `scene`: its timestep × the physics steps per action.
 fn control_period_ns(scene: &Path) -> Result<u64, RunsError> {
-    let sim = sim::Sim::load(scene).map_err(|source| RunsError::Scene { path: scene.to_path_buf(), source })?;
+    let sim =
+        sim::Sim::load(scene).map_err(|source| RunsError::Scene { path: scene.to_path_buf(), source })?;
     Ok((sim.timestep() * sim::PHYSICS_STEPS_PER_ACTION as f64 * 1e9).round() as u64)
 }

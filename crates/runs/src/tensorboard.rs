@@ -225,3 +225,70 @@ pub fn write_eval(report: &eval::EvalReport, out: &Path) -> Result<Option<PathBu
     }
     Ok(Some(path))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scalars(path: &Path) -> Vec<(String, i64, f32)> {
+        let (events, _) = tfevents::read_events(path).unwrap();
+        assert_eq!(events[0].file_version.as_deref(), Some(tfevents::FILE_VERSION));
+        events[1..].iter().flat_map(|e| e.scalars.iter().map(|s| (s.tag.clone(), e.step, s.value))).collect()
+    }
+
+    #[test]
+    fn opening_cuts_back_to_the_logs_and_completes_from_them() {
+        let dir = std::env::temp_dir().join(format!("pushbench-tb-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join(TENSORBOARD_DIR)).unwrap();
+        std::fs::write(
+            dir.join(rundir::METRICS_FILE),
+            "{\"global_step\":100,\"losses/td_loss\":0.5,\"charts/episodic_length\":null}\n{\"global_step\":200,\"losses/td_loss\":0.25,\"eval/success_rate\":1.0}\n",
+        )
+        .unwrap();
+        std::fs::write(dir.join(rundir::TIMING_FILE), "{\"global_step\":100,\"charts/SPS\":900.0}\n")
+            .unwrap();
+        // What a crashed session left: step 100 whole, step 200 in part, step 300 (past the
+        // saved state, cut from the logs), then half a record.
+        let path = dir.join(TENSORBOARD_DIR).join("events.out.tfevents.0000000001.pushbench");
+        let mut w = EventWriter::create(&path, 1.0).unwrap();
+        let at = |step, tags: &[(&str, f32)]| {
+            event(step, tags.iter().map(|(t, v)| Scalar { tag: t.to_string(), value: *v }).collect())
+        };
+        w.write(&at(100, &[("losses/td_loss", 0.5), ("charts/SPS", 800.0)])).unwrap();
+        w.write(&at(200, &[("losses/td_loss", 0.25)])).unwrap();
+        w.write(&at(300, &[("losses/td_loss", 0.125)])).unwrap();
+        drop(w);
+        let mut bytes = std::fs::read(&path).unwrap();
+        let half = tfevents::frame_record(&at(400, &[("x", 1.0)]).encode());
+        bytes.extend_from_slice(&half[..half.len() / 2]);
+        std::fs::write(&path, bytes).unwrap();
+
+        let mut board = TrainBoard::open(&dir).unwrap();
+        board.line(&serde_json::json!({"global_step": 300, "losses/td_loss": 0.0625})).unwrap();
+        drop(board);
+        let got = scalars(&path);
+        assert_eq!(
+            got,
+            vec![
+                ("losses/td_loss".to_string(), 100, 0.5),
+                ("charts/SPS".to_string(), 100, 800.0), // kept: the file's own, at a step the logs hold
+                ("losses/td_loss".to_string(), 200, 0.25),
+                ("eval/success_rate".to_string(), 200, 1.0), // completed from the logs
+                ("losses/td_loss".to_string(), 300, 0.0625), // the resumed run's, once
+            ]
+        );
+        // Opened again when the logs hold the same (the driver writes a line there first):
+        // nothing changes; when they were cut back to step 200, neither is step 300 kept.
+        let metrics = dir.join(rundir::METRICS_FILE);
+        let held = std::fs::read_to_string(&metrics).unwrap();
+        std::fs::write(&metrics, format!("{held}{{\"global_step\":300,\"losses/td_loss\":0.0625}}\n"))
+            .unwrap();
+        drop(TrainBoard::open(&dir).unwrap());
+        assert_eq!(scalars(&path), got);
+        std::fs::write(&metrics, held).unwrap();
+        drop(TrainBoard::open(&dir).unwrap());
+        assert_eq!(scalars(&path), got[..4]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
