@@ -30,7 +30,7 @@ pub fn crc32c(data: &[u8]) -> u32 {
 /// itself holds CRCs is not trivially related to them).
 pub fn masked_crc32c(data: &[u8]) -> u32 {
     let c = crc32c(data);
-    ((c >> 15) | (c << 17)).wrapping_add(0xa282_ead8)
+    c.rotate_right(15).wrapping_add(0xa282_ead8)
 }
 
 #[cfg(test)]
