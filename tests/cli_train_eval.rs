@@ -105,6 +105,28 @@ fn a_run_killed_and_resumed_ends_with_the_same_bytes_as_a_straight_run() {
     }
     let status = std::fs::read_to_string(crashed.join("status.json")).unwrap();
     assert!(status.contains("complete"), "{status}");
+    // The event files, cut at any point by the kills: every (tag, step) once, with the straight
+    // run's values (charts/SPS is wall-clock).
+    let board = |dir: &Path| {
+        let folder = dir.join("tensorboard");
+        let files: Vec<PathBuf> = std::fs::read_dir(&folder).unwrap().map(|e| e.unwrap().path()).collect();
+        assert_eq!(files.len(), 1, "{}: {files:?}", folder.display());
+        let (events, _) = tfevents::read_events(&files[0]).unwrap();
+        let mut seen = std::collections::BTreeMap::new();
+        for e in &events[1..] {
+            for s in &e.scalars {
+                let value = if s.tag == "charts/SPS" { 0.0 } else { s.value };
+                assert!(
+                    seen.insert((s.tag.clone(), e.step), value.to_bits()).is_none(),
+                    "{} at {} twice",
+                    s.tag,
+                    e.step
+                );
+            }
+        }
+        seen
+    };
+    assert_eq!(board(&crashed), board(&straight));
 
     // Sampled replay minibatches were audited: records that verify on their own fields.
     let train_audit = straight.join("train-audit-from-000000000.mcap");
