@@ -131,11 +131,12 @@ def test_the_bag_holds_the_logged_episodes(repo, pushbench_bin, evaluation, tmp_
 
 def test_images_are_the_episode_through_its_camera(repo, pushbench_bin, evaluation, tmp_path):
     bag = tmp_path / "bag"
-    r = export(repo, pushbench_bin, evaluation, "--out", bag, "--episodes", "0", "--images")
+    r = export(repo, pushbench_bin, evaluation, "--out", bag, "--episodes", "0-0,0", "--images")
     if r.returncode != 0 and "GL" in r.stderr and os.environ.get("PUSHBENCH_ALLOW_NO_EGL") == "1":
         pytest.skip(f"no EGL (PUSHBENCH_ALLOW_NO_EGL=1): {r.stderr}")
     assert r.returncode == 0, r.stderr
     _, msgs = read_bag(bag)
+    assert len(msgs["/pushbench/condition"]) == 1  # "0-0,0" names episode 0 once
     images = [m for _, m in msgs["/pushbench/camera/image"]]
     assert len(images) == len(msgs["/pushbench/action"]) > 1
     first = images[0]

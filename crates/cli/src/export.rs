@@ -72,7 +72,6 @@ fn parse_ids(items: &[String]) -> Result<Option<Vec<u64>>> {
             None => ids.push(num(item)?),
         }
     }
-    ids.dedup();
     Ok(Some(ids))
 }
 

@@ -113,7 +113,9 @@ fn write_bag(
                     ),
                 });
             }
-            ids.clone()
+            // Each once, in the order asked.
+            let mut seen = std::collections::HashSet::new();
+            ids.iter().copied().filter(|id| seen.insert(*id)).collect()
         }
     };
     // Complete: its records run from step 0 to a last step that ended the episode.
