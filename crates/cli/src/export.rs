@@ -113,9 +113,10 @@ pub fn run(cmd: &ExportCommand) -> Result<()> {
         .with_context(|| format!("exporting {} to {}", args.audit.display(), args.out.display()))?;
     let messages: u64 = summary.bag.messages.values().sum();
     println!(
-        "written: {} ({} episodes, {} steps, {messages} messages on {} topics)",
+        "written: {} ({} episode{}, {} steps, {messages} messages on {} topics)",
         summary.bag.dir.display(),
         summary.episodes.len(),
+        if summary.episodes.len() == 1 { "" } else { "s" },
         summary.steps,
         summary.bag.messages.len()
     );
