@@ -20,11 +20,13 @@ pub mod bench;
 pub mod conditions;
 mod error;
 mod evaluation;
+pub mod export;
 mod external;
 pub mod gemm_threads;
 mod progress;
 pub mod replay;
 mod sweep;
+pub mod tensorboard;
 mod train;
 
 pub use agent_config::{ActionSpaceKind, AgentConfig, AgentConfigExt};
