@@ -103,6 +103,24 @@ pub struct CommonKeys<'a> {
     pub training_conditions: Option<&'a [crate::conditions::TrainingCondition]>,
 }
 
+/// The defaults the learners' configs share: 300k environment steps, Adam ε 1e-8 (torch's),
+/// batches of 256, two hidden layers of 256.
+pub fn default_total_timesteps() -> u64 {
+    300_000
+}
+/// See [`default_total_timesteps`].
+pub fn default_adam_eps() -> f64 {
+    1e-8
+}
+/// See [`default_total_timesteps`].
+pub fn default_batch_size() -> usize {
+    256
+}
+/// See [`default_total_timesteps`].
+pub fn default_hidden() -> Vec<usize> {
+    vec![256, 256]
+}
+
 /// A config's [`CommonKeys`], read from the fields of the same names (the one list of them);
 /// `gradient_steps` is given, as the configs store it in different widths.
 #[macro_export]

@@ -143,7 +143,7 @@ pub struct ContinuousConfig {
     /// `"ddpg"`, `"td3"` or `"sac"`; only its table may appear.
     pub algorithm: Algorithm,
     /// Environment steps of the run.
-    #[serde(default = "d_total")]
+    #[serde(default = "crate::learner::default_total_timesteps")]
     pub total_timesteps: u64,
     /// Discount γ.
     #[serde(default = "d_gamma")]
@@ -155,16 +155,16 @@ pub struct ContinuousConfig {
     #[serde(default = "d_lr")]
     pub critic_lr: f64,
     /// Adam ε.
-    #[serde(default = "d_eps")]
+    #[serde(default = "crate::learner::default_adam_eps")]
     pub adam_eps: f64,
     /// Transitions per gradient step.
-    #[serde(default = "d_batch")]
+    #[serde(default = "crate::learner::default_batch_size")]
     pub batch_size: usize,
     /// Hidden ReLU widths of the actor.
-    #[serde(default = "d_hidden")]
+    #[serde(default = "crate::learner::default_hidden")]
     pub actor_hidden: Vec<usize>,
     /// Hidden ReLU widths of each critic (input: observation then action).
-    #[serde(default = "d_hidden")]
+    #[serde(default = "crate::learner::default_hidden")]
     pub critic_hidden: Vec<usize>,
     /// LayerNorm after each of the critics' hidden layers (Ball et al. 2023). Written only
     /// when on, so the configs of before the key keep their bytes.
@@ -214,23 +214,11 @@ pub struct ContinuousConfig {
     pub training_conditions: Option<Vec<TrainingCondition>>,
 }
 
-fn d_total() -> u64 {
-    300_000
-}
 fn d_gamma() -> f64 {
     0.99
 }
 fn d_lr() -> f64 {
     3e-4
-}
-fn d_eps() -> f64 {
-    1e-8
-}
-fn d_batch() -> usize {
-    256
-}
-fn d_hidden() -> Vec<usize> {
-    vec![256, 256]
 }
 fn d_tau() -> f64 {
     0.005

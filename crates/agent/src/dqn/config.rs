@@ -9,9 +9,11 @@
 
 use crate::conditions::TrainingCondition;
 use crate::error::AgentError;
-use crate::learner::CommonKeys;
 /// The loop's and the networks' settings, at the paths they had when every key lived here.
 pub use crate::learner::{Collector, available_memory};
+use crate::learner::{
+    CommonKeys, default_adam_eps, default_batch_size, default_hidden, default_total_timesteps,
+};
 pub use crate::nets::distributional::{SupportSettings, ValueKind};
 pub use crate::nets::head::HeadKind;
 use nn::loss::Loss;
@@ -329,23 +331,11 @@ pub struct ExplorationConfig {
     pub fraction: f64,
 }
 
-fn default_total_timesteps() -> u64 {
-    300_000
-}
 fn default_gamma() -> f64 {
     0.98
 }
 fn default_lr() -> f64 {
     5e-4
-}
-fn default_adam_eps() -> f64 {
-    1e-8
-}
-fn default_batch_size() -> usize {
-    256
-}
-fn default_hidden() -> Vec<usize> {
-    vec![256, 256]
 }
 fn default_loss() -> Loss {
     Loss::Huber
