@@ -289,7 +289,7 @@ fn bench_pixels(
     let gflops = agent::bench::sgemm_gflops(256, 50);
     let pixels =
         agent::DqnConfig::from_toml_file(PIXEL_CONFIG).with_context(|| format!("reading {PIXEL_CONFIG}"))?;
-    let obs_dim = runs::observed_obs_dim(&pixels);
+    let obs_dim = runs::observed_obs_dim(pixels.pixel_settings());
     let t = agent::bench::time_updates_for(&pixels, obs_dim, ActionSet::Planar9.len(), iters)?;
     let floor = agent::bench::update_floor_us(t.flops_per_update, gflops);
     println!(

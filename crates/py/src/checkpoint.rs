@@ -75,33 +75,29 @@ impl NativeCheckpoint {
                 rundir::load_checkpoint(&path).map_err(|e| PyValueError::new_err(runs::error_chain(&e)))?;
             let learner =
                 runs::AgentConfig::from_toml_str(&ck.meta.config_toml).map_err(|e| bad(&ck.path, e))?;
-            let (mut obs_mode, mut obs_dim, mut pixels) = ("state".to_string(), task::obs::OBS_DIM, None);
-            let (acting, gamma, n_actions, algorithm) = match learner {
-                runs::AgentConfig::ActorCritic(config) => {
+            let pixel_settings = learner.pixel_settings();
+            let obs_mode = if pixel_settings.is_some() { "pixels" } else { "state" }.to_string();
+            let pixels = pixel_settings.as_ref().map(|p| (p.width, p.height, p.frames));
+            let obs_dim = runs::observed_obs_dim(pixel_settings);
+            // What the values are: Q-values of a discrete learner's network, or an actor-critic's
+            // critics; the learner's own name and γ come from its config.
+            let (acting, n_actions) = match learner.action_space() {
+                runs::ActionSpaceKind::Box => {
                     let policy =
                         agent::continuous::load_checkpoint_actor(&ck.bytes).map_err(|e| bad(&ck.path, e))?;
-                    let name = config.algorithm.name().to_string();
-                    (Acting::ActorCritic(Box::new(policy)), config.gamma, task::BOX_DIM, name)
+                    (Acting::ActorCritic(Box::new(policy)), task::BOX_DIM)
                 }
-                runs::AgentConfig::Dqn(config) => {
-                    obs_mode = config.observation.as_str().to_string();
-                    obs_dim = runs::observed_obs_dim(&config);
-                    pixels = config.pixel_settings().map(|p| (p.width, p.height, p.frames));
+                runs::ActionSpaceKind::Discrete => {
                     let greedy =
                         agent::checkpoint::load_greedy_policy(&ck.bytes).map_err(|e| bad(&ck.path, e))?;
                     let values = runs::DqnValues::from_bytes(&ck.bytes).map_err(|e| bad(&ck.path, e))?;
                     let n = agent::checkpoint::checkpoint_info(&ck.bytes)
                         .map_err(|e| bad(&ck.path, e))?
                         .n_actions;
-                    let gamma = values.gamma();
-                    (
-                        Acting::Dqn { greedy: Box::new(greedy), values: Box::new(values) },
-                        gamma,
-                        n,
-                        "dqn".to_string(),
-                    )
+                    (Acting::Dqn { greedy: Box::new(greedy), values: Box::new(values) }, n)
                 }
             };
+            let (gamma, algorithm) = (learner.gamma(), learner.algorithm().to_string());
             Ok(Self {
                 acting,
                 gamma,

@@ -253,8 +253,12 @@ pub fn training_sps(
         None => Box::new(PushEnv::new()?),
         Some(pixels) => Box::new(task::pixels::PixelPushEnv::new(PushEnv::new()?, pixels)?),
     };
-    let mut trainer =
-        agent::DqnTrainer::new(&cfg, crate::observed_obs_dim(&cfg), ActionSet::Planar9.len(), 0)?;
+    let mut trainer = agent::DqnTrainer::new(
+        &cfg,
+        crate::observed_obs_dim(cfg.pixel_settings()),
+        ActionSet::Planar9.len(),
+        0,
+    )?;
     trainer.run_until(&mut env, &Condition::nominal(), warm, |_| {})?;
     let t = Instant::now();
     trainer.run_until(&mut env, &Condition::nominal(), cfg.total_timesteps, |_| {})?;

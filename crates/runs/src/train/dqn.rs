@@ -103,10 +103,10 @@ pub fn pixel_config(settings: Option<agent::config::PixelSettings>) -> Option<ta
     settings.map(|p| task::pixels::PixelConfig { width: p.width, height: p.height, frames: p.frames })
 }
 
-/// The observation length a DQN config's runs see: push-v1's state vector, or the
-/// proprioception and the stacked frames.
-pub fn observed_obs_dim(config: &DqnConfig) -> usize {
-    match pixel_config(config.pixel_settings()) {
+/// The observation length a learner's runs see: push-v1's state vector, or the
+/// proprioception and the stacked frames of its `[pixels]`.
+pub fn observed_obs_dim(pixels: Option<agent::config::PixelSettings>) -> usize {
+    match pixel_config(pixels) {
         None => task::obs::OBS_DIM,
         Some(p) => task::pixels::proprio_dim() + p.stacked_len(),
     }
@@ -152,7 +152,8 @@ impl TrainingRun for DqnRun {
         AgentConfig::Dqn(config.clone()).action_set(name, "train")
     }
     fn new_trainer(config: &DqnConfig, actions: ActionSet, seed: u64) -> Result<DqnTrainer, AgentError> {
-        let trainer = DqnTrainer::new(config, observed_obs_dim(config), actions.len(), seed)?;
+        let trainer =
+            DqnTrainer::new(config, observed_obs_dim(config.pixel_settings()), actions.len(), seed)?;
         crate::conditions::check(config)?;
         Ok(trainer)
     }
@@ -164,7 +165,7 @@ impl TrainingRun for DqnRun {
     }
     fn restart_trainer(config: &DqnConfig, meta: &RunMeta) -> Result<DqnTrainer, RunsError> {
         let n = crate::discrete_action_set(&meta.action_set, "train")?.len();
-        Ok(DqnTrainer::new(config, observed_obs_dim(config), n, meta.seed)?)
+        Ok(DqnTrainer::new(config, observed_obs_dim(config.pixel_settings()), n, meta.seed)?)
     }
     fn open(
         trainer: DqnTrainer,
