@@ -6,6 +6,7 @@
 //! functions. Both represent a value as probabilities on fixed points; the value the project
 //! reports (greedy action, every Q in the audit, the TD error) is the distribution's mean.
 
+pub use nn::loss::{cross_entropy, softmax};
 use serde::{Deserialize, Serialize};
 
 /// The value representation (`value`).
@@ -171,32 +172,6 @@ impl Support {
     }
 }
 
-/// Softmax of `logits` into `probs` (max subtracted first), and `log Σ exp(logits)` for the
-/// cross-entropy.
-pub fn softmax(logits: &[f32], probs: &mut [f32]) -> f64 {
-    // f32 exponentials (the arguments are ≤ 0, so every term is in (0, 1]), summed in f64 in
-    // atom order, then one reciprocal: a distributional head computes a softmax per action and
-    // row on every forward pass.
-    let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-    let mut sum = 0.0f64;
-    for (p, &l) in probs.iter_mut().zip(logits) {
-        let e = (l - max).exp();
-        *p = e;
-        sum += f64::from(e);
-    }
-    let inv = (1.0 / sum) as f32;
-    for p in probs.iter_mut() {
-        *p *= inv;
-    }
-    f64::from(max) + sum.ln()
-}
-
-/// Cross-entropy `−Σ_j m_j log p_j` of target `m` against `softmax(logits)` (with
-/// [`softmax`]'s `log Σ exp`), in f64.
-pub fn cross_entropy(logits: &[f32], log_sum_exp: f64, target: &[f32]) -> f64 {
-    logits.iter().zip(target).map(|(&l, &m)| -f64::from(m) * (f64::from(l) - log_sum_exp)).sum()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -261,20 +236,5 @@ mod tests {
         hard.hl_gauss_target(0.37, &mut out);
         assert_eq!(out.iter().filter(|&&p| p == 1.0).count(), 1);
         assert!((hard.mean(&out) - 0.37).abs() <= half_bin);
-    }
-
-    #[test]
-    fn softmax_and_cross_entropy_agree_with_their_definitions() {
-        let logits = [0.3f32, -1.0, 2.0];
-        let mut p = [0.0f32; 3];
-        let lse = softmax(&logits, &mut p);
-        let direct: f64 = logits.iter().map(|&l| f64::from(l).exp()).sum::<f64>().ln();
-        // The exponentials are f32 (about 1e-7 relative each), their sum f64.
-        assert!((lse - direct).abs() < 1e-6, "{lse} vs {direct}");
-        assert!((p.iter().sum::<f32>() - 1.0).abs() < 1e-6);
-        let m = [0.2f32, 0.3, 0.5];
-        let ce = cross_entropy(&logits, lse, &m);
-        let want: f64 = m.iter().zip(&p).map(|(&m, &p)| -f64::from(m) * f64::from(p).ln()).sum();
-        assert!((ce - want).abs() < 1e-6);
     }
 }

@@ -7,9 +7,10 @@
 //! alike. The plain head never enters here: its values are the MLP's output, untouched, so the
 //! published DQN's bytes do not depend on this code.
 
-use crate::nets::distributional::{Support, cross_entropy, softmax};
+use crate::nets::distributional::Support;
 use crate::nets::qnet::TdBatch;
 use nn::loss::Loss;
+use nn::loss::{cross_entropy, softmax};
 use serde::{Deserialize, Serialize};
 
 /// The output head (`head`).
